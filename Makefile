@@ -1,0 +1,50 @@
+# ncsgs: two commands from a fresh clone.
+#   make demo   set everything up, then derive, verify, generate and simulate
+#   make test   set everything up, then run the whole test suite
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+SOURCES := pyproject.toml $(shell find ncsgs symbolic codegen generated runtime simulation \
+             -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' \) 2>/dev/null)
+# Debian packages the checks need (C compilers and analysers, the ARM
+# cross-toolchain and QEMU); installed with apt-get when missing and root.
+DEB_PKGS := gcc clang cppcheck clang-tidy valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+DEB_CMDS := gcc clang cppcheck clang-tidy valgrind arm-none-eabi-gcc qemu-system-arm
+
+.PHONY: all demo test system-deps venv clean
+
+all: test
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+
+# A real (non-editable) install: what users get from `pip install .`.
+$(STAMP): $(SOURCES) | $(BIN)/python
+	$(BIN)/python -m pip install -q ".[test]"
+	touch $@
+
+venv: $(STAMP)
+
+system-deps:
+	@missing=""; for c in $(DEB_CMDS); do command -v $$c >/dev/null 2>&1 || missing="$$missing $$c"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian packages for:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(DEB_PKGS) >/dev/null; \
+	  else \
+	    echo "warning: missing$$missing (apt-get install $(DEB_PKGS)); the tests that need them will fail"; \
+	  fi; \
+	fi
+
+test: system-deps $(STAMP)
+	$(BIN)/pytest -q
+
+demo: system-deps $(STAMP)
+	$(BIN)/ncsgs derive --out build/derivation
+	$(BIN)/ncsgs verify --thesis
+	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
+	$(BIN)/ncsgs verify --plant pendulum
+
+clean:
+	rm -rf build report $(VENV) *.egg-info

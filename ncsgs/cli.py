@@ -1,0 +1,144 @@
+"""The ``ncsgs`` command line: derive, verify, generate, simulate, report.
+
+Bad arguments give a one-line message on stderr and exit status 2; a failed
+verification exits 1.  No traceback reaches the user for expected errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+class CliError(Exception):
+    """An expected failure: printed as one line, exit status 2."""
+
+
+def _model(args):
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import get_plant
+    return Model(get_plant(args.plant), _spec(args))
+
+
+def _spec(args):
+    from ncsgs.symbolic.spec import DesignSpec
+    spec = DesignSpec.from_toml(args.design) if getattr(args, "design", None) else DesignSpec()
+    changes = {k: getattr(args, k) for k in ("overshoot", "settling_time", "T", "beta0", "beta1",
+                                             "beta2", "beta3", "beta4")
+               if getattr(args, k, None) is not None}
+    return spec.replace(**changes) if changes else spec
+
+
+def _out_dir(path) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".ncsgs-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise CliError(f"output folder {out} is not writable: {exc.strerror}") from None
+    return out
+
+
+def cmd_derive(args):
+    from ncsgs.symbolic.derive import derivation
+    t0 = time.perf_counter()
+    model = _model(args)
+    text = derivation(model)
+    out = _out_dir(args.out)
+    path = out / f"derivation_{model.plant.name}.md"
+    path.write_text(text)
+    print(f"wrote {path} ({len(text.splitlines())} lines) in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_verify(args):
+    from ncsgs.symbolic import thesis, verify
+    t0 = time.perf_counter()
+    model = _model(args)
+    rows = verify.run(model)
+    print(verify.format_table(rows, f"ncsgs verify: plant {model.plant.name}, "
+                                    f"T = {model.spec.T:g} s"))
+    failed = [r for r in rows if not r.ok]
+    if args.thesis:
+        if model.plant.name != "ce152":
+            raise CliError("--thesis compares with the thesis's CE152 numbers: use --plant ce152")
+        nums, forms = thesis.printed_numbers(model), thesis.printed_formulas(model)
+        print()
+        print(thesis.format_tables(nums, forms))
+        unexplained = [x for x in nums + forms if not x.agrees and not x.erratum]
+        wrong_erratum = [x for x in nums + forms if x.agrees and x.erratum]
+        if unexplained or wrong_erratum:
+            print(f"\n{len(unexplained)} disagreement(s) without an ERRATA entry, "
+                  f"{len(wrong_erratum)} ERRATA entr(ies) that now agree")
+            failed += unexplained + wrong_erratum
+    print(f"\n{len(rows)} checks, {len(failed)} failed, {time.perf_counter() - t0:.1f} s")
+    return 1 if failed else 0
+
+
+def _add_design_args(p):
+    p.add_argument("--plant", default="ce152", help="plant name (default: ce152)")
+    p.add_argument("--design", metavar="FILE.toml", help="design parameters in TOML")
+    for name, help_ in (("overshoot", "max overshoot as a fraction (0.05)"),
+                        ("settling_time", "2%% settling time in s (0.1)"),
+                        ("T", "sampling period in s (0.01)"),
+                        ("beta0", None), ("beta1", None), ("beta2", None), ("beta3", None),
+                        ("beta4", None)):
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=help_)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"ncsgs: error: {message}\n")
+
+
+def build_parser():
+    parser = _Parser(prog="ncsgs", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("derive", help="write the derived formulas (Markdown with LaTeX)")
+    _add_design_args(p)
+    p.add_argument("--out", default="derivation", help="output folder (default: derivation)")
+    p.set_defaults(func=cmd_derive)
+    p = sub.add_parser("verify", help="check every closed form against independent numerics")
+    _add_design_args(p)
+    p.add_argument("--thesis", action="store_true",
+                   help="also compare with the thesis's printed numbers and formulas")
+    p.set_defaults(func=cmd_verify)
+    _register_more(sub)
+    return parser
+
+
+def _register_more(sub):
+    """Subcommands of the later layers (code generation, simulation)."""
+    try:
+        from ncsgs.codegen.cli import register as reg_codegen
+    except ImportError:
+        reg_codegen = None
+    if reg_codegen:
+        reg_codegen(sub, _add_design_args, _model, _out_dir)
+    try:
+        from ncsgs.simulation.cli import register as reg_sim
+    except ImportError:
+        reg_sim = None
+    if reg_sim:
+        reg_sim(sub, _out_dir)
+
+
+def main(argv=None):
+    from ncsgs.symbolic.errors import NcsgsValueError
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CliError, NcsgsValueError) as exc:
+        print(f"ncsgs: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ncsgs: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Symbolic layer: plants, design specs, closed forms, gains and their verification."""

@@ -1,0 +1,150 @@
+"""A plant and a design spec put together: every closed form in alpha (and tau).
+
+``Model(plant, spec)`` substitutes the plant's linearisation family
+a1(alpha), a2(alpha), b2(alpha), c1(alpha) and the spec's polynomial
+coefficients into the designs of ``design``, and evaluates them numerically.
+
+Shapes follow the C API: ``zoh`` gives Phi (2, 2), Gamma (2,); ``delay_input``
+Gd0 (2,), Gd1 (2,); ``gains(name)`` K/L (n,), H (m,) with n = 3, 3, 4, 4 and
+m = 2, 2, 3, 3 for continuous, digital, ndc, tv.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import sympy as sp
+
+from . import design as ds
+from . import discretise as dz
+from .errors import NcsgsValueError, check_finite_range
+from .numeric import check_sampling, lambdify
+from .plant import Plant, alpha
+from .spec import DesignSpec
+
+
+class Model:
+    """Closed forms of the four designs for one plant and one design spec."""
+
+    def __init__(self, plant: Plant, spec: DesignSpec | None = None):
+        self.plant = plant
+        self.spec = spec or DesignSpec()
+        lin = plant.linearisation_numeric
+        self.linear = {dz.a1: lin["a1"], dz.a2: lin["a2"], dz.b2: lin["b2"], dz.c1: lin["c1"]}
+        self._lin_f = lambdify([alpha], [lin["a1"], lin["a2"], lin["b2"], lin["c1"]])
+        lo, hi = plant.alpha_range
+        for a in np.linspace(lo, hi, 11):
+            a1v, a2v, b2v, c1v = self._lin_f(a)
+            check_sampling(float(a1v), self.spec.T)
+            if not (np.isfinite([a1v, a2v, b2v, c1v]).all() and b2v != 0 and c1v != 0):
+                raise NcsgsValueError(f"plant {plant.name} is not controllable/observable "
+                                      f"at alpha={a:g}: b2={b2v:g}, c1={c1v:g}")
+
+    # -- inputs ---------------------------------------------------------------
+    def check_alpha(self, a):
+        lo, hi = self.plant.alpha_range
+        a = np.asarray(a, float)
+        if not np.all(np.isfinite(a)) or np.any(a < lo) or np.any(a > hi):
+            raise NcsgsValueError(f"alpha must be in [{lo:g}, {hi:g}]")
+        return a
+
+    def check_tau(self, t):
+        t = np.asarray(t, float)
+        if not np.all(np.isfinite(t)) or np.any(t < 0) or np.any(t > self.spec.T):
+            raise NcsgsValueError(f"tau must be in [0, T] = [0, {self.spec.T:g}]")
+        return t
+
+    def linearisation(self, a):
+        """(a1, a2, b2, c1) at alpha ``a`` (scalar or array)."""
+        a = self.check_alpha(a)
+        return tuple(np.broadcast_to(np.asarray(v, float), a.shape) for v in self._lin_f(a))
+
+    def equilibrium(self, a):
+        """(x1_ss, u_ss) at alpha ``a``."""
+        a = self.check_alpha(a)
+        f = self._eq_f
+        return tuple(np.broadcast_to(np.asarray(v, float), a.shape) for v in f(a))
+
+    @cached_property
+    def _eq_f(self):
+        return lambdify([alpha], list(self.plant.equilibrium_numeric))
+
+    # -- closed forms in alpha, tau -------------------------------------------
+    def in_alpha(self, expr):
+        """Substitute T, the linearisation family: an expression in alpha (and tau)."""
+        return expr.subs(dz.T, sp.Float(self.spec.T)).subs(self.linear)
+
+    @cached_property
+    def _zoh_f(self):
+        Phi, Gam = dz.zoh()
+        return lambdify([dz.a1, dz.a2, dz.b2, dz.T], [list(Phi), list(Gam)])
+
+    @cached_property
+    def _delay_f(self):
+        Gd0, Gd1 = dz.delay_input()
+        return lambdify([dz.a1, dz.a2, dz.b2, dz.T, dz.tau], [list(Gd0), list(Gd1)])
+
+    def zoh(self, a):
+        """Phi (..., 2, 2) and Gamma (..., 2) at alpha ``a``, (3.8)-(3.9)."""
+        a1v, a2v, b2v, _ = self.linearisation(a)
+        Phi, Gam = self._zoh_f(a1v, a2v, b2v, self.spec.T)
+        Phi = np.moveaxis(np.array(np.broadcast_arrays(*Phi), float), 0, -1)
+        Gam = np.moveaxis(np.array(np.broadcast_arrays(*Gam), float), 0, -1)
+        return Phi.reshape(Phi.shape[:-1] + (2, 2)), Gam
+
+    def delay_input(self, a, t):
+        """Gd0 (..., 2) and Gd1 (..., 2) at alpha ``a``, tau ``t``, (4.11)-(4.12)."""
+        a1v, a2v, b2v, _ = self.linearisation(a)
+        t = self.check_tau(t)
+        Gd0, Gd1 = self._delay_f(a1v, a2v, b2v, self.spec.T, t)
+        Gd0 = np.moveaxis(np.array(np.broadcast_arrays(*Gd0), float), 0, -1)
+        Gd1 = np.moveaxis(np.array(np.broadcast_arrays(*Gd1), float), 0, -1)
+        return Gd0, Gd1
+
+    @cached_property
+    def coefficients(self):
+        return {n: ds.coefficient_map(n, self.spec) for n in ds.DESIGN_NAMES}
+
+    def gain_expressions(self, name):
+        """(K, H) of design ``name`` in the entry symbols, coefficients substituted."""
+        d = ds.design(name)
+        cm = {k: sp.Float(v) for k, v in self.coefficients[name].items()}
+        return d.K.subs(cm), d.H.subs(cm)
+
+    @cached_property
+    def _gain_f(self):
+        out = {}
+        for name in ds.DESIGN_NAMES:
+            d = ds.design(name)
+            K, H = self.gain_expressions(name)
+            out[name] = lambdify(list(d.entries), [list(K), list(H)])
+        return out
+
+    def entries(self, name, a, t=None):
+        """Values of the entry symbols of design ``name`` (in ``design(name).entries`` order)."""
+        a1v, a2v, b2v, c1v = self.linearisation(a)
+        if name == "continuous":
+            return [a1v, a2v, b2v, c1v]
+        Phi, Gam = self.zoh(a)
+        base = [Phi[..., 0, 0], Phi[..., 0, 1], Phi[..., 1, 0], Phi[..., 1, 1]]
+        if name in ("digital", "ndc"):
+            return base + [Gam[..., 0], Gam[..., 1], c1v]
+        if name == "tv":
+            if t is None:
+                raise NcsgsValueError("tau is required for the time-varying design")
+            Gd0, Gd1 = self.delay_input(a, t)
+            return base + [Gd0[..., 0], Gd0[..., 1], Gd1[..., 0], Gd1[..., 1], c1v]
+        raise NcsgsValueError(f"design must be one of {', '.join(ds.DESIGN_NAMES)}; got {name!r}")
+
+    def gains(self, name, a, t=None):
+        """(K, H) of design ``name`` at alpha ``a`` (and tau ``t`` for 'tv')."""
+        vals = self.entries(name, a, t)
+        K, H = self._gain_f[name](*vals)
+        shape = np.broadcast(*vals).shape
+        K = np.moveaxis(np.array([np.broadcast_to(k, shape) for k in K], float), 0, -1)
+        H = np.moveaxis(np.array([np.broadcast_to(h, shape) for h in H], float), 0, -1)
+        return K, H
+
+
+__all__ = ["Model", "check_finite_range"]

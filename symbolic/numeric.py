@@ -1,0 +1,71 @@
+"""Numeric evaluation of the symbolic closed forms (NumPy, vectorised).
+
+The entire functions of ``discretise`` get implementations that are exact on
+every branch (q > 0, q < 0, q = 0) and free of cancellation as t -> 0;
+``lambdify`` turns any closed form into a NumPy function with them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from . import discretise as dz
+
+#: |a2| t^2 below which I(t) is summed as a series instead of (1 - Phi11)/a2;
+#: above it the closed form loses at most log10(2 / 0.01) ~ 2.3 digits.
+SERIES_THRESHOLD = 0.01
+#: Terms of that series; enough for |2 lambda t| <= 2 (see check_sampling).
+SERIES_TERMS = 24
+
+
+def cosh_q(q, t):
+    """cosh(sqrt(q) t), also for q <= 0 (cos(sqrt(-q) t))."""
+    q, t = np.broadcast_arrays(np.asarray(q, float), np.asarray(t, float))
+    r = np.sqrt(np.abs(q)) * t
+    return np.where(q >= 0, np.cosh(r), np.cos(r))
+
+
+def sinh_q(q, t):
+    """sinh(sqrt(q) t)/sqrt(q), also for q <= 0; equal to t at q = 0."""
+    q, t = np.broadcast_arrays(np.asarray(q, float), np.asarray(t, float))
+    w = np.sqrt(np.abs(q))
+    r = w * t
+    with np.errstate(invalid="ignore", divide="ignore"):
+        val = np.where(q >= 0, np.sinh(r), np.sin(r)) / w
+    return np.where(w == 0, t, val)
+
+
+def zoh_integral(lam, a2, t):
+    """I(t) = int_0^t e^{-lam s} sinh_q(lam^2 - a2, s) ds, without cancellation."""
+    lam, a2, t = np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, a2, t)))
+    q = lam * lam - a2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        closed = (1.0 - np.exp(-lam * t) * (cosh_q(q, t) + lam * sinh_q(q, t))) / a2
+    # Series: I = t sum_n w_n/(n+1), w_n = f_n t^n/n! with f'' + 2 lam f' + a2 f = 0.
+    w_prev, w = np.zeros_like(t), t.copy()
+    acc = w / 2.0
+    for n in range(SERIES_TERMS - 1):
+        w_prev, w = w, (-2.0 * lam * t * w) / (n + 2) - a2 * t * t * w_prev / ((n + 1) * (n + 2))
+        acc = acc + w / (n + 3)
+    series = t * acc
+    return np.where(np.abs(a2) * t * t < SERIES_THRESHOLD, series, closed)
+
+
+NUMPY_FUNCTIONS = {"cosh_q": cosh_q, "sinh_q": sinh_q, "zoh_integral": zoh_integral}
+
+
+def lambdify(args, expr):
+    """``sympy.lambdify`` with the entire functions of ``discretise``."""
+    return sp.lambdify(args, expr, modules=[NUMPY_FUNCTIONS, "numpy"])
+
+
+def check_sampling(a1_value, T_value):
+    """Raise ValueError if |lambda| T > 1, where the I(t) series is not guaranteed."""
+    if abs(a1_value) / 2 * T_value > 1.0:
+        raise ValueError(f"|a1/2| T = {abs(a1_value) / 2 * T_value:.3g} > 1: "
+                         "the sampling period is too long for this plant's damping")
+
+
+__all__ = ["cosh_q", "sinh_q", "zoh_integral", "lambdify", "check_sampling",
+           "SERIES_THRESHOLD", "SERIES_TERMS", "dz"]

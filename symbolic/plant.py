@@ -1,0 +1,186 @@
+"""Special second-order nonlinear plants and their linearisation family.
+
+A plant of the thesis's class (2.33) is
+
+    x1' = x2,   x2' = f(x1, x2, u),   y = h(x1),
+
+given symbolically with named parameters.  Scheduling on alpha = y_ss, the
+equilibrium family (2.34) is x1_ss(alpha), x2_ss = 0, u_ss(alpha), and the
+linearisation (2.35) is A = [[0, 1], [-a2, -a1]], B = [0, b2]^T, C = [c1, 0].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import sympy as sp
+
+from .errors import PlantError
+
+x1, x2, u = sp.symbols("x1 x2 u", real=True)
+alpha = sp.Symbol("alpha", real=True)
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named plant parameter.
+
+    ``value`` is a decimal string so that it enters SymPy exactly.  A derived
+    parameter carries ``formula`` (a SymPy expression in other parameters)
+    and is checked against its printed value (see ``Plant.derived_mismatch``).
+    """
+
+    name: str
+    value: str
+    unit: str
+    description: str
+    formula: sp.Expr | None = None
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        return sp.Symbol(self.name, positive=True) if not self.value.startswith("-") \
+            and sp.Rational(self.value) != 0 else sp.Symbol(self.name, real=True)
+
+    @property
+    def exact(self) -> sp.Rational:
+        return sp.Rational(self.value)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A plant of the special second-order class with its design data.
+
+    Parameters
+    ----------
+    name : str
+        Short identifier, used as the C prefix ``ncsgs_<name>_``.
+    description : str
+        One line for humans.
+    parameters : tuple of Parameter
+        Every named constant used by ``f`` and ``h``.
+    f, h : sympy.Expr
+        Right-hand side of x2' (in ``x1, x2, u`` and parameter symbols) and
+        the output map (in ``x1``).
+    alpha_range : (float, float)
+        Design range of the scheduling variable alpha = y_ss.
+    u_range : (float, float)
+        Actuator range [U_MIN, U_MAX] of the plant input.
+    x1_range : (float, float) or None
+        Mechanical stops of the position x1 (used by the simulator).
+    units : dict
+        Units of ``x1``, ``x2``, ``u``, ``y``, ``t``.
+    """
+
+    name: str
+    description: str
+    parameters: tuple
+    f: sp.Expr
+    h: sp.Expr
+    alpha_range: tuple
+    u_range: tuple
+    x1_range: tuple | None = None
+    units: dict = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self):
+        lo, hi = self.alpha_range
+        if not lo < hi:
+            raise PlantError(f"alpha_range must be increasing, got {self.alpha_range}")
+        if not self.u_range[0] < self.u_range[1]:
+            raise PlantError(f"u_range must be increasing, got {self.u_range}")
+        free = (self.f.free_symbols | self.h.free_symbols) - {x1, x2, u}
+        known = {p.symbol for p in self.parameters}
+        missing = free - known
+        if missing:
+            raise PlantError(f"plant {self.name}: unknown symbols {sorted(map(str, missing))}")
+
+    # -- parameters --------------------------------------------------------
+    def parameter(self, name: str) -> Parameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise PlantError(f"plant {self.name} has no parameter {name!r}")
+
+    def symbol(self, name: str) -> sp.Symbol:
+        return self.parameter(name).symbol
+
+    @cached_property
+    def values(self) -> dict:
+        """Exact values of the parameters, ``{symbol: Rational}``."""
+        return {p.symbol: p.exact for p in self.parameters}
+
+    def derived_mismatch(self) -> list:
+        """Derived parameters whose printed value disagrees with their formula.
+
+        Returns a list of ``(name, printed, computed, relative_error)``; the
+        relative error is measured against the printed digits' resolution
+        by the caller.
+        """
+        computed_values = dict(self.values)
+        for p in self.parameters:      # derived-from-derived: use computed values
+            if p.formula is not None:
+                computed_values[p.symbol] = p.formula.subs(computed_values)
+        out = []
+        for p in self.parameters:
+            if p.formula is None:
+                continue
+            computed = float(computed_values[p.symbol])
+            printed = float(p.exact)
+            out.append((p.name, printed, computed, abs(computed - printed) / abs(printed)))
+        return out
+
+    # -- equilibrium family -------------------------------------------------
+    @cached_property
+    def equilibrium(self) -> tuple:
+        """(x1_ss(alpha), u_ss(alpha)) with parameters symbolic, from (2.34).
+
+        Of several solutions, the branch that is real at the middle of the
+        design range with x1 inside the stops and u inside the actuator range
+        is chosen; it is then checked at both ends of the range.
+        """
+        mid = sum(sp.Rational(str(a)) for a in self.alpha_range) / 2
+        x1_roots = sp.solve(sp.Eq(self.h, alpha), x1)
+        x1_ss = self._pick(x1_roots, mid, self._x1_ok, "h(x1) = alpha")
+        u_roots = sp.solve(sp.Eq(self.f.subs({x1: x1_ss, x2: 0}), 0), u)
+        u_ss = self._pick(u_roots, mid, self._u_ok, "f(x1_ss, 0, u) = 0")
+        return sp.simplify(x1_ss), sp.simplify(u_ss)
+
+    def _x1_ok(self, v):
+        return self.x1_range is None or self.x1_range[0] - 1e-12 <= v <= self.x1_range[1] + 1e-12
+
+    def _u_ok(self, v):
+        return self.u_range[0] <= v <= self.u_range[1]
+
+    def _pick(self, roots, mid, ok, what):
+        good = []
+        for r in roots:
+            val = complex(r.subs(self.values).subs(alpha, mid).evalf())
+            if abs(val.imag) < 1e-12 and ok(val.real):
+                good.append(r)
+        if len(good) != 1:
+            raise PlantError(f"plant {self.name}: {what} has {len(good)} admissible "
+                             f"solutions at alpha={float(mid)}, expected 1")
+        return good[0]
+
+    # -- linearisation -------------------------------------------------------
+    @cached_property
+    def linearisation(self) -> dict:
+        """{'a1', 'a2', 'b2', 'c1'} as functions of alpha (parameters symbolic)."""
+        x1_ss, u_ss = self.equilibrium
+        at = {x1: x1_ss, x2: 0, u: u_ss}
+        return {
+            "a1": sp.simplify(-sp.diff(self.f, x2).subs(at)),
+            "a2": sp.simplify(-sp.diff(self.f, x1).subs(at)),
+            "b2": sp.simplify(sp.diff(self.f, u).subs(at)),
+            "c1": sp.simplify(sp.diff(self.h, x1).subs({x1: x1_ss})),
+        }
+
+    @cached_property
+    def linearisation_numeric(self) -> dict:
+        """The linearisation with the parameter values substituted (exact)."""
+        return {k: sp.simplify(v.subs(self.values)) for k, v in self.linearisation.items()}
+
+    @cached_property
+    def equilibrium_numeric(self) -> tuple:
+        return tuple(sp.simplify(e.subs(self.values)) for e in self.equilibrium)

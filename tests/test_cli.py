@@ -1,0 +1,42 @@
+"""The command line: exit codes, one-line errors, outputs."""
+
+import subprocess
+import sys
+
+from ncsgs.cli import main
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "ncsgs.cli", *args], capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_verify_thesis_exits_zero():
+    r = run("verify", "--thesis")
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr
+    assert "0 failed" in r.stdout and "Gd1(alpha, tau)" in r.stdout
+    assert "DISAGREES  (ERRATA 4.12)" in r.stdout
+
+
+def test_bad_arguments_one_line_nonzero():
+    for args, msg in ((["verify", "--plant", "nope"], "unknown plant 'nope'"),
+                      (["verify", "--overshoot", "2"], "overshoot must be in (0, 1)"),
+                      (["verify", "--T", "abc"], "invalid float value"),
+                      (["derive", "--design", "/nonexistent.toml"], "cannot read design file")):
+        r = run(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert "Traceback" not in r.stderr
+
+
+def test_derive_writes_markdown(tmp_path, capsys):
+    assert main(["derive", "--plant", "pendulum", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "derivation_pendulum.md").read_text()
+    assert "(4.12)" in text and "$$" in text and "sinh_q" in text
+
+
+def test_unwritable_output(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["derive", "--out", str(blocker / "sub")]) == 2
+    assert "is not writable" in capsys.readouterr().err

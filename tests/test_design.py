@@ -1,0 +1,167 @@
+"""Closed forms of the four designs against independent numerics."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from ncsgs.symbolic import design as ds
+from ncsgs.symbolic.errors import DesignSpecError
+from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plants import pendulum
+from ncsgs.symbolic.spec import DesignSpec
+from ncsgs.symbolic.verify import ackermann, charpoly, run
+
+
+@pytest.mark.parametrize("which", ["ce152_model", "pendulum_model"])
+def test_verify_passes_every_family(which, request):
+    rows = run(request.getfixturevalue(which))
+    failed = [(r.family, r.error) for r in rows if not r.ok]
+    assert not failed
+    families = " ".join(r.family for r in rows)
+    for name in ("Phi", "Gamma", "Gd0", "Gd1", "transfer function", "augmented", "Tc", "To",
+                 "state feedback", "observer gain"):
+        assert name in families
+    for d in ds.DESIGN_NAMES:
+        assert sum(r.family.startswith(d + ":") for r in rows) == 7
+
+
+def _expm_zoh(model, a, t):
+    a1, a2, b2, _ = (float(v) for v in model.linearisation(a))
+    M = np.zeros((3, 3)); M[0, 1] = 1; M[1, 0] = -a2; M[1, 1] = -a1; M[1, 2] = b2
+    E = sl.expm(M * t)
+    return E[:2, :2], E[:2, 2]
+
+
+def test_zoh_and_delay_on_random_grid(ce152_model):
+    m, T = ce152_model, ce152_model.spec.T
+    rng = np.random.default_rng(1)
+    for a, f in zip(rng.uniform(0, 1, 40), rng.uniform(0, 1, 40)):
+        Phi, Gam = m.zoh(a)
+        Pr, Gr = _expm_zoh(m, a, T)
+        np.testing.assert_allclose(Phi, Pr, rtol=1e-13)
+        np.testing.assert_allclose(Gam, Gr, rtol=1e-13)
+        Gd0, Gd1 = m.delay_input(a, f * T)
+        np.testing.assert_allclose(Gd0, _expm_zoh(m, a, T - f * T)[1], rtol=1e-12)
+        np.testing.assert_allclose(Gd0 + Gd1, Gam, rtol=1e-12)
+
+
+def test_delay_end_points(ce152_model):
+    m, T = ce152_model, ce152_model.spec.T
+    for a in (0.0, 0.5, 1.0):
+        Phi, Gam = m.zoh(a)
+        Gd0, Gd1 = m.delay_input(a, 0.0)
+        np.testing.assert_array_equal(Gd1, 0.0)
+        np.testing.assert_allclose(Gd0, Gam, rtol=1e-15)
+        Gd0, Gd1 = m.delay_input(a, T)            # (4.17)
+        np.testing.assert_array_equal(Gd0, 0.0)
+        np.testing.assert_allclose(Gd1, Gam, rtol=1e-14)
+
+
+def test_gd1_keeps_relative_accuracy_as_tau_goes_to_zero(ce152_model):
+    m = ce152_model
+    a1, a2, b2, _ = (float(v) for v in m.linearisation(0.3))
+    Phi, _ = m.zoh(0.3)
+    for tau in (1e-7, 1e-10, 1e-13):
+        # Gd1 = Phi(T - tau) Gamma(tau), Gamma(tau) = b2 [tau^2/2, tau - a1 tau^2/2] + O(tau^3)
+        _, Gd1 = m.delay_input(0.3, tau)
+        Pr = _expm_zoh(m, 0.3, m.spec.T - tau)[0]
+        ref = Pr @ (b2 * np.array([tau**2 / 2, tau - a1 * tau**2 / 2]))
+        np.testing.assert_allclose(Gd1, ref, rtol=5e-6 * tau / 1e-7 + 1e-14)
+
+
+def test_psi_zero_gives_finite_exact_values(pendulum_model):
+    """At a1^2 = 4 a2 the formulas must not divide by psi."""
+    m = pendulum_model
+    import sympy as sp
+    from ncsgs.symbolic.plant import alpha
+    lin = m.plant.linearisation_numeric
+    a_star = float(sp.nsolve((lin["a1"] / 2) ** 2 - lin["a2"], alpha, (0.4, 0.495), solver="bisect"))
+    for a in (a_star, np.nextafter(a_star, 0), np.nextafter(a_star, 1)):
+        Phi, Gam = m.zoh(a)
+        Pr, Gr = _expm_zoh(m, a, m.spec.T)
+        np.testing.assert_allclose(Phi, Pr, rtol=1e-13)
+        np.testing.assert_allclose(Gam, Gr, rtol=1e-13)
+        K, H = m.gains("tv", a, 0.4 * m.spec.T)
+        assert np.isfinite(K).all() and np.isfinite(H).all()
+
+
+@pytest.mark.parametrize("name", ["digital", "ndc"])
+def test_placed_eigenvalues(ce152_model, name):
+    m = ce152_model
+    d = ds.design(name)
+    for a in np.linspace(0, 1, 6):
+        vals = [float(v) for v in m.entries(name, a)]
+        sub = dict(zip(d.entries, vals))
+        A = np.array(d.A.subs(sub), float)
+        B = np.array(d.B.subs(sub), float).ravel()
+        K, H = m.gains(name, a)
+        want = m.spec.poles(d.poly)
+        if name == "digital":   # distinct poles: eigenvalues are well conditioned
+            got = np.linalg.eigvals(A - np.outer(B, K))
+            np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-12)
+        np.testing.assert_allclose(charpoly(A - np.outer(B, K)), np.real(np.poly(want))[1:],
+                                   atol=1e-12)
+
+
+def test_tv_gains_finite_limit_at_tau_zero(ce152_model):
+    m, T = ce152_model, ce152_model.spec.T
+    for a in (0.0, 0.4, 1.0):
+        K0, H0 = m.gains("tv", a, 0.0)
+        Ke, He = m.gains("tv", a, 1e-12 * T)
+        assert np.isfinite(K0).all() and np.isfinite(H0).all()
+        np.testing.assert_allclose(K0, Ke, rtol=1e-9, atol=1e-10)   # dK/dtau ~ 200 / s
+        np.testing.assert_allclose(H0, He, rtol=1e-15)
+        assert H0[2] == 0.0
+        # The limit is the digital observer gain with the beta3 pair.
+        Phi, _ = m.zoh(a)
+        c1 = float(m.linearisation(a)[3])
+        Hd = ackermann(Phi.T, np.array([[c1], [0.0]]), m.spec.poles("tv_observer")[:2])
+        np.testing.assert_allclose(H0[:2], Hd, rtol=1e-12)
+        # and K at tau = T is the NDC gain
+        np.testing.assert_allclose(m.gains("tv", a, T)[0], m.gains("ndc", a)[0], rtol=1e-10)
+
+
+def test_gains_match_python_control(ce152_model):
+    control = pytest.importorskip("control")
+    m = ce152_model
+    a1, a2, b2, c1 = (float(v) for v in m.linearisation(0.6))
+    A = np.array([[0, 1, 0], [-a2, -a1, 0], [c1, 0, 0]])
+    B = np.array([[0], [b2], [0]])
+    K, _ = m.gains("continuous", 0.6)
+    np.testing.assert_allclose(K, np.ravel(control.acker(A, B, m.spec.poles("continuous"))),
+                               rtol=1e-10)
+    sysd = control.c2d(control.ss(A[:2, :2], B[:2], [[c1, 0]], 0), m.spec.T, "zoh")
+    Phi, Gam = m.zoh(0.6)
+    np.testing.assert_allclose(sysd.A, Phi, rtol=1e-12)
+    np.testing.assert_allclose(np.ravel(sysd.B), Gam, rtol=1e-12)
+
+
+def test_design_spec_defaults_and_errors(tmp_path):
+    s = DesignSpec()
+    assert s.zeta == pytest.approx(0.6901067, rel=1e-6)
+    assert s.omega_n == pytest.approx(57.96205, rel=1e-6)
+    for name in ("continuous", "continuous_observer", "digital", "digital_observer", "ndc",
+                 "ndc_observer", "tv_observer"):
+        np.testing.assert_allclose(s.closed_form_coefficients(name), s.coefficients(name),
+                                   rtol=1e-12, atol=1e-16)
+    with pytest.raises(DesignSpecError, match=r"overshoot must be in \(0, 1\), got 1.5"):
+        DesignSpec(overshoot=1.5)
+    with pytest.raises(DesignSpecError, match=r"T must be in \(0, inf\]"):
+        DesignSpec(T=0)
+    with pytest.raises(DesignSpecError, match="beta4 must be"):
+        DesignSpec(beta4=float("nan"))
+    with pytest.raises(DesignSpecError, match="omega_d . T = .* must be < pi"):
+        DesignSpec(T=0.1)
+    with pytest.raises(DesignSpecError, match="unknown design parameter"):
+        DesignSpec().replace(gain=3)
+    f = tmp_path / "d.toml"
+    f.write_text("[design]\nT = 0.005\nbeta1 = 8\n")
+    assert DesignSpec.from_toml(f) == DesignSpec(T=0.005, beta1=8)
+    f.write_text("T = [")
+    with pytest.raises(DesignSpecError, match="not valid TOML"):
+        DesignSpec.from_toml(f)
+
+
+def test_other_design_is_placed_too():
+    m = Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3, beta1=6, beta2=8))
+    assert all(r.ok for r in run(m))
