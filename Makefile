@@ -5,7 +5,7 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-SOURCES := pyproject.toml $(shell find ncsgs symbolic codegen generated runtime simulation \
+SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation \
              -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' \) 2>/dev/null)
 # Debian packages the checks need (C compilers and analysers, the ARM
 # cross-toolchain and QEMU); installed with apt-get when missing and root.

@@ -2,13 +2,17 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 from ncsgs.cli import main
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "ncsgs.cli", *args], capture_output=True,
-                          text=True, timeout=600)
+NCSGS = Path(sys.executable).with_name("ncsgs")     # the installed console script
+
+
+def run(*args, cwd=None):
+    return subprocess.run([str(NCSGS), *args], capture_output=True, text=True, timeout=600,
+                          cwd=cwd)
 
 
 def test_verify_thesis_exits_zero():
