@@ -1,0 +1,1 @@
+"""Code generation: symbolic results -> C text ({filename: text}), and writing it."""

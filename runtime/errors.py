@@ -1,0 +1,69 @@
+"""Status codes of the C API as Python exceptions and warnings."""
+
+from __future__ import annotations
+
+import warnings
+
+OK, CLAMPED = 0, 1
+E_NONFINITE, E_TAU, E_ALPHA, E_NULL = -1, -2, -3, -4
+
+
+class NcsgsStatusError(ValueError):
+    """A negative status from the C API: nothing was written, no state changed."""
+
+    status = None
+
+
+class NonFiniteError(NcsgsStatusError):
+    status = E_NONFINITE
+
+
+class TauRangeError(NcsgsStatusError):
+    status = E_TAU
+
+
+class AlphaRangeError(NcsgsStatusError):
+    status = E_ALPHA
+
+
+class NullPointerError(NcsgsStatusError):
+    status = E_NULL
+
+
+class ClampedWarning(UserWarning):
+    """The reference was clamped into the design range or u saturated."""
+
+
+_ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError)}
+
+
+def check(status: int, what: str, args: dict, limits: dict) -> int:
+    """Raise for a negative ``status``; return it otherwise.
+
+    ``args`` are the call's arguments (named in the message), ``limits`` the
+    ranges {'alpha': (lo, hi), 'tau': (0, T)}.
+    """
+    if status >= 0:
+        return status
+    cls = _ERRORS.get(status, NcsgsStatusError)
+    if status == E_NONFINITE:
+        bad = [k for k, v in args.items() if v != v or v in (float("inf"), float("-inf"))]
+        msg = f"{what}: {', '.join(bad) or 'an argument'} must be finite (got " + \
+              ", ".join(f"{k}={args[k]!r}" for k in bad or args) + ")"
+    elif status == E_TAU:
+        lo, hi = limits["tau"]
+        msg = f"{what}: tau must be in [{lo:g}, {hi:g}], got {args.get('tau')!r}"
+    elif status == E_ALPHA:
+        lo, hi = limits["alpha"]
+        msg = f"{what}: alpha must be in [{lo:g}, {hi:g}], got {args.get('alpha')!r}"
+    elif status == E_NULL:
+        msg = f"{what}: NULL pointer"
+    else:
+        msg = f"{what}: unknown status {status}"
+    raise cls(msg)
+
+
+def warn_clamped(status: int, what: str):
+    if status == CLAMPED:
+        warnings.warn(f"{what}: reference clamped to the design range or command saturated",
+                      ClampedWarning, stacklevel=3)
