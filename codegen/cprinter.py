@@ -23,6 +23,8 @@ class NcsgsCPrinter(C99CodePrinter):
 
     def __init__(self, settings=None):
         super().__init__(dict(settings or {}, strict=False))
+        # Known C functions go through the precision macros, never bare asin() etc.
+        self.known_functions = {name: macro for name, macro in MATH.items()}
 
     def _lit(self, value: float) -> str:
         txt = repr(float(value))

@@ -1,0 +1,244 @@
+"""ctypes runtime and NumPy reference vs the symbolic layer; controllers; sanitizers."""
+
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from helpers import GENERATED, ROOT, STRICT, cc
+
+from ncsgs.runtime import (AlphaRangeError, ClampedWarning, Library, NonFiniteError,
+                           ReferenceLibrary, TauRangeError)
+from ncsgs.runtime.build import CompileError, CompilerNotFoundError, build_shared
+from ncsgs.symbolic.verify import charpoly
+
+DESIGN_FUNCS = ("zoh", "delay", "continuous", "digital", "ndc", "tv")
+#: float32 bound, normwise relative: measured max 2.3e-6 over 1000 random (alpha, tau)
+#: (worst: the tv gain, through adj(Tc)/det(Tc) with cond(Tc) <= 2.5e3); 1e-5 keeps margin.
+FLOAT_BOUND = 1e-5
+
+
+@pytest.fixture(scope="module")
+def lib():
+    return Library("ce152")
+
+
+@pytest.fixture(scope="module")
+def flib():
+    return Library("ce152", real="float")
+
+
+@pytest.fixture(scope="module")
+def ref():
+    return ReferenceLibrary("ce152")
+
+
+def _all(backend, a, tau):
+    out = {"zoh": backend.zoh(a), "delay": backend.delay_input(a, tau)}
+    for d in ("continuous", "digital", "ndc", "tv"):
+        out[d] = backend.gains(d, a, tau)
+    return out
+
+
+def _rel(x, y, scale=None):
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    den = np.maximum(np.abs(y), 1e-300) if scale is None else scale
+    return float(np.max(np.abs(x - y) / den))
+
+
+def test_c_matches_symbolic_and_reference(lib, ref, ce152_model):
+    rng = np.random.default_rng(2026)
+    T = lib.T
+    alphas = np.r_[0.0, 1.0, rng.uniform(0, 1, 150)]
+    taus = np.r_[0.0, T, rng.uniform(0, T, 150)]
+    worst = dict.fromkeys(DESIGN_FUNCS, 0.0)
+    worst_ref = dict.fromkeys(DESIGN_FUNCS, 0.0)
+    for a, tau in zip(alphas, taus):
+        c, r = _all(lib, a, tau), _all(ref, a, tau)
+        s = {"zoh": ce152_model.zoh(a), "delay": ce152_model.delay_input(a, tau)}
+        for d in ("continuous", "digital", "ndc", "tv"):
+            s[d] = ce152_model.gains(d, a, tau)
+        for k in DESIGN_FUNCS:
+            for x, y, z in zip(c[k], s[k], r[k]):
+                worst[k] = max(worst[k], _rel(x, y))
+                worst_ref[k] = max(worst_ref[k], _rel(x, z))
+    assert max(worst.values()) <= 1e-12, worst
+    assert max(worst_ref.values()) <= 1e-12, worst_ref
+
+
+def test_float_build_within_stated_bound(lib, flib):
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for a, f in zip(rng.uniform(0, 1, 300), rng.uniform(0, 1, 300)):
+        a, tau = float(np.float32(a)), min(float(np.float32(f * lib.T)), float(np.float32(lib.T)))
+        Gscale = np.max(np.abs(lib.zoh(a)[1]))
+        c, s = _all(flib, a, tau), _all(lib, a, tau)
+        for k in DESIGN_FUNCS:
+            for x, y in zip(c[k], s[k]):
+                scale = Gscale if k == "delay" else np.max(np.abs(y))
+                worst = max(worst, _rel(x, y, scale))
+    assert worst <= FLOAT_BOUND, worst
+
+
+def test_placed_eigenvalues_from_c_gains(lib, ref):
+    for a in (0.0, 0.37, 1.0):
+        for tau in (0.0, 0.3 * lib.T, lib.T):
+            Phi, Gam = lib.zoh(a)
+            Gd0, Gd1 = lib.delay_input(a, tau)
+            c1 = ref.lin(a)["c1"]
+            A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = Gd1; A[3, 0] = c1; A[3, 3] = 1
+            B = np.r_[Gd0, 1.0, 0.0]
+            L, H = lib.gains("tv", a, tau)
+            want = np.real(np.poly(ref._poles["ndc"]))[1:]
+            np.testing.assert_allclose(charpoly(A - np.outer(B, L)), want, atol=1e-12)
+            Ao = A[:3, :3]
+            wo = np.real(np.poly(ref._poles["tv_observer"]))[1:]
+            np.testing.assert_allclose(charpoly(Ao - np.outer(H, [c1, 0, 0])), wo, atol=1e-12)
+
+
+def test_errors_name_the_argument_and_change_nothing(lib):
+    with pytest.raises(AlphaRangeError, match=r"alpha must be in \[0, 1\], got 1.5"):
+        lib.zoh(1.5)
+    with pytest.raises(TauRangeError, match=r"tau must be in \[0, 0.01\], got 0.02"):
+        lib.gains("tv", 0.5, 0.02)
+    with pytest.raises(NonFiniteError, match="alpha must be finite"):
+        lib.gains("ndc", float("nan"))
+    ctrl = lib.controller("tv", 0.3, 0.3)
+    ctrl.step(0.3, 0.4, 0.002)
+    before = ctrl.state_bytes()
+    for args, err in (((float("nan"), 0.4, 0.002), NonFiniteError),
+                      ((0.3, float("inf"), 0.002), NonFiniteError),
+                      ((0.3, 0.4, -1e-9), TauRangeError), ((0.3, 0.4, 0.0100001), TauRangeError)):
+        with pytest.raises(err):
+            ctrl.step(*args)
+        assert ctrl.state_bytes() == before
+    with pytest.raises(ValueError, match="needs tau"):
+        ctrl.step(0.3, 0.4)
+    u = ctrl.step(0.3, 7.0, 0.002)           # out of range r: clamped, valid u
+    assert ctrl.status == 1 and lib.u_range[0] <= u <= lib.u_range[1]
+    with pytest.warns(ClampedWarning):
+        lib.controller("digital", 0.3, 0.3, warn=True).step(0.3, -5.0)
+
+
+def test_same_steps_as_reference_backend(lib, ref):
+    rng = np.random.default_rng(3)
+    for design in ("digital", "ndc", "tv"):
+        c, r = lib.controller(design, 0.2, 0.2), ref.controller(design, 0.2, 0.2)
+        y = 0.2
+        for k in range(300):
+            rr = 0.2 + 0.1 * (k >= 50) + 0.3 * (k >= 200)
+            tau = rng.uniform(0, lib.T)
+            uc, ur = c.step(y, rr, tau), r.step(y, rr, tau)
+            assert uc == pytest.approx(ur, rel=1e-10, abs=1e-12), (design, k)
+            assert c.status == r.status
+            y = y + 0.5 * (rr - y) + 1e-3 * rng.standard_normal()
+        np.testing.assert_allclose(c.state["xhat"], r.state["xhat"], rtol=1e-9, atol=1e-12)
+
+
+def _linear_plant_run(lib, ref, design, r_seq, taus):
+    """The C controller on the linearisation at alpha = 0.5, ZOH with delay, exact discretisation."""
+    m = ref.lin(0.5)
+    T = lib.T
+    x = np.array([m["x1ss"], 0.0])
+    u_prev = m["uss"]
+    ctrl = lib.controller(design, m["c1"] * x[0], 0.5)
+    ys = []
+    for k, (r, tau) in enumerate(zip(r_seq, taus)):
+        y = m["c1"] * x[0]
+        ys.append(y)
+        u = ctrl.step(y, r, tau) if design == "tv" else ctrl.step(y, r)
+        d = T if design == "ndc" else tau
+        Pr, g0 = ref._block(m, T - d)        # Gamma(T - d): applied u
+        Pt, gt = ref._block(m, d)
+        Phi, _ = ref._block(m, T)
+        dx = x - [m["x1ss"], 0.0]
+        dx = Phi @ dx + Pr @ gt * (u_prev - m["uss"]) + g0 * (u - m["uss"])
+        x = dx + [m["x1ss"], 0.0]
+        u_prev = u
+    return np.array(ys)
+
+
+@pytest.mark.parametrize("design", ["digital", "ndc", "tv"])
+def test_controllers_converge_on_the_linearised_loop(lib, ref, design):
+    n = 150
+    rng = np.random.default_rng(11)
+    taus = rng.uniform(0, lib.T, n) if design == "tv" else np.zeros(n)
+    r = np.full(n, 0.5)
+    r[10:] = 0.502
+    ys = _linear_plant_run(lib, ref, design, r, taus)
+    assert abs(ys[-1] - 0.502) < 1e-7
+    step = ys[10:]
+    overshoot = (step.max() - 0.502) / 0.002
+    assert 0.02 < overshoot < 0.08                   # designed: 5 % (zeta = 0.69)
+    settle = np.max(np.nonzero(np.abs(step - 0.502) > 0.02 * 0.002)) + 1
+    assert settle * lib.T <= 0.14
+
+
+def test_compile_errors_keep_stderr(tmp_path, monkeypatch):
+    bad = tmp_path / "ncsgs_bad.c"
+    bad.write_text("int f(void) { return undeclared; }\n")
+    monkeypatch.setenv("NCSGS_CACHE", str(tmp_path / "cache"))
+    with pytest.raises(CompileError, match="undeclared"):
+        build_shared([bad])
+    with pytest.raises(CompilerNotFoundError, match="no C compiler found"):
+        monkeypatch.setenv("PATH", str(tmp_path))
+        monkeypatch.delenv("CC", raising=False)
+        build_shared([bad])
+
+
+def test_cache_is_keyed_by_content(tmp_path, monkeypatch):
+    monkeypatch.setenv("NCSGS_CACHE", str(tmp_path / "cache"))
+    src = tmp_path / "gen"
+    src.mkdir()
+    for f in GENERATED.glob("ncsgs_ce152*"):
+        (src / f.name).write_bytes(f.read_bytes())
+    a = Library("ce152", source_dir=src).path
+    assert a.parent == tmp_path / "cache"
+    assert Library("ce152", source_dir=src).path == a
+    (src / "ncsgs_ce152.c").write_text((src / "ncsgs_ce152.c").read_text() + "\n/* x */\n")
+    assert Library("ce152", source_dir=src).path != a
+
+
+def test_runtime_never_imports_symbolic_layers():
+    code = ("import sys, ncsgs.runtime as r; lib = r.Library('ce152'); r.ReferenceLibrary('ce152');"
+            "bad = [m for m in ('sympy', 'casadi', 'ncsgs.symbolic', 'ncsgs.codegen') "
+            "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_long_random_run_under_sanitizers(tmp_path, real):
+    exe = tmp_path / "san"
+    cc("-std=c99", "-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+       f"-DNCSGS_REAL={real}", f"-I{GENERATED}", ROOT / "tests" / "c" / "sanitize_run.c",
+       GENERATED / "ncsgs_ce152.c", "-lm", "-o", exe)
+    r = subprocess.run([str(exe), "300000"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and "violations 0" in r.stdout, r.stdout + r.stderr
+    assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr
+
+
+def test_readme_c_example_compiles_and_runs(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"## Using the generated C \(firmware\).*?```c\n(.*?)```", text, re.S).group(1)
+    assert 10 <= len(block.strip().splitlines()) <= 25
+    main = tmp_path / "main.c"
+    main.write_text(block + """
+#include <stdio.h>
+int main(void)
+{
+    ncsgs_real y = (ncsgs_real)0.2, u = (ncsgs_real)0.0;
+    int k;
+    control_start(y, (ncsgs_real)0.2);
+    for (k = 0; k < 200; ++k) u = control_tick(y, (ncsgs_real)0.25, (ncsgs_real)0.004);
+    printf("%g\\n", (double)u);
+    return !(u >= NCSGS_CE152_U_MIN && u <= NCSGS_CE152_U_MAX);
+}
+""")
+    for real in ("double", "float"):
+        exe = tmp_path / f"ex_{real}"
+        cc(*STRICT, f"-DNCSGS_REAL={real}", f"-I{GENERATED}", main, GENERATED / "ncsgs_ce152.c",
+           "-lm", "-o", exe)
+        assert subprocess.run([str(exe)]).returncode == 0
