@@ -45,6 +45,10 @@ demo: system-deps $(STAMP)
 	$(BIN)/ncsgs verify --thesis
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
 	$(BIN)/ncsgs verify --plant pendulum
+	$(BIN)/ncsgs generate --out build/generated
+	diff -r -x __init__.py generated build/generated && echo "generated/ is up to date"
+	$(BIN)/ncsgs report --out report
+	@echo "report: report/index.md"
 
 clean:
 	rm -rf build report $(VENV) *.egg-info

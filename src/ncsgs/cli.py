@@ -130,10 +130,18 @@ def _register_more(sub):
 def main(argv=None):
     from ncsgs.symbolic.errors import NcsgsValueError
     args = build_parser().parse_args(argv)
+    expected = (CliError, NcsgsValueError)
+    try:
+        from ncsgs.runtime.build import CompileError
+        from ncsgs.runtime.errors import NcsgsStatusError
+        from ncsgs.simulation.network import NetworkError
+        expected += (CompileError, NcsgsStatusError, NetworkError, FileNotFoundError)
+    except ImportError:     # pragma: no cover - layers absent
+        pass
     try:
         return args.func(args)
-    except (CliError, NcsgsValueError) as exc:
-        print(f"ncsgs: error: {exc}", file=sys.stderr)
+    except expected as exc:
+        print(f"ncsgs: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ncsgs: interrupted", file=sys.stderr)

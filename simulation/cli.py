@@ -1,0 +1,78 @@
+"""``ncsgs simulate`` and ``ncsgs report``."""
+
+from __future__ import annotations
+
+import json
+import time
+
+SCENARIOS = ("steps", "ramp", "square", "top-step")
+
+
+def register(sub, out_dir):
+    p = sub.add_parser("simulate", help="simulate one case on the nonlinear plant over a network")
+    p.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)} or a chapter-6 case "
+                                    "(fig6_2 ... fig6_13_tv)")
+    p.add_argument("--controller", choices=("continuous", "digital", "ndc", "tv"),
+                   help="controller (default: the case's, or tv)")
+    p.add_argument("--network", help="none | constant:TAU | random:MIN:MAX | "
+                                     "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
+    p.add_argument("--seed", type=int, default=1, help="seed of random delays (default 1)")
+    p.add_argument("--out", default="build/simulate", help="output folder")
+    p.add_argument("--plant", default="ce152")
+
+    def run(args):
+        from ncsgs.symbolic.model import Model
+        from ncsgs.symbolic.plants import get_plant
+
+        from .closed_loop import simulate
+        from .figures import plot
+        from .network import parse_network
+        from .scenarios import chapter6_cases, ramp, square, staircase, summary, top_step
+
+        model = Model(get_plant(args.plant))
+        T = model.spec.T
+        cases = {c.key: c for c in chapter6_cases(T, args.seed)}
+        if args.scenario in cases:
+            case = cases[args.scenario]
+            ref, design, net, title = case.reference, case.design, case.network, case.title
+        elif args.scenario in SCENARIOS:
+            ref = {"steps": staircase, "ramp": ramp, "square": square,
+                   "top-step": top_step}[args.scenario]()
+            design, net, title = "tv", None, args.scenario
+        else:
+            from ncsgs.cli import CliError
+            raise CliError(f"unknown scenario {args.scenario!r}; choose one of "
+                           f"{', '.join(SCENARIOS + tuple(cases))}")
+        design = args.controller or design
+        if args.network:
+            net = parse_network(args.network, T, args.seed)
+        t0 = time.perf_counter()
+        res = simulate(model, design, ref, ref.duration, net)
+        res.kind = ref.kind
+        wall = time.perf_counter() - t0
+        out = out_dir(args.out)
+        stem = f"{args.scenario}_{design}"
+        res.to_csv(out / f"{stem}.csv")
+        plot([res], f"{title} — {design}\n{res.network}", out / f"{stem}.png", model.plant.units)
+        s = summary(res)
+        (out / f"{stem}_metrics.json").write_text(json.dumps(s, indent=2) + "\n")
+        print(f"{design} on {res.network}: {len(res.t)} samples in {wall:.2f} s")
+        for k, v in s.items():
+            print(f"  {k:13s} {v}")
+        print(f"wrote {out / stem}.csv, .png, _metrics.json")
+        return 0
+
+    p.set_defaults(func=run)
+
+    p = sub.add_parser("report", help="run all of chapter 6 and write report/index.md")
+    p.add_argument("--out", default="report", help="output folder (default: report)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--no-progress", action="store_true")
+
+    def run_report(args):
+        from .report import build
+        path = build(out_dir(args.out), seed=args.seed, progress_bar=not args.no_progress)
+        print(f"wrote {path}")
+        return 0
+
+    p.set_defaults(func=run_report)

@@ -1,0 +1,188 @@
+"""Closed loop: nonlinear plant, network, and a controller in the loop.
+
+Discrete controllers are the generated C (``step_digital``, ``step_ndc``,
+``step_tv``) through ``ncsgs.runtime``: at t = kT the sample y(kT) goes to
+the controller, whose command u(k) reaches the actuator after tau_k; the
+actuator holds u(k-1) on [kT, kT + tau_k) and u(k) on [kT + tau_k, (k+1)T).
+The continuous controller of chapter 2 is simulated as analog dynamics
+integrated together with the plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ncsgs.symbolic.model import Model
+
+from .network import Network, NoDelay
+from .plant import NonlinearPlant
+
+DESIGNS = ("continuous", "digital", "ndc", "tv")
+
+
+@dataclass
+class Result:
+    """Sampled trajectory of one run (arrays of shape (n,))."""
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    tau: np.ndarray
+    design: str
+    network: str
+    status: np.ndarray = field(default=None)
+    on_stop: np.ndarray = field(default=None)
+
+    def to_csv(self, path):
+        data = np.column_stack([self.t, self.r, self.y, self.u, self.tau,
+                                self.on_stop.astype(float)])
+        np.savetxt(path, data, delimiter=",", fmt="%.10g",
+                   header="t_s,r,y,u,tau_s,on_stop", comments="")
+
+
+class LinearisationCache:
+    """(a1, a2, b2, c1, x1ss, uss) at alpha, memoised (the simulator asks often)."""
+
+    def __init__(self, model: Model):
+        self.model = model
+        self._c = {}
+
+    def __call__(self, a):
+        a = float(a)
+        v = self._c.get(a)
+        if v is None:
+            lin = [float(x) for x in self.model.linearisation(a)]
+            eq = [float(x) for x in self.model.equilibrium(a)]
+            v = self._c[a] = (*lin, *eq)
+        return v
+
+
+def simulate(model: Model, design: str, reference, duration: float, network: Network = None,
+             library=None, plant: NonlinearPlant = None, x0=None, progress=None) -> Result:
+    """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
+
+    Parameters
+    ----------
+    model : Model
+        Plant and design spec (sets T; the plant's parameters).
+    design : {'continuous', 'digital', 'ndc', 'tv'}
+    reference : callable
+        r(t) for an array of times.
+    duration : float
+        Simulated time in seconds (rounded to whole samples).
+    network : Network
+        Forward channel (default: no delay).
+    library : runtime backend, optional
+        ``ncsgs.runtime.Library`` (default: the generated C of the plant).
+    plant : NonlinearPlant, optional
+        Plant simulator (default: RK4, 40 steps per sample).
+    x0 : (2,), optional
+        Initial plant state (default: the equilibrium of r(0)).
+    """
+    if design not in DESIGNS:
+        raise ValueError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0, got {duration!r}")
+    T = model.spec.T
+    network = network or NoDelay()
+    plant = plant or NonlinearPlant(model.plant, T)
+    n = int(round(duration / T))
+    t = np.arange(n) * T
+    r = np.asarray(reference(t), float)
+    lin = LinearisationCache(model)
+    lo, hi = model.plant.alpha_range
+    a0 = min(max(r[0], lo), hi)
+    x = np.array([lin(a0)[4], 0.0]) if x0 is None else np.asarray(x0, float)
+    if design == "continuous":
+        if library is None:
+            from ncsgs.runtime import Library
+            library = Library(model.plant.name)
+        return _simulate_continuous(model, library, plant, lin, t, r, x, network, progress)
+    if library is None:
+        from ncsgs.runtime import Library
+        library = Library(model.plant.name)
+    actual, known = network.delays(n, T)
+    y = np.empty(n)
+    u = np.empty(n)
+    status = np.empty(n, int)
+    on_stop = np.zeros(n, bool)
+    ctrl = library.controller(design, plant.output(x), r[0])
+    u_prev = lin(a0)[5]
+    stops = plant.stops
+    for k in range(n):
+        y[k] = plant.output(x)
+        u[k] = ctrl.step(y[k], r[k], known[k]) if design == "tv" else ctrl.step(y[k], r[k])
+        status[k] = ctrl.status
+        x = plant.advance(x, u_prev, actual[k])
+        x = plant.advance(x, u[k], T - actual[k])
+        u_prev = u[k]
+        on_stop[k] = stops is not None and x[1] == 0.0 and (x[0] in stops)
+        if progress is not None:
+            progress(1)
+    return Result(t, r, y, u, actual, design, network.describe(), status, on_stop)
+
+
+def _simulate_continuous(model, library, plant, lin, t, r, x, network, progress):
+    """Analog observer-based integral controller (2.38), bumpless in alpha, in the ODE."""
+    T = model.spec.T
+    n = len(t)
+    m = plant.substeps
+    h = T / m
+    lo, hi = model.plant.alpha_range
+    ulo, uhi = plant.u_range
+    f = plant._f
+    y_out = np.empty(n)
+    u_out = np.empty(n)
+    on_stop = np.zeros(n, bool)
+    a = min(max(r[0], lo), hi)
+    a1, a2, b2, c1, x1s, us = lin(a)
+    K, H = library.gains("continuous", a)
+    z = np.array([x1s + (plant.output(x) - a) / c1, 0.0, 0.0])   # x1^, x2^, w
+    x1, x2 = float(x[0]), float(x[1])
+
+    def rhs(x1_, x2_, z_, pars):
+        a_, a1_, a2_, b2_, c1_, x1s_, us_, k1, k2, ks, h1, h2 = pars
+        y_ = plant._h(x1_)
+        u_raw = us_ - k1 * (z_[0] - x1s_) - k2 * z_[1] + z_[2]
+        u_ = min(max(u_raw, ulo), uhi)
+        e = y_ - a_ - c1_ * (z_[0] - x1s_)
+        dw = -ks * (y_ - a_)
+        if (u_raw > uhi and dw > 0) or (u_raw < ulo and dw < 0):
+            dw = 0.0
+        return (x2_, f(x1_, x2_, u_),
+                np.array([z_[1] + h1 * e, -a2_ * (z_[0] - x1s_) - a1_ * z_[1] + b2_ * (u_ - us_) + h2 * e,
+                          dw]), u_)
+
+    for k in range(n):
+        a_new = min(max(r[k], lo), hi)
+        if a_new != a:
+            K, H = library.gains("continuous", a_new)
+            a1n, a2n, b2n, c1n, x1sn, usn = lin(a_new)
+            z[2] += (us - usn) + K[0] * (x1s - x1sn)       # bumpless: no kick from the reference
+            a, a1, a2, b2, c1, x1s, us = a_new, a1n, a2n, b2n, c1n, x1sn, usn
+        pars = (a, a1, a2, b2, c1, x1s, us, K[0], K[1], K[2], H[0], H[1])
+        y_out[k] = plant.output((x1, x2))
+        u_out[k] = rhs(x1, x2, z, pars)[3]
+        for _ in range(m):
+            if plant.stops is not None and x2 == 0.0 and x1 in plant.stops \
+                    and plant._pushes_into_stop(x1, rhs(x1, x2, z, pars)[3]):
+                _, _, dz, _ = rhs(x1, x2, z, pars)
+                z = z + h * dz
+                continue
+            k1 = rhs(x1, x2, z, pars)
+            k2 = rhs(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1], z + 0.5 * h * k1[2], pars)
+            k3 = rhs(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1], z + 0.5 * h * k2[2], pars)
+            k4 = rhs(x1 + h * k3[0], x2 + h * k3[1], z + h * k3[2], pars)
+            x1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            x2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            z = z + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            if plant.stops is not None:
+                x1, x2 = plant._stop(x1, x2, k4[3])
+        on_stop[k] = plant.stops is not None and x2 == 0.0 and x1 in plant.stops
+        if progress is not None:
+            progress(1)
+    return Result(t, r, y_out, u_out, np.zeros(n), "continuous", "analog, no network",
+                  np.zeros(n, int), on_stop)

@@ -1,0 +1,35 @@
+"""Figures in the style of the thesis: reference vs output, and the command."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def plot(results, title, path, units=None, labels=None):
+    """One PNG: top, r and y of every result; bottom, the commands u (and delays)."""
+    units = units or {}
+    yu, uu = units.get("y", ""), units.get("u", "")
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True,
+                                   gridspec_kw={"height_ratios": [2.2, 1]})
+    ax1.step(results[0].t, results[0].r, where="post", color="k", lw=1.2, ls="--",
+             label="reference r")
+    for i, res in enumerate(results):
+        lab = (labels[i] if labels else f"output y ({res.design})")
+        ax1.plot(res.t, res.y, lw=1.1, label=lab)
+        ax2.step(res.t, res.u, where="post", lw=0.9, label=f"u ({res.design})")
+    ax1.set_ylabel(f"position y [{yu}]")
+    ax1.set_title(title, fontsize=10)
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8, loc="best")
+    ax2.set_ylabel(f"command u [{uu}]")
+    ax2.set_xlabel("time t [s]")
+    ax2.grid(alpha=0.3)
+    if len(results) > 1:
+        ax2.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

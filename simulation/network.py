@@ -1,0 +1,163 @@
+"""Forward-channel (controller -> actuator) network models, error-free.
+
+Each model gives, for samples k = 0..n-1, the delay ``actual[k]`` after which
+command u(k) reaches the actuator (0 <= tau_k <= T, so commands never
+overtake each other) and the delay ``known[k]`` the time-varying controller is
+told (from a time stamp or the schedule).  The NDC buffer holds every
+command until exactly T after it was sent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, ClassVar
+
+import numpy as np
+
+
+class NetworkError(ValueError):
+    """Invalid network parameters (delays outside [0, T], bad schedule)."""
+
+
+def _check_tau(name, v, T):
+    if not np.all(np.isfinite(v)) or np.any(np.asarray(v) < 0) or np.any(np.asarray(v) > T):
+        raise NetworkError(f"{name} must be in [0, T] = [0, {T:g}] s, got {v!r}")
+
+
+class Network:
+    """Base class: ``delays(n, T)`` -> (actual, known), arrays of shape (n,)."""
+
+    name: ClassVar[str] = "none"
+
+    def delays(self, n: int, T: float):
+        z = np.zeros(n)
+        return z, z.copy()
+
+    def describe(self) -> str:
+        return "no delay"
+
+
+@dataclass
+class NoDelay(Network):
+    name: ClassVar[str] = "none"
+
+
+@dataclass
+class ConstantDelay(Network):
+    tau: float = 0.0
+    name: ClassVar[str] = "constant"
+
+    def delays(self, n, T):
+        _check_tau("tau", self.tau, T)
+        return np.full(n, float(self.tau)), np.full(n, float(self.tau))
+
+    def describe(self):
+        return f"constant delay {self.tau * 1e3:g} ms"
+
+
+@dataclass
+class RandomDelay(Network):
+    """Bounded random delay tau_k in [tau_min, tau_max] from a seeded generator.
+
+    ``distribution`` (optional) maps a ``numpy.random.Generator`` and ``n`` to
+    n samples in [0, 1] that are scaled into [tau_min, tau_max]; default uniform.
+    """
+
+    tau_min: float = 0.0
+    tau_max: float = 0.01
+    seed: int = 0
+    distribution: Callable | None = None
+    name: ClassVar[str] = "random"
+
+    def delays(self, n, T):
+        _check_tau("tau_min", self.tau_min, T)
+        _check_tau("tau_max", self.tau_max, T)
+        if self.tau_min > self.tau_max:
+            raise NetworkError(f"tau_min ({self.tau_min:g}) must not exceed tau_max ({self.tau_max:g})")
+        rng = np.random.default_rng(self.seed)
+        if self.distribution is None:
+            q = rng.uniform(0.0, 1.0, n)
+        else:
+            q = np.asarray(self.distribution(rng, n), float)
+            if q.shape != (n,) or np.any(~np.isfinite(q)) or np.any(q < 0) or np.any(q > 1):
+                raise NetworkError("distribution(rng, n) must return n values in [0, 1]")
+        tau = self.tau_min + (self.tau_max - self.tau_min) * q
+        return tau, tau.copy()
+
+    def describe(self):
+        kind = "uniform" if self.distribution is None else "user distribution"
+        return (f"random delay in [{self.tau_min * 1e3:g}, {self.tau_max * 1e3:g}] ms "
+                f"({kind}, seed {self.seed})")
+
+
+@dataclass
+class CyclicSchedule(Network):
+    """Cyclic-service (TDMA-like) network: slot delays repeat with period len(slots).
+
+    The controller knows the nominal slot delay in advance; ``jitter`` adds an
+    unknown uniform error in [-jitter, jitter] to the actual delay (clipped to [0, T]).
+    """
+
+    slots: tuple = (0.002, 0.005, 0.008)
+    jitter: float = 0.0
+    seed: int = 0
+    name: ClassVar[str] = "cyclic"
+
+    def delays(self, n, T):
+        if len(self.slots) == 0:
+            raise NetworkError("slots must not be empty")
+        _check_tau("slots", np.asarray(self.slots, float), T)
+        if not (np.isfinite(self.jitter) and 0 <= self.jitter <= T):
+            raise NetworkError(f"jitter must be in [0, T], got {self.jitter!r}")
+        known = np.resize(np.asarray(self.slots, float), n)
+        rng = np.random.default_rng(self.seed)
+        actual = np.clip(known + rng.uniform(-self.jitter, self.jitter, n), 0.0, T)
+        return actual, known
+
+    def describe(self):
+        s = ", ".join(f"{v * 1e3:g}" for v in self.slots)
+        return f"cyclic schedule [{s}] ms" + (f", jitter {self.jitter * 1e3:g} ms" if self.jitter else "")
+
+
+@dataclass
+class NDCBuffer(Network):
+    """Network delay compensator at the actuator: every command applied exactly T late.
+
+    ``inner`` is the network behind the buffer (its delays must be <= T).
+    """
+
+    inner: Network = field(default_factory=lambda: RandomDelay())
+    name: ClassVar[str] = "ndc"
+
+    def delays(self, n, T):
+        self.inner.delays(n, T)          # validates the inner network
+        return np.full(n, T), np.full(n, T)
+
+    def describe(self):
+        return f"NDC buffer (applied at T) over {self.inner.describe()}"
+
+
+def parse_network(spec: str, T: float, seed: int = 0) -> Network:
+    """Network from a CLI string: none | constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX].
+
+    Delays are in seconds.
+    """
+    parts = spec.split(":")
+    kind, args = parts[0], parts[1:]
+    try:
+        if kind == "none" and not args:
+            return NoDelay()
+        if kind == "constant" and len(args) == 1:
+            return ConstantDelay(float(args[0]))
+        if kind == "random" and len(args) == 2:
+            return RandomDelay(float(args[0]), float(args[1]), seed)
+        if kind == "cyclic" and len(args) in (1, 2):
+            return CyclicSchedule(tuple(float(v) for v in args[0].split(",")),
+                                  float(args[1]) if len(args) == 2 else 0.0, seed)
+        if kind == "ndc" and len(args) in (0, 2):
+            inner = RandomDelay(float(args[0]), float(args[1]), seed) if args else RandomDelay(0, T, seed)
+            return NDCBuffer(inner)
+    except ValueError:
+        pass
+    raise NetworkError(f"network must be none | constant:TAU | random:MIN:MAX | "
+                       f"cyclic:S1,S2,...[:JITTER] | ndc[:MIN:MAX] (seconds), got {spec!r}")

@@ -1,0 +1,134 @@
+"""The nonlinear plant, integrated segment by segment, with its mechanical stops.
+
+The right-hand side comes from the symbolic plant description (never
+re-typed).  Between two instants where the held input changes (kT and
+kT + tau_k) the input is constant, so each such segment is integrated on its
+own: by a fixed-step classical Runge-Kutta method with ``substeps`` steps per
+sample, scaled to the segment (default, fast), or by SciPy's DOP853 with
+tight tolerances (``method='dop853'``).  ``tests/test_simulation.py`` shows
+both converge to the same trajectory.
+
+Mechanical stops (CE152: ball on the bottom at x1 = 0, at the coil at
+x1 = L): a step that would cross a stop ends on it with zero velocity, and the
+state stays there while the net force pushes into the stop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+from ncsgs.symbolic.plant import Plant, u as U, x1 as X1, x2 as X2
+
+
+class NonlinearPlant:
+    """x1' = x2, x2' = f(x1, x2, u), y = h(x1) with input range and stops.
+
+    Parameters
+    ----------
+    plant : Plant
+        The symbolic description; parameters are substituted exactly.
+    T : float
+        Sampling period (sets the RK4 step: ``T / substeps``).
+    substeps : int
+        RK4 steps per sampling period (default 40: 0.25 ms at T = 10 ms).
+    method : {'rk4', 'dop853'}
+    param_scale : dict, optional
+        Multiply named parameters (robustness studies: {'m_k': 1.2}).
+    """
+
+    def __init__(self, plant: Plant, T: float, substeps: int = 40, method: str = "rk4",
+                 param_scale: dict | None = None):
+        if method not in ("rk4", "dop853"):
+            raise ValueError(f"method must be 'rk4' or 'dop853', got {method!r}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        values = dict(plant.values)
+        for name, k in (param_scale or {}).items():
+            values[plant.symbol(name)] = values[plant.symbol(name)] * sp.Rational(str(k))
+        self.plant, self.T, self.substeps, self.method = plant, T, substeps, method
+        self._f = sp.lambdify((X1, X2, U), plant.f.subs(values), "math")
+        self._h = sp.lambdify((X1,), plant.h.subs(values), "math")
+        self.u_range = tuple(float(v) for v in plant.u_range)
+        self.stops = tuple(float(v) for v in plant.x1_range) if plant.x1_range else None
+
+    def output(self, x) -> float:
+        return float(self._h(x[0]))
+
+    def _stop(self, x1, x2, u):
+        """Apply the stops: returns (x1, x2) and whether the state rests on a stop."""
+        if self.stops is None:
+            return x1, x2
+        lo, hi = self.stops
+        if x1 <= lo and (x2 < 0 or (x2 == 0 and self._f(lo, 0.0, u) <= 0)):
+            return lo, 0.0
+        if x1 >= hi and (x2 > 0 or (x2 == 0 and self._f(hi, 0.0, u) >= 0)):
+            return hi, 0.0
+        return min(max(x1, lo), hi), x2
+
+    def advance(self, x, u: float, duration: float):
+        """State after ``duration`` with the input held at ``u`` (saturated)."""
+        if duration <= 0:
+            return x
+        lo, hi = self.u_range
+        u = min(max(float(u), lo), hi)
+        x1, x2 = float(x[0]), float(x[1])
+        if self.method == "dop853":
+            return self._advance_dop853(x1, x2, u, duration)
+        n = max(1, math.ceil(duration / self.T * self.substeps - 1e-9))
+        h = duration / n
+        f, stops = self._f, self.stops
+        for _ in range(n):
+            if stops is not None and x2 == 0.0 and x1 in stops and self._pushes_into_stop(x1, u):
+                continue                               # resting on a stop
+            k1a, k1b = x2, f(x1, x2, u)
+            k2a = x2 + 0.5 * h * k1b
+            k2b = f(x1 + 0.5 * h * k1a, k2a, u)
+            k3a = x2 + 0.5 * h * k2b
+            k3b = f(x1 + 0.5 * h * k2a, k3a, u)
+            k4a = x2 + h * k3b
+            k4b = f(x1 + h * k3a, k4a, u)
+            x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+            x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+            if stops is not None:
+                x1, x2 = self._stop(x1, x2, u)
+        return np.array([x1, x2])
+
+    def _pushes_into_stop(self, x1, u):
+        lo, hi = self.stops
+        a = self._f(x1, 0.0, u)
+        return (x1 == lo and a <= 0) or (x1 == hi and a >= 0)
+
+    def _advance_dop853(self, x1, x2, u, duration):
+        f = self._f
+        events = []
+        if self.stops is not None:
+            lo, hi = self.stops
+            if self._pushes_into_stop(x1, u) and x2 == 0.0 and x1 in self.stops:
+                return np.array([x1, x2])
+
+            def hit_lo(t, x):
+                return x[0] - lo
+            hit_lo.terminal, hit_lo.direction = True, -1
+
+            def hit_hi(t, x):
+                return x[0] - hi
+            hit_hi.terminal, hit_hi.direction = True, 1
+            events = [hit_lo, hit_hi]
+        t0, state = 0.0, [x1, x2]
+        while t0 < duration:
+            sol = solve_ivp(lambda t, x: [x[1], f(x[0], x[1], u)], (t0, duration), state,
+                            method="DOP853", rtol=1e-12, atol=1e-14, events=events or None)
+            state = list(sol.y[:, -1])
+            if sol.status == 1:      # a stop was hit: land on it, then rest or rebound
+                stop = lo if sol.t_events[0].size else hi
+                state = [stop, 0.0]
+                t0 = float(sol.t[-1])
+                if self._pushes_into_stop(stop, u):
+                    return np.array(state)
+                continue
+            break
+        return np.array(state)

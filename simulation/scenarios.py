@@ -1,0 +1,140 @@
+"""References, metrics and the chapter-6 cases.
+
+Metrics per reference step (staircase, square wave), with Delta the step size:
+overshoot = max over the hold of (y - r) sign(Delta) / |Delta| (in %, >= 0);
+2 % settling time = time from the step until |y - r| stays <= 0.02 |Delta|;
+steady-state error = mean |y - r| over the last 20 % of the hold;
+IAE = sum |r - y| T over the whole run; contact time = time on a mechanical
+stop while the reference is elsewhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .network import NDCBuffer, Network, NoDelay, RandomDelay
+
+
+def staircase(start=0.1, stop=0.9, step=0.1, hold=0.5):
+    """Steps of ``step`` from ``start`` to ``stop``, each held ``hold`` s (fig 6.2, 6.6, 6.12).
+
+    The default stops at 0.9: the coil stop of CE152 is at y = c1 L = 1.0048, so the
+    designed 5 % overshoot of a 0.1 step to 1.0 touches the coil (see ``top_step``).
+    """
+    levels = np.round(np.arange(start, stop + step / 2, step), 12)
+
+    def r(t):
+        i = np.minimum((np.asarray(t) / hold).astype(int), len(levels) - 1)
+        return levels[i]
+    r.duration = hold * len(levels)
+    r.kind = "steps"
+    return r
+
+
+def top_step(hold=0.5):
+    """The last step of the thesis's staircase, 0.9 -> 1.0: 0.5 % headroom to the coil."""
+    return staircase(0.9, 1.0, 0.1, hold)
+
+
+def ramp(slope=0.1, start=0.0, stop=1.0, t0=0.5):
+    """Slow ramp of ``slope`` from ``start`` to ``stop`` after ``t0`` s (fig 6.3, 6.7, 6.13)."""
+    def r(t):
+        return np.clip(start + slope * (np.asarray(t) - t0), min(start, stop), max(start, stop))
+    r.duration = t0 + abs(stop - start) / slope + 0.5
+    r.kind = "ramp"
+    return r
+
+
+def square(low=0.3, high=0.6, period=1.0, cycles=3):
+    """Square wave between ``low`` and ``high`` (fig 6.4)."""
+    def r(t):
+        return np.where((np.asarray(t) // (period / 2)) % 2 == 0, low, high)
+    r.duration = period * cycles
+    r.kind = "steps"
+    return r
+
+
+def step_metrics(res, min_step=1e-9):
+    """List of per-step dicts (t, delta, overshoot %, settling s, ss error) and IAE."""
+    T = res.t[1] - res.t[0]
+    edges = np.nonzero(np.abs(np.diff(res.r)) > min_step)[0] + 1
+    bounds = list(edges) + [len(res.r)]
+    steps = []
+    for i, start in enumerate(edges):
+        end = bounds[i + 1]
+        delta = res.r[start] - res.r[start - 1]
+        target = res.r[start]
+        e = res.y[start:end] - target
+        os_ = max(0.0, float(np.max(e * np.sign(delta))) / abs(delta) * 100.0)
+        out = np.nonzero(np.abs(e) > 0.02 * abs(delta))[0]
+        settle = (out[-1] + 1) * T if out.size else 0.0
+        if out.size and out[-1] == len(e) - 1:
+            settle = np.inf
+        tail = e[int(0.8 * len(e)):]
+        steps.append({"t": float(res.t[start]), "from": float(res.r[start - 1]),
+                      "to": float(target), "overshoot": os_, "settling": float(settle),
+                      "ss_error": float(np.mean(np.abs(tail)))})
+    return steps
+
+
+def summary(res):
+    """Worst overshoot and settling over the steps, steady-state error, IAE, stop hits."""
+    T = res.t[1] - res.t[0]
+    iae = float(np.sum(np.abs(res.r - res.y)) * T)
+    # unintended contact: on a stop while the reference is not that stop's position
+    contact = res.on_stop & ~np.isclose(res.r, res.y, atol=1e-6)
+    hit = bool(np.any(contact))
+    diverged = bool(hit or not np.all(np.isfinite(res.y)) or
+                    np.max(np.abs(res.y[-int(0.2 / T):] - res.r[-int(0.2 / T):])) > 0.05)
+    if getattr(res, "kind", "steps") == "ramp":
+        skip = int(1.0 / T)
+        e = np.abs(res.y - res.r)[skip:]
+        return {"overshoot": np.nan, "settling": np.nan, "ss_error": float(e[-int(0.2 / T):].mean()),
+                "max_error": float(e.max()), "iae": iae, "hit_stop": hit,
+                "contact_time": float(contact.sum() * T), "diverged": diverged}
+    st = step_metrics(res)
+    if not st:
+        return {"overshoot": np.nan, "settling": np.nan, "ss_error": np.nan, "max_error": np.nan,
+                "iae": iae, "hit_stop": hit, "contact_time": float(contact.sum() * T),
+                "diverged": diverged}
+    return {"overshoot": max(s["overshoot"] for s in st), "settling": max(s["settling"] for s in st),
+            "ss_error": max(s["ss_error"] for s in st),
+            "max_error": float(np.max(np.abs(res.y - res.r))), "iae": iae, "hit_stop": hit,
+            "contact_time": float(contact.sum() * T), "diverged": diverged}
+
+
+@dataclass
+class Case:
+    """One simulated case of chapter 6."""
+
+    key: str
+    title: str
+    design: str
+    reference: object
+    network: Network
+    figure: str
+    label: str = ""
+
+
+def chapter6_cases(T, seed=1):
+    """The cases of figures 6.2-6.15; compensated runs use seeded random delays."""
+    stair, rmp, sq = staircase(), ramp(), square()
+    ndc_net = NDCBuffer(RandomDelay(0.0, T, seed))
+    tv_net = RandomDelay(0.0, 0.9 * T, seed)
+    return [
+        Case("fig6_2", "Continuous controller: sequence of steps", "continuous", stair, NoDelay(), "6.2"),
+        Case("fig6_3", "Continuous controller: slow ramp, slope 0.1", "continuous", rmp, NoDelay(), "6.3"),
+        Case("fig6_4", "Continuous controller: square wave", "continuous", sq, NoDelay(), "6.4"),
+        Case("fig6_6", "Digital controller, no delay: sequence of steps", "digital", stair, NoDelay(), "6.6"),
+        Case("fig6_7", "Digital controller, no delay: slow ramp", "digital", rmp, NoDelay(), "6.7"),
+        Case("fig6_9", "Digital controller, uncompensated, random delay in [0.2T, T]", "digital",
+             stair, RandomDelay(0.2 * T, T, seed), "6.9"),
+        Case("fig6_12_ndc", "NDC (time-invariant), random delay in [0, T] buffered to T: steps",
+             "ndc", stair, ndc_net, "6.12"),
+        Case("fig6_12_tv", "Time-varying, known random delay in [0, 0.9T]: steps", "tv", stair,
+             tv_net, "6.12"),
+        Case("fig6_13_ndc", "NDC (time-invariant): slow ramp", "ndc", rmp, ndc_net, "6.13"),
+        Case("fig6_13_tv", "Time-varying: slow ramp", "tv", rmp, tv_net, "6.13"),
+    ]

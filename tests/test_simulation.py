@@ -1,0 +1,144 @@
+"""Closed loop on the nonlinear CE152 over the network: chapter 6 reproduced."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ncsgs.simulation.closed_loop import simulate
+from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NDCBuffer, NetworkError,
+                                      NoDelay, RandomDelay, parse_network)
+from ncsgs.simulation.plant import NonlinearPlant
+from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary
+
+T = 0.01
+
+
+@pytest.fixture(scope="module")
+def lib():
+    from ncsgs.runtime import Library
+    return Library("ce152")
+
+
+def run(model, lib, design, ref, net=None, **kw):
+    res = simulate(model, design, ref, ref.duration, net, library=lib, **kw)
+    res.kind = ref.kind
+    return res
+
+
+def test_integration_converges_to_dop853(ce152_model, lib):
+    """RK4 error against DOP853 (rtol 1e-12) falls as h^4: the 40-step default is ~1e-10."""
+    ref = staircase(0.2, 0.5, 0.1, 0.5)
+    net = RandomDelay(0.0, 0.9 * T, 3)
+    y = {}
+    for name, pl in (("10", NonlinearPlant(ce152_model.plant, T, 10)),
+                     ("40", NonlinearPlant(ce152_model.plant, T, 40)),
+                     ("dop", NonlinearPlant(ce152_model.plant, T, method="dop853"))):
+        y[name] = run(ce152_model, lib, "tv", ref, net, plant=pl).y
+    e10, e40 = np.max(np.abs(y["10"] - y["dop"])), np.max(np.abs(y["40"] - y["dop"]))
+    assert e40 < 1e-9                       # the simulator's stated bound, in MU
+    assert e10 / e40 > 50                   # fourth order: (40/10)^4 = 256
+
+
+def test_stops_are_not_crossed(ce152_model):
+    pl = NonlinearPlant(ce152_model.plant, T)
+    x = pl.advance(np.array([0.003, 0.0]), 0.0, 0.2)      # no current: the ball falls
+    assert x[0] == 0.0 and x[1] == 0.0
+    x = pl.advance(x, 0.0, 0.1)                           # and rests on the bottom
+    assert x[0] == 0.0 and x[1] == 0.0
+    x = pl.advance(np.array([0.006, 0.0]), 0.5, 0.2)      # full current: stuck at the coil
+    assert x[0] == pytest.approx(0.0063) and x[1] == 0.0
+    xd = NonlinearPlant(ce152_model.plant, T, method="dop853").advance(np.array([0.003, 0.0]), 0.0, 0.2)
+    assert xd[0] == 0.0 and xd[1] == 0.0
+
+
+def test_network_models():
+    a, k = RandomDelay(0.002, 0.008, seed=5).delays(1000, T)
+    assert np.all((a >= 0.002) & (a <= 0.008)) and np.array_equal(a, k)
+    assert np.array_equal(a, RandomDelay(0.002, 0.008, seed=5).delays(1000, T)[0])
+    beta = RandomDelay(0, T, 1, distribution=lambda rng, n: rng.beta(2, 5, n))
+    assert np.mean(beta.delays(5000, T)[0]) == pytest.approx(T * 2 / 7, rel=0.05)
+    a, k = CyclicSchedule((0.001, 0.004, 0.009), jitter=0.0005, seed=2).delays(9, T)
+    assert np.array_equal(k, [0.001, 0.004, 0.009] * 3)
+    assert np.all(np.abs(a - k) <= 0.0005) and not np.array_equal(a, k)
+    assert np.all(NDCBuffer(RandomDelay(0, T, 1)).delays(10, T)[0] == T)
+    assert np.all(ConstantDelay(0.003).delays(4, T)[0] == 0.003)
+    assert np.all(NoDelay().delays(4, T)[0] == 0)
+    with pytest.raises(NetworkError, match=r"tau_max must be in \[0, T\]"):
+        RandomDelay(0, 0.02).delays(3, T)
+    with pytest.raises(NetworkError, match="must return n values in"):
+        RandomDelay(0, T, distribution=lambda rng, n: np.full(n, 2.0)).delays(3, T)
+    with pytest.raises(NetworkError, match="network must be"):
+        parse_network("random:1", T)
+    assert isinstance(parse_network("cyclic:0.001,0.002:0.0001", T), CyclicSchedule)
+
+
+#: Measured (seed 1, staircase 0.1 -> 0.9 in steps of 0.1), see report/index.md:
+#: digital no delay 12.7 % / 0.12 s, NDC 21.2 % / 0.19 s, time-varying 15.8 % / 0.20 s.
+@pytest.mark.parametrize("design,net,max_os,max_ts", [
+    ("digital", NoDelay(), 14.0, 0.13),
+    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), 23.0, 0.21),
+    ("tv", RandomDelay(0.0, 0.9 * T, 1), 17.5, 0.22),
+    ("continuous", NoDelay(), 5.5, 0.12),
+])
+def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, max_os, max_ts):
+    res = run(ce152_model, lib, design, staircase(), net)
+    steps = step_metrics(res)
+    assert len(steps) == 8
+    for s in steps:
+        assert 0 < s["overshoot"] <= max_os, s
+        assert s["settling"] <= max_ts, s
+        assert s["ss_error"] < 1e-6, s
+    assert not summary(res)["hit_stop"]
+
+
+def test_compensated_close_to_no_delay_digital(ce152_model, lib):
+    ref = staircase()
+    base = step_metrics(run(ce152_model, lib, "digital", ref))
+    for design, net in (("ndc", NDCBuffer(RandomDelay(0.0, T, 2))), ("tv", RandomDelay(0.0, 0.9 * T, 2))):
+        comp = step_metrics(run(ce152_model, lib, design, ref, net))
+        for b, c in zip(base, comp):
+            assert abs(c["overshoot"] - b["overshoot"]) < 10.0
+            assert c["settling"] - b["settling"] <= 0.09
+
+
+@pytest.mark.parametrize("net", [ConstantDelay(0.2 * T), RandomDelay(0.2 * T, T, 1),
+                                 RandomDelay(0.5 * T, T, 4)])
+def test_uncompensated_digital_with_delay_fails(ce152_model, lib, net):
+    s = summary(run(ce152_model, lib, "digital", staircase(), net))
+    assert s["diverged"] and s["hit_stop"]
+
+
+@pytest.mark.parametrize("design,net", [("digital", NoDelay()), ("continuous", NoDelay()),
+                                        ("ndc", NDCBuffer(RandomDelay(0, T, 1))),
+                                        ("tv", RandomDelay(0, 0.9 * T, 1)),
+                                        ("tv", CyclicSchedule((0.002, 0.006, 0.009), 0.0002, 3))])
+def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net):
+    res = run(ce152_model, lib, design, ramp(), net)
+    T_ = res.t[1] - res.t[0]
+    moving = (res.t > 1.0) & (res.t < 10.4)
+    assert np.max(np.abs(res.y - res.r)[moving]) < 0.006      # measured lag <= 0.0049
+    assert np.max(np.abs(res.y - res.r)[-20:]) < 1e-4
+    assert summary(res)["contact_time"] <= 0.03 + T_     # a brief touch of the coil at 1.0 at most
+
+
+def test_cli_simulate_and_report(tmp_path):
+    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
+    r = subprocess.run([ncsgs, "simulate", "steps", "--controller", "ndc", "--network", "ndc",
+                        "--out", str(tmp_path / "s")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "s" / "steps_ndc.png").stat().st_size > 10000
+    assert "t_s,r,y,u,tau_s,on_stop" in (tmp_path / "s" / "steps_ndc.csv").read_text()
+    r = subprocess.run([ncsgs, "report", "--no-progress", "--out", str(tmp_path / "rep")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    index = (tmp_path / "rep" / "index.md").read_text()
+    for fig in ("6.2", "6.3", "6.4", "6.6", "6.7", "6.9", "6.12", "6.13", "6.14", "6.15"):
+        assert f"### Fig. {fig}" in index
+    assert "Table 6.1" in index and "0.11 s" in index and "0.09 s" in index
+    assert len(list((tmp_path / "rep").glob("*.png"))) == 13
+    r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "tau_max must be in" in r.stderr
