@@ -1,0 +1,295 @@
+#!/usr/bin/env python3
+"""Build the Cortex-M4F firmware, run it under QEMU, compare with the host, report its cost.
+
+    python examples/firmware/cortex-m4/firmware.py [--out build/firmware]
+
+Steps (each a function, used by tests/test_firmware.py):
+
+1. ``make_sequence``: a recorded (y, r, tau) sequence from a closed-loop
+   simulation of the time-varying controller on the nonlinear CE152;
+2. ``build``: the same ``main.c`` + ``generated/ncsgs_ce152.c`` for the target
+   (arm-none-eabi-gcc, -mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard,
+   newlib-nano + semihosting) and for the host, in double and float;
+3. ``run_qemu``: the firmware on QEMU's mps2-an386 (Cortex-M4) with semihosting;
+4. ``compare``: target vs host, bit patterns decoded;
+5. ``cost``: flash/RAM of the controller object (-Os, -O2), sizeof(ctrl), stack
+   (-fstack-usage along the call graph), instructions of one step_tv (QEMU
+   TB trace with one instruction per TB), and the float link map checked for
+   double-precision runtime routines (__aeabi_d*).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[2]
+GENERATED = ROOT / "generated"
+TARGET_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm", "qemu-system-arm")
+#: float32 target vs double host, |u_f - u_d| in MU (u in [0, 0.5]); see bound_float().
+QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic",
+        "-monitor", "none", "-serial", "none", "-semihosting-config", "enable=on,target=native"]
+
+
+class FirmwareError(RuntimeError):
+    pass
+
+
+def missing_tools():
+    return [t for t in TOOLS if shutil.which(t) is None]
+
+
+def _run(cmd, **kw):
+    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if r.returncode != 0:
+        raise FirmwareError(f"{' '.join(map(str, cmd))}\n{r.stderr}{r.stdout[-2000:]}")
+    return r
+
+
+def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 0.35,
+                  seed: int = 4):
+    """Write ``sequence.h`` (see main.c): a replay window recorded from closed-loop runs
+    on the nonlinear CE152 (digital: no delay, ndc: buffered random delay, tv: known
+    random delay), and the linearised plant at ``alpha0`` with Gd0, Gd1 per step."""
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
+    from ncsgs.simulation.scenarios import staircase
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+
+    model = Model(ce152())
+    T = model.spec.T
+    ref = staircase(0.3, 0.4, 0.1, 5 * T)              # a step of 0.1 after 5 samples
+    tau = RandomDelay(0.0, 0.9 * T, seed).delays(n, T)[0]
+    nets = {"digital": NoDelay(), "ndc": NDCBuffer(RandomDelay(0.0, T, seed)),
+            "tv": RandomDelay(0.0, 0.9 * T, seed)}
+    runs = {d: simulate(model, d, ref, n_replay * T, net) for d, net in nets.items()}
+    r_loop = alpha0 + 0.01 * (np.arange(n) >= 20) - 0.02 * (np.arange(n) >= 150)
+
+    def lits(v, wrap="NCSGS_LIT"):
+        return ",\n".join(f"    {wrap}({float(x).hex()})" if wrap else f"    {float(x).hex()}"
+                           for x in np.ravel(v))
+    Phi, _ = model.zoh(alpha0)
+    gd = []
+    for d, taus in (("digital", np.zeros(n)), ("ndc", np.full(n, T)), ("tv", tau)):
+        g0, g1 = model.delay_input(alpha0, taus)
+        gd.append(np.hstack([g0, g1]))
+    a1, a2, b2, c1 = (float(v) for v in model.linearisation(alpha0))
+    x1s, us = (float(v) for v in model.equilibrium(alpha0))
+    ys = ",\n".join("  {\n" + lits(runs[d].y) + "\n  }" for d in ("digital", "ndc", "tv"))
+    text = ("/* Written by firmware.py; see main.c. */\n"
+            f"#define REPLAY_N {n_replay}L\n"
+            f"static const ncsgs_real rep_y[3][{n_replay}] = {{\n{ys}\n}};\n"
+            f"static const ncsgs_real rep_r[{n_replay}] = {{\n{lits(runs['tv'].r)}\n}};\n"
+            f"static const ncsgs_real rep_tau[{n_replay}] = {{\n{lits(runs['tv'].tau)}\n}};\n"
+            f"#define SEQ_N {n}L\n"
+            f"static const ncsgs_real seq_r[{n}] = {{\n{lits(r_loop)}\n}};\n"
+            f"static const ncsgs_real seq_tau[{n}] = {{\n{lits(tau)}\n}};\n"
+            f"#define PLANT_C1 ({c1.hex()})\n#define PLANT_X1SS ({x1s.hex()})\n"
+            f"#define PLANT_USS ({us.hex()})\n"
+            f"static const double plant_phi[4] = {{\n{lits(Phi, '')}\n}};\n"
+            f"static const double plant_gd[3][{n}][4] = {{\n{lits(np.array(gd), '')}\n}};\n")
+    path.write_text(text)
+    return runs
+
+
+def build(out: Path, real: str, target: bool, count_only=False) -> Path:
+    """Compile main.c with the generated controller; return the executable."""
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"{'fw' if target else 'host'}-{real}{'-count' if count_only else ''}"
+    exe = out / (name + (".elf" if target else ""))
+    common = [f"-DNCSGS_REAL={real}", f"-I{GENERATED}", f"-I{out}", "-std=c99", "-O2",
+              "-Wall", "-Wextra"] + (["-DCOUNT_ONLY"] if count_only else [])
+    srcs = [HERE / "main.c", GENERATED / "ncsgs_ce152.c"]
+    if target:
+        _run(["arm-none-eabi-gcc", *TARGET_FLAGS, *common, "-ffunction-sections",
+              "-fdata-sections", "--specs=nano.specs", "--specs=rdimon.specs",
+              "-T", HERE / "mps2_an386.ld", HERE / "startup.c", *srcs, "-lm",
+              f"-Wl,-Map={exe.with_suffix('.map')}", "-Wl,--gc-sections", "-o", exe])
+    else:
+        _run(["gcc", *common, *srcs, "-lm", "-o", exe])
+    return exe
+
+
+def run_qemu(elf: Path, extra=(), timeout=300) -> str:
+    return _run([*QEMU, *extra, "-kernel", elf], timeout=timeout).stdout
+
+
+def run_host(exe: Path) -> str:
+    return _run([exe], timeout=120).stdout
+
+
+def parse(output: str, real: str) -> dict:
+    """{'replay digital': array of u, ..., 'loop tv': ...} decoded from the bit patterns."""
+    fmt, width = (">f", 8) if real == "float" else (">d", 16)
+    out = {}
+    for m in re.finditer(rf"^(replay|loop) (digital|ndc|tv) (\d+) ([0-9a-f]{{{width}}})$",
+                         output, re.M):
+        out.setdefault(f"{m.group(1)} {m.group(2)}", []).append(
+            struct.unpack(fmt, bytes.fromhex(m.group(4)))[0])
+    if "done" not in output or len(out) != 6:
+        raise FirmwareError(f"unexpected firmware output:\n{output[-1000:]}")
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def compare(a: dict, b: dict) -> dict:
+    """{run: max |a - b| / max |b|} over the samples."""
+    return {k: float(np.max(np.abs(a[k] - b[k])) / np.max(np.abs(b[k]))) for k in b}
+
+
+def max_abs(a: dict, b: dict) -> dict:
+    return {k: float(np.max(np.abs(a[k] - b[k]))) for k in b}
+
+
+def bound_float() -> float:
+    """Bound on |u_float - u_double| (MU) for the recorded sequence.
+
+    In closed loop (the ``loop`` runs).  The float build evaluates the design
+    functions with a normwise relative error below 1e-5 (tests/test_runtime.py,
+    measured 2.3e-6); u is a combination of those gains with the state and of
+    u_ss, w, all inside the actuator range [0, 0.5], so one step errs by at
+    most ~1e-5 * 0.5 MU, and the closed loop (all poles inside |z| < 0.68)
+    does not accumulate it beyond that order.  Bound: 1e-5 * 0.5 = 5e-6 MU.
+    """
+    return 5e-6
+
+
+def sizes(out: Path) -> dict:
+    """arm-none-eabi-size of the controller object at -Os and -O2, float and double."""
+    res = {}
+    for real in ("float", "double"):
+        for opt in ("-Os", "-O2"):
+            obj = out / f"ctrl-{real}{opt}.o"
+            _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", opt, f"-DNCSGS_REAL={real}",
+                  f"-I{GENERATED}", "-c", GENERATED / "ncsgs_ce152.c", "-o", obj])
+            line = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[1].split()
+            res[f"{real} {opt}"] = {"text": int(line[0]), "data": int(line[1]), "bss": int(line[2])}
+    return res
+
+
+def stack(out: Path, real: str) -> dict:
+    """Worst-case stack of step_tv: the sum of -fstack-usage frames along the deepest path."""
+    d = out / f"su-{real}"
+    d.mkdir(parents=True, exist_ok=True)
+    _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", "-O2", f"-DNCSGS_REAL={real}",
+          "-fstack-usage", "-fcallgraph-info", f"-I{GENERATED}", "-c", GENERATED / "ncsgs_ce152.c",
+          "-o", d / "c.o"], cwd=d)
+    frames = {}
+    for line in (d / "c.su").read_text().splitlines():
+        m = re.match(r".*:(\w+)\s+(\d+)\s+(\w+)", line)
+        if m:
+            frames[m.group(1)] = int(m.group(2))
+    edges = {}
+    for a, b in re.findall(r'edge: \{ sourcename: "(?:[^":]*:)?(\w+)" targetname: "(?:[^":]*:)?(\w+)"',
+                           (d / "c.ci").read_text()):
+        edges.setdefault(a, set()).add(b)
+    external = set()
+
+    def worst(f, seen=()):
+        if f not in frames:
+            external.add(f)
+            return 0
+        return frames[f] + max([worst(g, seen + (f,)) for g in edges.get(f, ()) if g not in seen] or [0])
+    return {"step_tv_bytes": worst("ncsgs_ce152_step_tv"), "libm_calls": sorted(external)}
+
+
+def count_instructions(out: Path, real: str) -> int:
+    """Instructions executed by one step_tv on the target (QEMU, one instruction per TB)."""
+    elf = build(out, real, target=True, count_only=True)
+    nm = _run(["arm-none-eabi-nm", elf]).stdout
+    addr = {n: int(a, 16) & ~1 for a, t, n in re.findall(r"^([0-9a-f]+) (\w) (\w+)$", nm, re.M)}
+    begin, end = addr["ncsgs_bench_begin"], addr["ncsgs_bench_end"]
+    log = out / f"trace-{real}.log"
+    run_qemu(elf, ["-singlestep", "-d", "exec,nochain", "-D", log], timeout=600)
+    pcs = [int(m, 16) for m in re.findall(r"Trace \d+: \w+ \[\w+/([0-9a-f]+)/", log.read_text())]
+    log.unlink()
+    i0 = pcs.index(begin)
+    i1 = pcs.index(end, i0)
+    # count from the instruction after begin returns to the call of end:
+    # the markers' own instructions (2-3 each) are excluded below
+    begin_len = next(k for k in range(i0, i1) if pcs[k + 1] < begin or pcs[k + 1] > begin + 16) - i0 + 1
+    return i1 - i0 - begin_len
+
+
+def link_has_double_routines(map_file: Path) -> list:
+    return sorted(set(re.findall(r"__aeabi_d\w+|__aeabi_[fil]2d|__aeabi_d2\w+", map_file.read_text())))
+
+
+def run_all(out: Path, log=print) -> dict:
+    missing = missing_tools()
+    if missing:
+        raise FirmwareError(f"missing tools: {', '.join(missing)} (Debian: apt-get install "
+                            "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)")
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    make_sequence(out / "sequence.h")
+    report = {"agreement": {}}
+    outputs = {}
+    for real in ("double", "float"):
+        fw = build(out, real, target=True)
+        host = build(out, real, target=False)
+        t_out, h_out = run_qemu(fw), run_host(host)
+        outputs[real] = (parse(t_out, real), parse(h_out, real))
+        report["sizeof_ctrl_" + real] = int(re.search(r"sizeof_ctrl (\d+)", t_out).group(1))
+        log(f"{real}: target and host ran {sum(map(len, outputs[real][0].values()))} steps")
+    report["agreement"]["double target vs host (relative)"] = compare(*outputs["double"])
+    report["agreement"]["float target vs float host (relative)"] = compare(*outputs["float"])
+    report["agreement"]["float target vs double host (abs, MU)"] = max_abs(outputs["float"][0],
+                                                                        outputs["double"][1])
+    report["float_bound_MU"] = bound_float()
+    report["sizes"] = sizes(out)
+    report["stack"] = {real: stack(out, real) for real in ("float", "double")}
+    report["instructions_step_tv"] = {real: count_instructions(out, real) for real in ("float", "double")}
+    # The count-only firmware links the controller with nothing but integer printf: its map
+    # shows what the controller pulls in (the full firmware's plant model is double on purpose).
+    for real in ("float", "double"):
+        report["double_routines_" + real] = link_has_double_routines(
+            out / f"fw-{real}-count.map")
+    undefined = _run(["arm-none-eabi-nm", "-u", out / "ctrl-float-O2.o"]).stdout.split()
+    report["controller_float_undefined"] = sorted(u for u in undefined if u != "U")
+    (out / "firmware.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def check(rep) -> bool:
+    """The acceptance criteria: double within 1e-12 relative everywhere; float target
+    equal to the float host; float vs double within the stated bound in the closed
+    loops (the open-loop replays amplify float rounding by the controllers' unstable
+    poles, so they are compared within one precision only); no double routines in the
+    float link."""
+    a = rep["agreement"]
+    loops = {k: v for k, v in a["float target vs double host (abs, MU)"].items() if k.startswith("loop")}
+    return (max(a["double target vs host (relative)"].values()) <= 1e-12
+            and max(a["float target vs float host (relative)"].values()) <= 1e-6
+            and max(loops.values()) <= rep["float_bound_MU"]
+            and not rep["double_routines_float"])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "build" / "firmware"))
+    args = ap.parse_args(argv)
+    try:
+        rep = run_all(Path(args.out).resolve())
+    except FirmwareError as exc:
+        print(f"firmware: error: {exc}", file=sys.stderr)
+        return 2
+    a = rep["agreement"]
+    ok = check(rep)
+    print(json.dumps(rep, indent=2))
+    print("target and host outputs agree" if ok else "target and host outputs DISAGREE")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""The generated controller in Cortex-M4F firmware under QEMU, against the host build."""
+
+import importlib.util
+import shutil
+
+import pytest
+
+from helpers import ROOT
+
+spec = importlib.util.spec_from_file_location(
+    "firmware", ROOT / "examples" / "firmware" / "cortex-m4" / "firmware.py")
+firmware = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(firmware)
+
+missing = firmware.missing_tools()
+pytestmark = pytest.mark.skipif(
+    bool(missing), reason=f"ARM toolchain / QEMU not installed ({', '.join(missing)}): "
+                          "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm")
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    return firmware.run_all(tmp_path_factory.mktemp("fw"), log=lambda *a: None)
+
+
+def test_target_matches_host(report):
+    a = report["agreement"]
+    assert len(a["double target vs host (relative)"]) == 6
+    assert max(a["double target vs host (relative)"].values()) <= 1e-12
+    assert max(a["float target vs float host (relative)"].values()) <= 1e-6
+    loops = [v for k, v in a["float target vs double host (abs, MU)"].items() if k.startswith("loop")]
+    assert max(loops) <= firmware.bound_float()
+    assert firmware.check(report)
+
+
+def test_float_build_has_no_double_runtime(report):
+    assert report["double_routines_float"] == []
+    assert all(f.endswith("f") for f in report["controller_float_undefined"])
+    assert any(r.startswith("__aeabi_d") for r in report["double_routines_double"])
+
+
+def test_embedded_cost(report):
+    assert report["sizeof_ctrl_float"] == 28 and report["sizeof_ctrl_double"] == 56
+    s = report["sizes"]
+    assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
+    assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
+    assert 0 < report["stack"]["float"]["step_tv_bytes"] < 512
+    assert 500 < report["instructions_step_tv"]["float"] < 5000
+    assert report["instructions_step_tv"]["double"] > 10 * report["instructions_step_tv"]["float"]
+
+
+def test_missing_tool_message(monkeypatch):
+    monkeypatch.setattr(shutil, "which", lambda t: None)
+    with pytest.raises(firmware.FirmwareError, match="missing tools: arm-none-eabi-gcc"):
+        firmware.run_all(ROOT / "build" / "never")
