@@ -61,14 +61,19 @@ typedef NCSGS_REAL ncsgs_real;
 #define NCSGS_LIT(x) x
 #endif
 
-/* status: 0 ok; > 0 ok with a warning (alpha clamped, u saturated);
-   < 0 error: nothing was written and no state changed */
+/* status: 0 ok; > 0 ok with warnings (bits, OR-ed: alpha clamped or u saturated,
+   no measurement); < 0 error: nothing was written and no state changed */
 #define NCSGS_OK           0
-#define NCSGS_CLAMPED      1
+#define NCSGS_CLAMPED      1       /* warning bit: r clamped into the design range or u saturated */
+#define NCSGS_PREDICTED    2       /* warning bit: no measurement, the observer predicted */
 #define NCSGS_E_NONFINITE (-1)
 #define NCSGS_E_TAU       (-2)     /* tau outside [0, T] */
 #define NCSGS_E_ALPHA     (-3)     /* alpha outside the design range */
 #define NCSGS_E_NULL      (-4)
+#define NCSGS_E_FLAGS     (-5)     /* unknown bits in flags */
+
+/* flags of the step_*_ex functions */
+#define NCSGS_NO_MEASUREMENT 0x1u  /* no sample this period (lost, or sensor fault): y is ignored */
 #endif /* NCSGS_COMMON_DEFINED */
 
 /* Sampling period [{units.get('t', 's')}], design range of alpha = y_ss [{units.get('y', '')}],
@@ -129,8 +134,18 @@ int {p}_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsgs_real H
  *              u^(k-1)+ = u + H[2] e      (ndc: Gd0 = 0, Gd1 = Gamma)
  * w is the integral action in units of u: at every equilibrium w = 0
  * whatever the gains, so gains that change with tau_k do not move it.
- * Returns NCSGS_OK, NCSGS_CLAMPED (r outside the design range or u
- * saturated; u is still valid), or an error with nothing written.
+ * Returns NCSGS_OK, a warning (NCSGS_CLAMPED: r outside the design range or
+ * u saturated; u is still valid), or an error with nothing written.
+ *
+ * Faults (extensions of the API):
+ *   step_*_ex(..., flags, u): flags = NCSGS_NO_MEASUREMENT when no sample
+ *     arrived (y is then ignored and may be NaN): the observer predicts with
+ *     e = 0, the integral action holds, and NCSGS_PREDICTED is set in the status.
+ *   command_lost(c): the last command never reached the actuator, which held
+ *     the one before; the observer is corrected as if that had been sent
+ *     (x^ += Gd0 (u_held - u_last), u^(k-1) = u_held).  Idempotent; call it
+ *     before the next step, when the network reports the loss (not at all if
+ *     it does not: the measurements then correct the estimate).
  */
 struct {p}_ctrl {{
     ncsgs_real xhat[3];   /* observer: x1^, x2^ (absolute), u^(k-1) */
@@ -138,6 +153,9 @@ struct {p}_ctrl {{
     ncsgs_real alpha;     /* operating point of the last call */
     ncsgs_real x1ss;      /* x1_ss(alpha) */
     ncsgs_real uss;       /* u_ss(alpha) */
+    ncsgs_real g0[2];     /* Gd0 of the last step (digital: Gamma; ndc: 0) */
+    ncsgs_real u_last;    /* the last command sent */
+    ncsgs_real u_held;    /* the command in force before it */
 }};
 typedef struct {p}_ctrl {p}_ctrl;
 
@@ -146,6 +164,11 @@ int {p}_init({p}_ctrl *c, ncsgs_real y0, ncsgs_real r0);
 int {p}_step_digital({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int {p}_step_ndc({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int {p}_step_tv({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u);
+int {p}_step_digital_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
+int {p}_step_ndc_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
+int {p}_step_tv_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
+                   ncsgs_real *u);
+int {p}_command_lost({p}_ctrl *c);
 
 #ifdef __cplusplus
 }}
@@ -424,24 +447,30 @@ int {p}_init({p}_ctrl *c, ncsgs_real y0, ncsgs_real r0)
     c->alpha = a;
     c->x1ss = m.x1ss;
     c->uss = m.uss;
+    c->g0[0] = NCSGS_LIT(0.0);
+    c->g0[1] = NCSGS_LIT(0.0);
+    c->u_last = m.uss;
+    c->u_held = m.uss;
     return a != r0 ? NCSGS_CLAMPED : NCSGS_OK;
 }}
 
 enum {{ {P}_DIGITAL, {P}_NDC, {P}_TV }};
 
 static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int design,
-                    ncsgs_real *u)
+                    unsigned flags, ncsgs_real *u)
 {{
     {p}_lin_t m;
     ncsgs_real P[4], G[2], D0[2], D1[2], L[4], H[3];
     ncsgs_real a, L1, L2, Ld, La, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup;
     ncsgs_real x1n, x2n, upn;
-    int status = NCSGS_OK;
+    const int measured = !(flags & NCSGS_NO_MEASUREMENT);
+    int status = measured ? NCSGS_OK : NCSGS_PREDICTED;
     if (!c || !u) return NCSGS_E_NULL;
-    if (!isfinite(y) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
+    if (flags & ~NCSGS_NO_MEASUREMENT) return NCSGS_E_FLAGS;
+    if ((measured && !isfinite(y)) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (tau < NCSGS_LIT(0.0) || tau > {P}_TS) return NCSGS_E_TAU;
     a = {p}_clamp(r, {P}_ALPHA_MIN, {P}_ALPHA_MAX);
-    if (a != r) status = NCSGS_CLAMPED;
+    if (a != r) status |= NCSGS_CLAMPED;
 
     {p}_lin(a, &m);
     {p}_phigam(&m, {P}_TS, P, G);
@@ -470,18 +499,17 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     dup = c->xhat[2] - m.uss;
     u_raw = m.uss - L1 * dx1 - L2 * dx2 - Ld * dup + w;
     u_cmd = {p}_clamp(u_raw, {P}_U_MIN, {P}_U_MAX);
-    if (u_cmd != u_raw) status = NCSGS_CLAMPED;
+    if (u_cmd != u_raw) status |= NCSGS_CLAMPED;
 
-    /* integral action with anti-windup (conditional integration) */
-    e = y - a;
-    inc = -La * e;
+    /* integral action with anti-windup (conditional integration); held without a sample */
+    inc = measured ? -La * (y - a) : NCSGS_LIT(0.0);
     if ((u_raw > {P}_U_MAX && inc > NCSGS_LIT(0.0)) || (u_raw < {P}_U_MIN && inc < NCSGS_LIT(0.0))) {{
         inc = NCSGS_LIT(0.0);
     }}
     w += inc;
 
     /* observer (prediction form), deviations about the current operating point */
-    e = y - a - m.c1 * dx1;
+    e = measured ? y - a - m.c1 * dx1 : NCSGS_LIT(0.0);
     du = u_cmd - m.uss;
     x1n = m.x1ss + P[0] * dx1 + P[1] * dx2 + D1[0] * dup + D0[0] * du + H[0] * e;
     x2n = P[2] * dx1 + P[3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
@@ -496,22 +524,54 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     c->alpha = a;
     c->x1ss = m.x1ss;
     c->uss = m.uss;
+    c->g0[0] = D0[0];
+    c->g0[1] = D0[1];
+    c->u_held = c->u_last;
+    c->u_last = u_cmd;
     *u = u_cmd;
     return status;
 }}
 
 int {p}_step_digital({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u)
 {{
-    return {p}_step(c, y, r, NCSGS_LIT(0.0), {P}_DIGITAL, u);
+    return {p}_step(c, y, r, NCSGS_LIT(0.0), {P}_DIGITAL, 0u, u);
 }}
 
 int {p}_step_ndc({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u)
 {{
-    return {p}_step(c, y, r, {P}_TS, {P}_NDC, u);
+    return {p}_step(c, y, r, {P}_TS, {P}_NDC, 0u, u);
 }}
 
 int {p}_step_tv({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u)
 {{
-    return {p}_step(c, y, r, tau, {P}_TV, u);
+    return {p}_step(c, y, r, tau, {P}_TV, 0u, u);
+}}
+
+int {p}_step_digital_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u)
+{{
+    return {p}_step(c, y, r, NCSGS_LIT(0.0), {P}_DIGITAL, flags, u);
+}}
+
+int {p}_step_ndc_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u)
+{{
+    return {p}_step(c, y, r, {P}_TS, {P}_NDC, flags, u);
+}}
+
+int {p}_step_tv_ex({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
+                   ncsgs_real *u)
+{{
+    return {p}_step(c, y, r, tau, {P}_TV, flags, u);
+}}
+
+int {p}_command_lost({p}_ctrl *c)
+{{
+    ncsgs_real d;
+    if (!c) return NCSGS_E_NULL;
+    d = c->u_held - c->u_last;
+    c->xhat[0] += c->g0[0] * d;
+    c->xhat[1] += c->g0[1] * d;
+    c->xhat[2] += d;
+    c->u_last = c->u_held;
+    return NCSGS_OK;
 }}
 """

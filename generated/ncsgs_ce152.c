@@ -427,24 +427,30 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0)
     c->alpha = a;
     c->x1ss = m.x1ss;
     c->uss = m.uss;
+    c->g0[0] = NCSGS_LIT(0.0);
+    c->g0[1] = NCSGS_LIT(0.0);
+    c->u_last = m.uss;
+    c->u_held = m.uss;
     return a != r0 ? NCSGS_CLAMPED : NCSGS_OK;
 }
 
 enum { NCSGS_CE152_DIGITAL, NCSGS_CE152_NDC, NCSGS_CE152_TV };
 
 static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int design,
-                    ncsgs_real *u)
+                    unsigned flags, ncsgs_real *u)
 {
     ncsgs_ce152_lin_t m;
     ncsgs_real P[4], G[2], D0[2], D1[2], L[4], H[3];
     ncsgs_real a, L1, L2, Ld, La, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup;
     ncsgs_real x1n, x2n, upn;
-    int status = NCSGS_OK;
+    const int measured = !(flags & NCSGS_NO_MEASUREMENT);
+    int status = measured ? NCSGS_OK : NCSGS_PREDICTED;
     if (!c || !u) return NCSGS_E_NULL;
-    if (!isfinite(y) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
+    if (flags & ~NCSGS_NO_MEASUREMENT) return NCSGS_E_FLAGS;
+    if ((measured && !isfinite(y)) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS) return NCSGS_E_TAU;
     a = ncsgs_ce152_clamp(r, NCSGS_CE152_ALPHA_MIN, NCSGS_CE152_ALPHA_MAX);
-    if (a != r) status = NCSGS_CLAMPED;
+    if (a != r) status |= NCSGS_CLAMPED;
 
     ncsgs_ce152_lin(a, &m);
     ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
@@ -473,18 +479,17 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     dup = c->xhat[2] - m.uss;
     u_raw = m.uss - L1 * dx1 - L2 * dx2 - Ld * dup + w;
     u_cmd = ncsgs_ce152_clamp(u_raw, NCSGS_CE152_U_MIN, NCSGS_CE152_U_MAX);
-    if (u_cmd != u_raw) status = NCSGS_CLAMPED;
+    if (u_cmd != u_raw) status |= NCSGS_CLAMPED;
 
-    /* integral action with anti-windup (conditional integration) */
-    e = y - a;
-    inc = -La * e;
+    /* integral action with anti-windup (conditional integration); held without a sample */
+    inc = measured ? -La * (y - a) : NCSGS_LIT(0.0);
     if ((u_raw > NCSGS_CE152_U_MAX && inc > NCSGS_LIT(0.0)) || (u_raw < NCSGS_CE152_U_MIN && inc < NCSGS_LIT(0.0))) {
         inc = NCSGS_LIT(0.0);
     }
     w += inc;
 
     /* observer (prediction form), deviations about the current operating point */
-    e = y - a - m.c1 * dx1;
+    e = measured ? y - a - m.c1 * dx1 : NCSGS_LIT(0.0);
     du = u_cmd - m.uss;
     x1n = m.x1ss + P[0] * dx1 + P[1] * dx2 + D1[0] * dup + D0[0] * du + H[0] * e;
     x2n = P[2] * dx1 + P[3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
@@ -499,21 +504,53 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     c->alpha = a;
     c->x1ss = m.x1ss;
     c->uss = m.uss;
+    c->g0[0] = D0[0];
+    c->g0[1] = D0[1];
+    c->u_held = c->u_last;
+    c->u_last = u_cmd;
     *u = u_cmd;
     return status;
 }
 
 int ncsgs_ce152_step_digital(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u)
 {
-    return ncsgs_ce152_step(c, y, r, NCSGS_LIT(0.0), NCSGS_CE152_DIGITAL, u);
+    return ncsgs_ce152_step(c, y, r, NCSGS_LIT(0.0), NCSGS_CE152_DIGITAL, 0u, u);
 }
 
 int ncsgs_ce152_step_ndc(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u)
 {
-    return ncsgs_ce152_step(c, y, r, NCSGS_CE152_TS, NCSGS_CE152_NDC, u);
+    return ncsgs_ce152_step(c, y, r, NCSGS_CE152_TS, NCSGS_CE152_NDC, 0u, u);
 }
 
 int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u)
 {
-    return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, u);
+    return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, 0u, u);
+}
+
+int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u)
+{
+    return ncsgs_ce152_step(c, y, r, NCSGS_LIT(0.0), NCSGS_CE152_DIGITAL, flags, u);
+}
+
+int ncsgs_ce152_step_ndc_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u)
+{
+    return ncsgs_ce152_step(c, y, r, NCSGS_CE152_TS, NCSGS_CE152_NDC, flags, u);
+}
+
+int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
+                   ncsgs_real *u)
+{
+    return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, flags, u);
+}
+
+int ncsgs_ce152_command_lost(ncsgs_ce152_ctrl *c)
+{
+    ncsgs_real d;
+    if (!c) return NCSGS_E_NULL;
+    d = c->u_held - c->u_last;
+    c->xhat[0] += c->g0[0] * d;
+    c->xhat[1] += c->g0[1] * d;
+    c->xhat[2] += d;
+    c->u_last = c->u_held;
+    return NCSGS_OK;
 }

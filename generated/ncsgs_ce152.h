@@ -39,14 +39,19 @@ typedef NCSGS_REAL ncsgs_real;
 #define NCSGS_LIT(x) x
 #endif
 
-/* status: 0 ok; > 0 ok with a warning (alpha clamped, u saturated);
-   < 0 error: nothing was written and no state changed */
+/* status: 0 ok; > 0 ok with warnings (bits, OR-ed: alpha clamped or u saturated,
+   no measurement); < 0 error: nothing was written and no state changed */
 #define NCSGS_OK           0
-#define NCSGS_CLAMPED      1
+#define NCSGS_CLAMPED      1       /* warning bit: r clamped into the design range or u saturated */
+#define NCSGS_PREDICTED    2       /* warning bit: no measurement, the observer predicted */
 #define NCSGS_E_NONFINITE (-1)
 #define NCSGS_E_TAU       (-2)     /* tau outside [0, T] */
 #define NCSGS_E_ALPHA     (-3)     /* alpha outside the design range */
 #define NCSGS_E_NULL      (-4)
+#define NCSGS_E_FLAGS     (-5)     /* unknown bits in flags */
+
+/* flags of the step_*_ex functions */
+#define NCSGS_NO_MEASUREMENT 0x1u  /* no sample this period (lost, or sensor fault): y is ignored */
 #endif /* NCSGS_COMMON_DEFINED */
 
 /* Sampling period [s], design range of alpha = y_ss [MU],
@@ -107,8 +112,18 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
  *              u^(k-1)+ = u + H[2] e      (ndc: Gd0 = 0, Gd1 = Gamma)
  * w is the integral action in units of u: at every equilibrium w = 0
  * whatever the gains, so gains that change with tau_k do not move it.
- * Returns NCSGS_OK, NCSGS_CLAMPED (r outside the design range or u
- * saturated; u is still valid), or an error with nothing written.
+ * Returns NCSGS_OK, a warning (NCSGS_CLAMPED: r outside the design range or
+ * u saturated; u is still valid), or an error with nothing written.
+ *
+ * Faults (extensions of the API):
+ *   step_*_ex(..., flags, u): flags = NCSGS_NO_MEASUREMENT when no sample
+ *     arrived (y is then ignored and may be NaN): the observer predicts with
+ *     e = 0, the integral action holds, and NCSGS_PREDICTED is set in the status.
+ *   command_lost(c): the last command never reached the actuator, which held
+ *     the one before; the observer is corrected as if that had been sent
+ *     (x^ += Gd0 (u_held - u_last), u^(k-1) = u_held).  Idempotent; call it
+ *     before the next step, when the network reports the loss (not at all if
+ *     it does not: the measurements then correct the estimate).
  */
 struct ncsgs_ce152_ctrl {
     ncsgs_real xhat[3];   /* observer: x1^, x2^ (absolute), u^(k-1) */
@@ -116,6 +131,9 @@ struct ncsgs_ce152_ctrl {
     ncsgs_real alpha;     /* operating point of the last call */
     ncsgs_real x1ss;      /* x1_ss(alpha) */
     ncsgs_real uss;       /* u_ss(alpha) */
+    ncsgs_real g0[2];     /* Gd0 of the last step (digital: Gamma; ndc: 0) */
+    ncsgs_real u_last;    /* the last command sent */
+    ncsgs_real u_held;    /* the command in force before it */
 };
 typedef struct ncsgs_ce152_ctrl ncsgs_ce152_ctrl;
 
@@ -124,6 +142,11 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0);
 int ncsgs_ce152_step_digital(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_ndc(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u);
+int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
+int ncsgs_ce152_step_ndc_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
+int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
+                   ncsgs_real *u);
+int ncsgs_ce152_command_lost(ncsgs_ce152_ctrl *c);
 
 #ifdef __cplusplus
 }

@@ -25,6 +25,10 @@ from .build import build_shared
 from .errors import check, warn_clamped
 
 DESIGNS = ("digital", "ndc", "tv")
+#: fields of the controller struct, in order (all ncsgs_real); xhat and g0 are arrays
+STATE_FIELDS = ("xhat0", "xhat1", "xhat2", "w", "alpha", "x1ss", "uss", "g00", "g01", "u_last",
+                "u_held")
+NO_MEASUREMENT = 1
 GAINS = {"continuous": (3, 2), "digital": (3, 2), "ndc": (4, 3), "tv": (4, 3)}
 
 
@@ -109,6 +113,11 @@ class Library(_Backend):
         f("step_digital", [vp, R, R, Rp])
         f("step_ndc", [vp, R, R, Rp])
         f("step_tv", [vp, R, R, R, Rp])
+        u32 = ctypes.c_uint
+        f("step_digital_ex", [vp, R, R, u32, Rp])
+        f("step_ndc_ex", [vp, R, R, u32, Rp])
+        f("step_tv_ex", [vp, R, R, R, u32, Rp])
+        f("command_lost", [vp])             # self._command_lost(state): the controller hook
         self.ctrl_size = int(self._ctrl_size())
 
     def _fn(self, name, argtypes, restype=ctypes.c_int):
@@ -152,21 +161,26 @@ class Library(_Backend):
         return ctypes.create_string_buffer(self.ctrl_size)
 
     def _ctrl_init(self, state, y0, r0):
-        return self._init(state, y0, r0)
+        return self._init(state, y0, r0)         # the ctypes function declared above
 
     def _stepper(self, design):
-        """A fast closure ``(state, y, r, tau) -> (status, u)`` for ``design``."""
+        """A fast closure ``(state, y, r, tau, flags) -> (status, u)`` for ``design``."""
         u = self._R()
         ref = ctypes.byref(u)
         if design == "tv":
-            fn = self._step_tv
+            fn, fx = self._step_tv, self._step_tv_ex
 
-            def step(state, y, r, tau):
+            def step(state, y, r, tau, flags=0):
+                if flags:
+                    return fx(state, y, r, tau, flags, ref), u.value
                 return fn(state, y, r, tau, ref), u.value
         else:
-            fn = self._step_digital if design == "digital" else self._step_ndc
+            fn, fx = ((self._step_digital, self._step_digital_ex) if design == "digital"
+                      else (self._step_ndc, self._step_ndc_ex))
 
-            def step(state, y, r, tau):
+            def step(state, y, r, tau, flags=0):
+                if flags:
+                    return fx(state, y, r, flags, ref), u.value
                 return fn(state, y, r, ref), u.value
         return step
 
@@ -174,9 +188,9 @@ class Library(_Backend):
         return bytes(state.raw)
 
     def _state_view(self, state):
-        """(xhat[3], w, alpha, x1ss, uss) decoded from the struct."""
+        """The struct's fields in order (see ``Controller.state``)."""
         dt = np.float32 if self.real == "float" else np.float64
-        return np.frombuffer(state.raw, dtype=dt)[:7].astype(float)
+        return np.frombuffer(state.raw, dtype=dt)[:len(STATE_FIELDS)].astype(float)
 
 
 class Controller:
@@ -194,17 +208,19 @@ class Controller:
               backend.limits)
         self.status = st
 
-    def step(self, y, r, tau=None):
+    def step(self, y, r, tau=None, measured=True):
         """One sample: the command u for measurement ``y`` and reference ``r``.
 
-        ``tau`` (time-varying design only) is the delay this command will see.
+        ``tau`` (time-varying design only) is the delay this command will see;
+        ``measured=False`` when no sample arrived (``y`` is ignored, the
+        observer predicts; ``status`` then has the NCSGS_PREDICTED bit).
         """
         if self.design == "tv":
             if tau is None:
                 raise ValueError("step_tv needs tau, the forward delay of this command")
         else:
             tau = 0.0
-        st, u = self._step(self._state, y, r, tau)
+        st, u = self._step(self._state, y, r, tau, 0 if measured else NO_MEASUREMENT)
         if st < 0:
             args = {"y": y, "r": r} if self.design != "tv" else {"y": y, "r": r, "tau": tau}
             check(st, self._what, args, self.backend.limits)
@@ -213,6 +229,11 @@ class Controller:
             warn_clamped(st, self._what)
         return u
 
+    def command_lost(self):
+        """Tell the controller its last command never reached the actuator."""
+        st = self.backend._command_lost(self._state)
+        check(st, self._what.replace("step_" + self.design, "command_lost"), {}, self.backend.limits)
+
     def state_bytes(self) -> bytes:
         """The raw controller state (byte-for-byte comparisons)."""
         return self.backend._state_bytes(self._state)
@@ -220,4 +241,5 @@ class Controller:
     @property
     def state(self) -> dict:
         v = self.backend._state_view(self._state)
-        return {"xhat": v[:3].copy(), "w": v[3], "alpha": v[4], "x1ss": v[5], "uss": v[6]}
+        return {"xhat": v[:3].copy(), "w": v[3], "alpha": v[4], "x1ss": v[5], "uss": v[6],
+                "g0": v[7:9].copy(), "u_last": v[9], "u_held": v[10]}

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import warnings
 
-OK, CLAMPED = 0, 1
-E_NONFINITE, E_TAU, E_ALPHA, E_NULL = -1, -2, -3, -4
+OK, CLAMPED, PREDICTED = 0, 1, 2
+E_NONFINITE, E_TAU, E_ALPHA, E_NULL, E_FLAGS = -1, -2, -3, -4, -5
 
 
 class NcsgsStatusError(ValueError):
@@ -30,11 +30,16 @@ class NullPointerError(NcsgsStatusError):
     status = E_NULL
 
 
+class FlagsError(NcsgsStatusError):
+    status = E_FLAGS
+
+
 class ClampedWarning(UserWarning):
     """The reference was clamped into the design range or u saturated."""
 
 
-_ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError)}
+_ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,
+                                 FlagsError)}
 
 
 def check(status: int, what: str, args: dict, limits: dict) -> int:
@@ -58,12 +63,14 @@ def check(status: int, what: str, args: dict, limits: dict) -> int:
         msg = f"{what}: alpha must be in [{lo:g}, {hi:g}], got {args.get('alpha')!r}"
     elif status == E_NULL:
         msg = f"{what}: NULL pointer"
+    elif status == E_FLAGS:
+        msg = f"{what}: unknown bits in flags"
     else:
         msg = f"{what}: unknown status {status}"
     raise cls(msg)
 
 
 def warn_clamped(status: int, what: str):
-    if status == CLAMPED:
+    if status > 0 and status & CLAMPED:
         warnings.warn(f"{what}: reference clamped to the design range or command saturated",
                       ClampedWarning, stacklevel=3)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .capi import DESIGNS, GAINS, _Backend, generated_dir
-from .errors import CLAMPED, E_ALPHA, E_NONFINITE, E_TAU, OK, check
+from .errors import CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_TAU, OK, PREDICTED, check
 
 
 def expm(M: np.ndarray) -> np.ndarray:
@@ -129,7 +129,8 @@ class ReferenceLibrary(_Backend):
 
     # -- controller hooks (same equations as the generated C) -----------------
     def _new_state(self):
-        return {"xhat": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0}
+        return {"xhat": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
+                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -138,22 +139,32 @@ class ReferenceLibrary(_Backend):
         a = min(max(r0, lo), hi)
         m = self.lin(a)
         s.update(xhat=np.array([m["x1ss"] + (y0 - a) / m["c1"], 0.0, m["uss"]]), w=0.0,
-                 alpha=a, x1ss=m["x1ss"], uss=m["uss"])
+                 alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
+                 u_held=m["uss"])
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, design):
-        def step(s, y, r, tau):
-            return self._step(s, design, y, r, tau)
+        def step(s, y, r, tau, flags=0):
+            return self._step(s, design, y, r, tau, flags)
         return step
 
-    def _step(self, s, design, y, r, tau):
-        if not (np.isfinite(y) and np.isfinite(r) and np.isfinite(tau)):
+    def _command_lost(self, s):
+        d = s["u_held"] - s["u_last"]
+        s["xhat"] = s["xhat"] + np.r_[s["g0"] * d, d]
+        s["u_last"] = s["u_held"]
+        return OK
+
+    def _step(self, s, design, y, r, tau, flags=0):
+        measured = not flags & 1
+        if flags & ~1:
+            return E_FLAGS, 0.0
+        if not ((np.isfinite(y) or not measured) and np.isfinite(r) and np.isfinite(tau)):
             return E_NONFINITE, 0.0
         if not 0.0 <= tau <= self.T:
             return E_TAU, 0.0
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
-        status = CLAMPED if a != r else OK
+        status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
         m = self.lin(a)
         Phi, Gam = self._block(m, self.T)
         if design == "digital":
@@ -176,24 +187,25 @@ class ReferenceLibrary(_Backend):
         ulo, uhi = self.u_range
         u = min(max(u_raw, ulo), uhi)
         if u != u_raw:
-            status = CLAMPED
-        inc = -La * (y - a)
+            status |= CLAMPED
+        inc = -La * (y - a) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
         w += inc
-        e = y - a - m["c1"] * dx1
+        e = y - a - m["c1"] * dx1 if measured else 0.0
         du = u - m["uss"]
         x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + H[0] * e
         x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e
         s.update(xhat=np.array([x1n, x2n, u + H[2] * e]), w=w, alpha=a, x1ss=m["x1ss"],
-                 uss=m["uss"])
+                 uss=m["uss"], g0=np.array(D0, float), u_held=s["u_last"], u_last=u)
         return status, u
 
-    def _state_bytes(self, s):
-        return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"]].tobytes()
-
     def _state_view(self, s):
-        return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"]]
+        return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
+                     s["u_held"]]
+
+    def _state_bytes(self, s):
+        return self._state_view(s).tobytes()
 
 
 __all__ = ["ReferenceLibrary", "expm", "acker", "DESIGNS"]

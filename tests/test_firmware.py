@@ -40,7 +40,7 @@ def test_float_build_has_no_double_runtime(report):
 
 
 def test_embedded_cost(report):
-    assert report["sizeof_ctrl_float"] == 28 and report["sizeof_ctrl_double"] == 56
+    assert report["sizeof_ctrl_float"] == 4 * 11 and report["sizeof_ctrl_double"] == 8 * 11
     s = report["sizes"]
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
