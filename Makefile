@@ -48,7 +48,8 @@ demo: system-deps $(STAMP)
 	$(BIN)/ncsgs generate --out build/generated
 	diff -r -x __init__.py generated build/generated && echo "generated/ is up to date"
 	$(BIN)/ncsgs report --out report
-	@echo "report: report/index.md"
+	$(BIN)/ncsgs robustness --out report
+	@echo "report: report/index.md, report/robustness.md"
 
 clean:
 	rm -rf build report $(VENV) *.egg-info

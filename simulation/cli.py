@@ -76,3 +76,30 @@ def register(sub, out_dir):
         return 0
 
     p.set_defaults(func=run_report)
+
+    p = sub.add_parser("robustness", help="measure the tolerated faults and plant errors")
+    p.add_argument("--out", default="report", help="output folder (default: report)")
+
+    def run_robustness(args):
+        from ncsgs.runtime import Library
+        from ncsgs.symbolic.model import Model
+        from ncsgs.symbolic.plants import ce152
+
+        from .report import _progress
+        from .robustness import TRACKING_TOLERANCE, format_table, study
+        t0 = time.perf_counter()
+        bar = _progress(None, True)
+        table = format_table(study(Model(ce152()), Library("ce152"), progress=bar))
+        bar.close()
+        out = out_dir(args.out) / "robustness.md"
+        out.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
+                       "Staircase 0.1 -> 0.9 on the nonlinear CE152, seeds 1, 2, 3. A level is "
+                       "tolerated when no run touches a stop and on every step the mean |y - r| "
+                       f"over the last 40 % of the hold stays below {TRACKING_TOLERANCE} MU. "
+                       "Grids are swept upwards and stop at the first failure.\n\n"
+                       + table + f"\n\n({time.perf_counter() - t0:.0f} s)\n")
+        print(table)
+        print(f"wrote {out}")
+        return 0
+
+    p.set_defaults(func=run_robustness)

@@ -61,7 +61,8 @@ class LinearisationCache:
 
 
 def simulate(model: Model, design: str, reference, duration: float, network: Network = None,
-             library=None, plant: NonlinearPlant = None, x0=None, progress=None) -> Result:
+             library=None, plant: NonlinearPlant = None, x0=None, progress=None,
+             faults=None) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
 
     Parameters
@@ -81,6 +82,8 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         Plant simulator (default: RK4, 40 steps per sample).
     x0 : (2,), optional
         Initial plant state (default: the equilibrium of r(0)).
+    faults : simulation.faults.Faults, optional
+        Losses, late commands, lost samples, noise, tau errors (discrete designs).
     """
     if design not in DESIGNS:
         raise ValueError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
@@ -97,6 +100,8 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
     a0 = min(max(r[0], lo), hi)
     x = np.array([lin(a0)[4], 0.0]) if x0 is None else np.asarray(x0, float)
     if design == "continuous":
+        if faults is not None:
+            raise ValueError("faults apply to the discrete designs (digital, ndc, tv)")
         if library is None:
             from ncsgs.runtime import Library
             library = Library(model.plant.name)
@@ -105,24 +110,53 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         from ncsgs.runtime import Library
         library = Library(model.plant.name)
     actual, known = network.delays(n, T)
+    if faults is not None:
+        from .network import NDCBuffer
+        f = faults.draw(n, T, actual, known, buffered=isinstance(network, NDCBuffer))
+        delay, told, sensor_lost, noise, failed = (f["delay"], f["told"], f["sensor_lost"],
+                                                   f["noise"], f["failed"])
+    else:
+        delay, told = actual, known
+        sensor_lost = np.zeros(n, bool)
+        noise = np.zeros(n)
+        failed = np.zeros(n, bool)
     y = np.empty(n)
     u = np.empty(n)
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0])
-    u_prev = lin(a0)[5]
+    applied = lin(a0)[5]          # the command the actuator holds
+    newest = -1                   # sequence number of that command
+    pending = []                  # (arrival time, seq, value) still in flight
     stops = plant.stops
+    notify = faults is not None and faults.notify
     for k in range(n):
-        y[k] = plant.output(x)
-        u[k] = ctrl.step(y[k], r[k], known[k]) if design == "tv" else ctrl.step(y[k], r[k])
+        t0 = k * T
+        y[k] = plant.output(x) + noise[k]
+        if notify and k > 0 and failed[k - 1]:
+            ctrl.command_lost()
+        measured = not sensor_lost[k]
+        yk = y[k] if measured else float("nan")
+        u[k] = (ctrl.step(yk, r[k], told[k], measured) if design == "tv"
+                else ctrl.step(yk, r[k], None, measured))
         status[k] = ctrl.status
-        x = plant.advance(x, u_prev, actual[k])
-        x = plant.advance(x, u[k], T - actual[k])
-        u_prev = u[k]
+        if np.isfinite(delay[k]):
+            pending.append((t0 + delay[k], k, u[k]))
+        # integrate the sample interval, switching at each arrival inside it
+        pending.sort()
+        now = t0
+        while pending and pending[0][0] < t0 + T:
+            ta, seq, val = pending.pop(0)
+            x = plant.advance(x, applied, ta - now)
+            now = ta
+            if seq > newest:          # the actuator ignores commands older than the one it holds
+                applied, newest = val, seq
+        x = plant.advance(x, applied, t0 + T - now)
         on_stop[k] = stops is not None and x[1] == 0.0 and (x[0] in stops)
         if progress is not None:
             progress(1)
-    return Result(t, r, y, u, actual, design, network.describe(), status, on_stop)
+    net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
+    return Result(t, r, y, u, actual, design, net, status, on_stop)
 
 
 def _simulate_continuous(model, library, plant, lin, t, r, x, network, progress):

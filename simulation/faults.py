@@ -1,0 +1,104 @@
+"""Faults on top of a network model: losses, late commands, lost samples, noise, wrong tau.
+
+``Faults.draw(n, T, actual, known)`` turns the delays of a network into what
+happens to each command and sample:
+
+* command k is lost with the events of ``loss`` (an event starts with that
+  probability and takes ``burst`` consecutive commands);
+* with probability ``late`` its delay exceeds T (uniform in (T, 2T)); then
+  ``late_policy='drop'`` discards it at the actuator (deadline T) and
+  ``'apply'`` applies it when it arrives, unless a newer command came first;
+* sample k is lost with the events of ``sensor_loss`` / ``sensor_burst``;
+* y gets additive Gaussian noise of standard deviation ``noise``;
+* the time-varying controller is told tau_k + ``tau_bias`` + U(-tau_error, tau_error),
+  clipped to [0, T].
+
+``notify``: the controller learns of a lost or dropped command before its next
+step (``command_lost``); otherwise it is never told.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class FaultError(ValueError):
+    """Invalid fault parameters."""
+
+
+@dataclass
+class Faults:
+    loss: float = 0.0
+    burst: int = 1
+    late: float = 0.0
+    late_policy: str = "drop"
+    sensor_loss: float = 0.0
+    sensor_burst: int = 1
+    noise: float = 0.0
+    tau_error: float = 0.0
+    tau_bias: float = 0.0
+    notify: bool = True
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("loss", "late", "sensor_loss"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and 0.0 <= v <= 1.0):
+                raise FaultError(f"{name} must be a probability in [0, 1], got {v!r}")
+        for name in ("burst", "sensor_burst"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise FaultError(f"{name} must be an integer >= 1, got {v!r}")
+        for name in ("noise", "tau_error"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise FaultError(f"{name} must be >= 0, got {v!r}")
+        if not np.isfinite(self.tau_bias):
+            raise FaultError(f"tau_bias must be finite, got {self.tau_bias!r}")
+        if self.late_policy not in ("drop", "apply"):
+            raise FaultError(f"late_policy must be 'drop' or 'apply', got {self.late_policy!r}")
+
+    @staticmethod
+    def _events(rng, n, p, length):
+        lost = np.zeros(n, bool)
+        starts = np.nonzero(rng.random(n) < p)[0]
+        for s in starts:
+            lost[s:s + length] = True
+        return lost
+
+    def draw(self, n, T, actual, known, buffered=False):
+        """dict of arrays: delay (inf = never arrives), told tau, sample lost, noise."""
+        rng = np.random.default_rng(self.seed)
+        lost = self._events(rng, n, self.loss, self.burst)
+        late = rng.random(n) < self.late
+        delay = np.where(late, T + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
+        if self.late_policy == "drop" or buffered:   # an NDC buffer cannot apply it at T
+            dropped = late
+        else:
+            dropped = np.zeros(n, bool)
+        delay = np.where(lost | dropped, np.inf, delay)
+        told = np.clip(known + self.tau_bias + rng.uniform(-self.tau_error, self.tau_error, n)
+                       * (self.tau_error > 0), 0.0, T)
+        sensor_lost = self._events(rng, n, self.sensor_loss, self.sensor_burst)
+        noise = rng.normal(0.0, self.noise, n) if self.noise > 0 else np.zeros(n)
+        return {"delay": delay, "told": told, "sensor_lost": sensor_lost, "noise": noise,
+                "failed": lost | dropped}
+
+    def describe(self):
+        parts = []
+        if self.loss:
+            parts.append(f"command loss {self.loss:g}" + (f" x{self.burst}" if self.burst > 1 else ""))
+        if self.late:
+            parts.append(f"late {self.late:g} ({self.late_policy})")
+        if self.sensor_loss:
+            parts.append(f"sample loss {self.sensor_loss:g}"
+                         + (f" x{self.sensor_burst}" if self.sensor_burst > 1 else ""))
+        if self.noise:
+            parts.append(f"noise {self.noise:g}")
+        if self.tau_error or self.tau_bias:
+            parts.append(f"tau error ±{self.tau_error * 1e3:g} ms, bias {self.tau_bias * 1e3:g} ms")
+        if parts and not self.notify:
+            parts.append("not notified")
+        return ", ".join(parts) or "no faults"

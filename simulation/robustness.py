@@ -1,0 +1,147 @@
+"""How much the controllers tolerate: losses, bursts, late packets, tau errors, noise, plant errors.
+
+A run is *tolerated* when, on the staircase 0.1 -> 0.9, the ball never
+touches a stop it was not sent to and, on every step, the mean |y - r| over
+the last 40 % of the hold is below 10 % of the step (0.01 MU): the loop stays
+stable and tracks (noise is allowed to stay in the output).  A fault level is
+tolerated when all of ``seeds`` runs are.  Each sweep
+reports the largest tolerated level of its grid (levels are increasing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .closed_loop import simulate
+from .faults import Faults
+from .network import NDCBuffer, NoDelay, RandomDelay
+from .plant import NonlinearPlant
+from .scenarios import staircase, summary
+
+#: mean |y - r| allowed over the end of every hold, MU (10 % of the 0.1 steps)
+TRACKING_TOLERANCE = 0.01
+
+CONTROLLERS = {
+    "digital (no delay)": ("digital", lambda T, s: NoDelay()),
+    "NDC (random delay <= T)": ("ndc", lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
+    "time-varying (known delay <= 0.9T)": ("tv", lambda T, s: RandomDelay(0.0, 0.9 * T, s)),
+}
+
+
+def tolerated(res) -> bool:
+    res.kind = "steps"
+    if summary(res)["hit_stop"] or not np.all(np.isfinite(res.y)):
+        return False
+    edges = [0, *np.nonzero(np.abs(np.diff(res.r)) > 1e-9)[0] + 1, len(res.r)]
+    for a, b in zip(edges[:-1], edges[1:]):
+        tail = slice(a + int(0.6 * (b - a)), b)
+        if np.mean(np.abs(res.y[tail] - res.r[tail])) >= TRACKING_TOLERANCE:
+            return False
+    return True
+
+
+@dataclass
+class Sweep:
+    name: str
+    unit: str
+    levels: tuple
+    make: object          # level, seed -> dict(faults=..., plant_scale=...)
+    only: tuple = ()      # controller designs it applies to (default all)
+
+
+def sweeps(T):
+    return [
+        Sweep("command loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5),
+              lambda v, s: {"faults": Faults(loss=v, seed=s)}),
+        Sweep("command loss bursts (length, 2 % of samples start one)", "samples",
+              (1, 2, 3, 4, 6, 8, 10, 15), lambda v, s: {"faults": Faults(loss=0.02, burst=int(v), seed=s)}),
+        Sweep("command loss, controller not told (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2),
+              lambda v, s: {"faults": Faults(loss=v, notify=False, seed=s)}),
+        Sweep("late commands > T, dropped (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
+              lambda v, s: {"faults": Faults(late=v, seed=s)}),
+        Sweep("late commands > T, applied late (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2),
+              lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)}, ("digital", "tv")),
+        Sweep("sensor sample loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
+              lambda v, s: {"faults": Faults(sensor_loss=v, seed=s)}),
+        Sweep("tau prediction error |tau^ - tau| (uniform)", "ms", (0.25, 0.5, 1, 2, 3, 4, 6, 9),
+              lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, ("tv",)),
+        Sweep("sensor noise (std)", "MU", (0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
+              lambda v, s: {"faults": Faults(noise=v, seed=s)}),
+        Sweep("ball mass m_k error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),
+              lambda v, s: {"scale": {"m_k": 1 + v / 100}}),
+        Sweep("coil constant k_f error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),
+              lambda v, s: {"scale": {"k_f": 1 + v / 100}}),
+    ]
+
+
+def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=None):
+    """Largest tolerated level (in grid order, stopping at the first failure); None if none.
+
+    For signed levels (plant errors) the grid is split at 0 and both sides are
+    reported as (most negative tolerated, most positive tolerated).
+    """
+    T = model.spec.T
+    ref = staircase()
+
+    def ok(level):
+        for s in seeds:
+            kw = sweep.make(level, s)
+            plant = NonlinearPlant(model.plant, T, param_scale=kw.get("scale"))
+            res = simulate(model, design, ref, ref.duration, network_of(T, s), library=lib,
+                           plant=plant, faults=kw.get("faults"))
+            if progress:
+                progress(1)
+            if not tolerated(res):
+                return False
+        return True
+
+    if any(v < 0 for v in sweep.levels):
+        neg = sorted((v for v in sweep.levels if v < 0), reverse=True)
+        pos = sorted(v for v in sweep.levels if v > 0)
+        return (_largest(neg, ok), _largest(pos, ok))
+    return _largest(list(sweep.levels), ok)
+
+
+def _largest(levels, ok):
+    best = None
+    for v in levels:
+        if not ok(v):
+            break
+        best = v
+    return best
+
+
+def study(model, lib, seeds=(1, 2, 3), progress=None):
+    """{sweep name: {controller: largest tolerated level}}."""
+    out = {}
+    for sw in sweeps(model.spec.T):
+        row = {}
+        for cname, (design, net) in CONTROLLERS.items():
+            if sw.only and design not in sw.only:
+                row[cname] = "n/a"
+                continue
+            row[cname] = run_sweep(model, lib, sw, design, net, seeds, progress)
+        out[sw.name] = (sw.unit, sw.levels, row)
+    return out
+
+
+def format_table(result) -> str:
+    names = list(CONTROLLERS)
+    lines = ["| fault (largest tolerated level of the grid) | grid | " + " | ".join(names) + " |",
+             "|---|---|" + "---|" * len(names)]
+    for name, (unit, levels, row) in result.items():
+        def cell(v):
+            if v == "n/a":
+                return "n/a"
+            if isinstance(v, tuple):
+                lo, hi = v
+                return f"{'none' if lo is None else f'{lo:+g}'} … {'none' if hi is None else f'{hi:+g}'} {unit}"
+            if v is None:
+                return f"< {levels[0]:g} {unit}".strip()
+            suffix = " (all of the grid)" if v == levels[-1] else ""
+            return f"{v:g} {unit}{suffix}".replace("  ", " ")
+        grid = ", ".join(f"{v:g}" for v in levels)
+        lines.append(f"| {name} | {grid} | " + " | ".join(cell(row[c]) for c in names) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,279 @@
+"""Bad input and faults: the C contract exhaustively, network faults, robustness, hardening."""
+
+import ctypes
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import GENERATED, ROOT, cc, require
+
+from ncsgs.runtime import Library, ReferenceLibrary
+from ncsgs.runtime.errors import (CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_NULL, E_TAU, OK,
+                                  PREDICTED)
+from ncsgs.simulation.closed_loop import simulate
+from ncsgs.simulation.faults import FaultError, Faults
+from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
+from ncsgs.simulation.plant import NonlinearPlant
+from ncsgs.simulation.robustness import sweeps, tolerated
+from ncsgs.simulation.scenarios import staircase, summary
+
+T = 0.01
+BAD_REALS = (float("nan"), float("inf"), float("-inf"))
+
+
+@pytest.fixture(scope="module", params=["double", "float"])
+def lib(request):
+    return Library("ce152", real=request.param)
+
+
+def _arr(lib, n, fill=-7777.0):
+    a = (lib._R * n)()
+    for i in range(n):
+        a[i] = fill
+    return a
+
+
+DESIGN_FUNCS = {   # name: (real arguments, output sizes)
+    "zoh": (("alpha",), (4, 2)), "delay_input": (("alpha", "tau"), (2, 2)),
+    "gains_continuous": (("alpha",), (3, 2)), "gains_digital": (("alpha",), (3, 2)),
+    "gains_ndc": (("alpha",), (4, 3)), "gains_tv": (("alpha", "tau"), (4, 3)),
+}
+VALID = {"alpha": 0.5, "tau": 0.004}
+OUT_OF_RANGE = {"alpha": (-1e-6, 1.0 + 1e-6, 1.3174044156, 1e30, -1e30),
+                "tau": (-1e-9, 0.0100001, 1.0, -1e30)}
+
+
+@pytest.mark.parametrize("name", list(DESIGN_FUNCS))
+def test_design_functions_contract(lib, name):
+    args, outs = DESIGN_FUNCS[name]
+    fn = getattr(lib, f"_{name}")
+
+    def call(vals, bufs):
+        return fn(*vals, *bufs)
+    for i, arg in enumerate(args):
+        for bad, code in [(b, E_NONFINITE) for b in BAD_REALS] + \
+                         [(v, E_ALPHA if arg == "alpha" else E_TAU) for v in OUT_OF_RANGE[arg]]:
+            vals = [VALID[a] for a in args]
+            vals[i] = bad
+            bufs = [_arr(lib, n) for n in outs]
+            assert call(vals, bufs) == code, (name, arg, bad)
+            assert all(b[j] == -7777.0 for b in bufs for j in range(len(b))), "written on error"
+    for j in range(len(outs)):
+        bufs = [_arr(lib, n) for n in outs]
+        bufs[j] = None
+        assert call([VALID[a] for a in args], bufs) == E_NULL
+        assert all(b is None or b[0] == -7777.0 for b in bufs)
+    bufs = [_arr(lib, n) for n in outs]
+    assert call([VALID[a] for a in args], bufs) == OK
+    assert all(math.isfinite(b[j]) for b in bufs for j in range(len(b)))
+    for edge in ((0.0,), (1.0,)):                    # the range's end points are valid
+        vals = [VALID[a] for a in args]
+        vals[0] = edge[0]
+        assert call(vals, [_arr(lib, n) for n in outs]) == OK
+
+
+def _ctrl(lib, design="tv"):
+    c = lib.controller(design, 0.4, 0.4)
+    c.step(0.4, 0.5, 0.003)
+    c.step(0.41, 0.5, 0.005)
+    return c
+
+
+STEPS = {"digital": ("y", "r"), "ndc": ("y", "r"), "tv": ("y", "r", "tau")}
+
+
+@pytest.mark.parametrize("design", list(STEPS))
+def test_step_functions_contract(lib, design):
+    c = _ctrl(lib, design)
+    fn = getattr(lib, f"_step_{design}")
+    fx = getattr(lib, f"_step_{design}_ex")
+    names = STEPS[design]
+    valid = {"y": 0.42, "r": 0.5, "tau": 0.004}
+    u = lib._R(-7777.0)
+    before = c.state_bytes()
+    for i, arg in enumerate(names):
+        bads = [(b, E_NONFINITE) for b in BAD_REALS]
+        if arg == "tau":
+            bads += [(v, E_TAU) for v in OUT_OF_RANGE["tau"]]
+        for bad, code in bads:
+            vals = [valid[a] for a in names]
+            vals[i] = bad
+            assert fn(c._state, *vals, ctypes.byref(u)) == code, (design, arg, bad)
+            assert u.value == -7777.0 and c.state_bytes() == before
+    vals = [valid[a] for a in names]
+    assert fn(None, *vals, ctypes.byref(u)) == E_NULL
+    assert fn(c._state, *vals, None) == E_NULL
+    assert fx(c._state, *vals, 4, ctypes.byref(u)) == E_FLAGS
+    assert c.state_bytes() == before and u.value == -7777.0
+    # the next valid call behaves exactly as if the bad calls never happened
+    twin = _ctrl(lib, design)
+    assert twin.state_bytes() == before
+    assert c.step(*vals[:2], *(vals[2:] or [None])) == twin.step(*vals[:2], *(vals[2:] or [None]))
+    assert c.state_bytes() == twin.state_bytes()
+
+
+def test_reference_out_of_range_is_clamped_and_u_stays_in_range(lib):
+    for design in STEPS:
+        c = lib.controller(design, 0.5, 0.5)
+        for r in (-5.0, 3.0, 1.3174044156, -1e30, 1e30):
+            u = c.step(0.5, r, 0.004)
+            assert c.status & CLAMPED and lib.u_range[0] <= u <= lib.u_range[1]
+            assert lib.alpha_range[0] <= c.state["alpha"] <= lib.alpha_range[1]
+
+
+def test_no_windup_while_saturated(lib):
+    """Conditional integration: while u sits at U_MAX the integral action never grows, at
+    U_MIN never shrinks (r constant, so no bumpless shift moves it)."""
+    rng = np.random.default_rng(5)
+    lo, hi = lib.u_range
+    for design in STEPS:
+        c = lib.controller(design, 0.5, 0.5)
+        seen = set()
+        for k in range(3000):
+            w0 = c.state["w"]
+            u = c.step(0.5 + 0.3 * rng.standard_normal(), 0.5, 0.004)
+            w1 = c.state["w"]
+            if u == hi:
+                assert w1 <= w0, (design, k)
+                seen.add("hi")
+            elif u == lo:
+                assert w1 >= w0, (design, k)
+                seen.add("lo")
+        assert seen == {"hi", "lo"}
+        assert abs(c.state["w"]) < 1.0
+
+
+def test_no_measurement_and_command_lost(lib):
+    c = _ctrl(lib, "tv")
+    u = c.step(float("nan"), 0.5, 0.004, measured=False)
+    assert c.status & PREDICTED and math.isfinite(u)
+    w = c.state["w"]
+    c.step(float("nan"), 0.5, 0.004, measured=False)
+    assert c.state["w"] == w                                  # integral held without samples
+    s0 = c.state
+    c.command_lost()
+    s1 = c.state
+    d = s0["u_held"] - s0["u_last"]
+    np.testing.assert_allclose(s1["xhat"][:2], s0["xhat"][:2] + s0["g0"] * d, rtol=1e-6, atol=1e-12)
+    assert s1["u_last"] == s0["u_held"]
+    c.command_lost()                                          # idempotent
+    assert c.state_bytes() == c.state_bytes() and c.state["xhat"][0] == s1["xhat"][0]
+    assert lib._command_lost(None) == E_NULL
+
+
+def test_reference_backend_follows_fault_api():
+    C, R = Library("ce152"), ReferenceLibrary("ce152")
+    a, b = C.controller("ndc", 0.3, 0.3), R.controller("ndc", 0.3, 0.3)
+    for k in range(60):
+        measured = k % 7 != 3
+        ua, ub = a.step(0.3 + 0.001 * k, 0.35, None, measured), b.step(0.3 + 0.001 * k, 0.35, None, measured)
+        assert ua == pytest.approx(ub, rel=1e-10, abs=1e-12) and a.status == b.status
+        if k % 11 == 5:
+            a.command_lost()
+            b.command_lost()
+
+
+def test_faults_validation():
+    for kw, msg in (({"loss": 1.5}, "loss must be a probability"), ({"burst": 0}, "burst must be"),
+                    ({"late_policy": "x"}, "late_policy must be"), ({"noise": -1}, "noise must be")):
+        with pytest.raises(FaultError, match=msg):
+            Faults(**kw)
+    f = Faults(loss=0.1, burst=3, seed=1).draw(2000, T, np.full(2000, 0.004), np.full(2000, 0.004))
+    lost = ~np.isfinite(f["delay"])
+    runs = np.diff(np.flatnonzero(np.diff(np.r_[0, lost.astype(int), 0])))[::2]
+    assert lost.mean() == pytest.approx(1 - (1 - 0.1) ** 3, abs=0.05) and runs.min() >= 3
+
+
+def test_all_commands_lost_holds_the_last_one(ce152_model):
+    """Every command lost: the actuator keeps the equilibrium input of 0.3 whatever the
+    controller sends; the open-loop unstable ball creeps off it and hits a stop."""
+    ref = staircase(0.3, 0.4, 0.1, 0.25)
+    res = simulate(ce152_model, "tv", ref, 1.5, RandomDelay(0, 0.5 * T, 1), faults=Faults(loss=1.0))
+    res.kind = "steps"
+    assert np.max(np.abs(res.y[:30] - 0.3)) < 1e-6          # held input = u_ss(0.3)
+    assert np.ptp(res.u) > 0.01 and summary(res)["hit_stop"]
+
+
+def test_notifying_lost_commands_helps(ce152_model):
+    """command_lost: with 5 % lost commands, telling the controller never makes the IAE worse
+    and avoids the stop hits that happen without it (seed 3)."""
+    ref = staircase()
+    told, untold = [], []
+    for seed in (1, 2, 3):
+        for notify, acc in ((True, told), (False, untold)):
+            r = simulate(ce152_model, "digital", ref, ref.duration, NoDelay(),
+                         faults=Faults(loss=0.05, notify=notify, seed=seed))
+            r.kind = "steps"
+            acc.append(summary(r))
+    assert all(a["iae"] <= b["iae"] for a, b in zip(told, untold))
+    assert not any(a["hit_stop"] for a in told) and any(b["hit_stop"] for b in untold)
+
+
+#: The main figures of the robustness table (README), pinned at their grid level and the next.
+@pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.05, 0.1),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau prediction error |tau^ - tau| (uniform)", 1, 2),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 3, 4),
+    ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
+    ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
+    ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "sensor noise (std)", 0.0002, 0.0005),
+])
+def test_robustness_figures(ce152_model, design, net, sweep, ok_level, fail_level):
+    [sw] = [s for s in sweeps(T) if s.name == sweep]
+    ref = staircase()
+
+    def ok(level):
+        for seed in (1, 2, 3):
+            kw = sw.make(level, seed)
+            plant = NonlinearPlant(ce152_model.plant, T, param_scale=kw.get("scale"))
+            res = simulate(ce152_model, design, ref, ref.duration, net(seed), plant=plant,
+                           faults=kw.get("faults"))
+            if not tolerated(res):
+                return False
+        return True
+    assert ok(ok_level)
+    assert not ok(fail_level)
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_libfuzzer_under_sanitizers(tmp_path, real):
+    exe = tmp_path / "fuzz"
+    cc("-std=c99", "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
+       f"-DNCSGS_REAL={real}", f"-I{GENERATED}", ROOT / "tests" / "c" / "fuzz_api.c",
+       GENERATED / "ncsgs_ce152.c", "-lm", "-o", exe, compiler="clang")
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    runs = int(os.environ.get("NCSGS_FUZZ_RUNS", "500000"))
+    r = subprocess.run([str(exe), f"-runs={runs}", "-max_len=2000", "-seed=1", "-print_final_stats=1",
+                        str(corpus)], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"stat::number_of_executed_units: {runs}" in r.stderr
+    assert "ERROR" not in r.stderr and "runtime error" not in r.stderr
+
+
+def test_cppcheck_and_clang_tidy_are_clean():
+    r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
+                        "--std=c99", "--error-exitcode=1", "--inline-suppr", "--quiet",
+                        f"-I{GENERATED}", str(GENERATED / "ncsgs_ce152.c")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    for real in ("double", "float"):
+        r = subprocess.run([require("clang-tidy"), "-header-filter=.*ncsgs_.*",
+                            str(GENERATED / "ncsgs_ce152.c"), "--", "-std=c99",
+                            f"-DNCSGS_REAL={real}", f"-I{GENERATED}"],
+                           capture_output=True, text=True, cwd=ROOT)
+        assert r.returncode == 0 and "warning:" not in r.stdout, r.stdout[-3000:]
+
+
+def test_cli_missing_compiler(tmp_path):
+    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
+    env = {"PATH": str(tmp_path), "NCSGS_CACHE": str(tmp_path / "cache"), "HOME": str(tmp_path)}
+    r = subprocess.run([ncsgs, "simulate", "steps", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 2 and "no C compiler found" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
