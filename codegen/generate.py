@@ -83,6 +83,25 @@ def lin_assignments(model: Model):
                          ("c1", lin["c1"]), ("x1ss", x1s), ("uss", us))]
 
 
+def series_terms(model: Model, eps: float) -> int:
+    """Terms of the ZOH-integral series (numeric.zoh_integral) enough for ``eps``.
+
+    The series runs where |a2| t^2 < SERIES_THRESHOLD; its terms are bounded by
+    s^n / n! with s = sqrt(SERIES_THRESHOLD) + 2 max |lambda| T over the design range.
+    """
+    import math
+
+    import numpy as np
+    lo, hi = model.plant.alpha_range
+    lam = max(abs(float(model.linearisation(a)[0])) / 2 for a in np.linspace(lo, hi, 21))
+    s = math.sqrt(SERIES_THRESHOLD) + 2 * lam * model.spec.T
+    n, term = 1, s
+    while term > eps / 16:
+        n += 1
+        term *= s / n
+    return min(n, SERIES_TERMS)
+
+
 def generate(model: Model, real: str = "double") -> dict:
     """Return ``{filename: text}`` of the C library for ``model`` (see module doc)."""
     if real not in REALS:
@@ -97,7 +116,9 @@ def generate(model: Model, real: str = "double") -> dict:
         ops=ops,
         lin=cse_block(lin_assignments(model)),
         kernels={name: cse_block(a) for name, a in kernels.items()},
-        series_threshold=repr(SERIES_THRESHOLD), series_terms=SERIES_TERMS,
+        series_threshold=repr(SERIES_THRESHOLD),
+        series_terms_double=series_terms(model, 2.0**-53),
+        series_terms_float=series_terms(model, 2.0**-24),
     )
     files = {
         f"{prefix}.h": templates.header(ctx),

@@ -84,7 +84,14 @@ typedef NCSGS_REAL ncsgs_real;
 #define {P}_U_MIN     NCSGS_LIT({float(ulo)!r})
 #define {P}_U_MAX     NCSGS_LIT({float(uhi)!r})
 
-/* Sizes: state-feedback gain K/L and observer gain H of each design. */
+/* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
+   alpha-only cache; terms of the ZOH-integral series in this precision. */
+#define {P}_NOP 23
+#if NCSGS_SINGLE
+#define {P}_SERIES_TERMS {ctx['series_terms_float']}
+#else
+#define {P}_SERIES_TERMS {ctx['series_terms_double']}
+#endif
 #define {P}_NK_CONTINUOUS 3
 #define {P}_NH_CONTINUOUS 2
 #define {P}_NK_DIGITAL    3
@@ -156,6 +163,9 @@ struct {p}_ctrl {{
     ncsgs_real g0[2];     /* Gd0 of the last step (digital: Gamma; ndc: 0) */
     ncsgs_real u_last;    /* the last command sent */
     ncsgs_real u_held;    /* the command in force before it */
+    /* internal cache of everything that depends on alpha only (valid for `alpha`) */
+    ncsgs_real op[{P}_NOP];
+    int32_t op_design;
 }};
 typedef struct {p}_ctrl {p}_ctrl;
 
@@ -212,6 +222,7 @@ def source(ctx) -> str:
 
 #if NCSGS_SINGLE
 #define NCSGS_EXP expf
+#define NCSGS_EXPM1 expm1f
 #define NCSGS_SQRT sqrtf
 #define NCSGS_SIN sinf
 #define NCSGS_COS cosf
@@ -226,6 +237,7 @@ def source(ctx) -> str:
 #define NCSGS_POW powf
 #else
 #define NCSGS_EXP exp
+#define NCSGS_EXPM1 expm1
 #define NCSGS_SQRT sqrt
 #define NCSGS_SIN sin
 #define NCSGS_COS cos
@@ -250,15 +262,29 @@ static void {p}_lin(ncsgs_real a, {p}_lin_t *m)
 {ctx['lin']}
 }}
 
-/* c = cosh(sqrt(q) t), s = sinh(sqrt(q) t)/sqrt(q): entire in q (q < 0: cos, sin). */
-static void {p}_chs(ncsgs_real q, ncsgs_real t, ncsgs_real *c, ncsgs_real *s)
+/* Layout of the operating-point data (ctrl.op): everything that depends on alpha only. */
+enum {{
+    {P}_OP_A1, {P}_OP_A2, {P}_OP_B2, {P}_OP_C1, {P}_OP_X1SS, {P}_OP_USS,
+    {P}_OP_LAM,                   /* lambda = a1/2 */
+    {P}_OP_Q,                     /* q = psi^2 = lambda^2 - a2 */
+    {P}_OP_R,                     /* sqrt(|q|) */
+    {P}_OP_ET,                    /* e^(-lambda T) */
+    {P}_OP_PHI = 10,              /* Phi(T), 4 */
+    {P}_OP_GAM = 14,              /* Gamma(T), 2 */
+    {P}_OP_K = 16,                /* digital/ndc: L1, L2, Ld, La */
+    {P}_OP_H = 20                 /* digital/ndc: H, 3 */
+}};
+
+/* c = cosh(r t), s = sinh(r t)/r for q > 0 (r = sqrt(q)), from one expm1 without
+   cancellation; cos and sin for q < 0; 1 and t at q = 0.  Entire in q. */
+static void {p}_chs(ncsgs_real q, ncsgs_real r, ncsgs_real t, ncsgs_real *c, ncsgs_real *s)
 {{
     if (q > NCSGS_LIT(0.0)) {{
-        const ncsgs_real r = NCSGS_SQRT(q);
-        *c = NCSGS_COSH(r * t);
-        *s = NCSGS_SINH(r * t) / r;
+        const ncsgs_real em = NCSGS_EXPM1(r * t);
+        const ncsgs_real den = NCSGS_LIT(2.0) * (NCSGS_LIT(1.0) + em);
+        *c = NCSGS_LIT(1.0) + em * em / den;
+        *s = em * (NCSGS_LIT(2.0) + em) / (den * r);
     }} else if (q < NCSGS_LIT(0.0)) {{
-        const ncsgs_real r = NCSGS_SQRT(-q);
         *c = NCSGS_COS(r * t);
         *s = NCSGS_SIN(r * t) / r;
     }} else {{
@@ -269,7 +295,8 @@ static void {p}_chs(ncsgs_real q, ncsgs_real t, ncsgs_real *c, ncsgs_real *s)
 
 /* I(t) = int_0^t e^(-lam s) S(q, s) ds = (1 - Phi11(t))/a2, with E = e^(-lam t),
    c, s = chs(q, t).  Summed as a series where the closed form would cancel:
-   w_(n+2) = -2 lam t w_(n+1)/(n+2) - a2 t^2 w_n/((n+1)(n+2)), I = t sum w_n/(n+1). */
+   w_(n+2) = -2 lam t w_(n+1)/(n+2) - a2 t^2 w_n/((n+1)(n+2)), I = t sum w_n/(n+1);
+   the number of terms is fixed at generation for this plant and precision. */
 static ncsgs_real {p}_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
                              ncsgs_real E, ncsgs_real c, ncsgs_real s)
 {{
@@ -279,7 +306,7 @@ static ncsgs_real {p}_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }}
     acc = NCSGS_LIT(0.5) * w;
-    for (i = 0; i < {ctx['series_terms'] - 1}; ++i) {{
+    for (i = 0; i < {P}_SERIES_TERMS; ++i) {{
         const ncsgs_real w_next = (NCSGS_LIT(-2.0) * lam * t * w) / (n + NCSGS_LIT(2.0))
             - a2 * t * t * w_prev / ((n + NCSGS_LIT(1.0)) * (n + NCSGS_LIT(2.0)));
         w_prev = w;
@@ -290,28 +317,53 @@ static ncsgs_real {p}_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
     return t * acc;
 }}
 
-/* Phi(t) = e^(A t) (row-major) and Gamma(t) = int_0^t e^(A s) ds B, (3.8)-(3.9). */
-static void {p}_phigam(const {p}_lin_t *m, ncsgs_real t, ncsgs_real Phi[4], ncsgs_real G[2])
+/* Phi(t) = e^(A t) (row-major) and Gamma(t) = int_0^t e^(A s) ds B, (3.8)-(3.9),
+   given E = e^(-lambda t). */
+static void {p}_phigam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E, ncsgs_real Phi[4],
+                       ncsgs_real G[2])
 {{
-    const ncsgs_real lam = NCSGS_LIT(0.5) * m->a1;
-    const ncsgs_real q = lam * lam - m->a2;
-    const ncsgs_real E = NCSGS_EXP(-lam * t);
+    const ncsgs_real lam = op[{P}_OP_LAM], a2 = op[{P}_OP_A2], b2 = op[{P}_OP_B2];
     ncsgs_real c, s;
-    {p}_chs(q, t, &c, &s);
+    {p}_chs(op[{P}_OP_Q], op[{P}_OP_R], t, &c, &s);
     Phi[0] = E * (c + lam * s);
     Phi[1] = E * s;
-    Phi[2] = -m->a2 * E * s;
+    Phi[2] = -a2 * E * s;
     Phi[3] = E * (c - lam * s);
-    G[0] = m->b2 * {p}_zohint(lam, m->a2, t, E, c, s);
-    G[1] = m->b2 * E * s;
+    G[0] = b2 * {p}_zohint(lam, a2, t, E, c, s);
+    G[1] = b2 * E * s;
 }}
 
-/* Gd0 = Gamma(T - tau), Gd1 = Phi(T - tau) Gamma(tau): no cancellation as tau -> 0, (4.11)-(4.12). */
-static void {p}_delay(const {p}_lin_t *m, ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
+/* The alpha-only data: linearisation, lambda, q, sqrt|q|, e^(-lambda T), Phi(T), Gamma(T). */
+static void {p}_op_point(ncsgs_real a, ncsgs_real op[])
 {{
+    {p}_lin_t m;
+    ncsgs_real lam, q;
+    int i;
+    {p}_lin(a, &m);
+    for (i = {P}_OP_K; i < {P}_NOP; ++i) op[i] = NCSGS_LIT(0.0);     /* gains: see op_gains */
+    lam = NCSGS_LIT(0.5) * m.a1;
+    q = lam * lam - m.a2;
+    op[{P}_OP_A1] = m.a1;
+    op[{P}_OP_A2] = m.a2;
+    op[{P}_OP_B2] = m.b2;
+    op[{P}_OP_C1] = m.c1;
+    op[{P}_OP_X1SS] = m.x1ss;
+    op[{P}_OP_USS] = m.uss;
+    op[{P}_OP_LAM] = lam;
+    op[{P}_OP_Q] = q;
+    op[{P}_OP_R] = NCSGS_SQRT(NCSGS_FABS(q));
+    op[{P}_OP_ET] = NCSGS_EXP(-lam * {P}_TS);
+    {p}_phigam(op, {P}_TS, op[{P}_OP_ET], op + {P}_OP_PHI, op + {P}_OP_GAM);
+}}
+
+/* Gd0 = Gamma(T - tau), Gd1 = Phi(T - tau) Gamma(tau): no cancellation as tau -> 0,
+   (4.11)-(4.12).  e^(-lambda (T - tau)) = e^(-lambda T) / e^(-lambda tau): one exp. */
+static void {p}_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
+{{
+    const ncsgs_real Et = NCSGS_EXP(-op[{P}_OP_LAM] * tau);
     ncsgs_real Pr[4], Pt[4], Gt[2];
-    {p}_phigam(m, {P}_TS - tau, Pr, D0);
-    {p}_phigam(m, tau, Pt, Gt);
+    {p}_phigam(op, {P}_TS - tau, op[{P}_OP_ET] / Et, Pr, D0);
+    {p}_phigam(op, tau, Et, Pt, Gt);
     D1[0] = Pr[0] * Gt[0] + Pr[1] * Gt[1];
     D1[1] = Pr[2] * Gt[0] + Pr[3] * Gt[1];
 }}
@@ -333,30 +385,27 @@ static ncsgs_real {p}_clamp(ncsgs_real v, ncsgs_real lo, ncsgs_real hi)
 
 int {p}_zoh(ncsgs_real alpha, ncsgs_real Phi[4], ncsgs_real Gamma[2])
 {{
-    {p}_lin_t m;
-    ncsgs_real P[4], G[2];
+    ncsgs_real op[{P}_NOP];
     int i;
     if (!Phi || !Gamma) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    {p}_lin(alpha, &m);
-    {p}_phigam(&m, {P}_TS, P, G);
-    for (i = 0; i < 4; ++i) Phi[i] = P[i];
-    Gamma[0] = G[0];
-    Gamma[1] = G[1];
+    {p}_op_point(alpha, op);
+    for (i = 0; i < 4; ++i) Phi[i] = op[{P}_OP_PHI + i];
+    Gamma[0] = op[{P}_OP_GAM];
+    Gamma[1] = op[{P}_OP_GAM + 1];
     return NCSGS_OK;
 }}
 
 int {p}_delay_input(ncsgs_real alpha, ncsgs_real tau, ncsgs_real Gd0[2], ncsgs_real Gd1[2])
 {{
-    {p}_lin_t m;
-    ncsgs_real D0[2], D1[2];
+    ncsgs_real op[{P}_NOP], D0[2], D1[2];
     if (!Gd0 || !Gd1) return NCSGS_E_NULL;
     if (!isfinite(alpha) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > {P}_TS) return NCSGS_E_TAU;
-    {p}_lin(alpha, &m);
-    {p}_delay(&m, tau, D0, D1);
+    {p}_op_point(alpha, op);
+    {p}_delay(op, tau, D0, D1);
     Gd0[0] = D0[0];
     Gd0[1] = D0[1];
     Gd1[0] = D1[0];
@@ -380,14 +429,12 @@ int {p}_gains_continuous(ncsgs_real alpha, ncsgs_real K[3], ncsgs_real H[2])
 
 int {p}_gains_digital(ncsgs_real alpha, ncsgs_real L[3], ncsgs_real H[2])
 {{
-    {p}_lin_t m;
-    ncsgs_real P[4], G[2], k[3], h[2];
+    ncsgs_real op[{P}_NOP], k[3], h[2];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    {p}_lin(alpha, &m);
-    {p}_phigam(&m, {P}_TS, P, G);
-    {p}_k_digital(P, G, m.c1, k, h);
+    {p}_op_point(alpha, op);
+    {p}_k_digital(op + {P}_OP_PHI, op + {P}_OP_GAM, op[{P}_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2];
     H[0] = h[0]; H[1] = h[1];
     return NCSGS_OK;
@@ -395,14 +442,12 @@ int {p}_gains_digital(ncsgs_real alpha, ncsgs_real L[3], ncsgs_real H[2])
 
 int {p}_gains_ndc(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[3])
 {{
-    {p}_lin_t m;
-    ncsgs_real P[4], G[2], k[4], h[3];
+    ncsgs_real op[{P}_NOP], k[4], h[3];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    {p}_lin(alpha, &m);
-    {p}_phigam(&m, {P}_TS, P, G);
-    {p}_k_ndc(P, G, m.c1, k, h);
+    {p}_op_point(alpha, op);
+    {p}_k_ndc(op + {P}_OP_PHI, op + {P}_OP_GAM, op[{P}_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -410,16 +455,14 @@ int {p}_gains_ndc(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[3])
 
 int {p}_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsgs_real H[3])
 {{
-    {p}_lin_t m;
-    ncsgs_real P[4], G[2], D0[2], D1[2], k[4], h[3];
+    ncsgs_real op[{P}_NOP], D0[2], D1[2], k[4], h[3];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > {P}_TS) return NCSGS_E_TAU;
-    {p}_lin(alpha, &m);
-    {p}_phigam(&m, {P}_TS, P, G);
-    {p}_delay(&m, tau, D0, D1);
-    {p}_k_tv(P, D0, D1, m.c1, k, h);
+    {p}_op_point(alpha, op);
+    {p}_delay(op, tau, D0, D1);
+    {p}_k_tv(op + {P}_OP_PHI, D0, D1, op[{P}_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -434,37 +477,58 @@ size_t {p}_ctrl_size(void)
 
 int {p}_init({p}_ctrl *c, ncsgs_real y0, ncsgs_real r0)
 {{
-    {p}_lin_t m;
-    ncsgs_real a;
+    ncsgs_real op[{P}_NOP], a;
+    int i;
     if (!c) return NCSGS_E_NULL;
     if (!isfinite(y0) || !isfinite(r0)) return NCSGS_E_NONFINITE;
     a = {p}_clamp(r0, {P}_ALPHA_MIN, {P}_ALPHA_MAX);
-    {p}_lin(a, &m);
-    c->xhat[0] = m.x1ss + (y0 - a) / m.c1;
+    {p}_op_point(a, op);
+    c->xhat[0] = op[{P}_OP_X1SS] + (y0 - a) / op[{P}_OP_C1];
     c->xhat[1] = NCSGS_LIT(0.0);
-    c->xhat[2] = m.uss;
+    c->xhat[2] = op[{P}_OP_USS];
     c->w = NCSGS_LIT(0.0);
     c->alpha = a;
-    c->x1ss = m.x1ss;
-    c->uss = m.uss;
+    c->x1ss = op[{P}_OP_X1SS];
+    c->uss = op[{P}_OP_USS];
     c->g0[0] = NCSGS_LIT(0.0);
     c->g0[1] = NCSGS_LIT(0.0);
-    c->u_last = m.uss;
-    c->u_held = m.uss;
+    c->u_last = op[{P}_OP_USS];
+    c->u_held = op[{P}_OP_USS];
+    for (i = 0; i < {P}_NOP; ++i) c->op[i] = op[i];
+    c->op_design = -1;            /* no gains cached yet */
     return a != r0 ? NCSGS_CLAMPED : NCSGS_OK;
 }}
 
 enum {{ {P}_DIGITAL, {P}_NDC, {P}_TV }};
 
+/* Gains of the time-invariant designs at the operating point, into op[K..], op[H..]. */
+static void {p}_op_gains(ncsgs_real op[], int design)
+{{
+    if (design == {P}_DIGITAL) {{
+        ncsgs_real k[3], h[2];
+        {p}_k_digital(op + {P}_OP_PHI, op + {P}_OP_GAM, op[{P}_OP_C1], k, h);
+        op[{P}_OP_K] = k[0];
+        op[{P}_OP_K + 1] = k[1];
+        op[{P}_OP_K + 2] = NCSGS_LIT(0.0);     /* no delay state */
+        op[{P}_OP_K + 3] = k[2];               /* La */
+        op[{P}_OP_H] = h[0];
+        op[{P}_OP_H + 1] = h[1];
+        op[{P}_OP_H + 2] = NCSGS_LIT(0.0);
+    }} else if (design == {P}_NDC) {{
+        {p}_k_ndc(op + {P}_OP_PHI, op + {P}_OP_GAM, op[{P}_OP_C1], op + {P}_OP_K, op + {P}_OP_H);
+    }}
+}}
+
 static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int design,
                     unsigned flags, ncsgs_real *u)
 {{
-    {p}_lin_t m;
-    ncsgs_real P[4], G[2], D0[2], D1[2], L[4], H[3];
-    ncsgs_real a, L1, L2, Ld, La, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup;
-    ncsgs_real x1n, x2n, upn;
+    ncsgs_real fresh[{P}_NOP];
+    const ncsgs_real *op, *L, *H, *D0, *D1;
+    ncsgs_real Ltv[4], Htv[3], D0tv[2], D1tv[2];
+    static const ncsgs_real zero2[2] = {{NCSGS_LIT(0.0), NCSGS_LIT(0.0)}};
+    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn;
     const int measured = !(flags & NCSGS_NO_MEASUREMENT);
-    int status = measured ? NCSGS_OK : NCSGS_PREDICTED;
+    int status = measured ? NCSGS_OK : NCSGS_PREDICTED, cached;
     if (!c || !u) return NCSGS_E_NULL;
     if (flags & ~NCSGS_NO_MEASUREMENT) return NCSGS_E_FLAGS;
     if ((measured && !isfinite(y)) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
@@ -472,47 +536,50 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     a = {p}_clamp(r, {P}_ALPHA_MIN, {P}_ALPHA_MAX);
     if (a != r) status |= NCSGS_CLAMPED;
 
-    {p}_lin(a, &m);
-    {p}_phigam(&m, {P}_TS, P, G);
-    if (design == {P}_DIGITAL) {{
-        {p}_k_digital(P, G, m.c1, L, H);
-        L[3] = L[2];                 /* La */
-        L[2] = NCSGS_LIT(0.0);       /* no delay state */
-        H[2] = NCSGS_LIT(0.0);
-        D0[0] = G[0]; D0[1] = G[1];
-        D1[0] = NCSGS_LIT(0.0); D1[1] = NCSGS_LIT(0.0);
-    }} else if (design == {P}_NDC) {{
-        {p}_k_ndc(P, G, m.c1, L, H);
-        D0[0] = NCSGS_LIT(0.0); D0[1] = NCSGS_LIT(0.0);
-        D1[0] = G[0]; D1[1] = G[1];
+    /* alpha-only data from the cache when alpha (and the design) did not change */
+    cached = a == c->alpha && (c->op_design == design || design == {P}_TV);
+    if (cached) {{
+        op = c->op;
     }} else {{
-        {p}_delay(&m, tau, D0, D1);
-        {p}_k_tv(P, D0, D1, m.c1, L, H);
+        {p}_op_point(a, fresh);
+        {p}_op_gains(fresh, design);
+        op = fresh;
     }}
-    L1 = L[0]; L2 = L[1]; Ld = L[2]; La = L[3];
+    if (design == {P}_TV) {{
+        {p}_delay(op, tau, D0tv, D1tv);
+        {p}_k_tv(op + {P}_OP_PHI, D0tv, D1tv, op[{P}_OP_C1], Ltv, Htv);
+        L = Ltv; H = Htv; D0 = D0tv; D1 = D1tv;
+    }} else {{
+        L = op + {P}_OP_K;
+        H = op + {P}_OP_H;
+        D0 = design == {P}_DIGITAL ? op + {P}_OP_GAM : zero2;
+        D1 = design == {P}_DIGITAL ? zero2 : op + {P}_OP_GAM;
+    }}
 
     /* bumpless move of the operating point: the reference acts through w only */
-    w = c->w + (c->uss - m.uss) * (NCSGS_LIT(1.0) + Ld) + L1 * (c->x1ss - m.x1ss);
+    w = c->w + (c->uss - op[{P}_OP_USS]) * (NCSGS_LIT(1.0) + L[2])
+        + L[0] * (c->x1ss - op[{P}_OP_X1SS]);
 
-    dx1 = c->xhat[0] - m.x1ss;
+    dx1 = c->xhat[0] - op[{P}_OP_X1SS];
     dx2 = c->xhat[1];
-    dup = c->xhat[2] - m.uss;
-    u_raw = m.uss - L1 * dx1 - L2 * dx2 - Ld * dup + w;
+    dup = c->xhat[2] - op[{P}_OP_USS];
+    u_raw = op[{P}_OP_USS] - L[0] * dx1 - L[1] * dx2 - L[2] * dup + w;
     u_cmd = {p}_clamp(u_raw, {P}_U_MIN, {P}_U_MAX);
     if (u_cmd != u_raw) status |= NCSGS_CLAMPED;
 
     /* integral action with anti-windup (conditional integration); held without a sample */
-    inc = measured ? -La * (y - a) : NCSGS_LIT(0.0);
+    inc = measured ? -L[3] * (y - a) : NCSGS_LIT(0.0);
     if ((u_raw > {P}_U_MAX && inc > NCSGS_LIT(0.0)) || (u_raw < {P}_U_MIN && inc < NCSGS_LIT(0.0))) {{
         inc = NCSGS_LIT(0.0);
     }}
     w += inc;
 
     /* observer (prediction form), deviations about the current operating point */
-    e = measured ? y - a - m.c1 * dx1 : NCSGS_LIT(0.0);
-    du = u_cmd - m.uss;
-    x1n = m.x1ss + P[0] * dx1 + P[1] * dx2 + D1[0] * dup + D0[0] * du + H[0] * e;
-    x2n = P[2] * dx1 + P[3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
+    e = measured ? y - a - op[{P}_OP_C1] * dx1 : NCSGS_LIT(0.0);
+    du = u_cmd - op[{P}_OP_USS];
+    x1n = op[{P}_OP_X1SS] + op[{P}_OP_PHI] * dx1 + op[{P}_OP_PHI + 1] * dx2 + D1[0] * dup
+        + D0[0] * du + H[0] * e;
+    x2n = op[{P}_OP_PHI + 2] * dx1 + op[{P}_OP_PHI + 3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
     upn = u_cmd + H[2] * e;
     if (!isfinite(u_cmd) || !isfinite(x1n) || !isfinite(x2n) || !isfinite(upn) || !isfinite(w)) {{
         return NCSGS_E_NONFINITE;    /* cannot happen for finite input in range; no state change */
@@ -522,12 +589,17 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     c->xhat[2] = upn;
     c->w = w;
     c->alpha = a;
-    c->x1ss = m.x1ss;
-    c->uss = m.uss;
+    c->x1ss = op[{P}_OP_X1SS];
+    c->uss = op[{P}_OP_USS];
     c->g0[0] = D0[0];
     c->g0[1] = D0[1];
     c->u_held = c->u_last;
     c->u_last = u_cmd;
+    if (!cached) {{
+        int i;
+        for (i = 0; i < {P}_NOP; ++i) c->op[i] = fresh[i];
+        c->op_design = design;
+    }}
     *u = u_cmd;
     return status;
 }}

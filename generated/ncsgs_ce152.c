@@ -17,6 +17,7 @@
 
 #if NCSGS_SINGLE
 #define NCSGS_EXP expf
+#define NCSGS_EXPM1 expm1f
 #define NCSGS_SQRT sqrtf
 #define NCSGS_SIN sinf
 #define NCSGS_COS cosf
@@ -31,6 +32,7 @@
 #define NCSGS_POW powf
 #else
 #define NCSGS_EXP exp
+#define NCSGS_EXPM1 expm1
 #define NCSGS_SQRT sqrt
 #define NCSGS_SIN sin
 #define NCSGS_COS cos
@@ -63,15 +65,29 @@ static void ncsgs_ce152_lin(ncsgs_real a, ncsgs_ce152_lin_t *m)
     m->uss = -NCSGS_LIT(1.4898783198125199e-13)*t0*t2;
 }
 
-/* c = cosh(sqrt(q) t), s = sinh(sqrt(q) t)/sqrt(q): entire in q (q < 0: cos, sin). */
-static void ncsgs_ce152_chs(ncsgs_real q, ncsgs_real t, ncsgs_real *c, ncsgs_real *s)
+/* Layout of the operating-point data (ctrl.op): everything that depends on alpha only. */
+enum {
+    NCSGS_CE152_OP_A1, NCSGS_CE152_OP_A2, NCSGS_CE152_OP_B2, NCSGS_CE152_OP_C1, NCSGS_CE152_OP_X1SS, NCSGS_CE152_OP_USS,
+    NCSGS_CE152_OP_LAM,                   /* lambda = a1/2 */
+    NCSGS_CE152_OP_Q,                     /* q = psi^2 = lambda^2 - a2 */
+    NCSGS_CE152_OP_R,                     /* sqrt(|q|) */
+    NCSGS_CE152_OP_ET,                    /* e^(-lambda T) */
+    NCSGS_CE152_OP_PHI = 10,              /* Phi(T), 4 */
+    NCSGS_CE152_OP_GAM = 14,              /* Gamma(T), 2 */
+    NCSGS_CE152_OP_K = 16,                /* digital/ndc: L1, L2, Ld, La */
+    NCSGS_CE152_OP_H = 20                 /* digital/ndc: H, 3 */
+};
+
+/* c = cosh(r t), s = sinh(r t)/r for q > 0 (r = sqrt(q)), from one expm1 without
+   cancellation; cos and sin for q < 0; 1 and t at q = 0.  Entire in q. */
+static void ncsgs_ce152_chs(ncsgs_real q, ncsgs_real r, ncsgs_real t, ncsgs_real *c, ncsgs_real *s)
 {
     if (q > NCSGS_LIT(0.0)) {
-        const ncsgs_real r = NCSGS_SQRT(q);
-        *c = NCSGS_COSH(r * t);
-        *s = NCSGS_SINH(r * t) / r;
+        const ncsgs_real em = NCSGS_EXPM1(r * t);
+        const ncsgs_real den = NCSGS_LIT(2.0) * (NCSGS_LIT(1.0) + em);
+        *c = NCSGS_LIT(1.0) + em * em / den;
+        *s = em * (NCSGS_LIT(2.0) + em) / (den * r);
     } else if (q < NCSGS_LIT(0.0)) {
-        const ncsgs_real r = NCSGS_SQRT(-q);
         *c = NCSGS_COS(r * t);
         *s = NCSGS_SIN(r * t) / r;
     } else {
@@ -82,7 +98,8 @@ static void ncsgs_ce152_chs(ncsgs_real q, ncsgs_real t, ncsgs_real *c, ncsgs_rea
 
 /* I(t) = int_0^t e^(-lam s) S(q, s) ds = (1 - Phi11(t))/a2, with E = e^(-lam t),
    c, s = chs(q, t).  Summed as a series where the closed form would cancel:
-   w_(n+2) = -2 lam t w_(n+1)/(n+2) - a2 t^2 w_n/((n+1)(n+2)), I = t sum w_n/(n+1). */
+   w_(n+2) = -2 lam t w_(n+1)/(n+2) - a2 t^2 w_n/((n+1)(n+2)), I = t sum w_n/(n+1);
+   the number of terms is fixed at generation for this plant and precision. */
 static ncsgs_real ncsgs_ce152_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
                              ncsgs_real E, ncsgs_real c, ncsgs_real s)
 {
@@ -92,7 +109,7 @@ static ncsgs_real ncsgs_ce152_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }
     acc = NCSGS_LIT(0.5) * w;
-    for (i = 0; i < 29; ++i) {
+    for (i = 0; i < NCSGS_CE152_SERIES_TERMS; ++i) {
         const ncsgs_real w_next = (NCSGS_LIT(-2.0) * lam * t * w) / (n + NCSGS_LIT(2.0))
             - a2 * t * t * w_prev / ((n + NCSGS_LIT(1.0)) * (n + NCSGS_LIT(2.0)));
         w_prev = w;
@@ -103,28 +120,53 @@ static ncsgs_real ncsgs_ce152_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t
     return t * acc;
 }
 
-/* Phi(t) = e^(A t) (row-major) and Gamma(t) = int_0^t e^(A s) ds B, (3.8)-(3.9). */
-static void ncsgs_ce152_phigam(const ncsgs_ce152_lin_t *m, ncsgs_real t, ncsgs_real Phi[4], ncsgs_real G[2])
+/* Phi(t) = e^(A t) (row-major) and Gamma(t) = int_0^t e^(A s) ds B, (3.8)-(3.9),
+   given E = e^(-lambda t). */
+static void ncsgs_ce152_phigam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E, ncsgs_real Phi[4],
+                       ncsgs_real G[2])
 {
-    const ncsgs_real lam = NCSGS_LIT(0.5) * m->a1;
-    const ncsgs_real q = lam * lam - m->a2;
-    const ncsgs_real E = NCSGS_EXP(-lam * t);
+    const ncsgs_real lam = op[NCSGS_CE152_OP_LAM], a2 = op[NCSGS_CE152_OP_A2], b2 = op[NCSGS_CE152_OP_B2];
     ncsgs_real c, s;
-    ncsgs_ce152_chs(q, t, &c, &s);
+    ncsgs_ce152_chs(op[NCSGS_CE152_OP_Q], op[NCSGS_CE152_OP_R], t, &c, &s);
     Phi[0] = E * (c + lam * s);
     Phi[1] = E * s;
-    Phi[2] = -m->a2 * E * s;
+    Phi[2] = -a2 * E * s;
     Phi[3] = E * (c - lam * s);
-    G[0] = m->b2 * ncsgs_ce152_zohint(lam, m->a2, t, E, c, s);
-    G[1] = m->b2 * E * s;
+    G[0] = b2 * ncsgs_ce152_zohint(lam, a2, t, E, c, s);
+    G[1] = b2 * E * s;
 }
 
-/* Gd0 = Gamma(T - tau), Gd1 = Phi(T - tau) Gamma(tau): no cancellation as tau -> 0, (4.11)-(4.12). */
-static void ncsgs_ce152_delay(const ncsgs_ce152_lin_t *m, ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
+/* The alpha-only data: linearisation, lambda, q, sqrt|q|, e^(-lambda T), Phi(T), Gamma(T). */
+static void ncsgs_ce152_op_point(ncsgs_real a, ncsgs_real op[])
 {
+    ncsgs_ce152_lin_t m;
+    ncsgs_real lam, q;
+    int i;
+    ncsgs_ce152_lin(a, &m);
+    for (i = NCSGS_CE152_OP_K; i < NCSGS_CE152_NOP; ++i) op[i] = NCSGS_LIT(0.0);     /* gains: see op_gains */
+    lam = NCSGS_LIT(0.5) * m.a1;
+    q = lam * lam - m.a2;
+    op[NCSGS_CE152_OP_A1] = m.a1;
+    op[NCSGS_CE152_OP_A2] = m.a2;
+    op[NCSGS_CE152_OP_B2] = m.b2;
+    op[NCSGS_CE152_OP_C1] = m.c1;
+    op[NCSGS_CE152_OP_X1SS] = m.x1ss;
+    op[NCSGS_CE152_OP_USS] = m.uss;
+    op[NCSGS_CE152_OP_LAM] = lam;
+    op[NCSGS_CE152_OP_Q] = q;
+    op[NCSGS_CE152_OP_R] = NCSGS_SQRT(NCSGS_FABS(q));
+    op[NCSGS_CE152_OP_ET] = NCSGS_EXP(-lam * NCSGS_CE152_TS);
+    ncsgs_ce152_phigam(op, NCSGS_CE152_TS, op[NCSGS_CE152_OP_ET], op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM);
+}
+
+/* Gd0 = Gamma(T - tau), Gd1 = Phi(T - tau) Gamma(tau): no cancellation as tau -> 0,
+   (4.11)-(4.12).  e^(-lambda (T - tau)) = e^(-lambda T) / e^(-lambda tau): one exp. */
+static void ncsgs_ce152_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
+{
+    const ncsgs_real Et = NCSGS_EXP(-op[NCSGS_CE152_OP_LAM] * tau);
     ncsgs_real Pr[4], Pt[4], Gt[2];
-    ncsgs_ce152_phigam(m, NCSGS_CE152_TS - tau, Pr, D0);
-    ncsgs_ce152_phigam(m, tau, Pt, Gt);
+    ncsgs_ce152_phigam(op, NCSGS_CE152_TS - tau, op[NCSGS_CE152_OP_ET] / Et, Pr, D0);
+    ncsgs_ce152_phigam(op, tau, Et, Pt, Gt);
     D1[0] = Pr[0] * Gt[0] + Pr[1] * Gt[1];
     D1[1] = Pr[2] * Gt[0] + Pr[3] * Gt[1];
 }
@@ -313,30 +355,27 @@ static ncsgs_real ncsgs_ce152_clamp(ncsgs_real v, ncsgs_real lo, ncsgs_real hi)
 
 int ncsgs_ce152_zoh(ncsgs_real alpha, ncsgs_real Phi[4], ncsgs_real Gamma[2])
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real P[4], G[2];
+    ncsgs_real op[NCSGS_CE152_NOP];
     int i;
     if (!Phi || !Gamma) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    ncsgs_ce152_lin(alpha, &m);
-    ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
-    for (i = 0; i < 4; ++i) Phi[i] = P[i];
-    Gamma[0] = G[0];
-    Gamma[1] = G[1];
+    ncsgs_ce152_op_point(alpha, op);
+    for (i = 0; i < 4; ++i) Phi[i] = op[NCSGS_CE152_OP_PHI + i];
+    Gamma[0] = op[NCSGS_CE152_OP_GAM];
+    Gamma[1] = op[NCSGS_CE152_OP_GAM + 1];
     return NCSGS_OK;
 }
 
 int ncsgs_ce152_delay_input(ncsgs_real alpha, ncsgs_real tau, ncsgs_real Gd0[2], ncsgs_real Gd1[2])
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real D0[2], D1[2];
+    ncsgs_real op[NCSGS_CE152_NOP], D0[2], D1[2];
     if (!Gd0 || !Gd1) return NCSGS_E_NULL;
     if (!isfinite(alpha) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS) return NCSGS_E_TAU;
-    ncsgs_ce152_lin(alpha, &m);
-    ncsgs_ce152_delay(&m, tau, D0, D1);
+    ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_delay(op, tau, D0, D1);
     Gd0[0] = D0[0];
     Gd0[1] = D0[1];
     Gd1[0] = D1[0];
@@ -360,14 +399,12 @@ int ncsgs_ce152_gains_continuous(ncsgs_real alpha, ncsgs_real K[3], ncsgs_real H
 
 int ncsgs_ce152_gains_digital(ncsgs_real alpha, ncsgs_real L[3], ncsgs_real H[2])
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real P[4], G[2], k[3], h[2];
+    ncsgs_real op[NCSGS_CE152_NOP], k[3], h[2];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    ncsgs_ce152_lin(alpha, &m);
-    ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
-    ncsgs_ce152_k_digital(P, G, m.c1, k, h);
+    ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_k_digital(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2];
     H[0] = h[0]; H[1] = h[1];
     return NCSGS_OK;
@@ -375,14 +412,12 @@ int ncsgs_ce152_gains_digital(ncsgs_real alpha, ncsgs_real L[3], ncsgs_real H[2]
 
 int ncsgs_ce152_gains_ndc(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[3])
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real P[4], G[2], k[4], h[3];
+    ncsgs_real op[NCSGS_CE152_NOP], k[4], h[3];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
-    ncsgs_ce152_lin(alpha, &m);
-    ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
-    ncsgs_ce152_k_ndc(P, G, m.c1, k, h);
+    ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_k_ndc(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -390,16 +425,14 @@ int ncsgs_ce152_gains_ndc(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[3])
 
 int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsgs_real H[3])
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real P[4], G[2], D0[2], D1[2], k[4], h[3];
+    ncsgs_real op[NCSGS_CE152_NOP], D0[2], D1[2], k[4], h[3];
     if (!L || !H) return NCSGS_E_NULL;
     if (!isfinite(alpha) || !isfinite(tau)) return NCSGS_E_NONFINITE;
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS) return NCSGS_E_TAU;
-    ncsgs_ce152_lin(alpha, &m);
-    ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
-    ncsgs_ce152_delay(&m, tau, D0, D1);
-    ncsgs_ce152_k_tv(P, D0, D1, m.c1, k, h);
+    ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_delay(op, tau, D0, D1);
+    ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0, D1, op[NCSGS_CE152_OP_C1], k, h);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -414,37 +447,58 @@ size_t ncsgs_ce152_ctrl_size(void)
 
 int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0)
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real a;
+    ncsgs_real op[NCSGS_CE152_NOP], a;
+    int i;
     if (!c) return NCSGS_E_NULL;
     if (!isfinite(y0) || !isfinite(r0)) return NCSGS_E_NONFINITE;
     a = ncsgs_ce152_clamp(r0, NCSGS_CE152_ALPHA_MIN, NCSGS_CE152_ALPHA_MAX);
-    ncsgs_ce152_lin(a, &m);
-    c->xhat[0] = m.x1ss + (y0 - a) / m.c1;
+    ncsgs_ce152_op_point(a, op);
+    c->xhat[0] = op[NCSGS_CE152_OP_X1SS] + (y0 - a) / op[NCSGS_CE152_OP_C1];
     c->xhat[1] = NCSGS_LIT(0.0);
-    c->xhat[2] = m.uss;
+    c->xhat[2] = op[NCSGS_CE152_OP_USS];
     c->w = NCSGS_LIT(0.0);
     c->alpha = a;
-    c->x1ss = m.x1ss;
-    c->uss = m.uss;
+    c->x1ss = op[NCSGS_CE152_OP_X1SS];
+    c->uss = op[NCSGS_CE152_OP_USS];
     c->g0[0] = NCSGS_LIT(0.0);
     c->g0[1] = NCSGS_LIT(0.0);
-    c->u_last = m.uss;
-    c->u_held = m.uss;
+    c->u_last = op[NCSGS_CE152_OP_USS];
+    c->u_held = op[NCSGS_CE152_OP_USS];
+    for (i = 0; i < NCSGS_CE152_NOP; ++i) c->op[i] = op[i];
+    c->op_design = -1;            /* no gains cached yet */
     return a != r0 ? NCSGS_CLAMPED : NCSGS_OK;
 }
 
 enum { NCSGS_CE152_DIGITAL, NCSGS_CE152_NDC, NCSGS_CE152_TV };
 
+/* Gains of the time-invariant designs at the operating point, into op[K..], op[H..]. */
+static void ncsgs_ce152_op_gains(ncsgs_real op[], int design)
+{
+    if (design == NCSGS_CE152_DIGITAL) {
+        ncsgs_real k[3], h[2];
+        ncsgs_ce152_k_digital(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], k, h);
+        op[NCSGS_CE152_OP_K] = k[0];
+        op[NCSGS_CE152_OP_K + 1] = k[1];
+        op[NCSGS_CE152_OP_K + 2] = NCSGS_LIT(0.0);     /* no delay state */
+        op[NCSGS_CE152_OP_K + 3] = k[2];               /* La */
+        op[NCSGS_CE152_OP_H] = h[0];
+        op[NCSGS_CE152_OP_H + 1] = h[1];
+        op[NCSGS_CE152_OP_H + 2] = NCSGS_LIT(0.0);
+    } else if (design == NCSGS_CE152_NDC) {
+        ncsgs_ce152_k_ndc(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_K, op + NCSGS_CE152_OP_H);
+    }
+}
+
 static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int design,
                     unsigned flags, ncsgs_real *u)
 {
-    ncsgs_ce152_lin_t m;
-    ncsgs_real P[4], G[2], D0[2], D1[2], L[4], H[3];
-    ncsgs_real a, L1, L2, Ld, La, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup;
-    ncsgs_real x1n, x2n, upn;
+    ncsgs_real fresh[NCSGS_CE152_NOP];
+    const ncsgs_real *op, *L, *H, *D0, *D1;
+    ncsgs_real Ltv[4], Htv[3], D0tv[2], D1tv[2];
+    static const ncsgs_real zero2[2] = {NCSGS_LIT(0.0), NCSGS_LIT(0.0)};
+    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn;
     const int measured = !(flags & NCSGS_NO_MEASUREMENT);
-    int status = measured ? NCSGS_OK : NCSGS_PREDICTED;
+    int status = measured ? NCSGS_OK : NCSGS_PREDICTED, cached;
     if (!c || !u) return NCSGS_E_NULL;
     if (flags & ~NCSGS_NO_MEASUREMENT) return NCSGS_E_FLAGS;
     if ((measured && !isfinite(y)) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
@@ -452,47 +506,50 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     a = ncsgs_ce152_clamp(r, NCSGS_CE152_ALPHA_MIN, NCSGS_CE152_ALPHA_MAX);
     if (a != r) status |= NCSGS_CLAMPED;
 
-    ncsgs_ce152_lin(a, &m);
-    ncsgs_ce152_phigam(&m, NCSGS_CE152_TS, P, G);
-    if (design == NCSGS_CE152_DIGITAL) {
-        ncsgs_ce152_k_digital(P, G, m.c1, L, H);
-        L[3] = L[2];                 /* La */
-        L[2] = NCSGS_LIT(0.0);       /* no delay state */
-        H[2] = NCSGS_LIT(0.0);
-        D0[0] = G[0]; D0[1] = G[1];
-        D1[0] = NCSGS_LIT(0.0); D1[1] = NCSGS_LIT(0.0);
-    } else if (design == NCSGS_CE152_NDC) {
-        ncsgs_ce152_k_ndc(P, G, m.c1, L, H);
-        D0[0] = NCSGS_LIT(0.0); D0[1] = NCSGS_LIT(0.0);
-        D1[0] = G[0]; D1[1] = G[1];
+    /* alpha-only data from the cache when alpha (and the design) did not change */
+    cached = a == c->alpha && (c->op_design == design || design == NCSGS_CE152_TV);
+    if (cached) {
+        op = c->op;
     } else {
-        ncsgs_ce152_delay(&m, tau, D0, D1);
-        ncsgs_ce152_k_tv(P, D0, D1, m.c1, L, H);
+        ncsgs_ce152_op_point(a, fresh);
+        ncsgs_ce152_op_gains(fresh, design);
+        op = fresh;
     }
-    L1 = L[0]; L2 = L[1]; Ld = L[2]; La = L[3];
+    if (design == NCSGS_CE152_TV) {
+        ncsgs_ce152_delay(op, tau, D0tv, D1tv);
+        ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0tv, D1tv, op[NCSGS_CE152_OP_C1], Ltv, Htv);
+        L = Ltv; H = Htv; D0 = D0tv; D1 = D1tv;
+    } else {
+        L = op + NCSGS_CE152_OP_K;
+        H = op + NCSGS_CE152_OP_H;
+        D0 = design == NCSGS_CE152_DIGITAL ? op + NCSGS_CE152_OP_GAM : zero2;
+        D1 = design == NCSGS_CE152_DIGITAL ? zero2 : op + NCSGS_CE152_OP_GAM;
+    }
 
     /* bumpless move of the operating point: the reference acts through w only */
-    w = c->w + (c->uss - m.uss) * (NCSGS_LIT(1.0) + Ld) + L1 * (c->x1ss - m.x1ss);
+    w = c->w + (c->uss - op[NCSGS_CE152_OP_USS]) * (NCSGS_LIT(1.0) + L[2])
+        + L[0] * (c->x1ss - op[NCSGS_CE152_OP_X1SS]);
 
-    dx1 = c->xhat[0] - m.x1ss;
+    dx1 = c->xhat[0] - op[NCSGS_CE152_OP_X1SS];
     dx2 = c->xhat[1];
-    dup = c->xhat[2] - m.uss;
-    u_raw = m.uss - L1 * dx1 - L2 * dx2 - Ld * dup + w;
+    dup = c->xhat[2] - op[NCSGS_CE152_OP_USS];
+    u_raw = op[NCSGS_CE152_OP_USS] - L[0] * dx1 - L[1] * dx2 - L[2] * dup + w;
     u_cmd = ncsgs_ce152_clamp(u_raw, NCSGS_CE152_U_MIN, NCSGS_CE152_U_MAX);
     if (u_cmd != u_raw) status |= NCSGS_CLAMPED;
 
     /* integral action with anti-windup (conditional integration); held without a sample */
-    inc = measured ? -La * (y - a) : NCSGS_LIT(0.0);
+    inc = measured ? -L[3] * (y - a) : NCSGS_LIT(0.0);
     if ((u_raw > NCSGS_CE152_U_MAX && inc > NCSGS_LIT(0.0)) || (u_raw < NCSGS_CE152_U_MIN && inc < NCSGS_LIT(0.0))) {
         inc = NCSGS_LIT(0.0);
     }
     w += inc;
 
     /* observer (prediction form), deviations about the current operating point */
-    e = measured ? y - a - m.c1 * dx1 : NCSGS_LIT(0.0);
-    du = u_cmd - m.uss;
-    x1n = m.x1ss + P[0] * dx1 + P[1] * dx2 + D1[0] * dup + D0[0] * du + H[0] * e;
-    x2n = P[2] * dx1 + P[3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
+    e = measured ? y - a - op[NCSGS_CE152_OP_C1] * dx1 : NCSGS_LIT(0.0);
+    du = u_cmd - op[NCSGS_CE152_OP_USS];
+    x1n = op[NCSGS_CE152_OP_X1SS] + op[NCSGS_CE152_OP_PHI] * dx1 + op[NCSGS_CE152_OP_PHI + 1] * dx2 + D1[0] * dup
+        + D0[0] * du + H[0] * e;
+    x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
     upn = u_cmd + H[2] * e;
     if (!isfinite(u_cmd) || !isfinite(x1n) || !isfinite(x2n) || !isfinite(upn) || !isfinite(w)) {
         return NCSGS_E_NONFINITE;    /* cannot happen for finite input in range; no state change */
@@ -502,12 +559,17 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     c->xhat[2] = upn;
     c->w = w;
     c->alpha = a;
-    c->x1ss = m.x1ss;
-    c->uss = m.uss;
+    c->x1ss = op[NCSGS_CE152_OP_X1SS];
+    c->uss = op[NCSGS_CE152_OP_USS];
     c->g0[0] = D0[0];
     c->g0[1] = D0[1];
     c->u_held = c->u_last;
     c->u_last = u_cmd;
+    if (!cached) {
+        int i;
+        for (i = 0; i < NCSGS_CE152_NOP; ++i) c->op[i] = fresh[i];
+        c->op_design = design;
+    }
     *u = u_cmd;
     return status;
 }

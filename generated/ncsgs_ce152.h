@@ -62,7 +62,14 @@ typedef NCSGS_REAL ncsgs_real;
 #define NCSGS_CE152_U_MIN     NCSGS_LIT(0.0)
 #define NCSGS_CE152_U_MAX     NCSGS_LIT(0.5)
 
-/* Sizes: state-feedback gain K/L and observer gain H of each design. */
+/* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
+   alpha-only cache; terms of the ZOH-integral series in this precision. */
+#define NCSGS_CE152_NOP 23
+#if NCSGS_SINGLE
+#define NCSGS_CE152_SERIES_TERMS 10
+#else
+#define NCSGS_CE152_SERIES_TERMS 16
+#endif
 #define NCSGS_CE152_NK_CONTINUOUS 3
 #define NCSGS_CE152_NH_CONTINUOUS 2
 #define NCSGS_CE152_NK_DIGITAL    3
@@ -134,6 +141,9 @@ struct ncsgs_ce152_ctrl {
     ncsgs_real g0[2];     /* Gd0 of the last step (digital: Gamma; ndc: 0) */
     ncsgs_real u_last;    /* the last command sent */
     ncsgs_real u_held;    /* the command in force before it */
+    /* internal cache of everything that depends on alpha only (valid for `alpha`) */
+    ncsgs_real op[NCSGS_CE152_NOP];
+    int32_t op_design;
 };
 typedef struct ncsgs_ce152_ctrl ncsgs_ce152_ctrl;
 

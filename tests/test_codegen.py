@@ -40,6 +40,7 @@ def test_float_build_has_no_double_arithmetic(tmp_path):
     cc("-std=c99", "-O2", "-DNCSGS_REAL=float", f"-I{GENERATED}", "-c", C_FILE, "-o", obj)
     undefined = subprocess.run([require("nm"), "-u", obj], capture_output=True, text=True).stdout
     funcs = set(re.findall(r"\bU (\w+)", undefined))
+    funcs = {f for f in funcs if not f.startswith("mem")}     # the compiler may call memcpy
     assert funcs and all(f.endswith("f") for f in funcs), funcs
     asm = subprocess.run([require("objdump"), "-d", obj], capture_output=True, text=True).stdout
     assert not re.search(r"cvtss2sd|cvtsd2ss|\w+sd\s", asm), "double instructions in float build"
@@ -54,7 +55,7 @@ def test_embedded_rules():
     # no mutable state outside the caller's struct: no file-scope or static local variables
     file_scope_static = [ln for ln in text.splitlines()
                          if ln.startswith("static") and "(" not in ln]
-    static_locals = [ln for ln in text.splitlines() if re.match(r"\s+static\s", ln)]
+    static_locals = [ln for ln in text.splitlines() if re.match(r"\s+static\s(?!const)", ln)]
     assert not file_scope_static and not static_locals
     globals_ = [ln for ln in C_FILE.read_text().splitlines()
                 if re.match(r"^(?!static|typedef|enum|#|/\*| \*|\s|}|$)[^(]*(=|;)\s*$", ln)]

@@ -35,12 +35,15 @@ def test_target_matches_host(report):
 
 def test_float_build_has_no_double_runtime(report):
     assert report["double_routines_float"] == []
-    assert all(f.endswith("f") for f in report["controller_float_undefined"])
+    math = [f for f in report["controller_float_undefined"] if not f.startswith("mem")]
+    assert math and all(f.endswith("f") for f in math)      # expf, expm1f, ...: float libm only
     assert any(r.startswith("__aeabi_d") for r in report["double_routines_double"])
 
 
 def test_embedded_cost(report):
-    assert report["sizeof_ctrl_float"] == 4 * 11 and report["sizeof_ctrl_double"] == 8 * 11
+    lib = __import__("ncsgs.runtime", fromlist=["Library"]).Library("ce152")
+    assert report["sizeof_ctrl_double"] == lib.ctrl_size              # host and target agree
+    assert report["sizeof_ctrl_float"] == 4 * (11 + 23) + 4
     s = report["sizes"]
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state

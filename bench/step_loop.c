@@ -1,0 +1,41 @@
+/* Tight loop over one per-sample controller of the generated C, for timing and callgrind.
+ *   step_loop DESIGN N      DESIGN in digital|ndc|tv; prints ns/step (CLOCK_MONOTONIC).
+ * The reference moves every 50 samples and tau changes every sample, as on a real network;
+ * y follows a first-order response so the controller sees a live loop. */
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "ncsgs_ce152.h"
+
+int main(int argc, char **argv)
+{
+    const char *design = argc > 1 ? argv[1] : "tv";
+    const long n = argc > 2 ? atol(argv[2]) : 1000000;
+    const int d = strcmp(design, "digital") == 0 ? 0 : (strcmp(design, "ndc") == 0 ? 1 : 2);
+    ncsgs_ce152_ctrl c;
+    ncsgs_real y = (ncsgs_real)0.3, u = (ncsgs_real)0, acc = (ncsgs_real)0;
+    struct timespec t0, t1;
+    unsigned s = 12345u;
+    long k;
+    ncsgs_ce152_init(&c, y, y);
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (k = 0; k < n; ++k) {
+        const ncsgs_real r = (ncsgs_real)(0.3 + 0.1 * (double)((k / 50) % 2));
+        ncsgs_real tau;
+        s = s * 1664525u + 1013904223u;                       /* LCG: tau in [0, T) */
+        tau = (ncsgs_real)((double)(s >> 8) * (0.01 / 16777216.0));
+        if (d == 0) ncsgs_ce152_step_digital(&c, y, r, &u);
+        else if (d == 1) ncsgs_ce152_step_ndc(&c, y, r, &u);
+        else ncsgs_ce152_step_tv(&c, y, r, tau, &u);
+        y += (ncsgs_real)0.2 * (r - y);
+        acc += u;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%s %ld %.3f %g\n", design, n,
+           ((double)(t1.tv_sec - t0.tv_sec) * 1e9 + (double)(t1.tv_nsec - t0.tv_nsec)) / (double)(n ? n : 1),
+           (double)acc);
+    return 0;
+}
