@@ -102,6 +102,18 @@ def series_terms(model: Model, eps: float) -> int:
     return min(n, SERIES_TERMS)
 
 
+def series_tables(n: int) -> dict:
+    """C initialisers of the series coefficients 1/(k+2), 1/((k+1)(k+2)), 1/(k+3), k < n.
+
+    The float build uses the first of them (``SERIES_TERMS`` is smaller there).
+    """
+    def lits(f):
+        return ", ".join(f"NCSGS_LIT({f(k)!r})" for k in range(n))
+    return {"series_c1": lits(lambda k: 1.0 / (k + 2)),
+            "series_c2": lits(lambda k: 1.0 / ((k + 1) * (k + 2))),
+            "series_c3": lits(lambda k: 1.0 / (k + 3))}
+
+
 def generate(model: Model, real: str = "double") -> dict:
     """Return ``{filename: text}`` of the C library for ``model`` (see module doc)."""
     if real not in REALS:
@@ -119,6 +131,7 @@ def generate(model: Model, real: str = "double") -> dict:
         series_threshold=repr(SERIES_THRESHOLD),
         series_terms_double=series_terms(model, 2.0**-53),
         series_terms_float=series_terms(model, 2.0**-24),
+        **series_tables(series_terms(model, 2.0**-53)),
     )
     files = {
         f"{prefix}.h": templates.header(ctx),

@@ -300,19 +300,22 @@ static void {p}_chs(ncsgs_real q, ncsgs_real r, ncsgs_real t, ncsgs_real *c, ncs
 static ncsgs_real {p}_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
                              ncsgs_real E, ncsgs_real c, ncsgs_real s)
 {{
-    ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc, n = NCSGS_LIT(0.0);
+    /* 1/(n+2), 1/((n+1)(n+2)), 1/(n+3): the recurrence's coefficients, n = 0, 1, ... */
+    static const ncsgs_real c1[] = {{{ctx['series_c1']}}};
+    static const ncsgs_real c2[] = {{{ctx['series_c2']}}};
+    static const ncsgs_real c3[] = {{{ctx['series_c3']}}};
+    ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc;
+    const ncsgs_real p = NCSGS_LIT(-2.0) * lam * t, qt = -a2 * t * t;
     int i;
-    if (NCSGS_FABS(a2) * t * t >= NCSGS_LIT({ctx['series_threshold']})) {{
+    if (-qt >= NCSGS_LIT({ctx['series_threshold']}) || qt >= NCSGS_LIT({ctx['series_threshold']})) {{
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }}
     acc = NCSGS_LIT(0.5) * w;
     for (i = 0; i < {P}_SERIES_TERMS; ++i) {{
-        const ncsgs_real w_next = (NCSGS_LIT(-2.0) * lam * t * w) / (n + NCSGS_LIT(2.0))
-            - a2 * t * t * w_prev / ((n + NCSGS_LIT(1.0)) * (n + NCSGS_LIT(2.0)));
+        const ncsgs_real w_next = p * w * c1[i] + qt * w_prev * c2[i];
         w_prev = w;
         w = w_next;
-        acc += w / (n + NCSGS_LIT(3.0));
-        n += NCSGS_LIT(1.0);
+        acc += w * c3[i];
     }}
     return t * acc;
 }}

@@ -103,19 +103,22 @@ static void ncsgs_ce152_chs(ncsgs_real q, ncsgs_real r, ncsgs_real t, ncsgs_real
 static ncsgs_real ncsgs_ce152_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
                              ncsgs_real E, ncsgs_real c, ncsgs_real s)
 {
-    ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc, n = NCSGS_LIT(0.0);
+    /* 1/(n+2), 1/((n+1)(n+2)), 1/(n+3): the recurrence's coefficients, n = 0, 1, ... */
+    static const ncsgs_real c1[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.07692307692307693), NCSGS_LIT(0.07142857142857142)};
+    static const ncsgs_real c2[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.05), NCSGS_LIT(0.03333333333333333), NCSGS_LIT(0.023809523809523808), NCSGS_LIT(0.017857142857142856), NCSGS_LIT(0.013888888888888888), NCSGS_LIT(0.011111111111111112), NCSGS_LIT(0.00909090909090909), NCSGS_LIT(0.007575757575757576), NCSGS_LIT(0.00641025641025641), NCSGS_LIT(0.005494505494505495)};
+    static const ncsgs_real c3[] = {NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.07692307692307693), NCSGS_LIT(0.07142857142857142), NCSGS_LIT(0.06666666666666667)};
+    ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc;
+    const ncsgs_real p = NCSGS_LIT(-2.0) * lam * t, qt = -a2 * t * t;
     int i;
-    if (NCSGS_FABS(a2) * t * t >= NCSGS_LIT(0.25)) {
+    if (-qt >= NCSGS_LIT(0.05) || qt >= NCSGS_LIT(0.05)) {
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }
     acc = NCSGS_LIT(0.5) * w;
     for (i = 0; i < NCSGS_CE152_SERIES_TERMS; ++i) {
-        const ncsgs_real w_next = (NCSGS_LIT(-2.0) * lam * t * w) / (n + NCSGS_LIT(2.0))
-            - a2 * t * t * w_prev / ((n + NCSGS_LIT(1.0)) * (n + NCSGS_LIT(2.0)));
+        const ncsgs_real w_next = p * w * c1[i] + qt * w_prev * c2[i];
         w_prev = w;
         w = w_next;
-        acc += w / (n + NCSGS_LIT(3.0));
-        n += NCSGS_LIT(1.0);
+        acc += w * c3[i];
     }
     return t * acc;
 }

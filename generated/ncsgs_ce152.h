@@ -66,9 +66,9 @@ typedef NCSGS_REAL ncsgs_real;
    alpha-only cache; terms of the ZOH-integral series in this precision. */
 #define NCSGS_CE152_NOP 23
 #if NCSGS_SINGLE
-#define NCSGS_CE152_SERIES_TERMS 10
+#define NCSGS_CE152_SERIES_TERMS 8
 #else
-#define NCSGS_CE152_SERIES_TERMS 16
+#define NCSGS_CE152_SERIES_TERMS 13
 #endif
 #define NCSGS_CE152_NK_CONTINUOUS 3
 #define NCSGS_CE152_NH_CONTINUOUS 2

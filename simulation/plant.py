@@ -93,7 +93,7 @@ class NonlinearPlant:
             k4b = f(x1 + h * k3a, k4a, u)
             x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
             x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
-            if stops is not None:
+            if stops is not None and not stops[0] < x1 < stops[1]:
                 x1, x2 = self._stop(x1, x2, u)
         return np.array([x1, x2])
 

@@ -13,9 +13,9 @@ import sympy as sp
 from . import discretise as dz
 
 #: |a2| t^2 below which I(t) is summed as a series instead of (1 - Phi11)/a2;
-#: above it the closed form loses at most log10(2 / 0.25) ~ 0.9 digits.
-SERIES_THRESHOLD = 0.25
-#: Terms of that series: (2 + 0.5)^30/30! < 1e-20 for |2 lambda t| <= 2 (see check_sampling).
+#: above it the closed form loses at most log10(2 / 0.05) ~ 1.6 digits.
+SERIES_THRESHOLD = 0.05
+#: Terms of that series: (2 + 0.23)^30/30! < 1e-22 for |2 lambda t| <= 2 (see check_sampling).
 SERIES_TERMS = 30
 
 

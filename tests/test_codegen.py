@@ -54,7 +54,7 @@ def test_embedded_rules():
         assert banned not in text, banned
     # no mutable state outside the caller's struct: no file-scope or static local variables
     file_scope_static = [ln for ln in text.splitlines()
-                         if ln.startswith("static") and "(" not in ln]
+                         if ln.startswith("static") and "(" not in ln and "static const" not in ln]
     static_locals = [ln for ln in text.splitlines() if re.match(r"\s+static\s(?!const)", ln)]
     assert not file_scope_static and not static_locals
     globals_ = [ln for ln in C_FILE.read_text().splitlines()

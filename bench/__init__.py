@@ -1,0 +1,1 @@
+"""Benchmarks of the generated controller against the alternatives (`ncsgs bench`)."""

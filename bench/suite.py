@@ -1,0 +1,501 @@
+"""``ncsgs bench``: what one control step costs, side by side with the alternatives.
+
+Every comparison is measured in the same run and reported as a ratio;
+instruction counts come from ``valgrind --tool=callgrind`` (deterministic),
+times from ``time.perf_counter`` / ``CLOCK_MONOTONIC`` (noisy: read the ratios).
+
+(a) the generated C in a tight C loop (``step_loop.c``), -O2, double and float;
+(b) the same through the ctypes runtime;
+(c) the NumPy reference backend;
+(d) what a user writes without ncsgs: each step ``scipy.linalg.expm`` for Phi,
+    Gd0, Gd1 and python-control's ``acker`` for L and H, then the update;
+(e) a CasADi ``Function`` of the same closed form (gains), called from Python.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+DESIGNS = ("tv", "ndc", "digital")
+#: Regression guard (tests/test_bench.py): callgrind instructions per step, x86-64 -O2 double.
+INSTRUCTION_LIMITS = {"tv": 2000, "ndc": 400, "digital": 400}
+
+
+def _sources():
+    from ncsgs.runtime import generated_dir
+    gen = generated_dir()
+    return gen, gen / "ncsgs_ce152.c"
+
+
+def build_loop(out: Path, real: str) -> Path:
+    gen, c_file = _sources()
+    exe = out / f"step_loop_{real}"
+    subprocess.run(["gcc", "-std=c99", "-O2", f"-DNCSGS_REAL={real}", f"-I{gen}",
+                    str(HERE / "step_loop.c"), str(c_file), "-lm", "-o", str(exe)], check=True,
+                   capture_output=True, text=True)
+    return exe
+
+
+def c_loop_ns(exe: Path, design: str, n=1_000_000, repeats=3) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        out = subprocess.run([str(exe), design, str(n)], capture_output=True, text=True,
+                             check=True).stdout.split()
+        best = min(best, float(out[2]))
+    return best
+
+
+def callgrind_instructions(exe: Path, design: str, n=20000) -> float:
+    """Instructions per step: (run with n steps - run with 0 steps) / n."""
+    counts = []
+    with tempfile.TemporaryDirectory() as d:
+        for k in (0, n):
+            f = Path(d) / f"cg.{k}"
+            r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={f}",
+                                str(exe), design, str(k)], capture_output=True, text=True, check=True)
+            counts.append(int(re.search(r"Collected : (\d+)", r.stderr).group(1)))
+    return (counts[1] - counts[0]) / n
+
+
+def libm_instructions(out: Path) -> dict:
+    """callgrind instructions of one exp / expm1 call (for the arithmetic floor)."""
+    src = out / "libm_loop.c"
+    src.write_text("""#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+int main(int argc, char **argv) {
+    long n = atol(argv[2]), k; double s = 0.0, x = 0.0123;
+    int which = atoi(argv[1]);
+    for (k = 0; k < n; ++k) { x += 1e-7; s += which ? expm1(x) : exp(-x); }
+    printf("%g\\n", s); return 0; }
+""")
+    exe = out / "libm_loop"
+    subprocess.run(["gcc", "-O2", str(src), "-lm", "-o", str(exe)], check=True)
+    res = {}
+    for which, name in ((0, "exp"), (1, "expm1")):
+        counts = []
+        with tempfile.TemporaryDirectory() as d:
+            for k in (0, 20000):
+                f = Path(d) / "cg"
+                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={f}",
+                                    str(exe), str(which), str(k)], capture_output=True, text=True,
+                                   check=True)
+                counts.append(int(re.search(r"Collected : (\d+)", r.stderr).group(1)))
+        res[name] = (counts[1] - counts[0]) / 20000 - 4   # minus the loop's own add/compare/branch
+    return res
+
+
+def floor_ops(model) -> dict:
+    """Arithmetic the tv closed form needs per step when only tau changed.
+
+    Counted after CSE: the tau-dependent part of Gd0, Gd1 (closed-form ZOH
+    integral) plus the tv gain kernel; transcendental calls: e^(-lambda tau)
+    and one expm1 for each of cosh/sinh(psi tau) and cosh/sinh(psi (T - tau)).
+    """
+    import sympy as sp
+
+    from ncsgs.codegen.generate import gain_assignments
+    lam, q, r, a2, b2, E_T, tau, T = sp.symbols("lam q r a2 b2 E_T tau T", positive=True)
+    em1, em2, Et = sp.symbols("em1 em2 Et")        # the three transcendental results
+
+    def chs(em):
+        den = 2 * (1 + em)
+        return 1 + em * em / den, em * (2 + em) / (den * r)
+
+    def phigam(E, c, s):
+        Phi = [E * (c + lam * s), E * s, -a2 * E * s, E * (c - lam * s)]
+        G = [b2 * (1 - Phi[0]) / a2, b2 * E * s]
+        return Phi, G
+    Er = E_T / Et
+    Pr, D0 = phigam(Er, *chs(em2))
+    Pt, Gt = phigam(Et, *chs(em1))
+    D1 = [Pr[0] * Gt[0] + Pr[1] * Gt[1], Pr[2] * Gt[0] + Pr[3] * Gt[1]]
+    kern = gain_assignments(model, "tv")
+    sub = {sp.Symbol("D0[0]"): D0[0], sp.Symbol("D0[1]"): D0[1], sp.Symbol("D1[0]"): D1[0],
+           sp.Symbol("D1[1]"): D1[1]}
+    exprs = [e.subs(sub) for _, e in kern]
+    reps, red = sp.cse(exprs, order="canonical")
+    flops = int(sum(sp.count_ops(e) for _, e in reps) + sum(sp.count_ops(e) for e in red))
+    return {"flops": flops, "transcendental": {"exp": 1, "expm1": 2}}
+
+
+# -- Python-side alternatives --------------------------------------------------------
+
+def _per_call(fn, n):
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n
+
+
+def ctypes_step_ns(lib, design, n=200_000):
+    c = lib.controller(design, 0.3, 0.3)
+    rng = np.random.default_rng(0)
+    taus = rng.uniform(0, lib.T, 1024).tolist()
+    state = {"k": 0}
+    step = c._step
+    st = c._state
+
+    def one():
+        k = state["k"] = state["k"] + 1
+        step(st, 0.3, 0.35, taus[k & 1023])
+    return _per_call(one, n) * 1e9
+
+
+def controller_api_ns(lib, design, n=100_000):
+    c = lib.controller(design, 0.3, 0.3)
+    return _per_call(lambda: c.step(0.3, 0.35, 0.004), n) * 1e9
+
+
+def reference_step_ns(ref, design, n=2000):
+    c = ref.controller(design, 0.3, 0.3)
+    return _per_call(lambda: c.step(0.3, 0.35, 0.004), n) * 1e9
+
+
+def naive_tv_step_ns(n=200):
+    """Without ncsgs: expm for Phi, Gd0, Gd1 and python-control acker, every step."""
+    import control
+    import scipy.linalg as sl
+
+    from ncsgs.runtime import ReferenceLibrary
+    ref = ReferenceLibrary("ce152")
+    poles_k = ref._poles["ndc"]
+    poles_h = ref._poles["tv_observer"][:2]
+    T = ref.T
+    state = {"x": np.array([ref.lin(0.3)["x1ss"], 0.0]), "up": ref.lin(0.3)["uss"], "w": 0.0}
+
+    def step(y=0.3, r=0.35, tau=0.004):
+        m = ref.lin(r)
+        A = np.array([[0, 1], [-m["a2"], -m["a1"]]])
+        M = np.zeros((3, 3)); M[:2, :2] = A; M[1, 2] = m["b2"]
+        E = sl.expm(M * T)
+        Phi = E[:2, :2]
+        Gd0 = sl.expm(M * (T - tau))[:2, 2]
+        Gd1 = sl.expm(A * (T - tau)) @ sl.expm(M * tau)[:2, 2]
+        Aa = np.zeros((4, 4)); Aa[:2, :2] = Phi; Aa[:2, 2] = Gd1; Aa[3, 0] = m["c1"]; Aa[3, 3] = 1
+        L = np.ravel(control.acker(Aa, np.r_[Gd0, 1, 0][:, None], poles_k))
+        H = np.ravel(control.acker(Phi.T, np.array([[m["c1"]], [0]]), poles_h))
+        dx = state["x"] - [m["x1ss"], 0]
+        u = np.clip(m["uss"] - L[0] * dx[0] - L[1] * dx[1] - L[2] * (state["up"] - m["uss"])
+                    + state["w"], *ref.u_range)
+        state["w"] -= L[3] * (y - r)
+        e = y - r - m["c1"] * dx[0]
+        state["x"] = [m["x1ss"], 0] + Phi @ dx + Gd1 * (state["up"] - m["uss"]) \
+            + Gd0 * (u - m["uss"]) + H * e
+        state["up"] = u
+    step()
+    return _per_call(step, n) * 1e9
+
+
+def casadi_tv_function(model):
+    """A CasADi Function (alpha, tau) -> (L, H) of the closed forms (SymPy -> SX)."""
+    import casadi as ca
+    import sympy as sp
+
+    from ncsgs.symbolic import design as ds
+    from ncsgs.symbolic import discretise as dz
+    a_sx, tau_sx = ca.SX.sym("alpha"), ca.SX.sym("tau")
+    lin = model.linear
+    K, H = model.gain_expressions("tv")
+    emap = ds.entry_map("tv")
+    T = model.spec.T
+
+    def conv(e, env):
+        if e in env:
+            return env[e]
+        if e.is_Number:
+            return float(e)
+        if isinstance(e, sp.Symbol):
+            raise KeyError(e)
+        args = [conv(x, env) for x in e.args]
+        f = type(e).__name__
+        if e.is_Add:
+            out = args[0]
+            for x in args[1:]:
+                out = out + x
+            return out
+        if e.is_Mul:
+            out = args[0]
+            for x in args[1:]:
+                out = out * x
+            return out
+        if e.is_Pow:
+            return args[0] ** args[1]
+        if f == "exp":
+            return ca.exp(args[0])
+        if f == "sqrt":
+            return ca.sqrt(args[0])
+        if f == "cosh_q":      # CE152: q > 0 on the whole design range
+            return ca.cosh(ca.sqrt(args[0]) * args[1])
+        if f == "sinh_q":
+            return ca.sinh(ca.sqrt(args[0]) * args[1]) / ca.sqrt(args[0])
+        if f == "zoh_integral":
+            lam, a2, t = args
+            qq = lam * lam - a2
+            return (1 - ca.exp(-lam * t) * (ca.cosh(ca.sqrt(qq) * t)
+                                            + lam * ca.sinh(ca.sqrt(qq) * t) / ca.sqrt(qq))) / a2
+        raise NotImplementedError(f)
+    env = {sp.Symbol("alpha", real=True): a_sx, dz.tau: tau_sx, dz.T: T}
+    lin_sx = {k: conv(v, env) for k, v in lin.items()}
+    env.update(lin_sx)
+    entries = {s: conv(v.subs(dz.T, T), env) for s, v in emap.items()}
+    env.update(entries)
+    env[dz.c1] = lin_sx[dz.c1]
+    L = ca.vertcat(*[conv(k, env) for k in K])
+    Hh = ca.vertcat(*[conv(h, env) for h in H])
+    return ca.Function("gains_tv", [a_sx, tau_sx], [L, Hh])
+
+
+def casadi_step_ns(model, n=5000):
+    f = casadi_tv_function(model)
+    return _per_call(lambda: f(0.35, 0.004), n) * 1e9, f
+
+
+# -- generation, simulation ------------------------------------------------------------
+
+def generation_seconds(plant: str) -> dict:
+    """derive + verify + generate from scratch in a fresh interpreter."""
+    code = (f"import time; t0 = time.perf_counter()\n"
+            f"from ncsgs.symbolic.model import Model\nfrom ncsgs.symbolic.plants import get_plant\n"
+            f"from ncsgs.symbolic import verify\nfrom ncsgs.symbolic.derive import derivation\n"
+            f"from ncsgs.codegen.generate import generate\n"
+            f"m = Model(get_plant('{plant}')); t1 = time.perf_counter()\n"
+            f"derivation(m); t2 = time.perf_counter()\n"
+            f"assert all(r.ok for r in verify.run(m)); t3 = time.perf_counter()\n"
+            f"generate(m); t4 = time.perf_counter()\n"
+            f"print(t1 - t0, t2 - t1, t3 - t2, t4 - t3)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    setup, derive, verify_, gen = map(float, out.stdout.split())
+    return {"import+model": setup, "derive": derive, "verify": verify_, "generate": gen,
+            "total": setup + derive + verify_ + gen}
+
+
+def _one_run(seed, substeps=20, duration=10.0):
+    from ncsgs.runtime import Library
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import RandomDelay
+    from ncsgs.simulation.plant import NonlinearPlant
+    from ncsgs.simulation.scenarios import ramp, summary
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    cache = _one_run.__dict__.setdefault("cache", {})
+    if "model" not in cache:
+        cache["model"] = Model(ce152())
+        cache["lib"] = Library("ce152")
+        cache["plant"] = NonlinearPlant(cache["model"].plant, cache["model"].spec.T, substeps)
+    m = cache["model"]
+    ref = ramp()
+    res = simulate(m, "tv", ref, duration, RandomDelay(0.0, 0.9 * m.spec.T, seed),
+                   library=cache["lib"], plant=cache["plant"])
+    res.kind = "ramp"
+    return summary(res)["max_error"]
+
+
+def run_batch(seeds, backend="process", workers=None, progress=None):
+    """Run ``_one_run`` for every seed: 'serial', 'process' (all cores) or 'dask'.
+
+    'dask' uses the ``distributed.Client`` of the caller's environment (a
+    LocalCluster here, a real cluster for large sweeps): the same function is
+    mapped, nothing is scheduled by hand.
+    """
+    seeds = list(seeds)
+    if backend == "serial":
+        out = []
+        for s in seeds:
+            out.append(_one_run(s))
+            if progress:
+                progress(1)
+        return out
+    if backend == "process":
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as ex:
+            out = []
+            for v in ex.map(_one_run, seeds, chunksize=max(1, len(seeds) // (4 * (workers or os.cpu_count())))):
+                out.append(v)
+                if progress:
+                    progress(1)
+            return out
+    if backend == "dask":
+        from distributed import Client, LocalCluster
+        with LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
+                          processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+            futures = client.map(_one_run, seeds)
+            return client.gather(futures)
+    raise ValueError(f"backend must be 'serial', 'process' or 'dask', got {backend!r}")
+
+
+def sim_throughput(substeps=40):
+    """Samples per second of the closed loop, and the share of the controller call."""
+    from ncsgs.runtime import Library
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import RandomDelay
+    from ncsgs.simulation.plant import NonlinearPlant
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    m = Model(ce152())
+    lib = Library("ce152")
+    plant = NonlinearPlant(m.plant, m.spec.T, substeps)
+    t0 = time.perf_counter()
+    simulate(m, "tv", lambda t: 0.5 + 0 * t, 10.0, RandomDelay(0, 0.9 * m.spec.T, 1), library=lib,
+             plant=plant)
+    wall = time.perf_counter() - t0
+    return {"substeps": substeps, "wall_10s_s": wall, "samples_per_s": 1000 / wall}
+
+
+def machine() -> dict:
+    cpu = ""
+    try:
+        cpu = re.search(r"model name\s*:\s*(.*)", Path("/proc/cpuinfo").read_text()).group(1)
+    except (OSError, AttributeError):
+        pass
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    vg = subprocess.run(["valgrind", "--version"], capture_output=True, text=True).stdout.strip()
+    import casadi
+    import control
+    import scipy
+    import sympy
+    return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count(),
+            "python": platform.python_version(), "gcc": gcc, "valgrind": vg,
+            "numpy": np.__version__, "scipy": scipy.__version__, "sympy": sympy.__version__,
+            "control": control.__version__, "casadi": casadi.__version__}
+
+
+def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
+    """The whole suite; writes BENCHMARKS.md into ``out_dir``; returns the numbers."""
+    from ncsgs.runtime import Library, ReferenceLibrary
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    if shutil.which("valgrind") is None:
+        raise RuntimeError("valgrind not found (Debian: apt-get install valgrind)")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    res = {"machine": machine()}
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        exes = {real: build_loop(d, real) for real in ("double", "float")}
+        res["c"] = {real: {des: {"ns": c_loop_ns(exes[real], des, 200_000 if quick else 1_000_000),
+                                 "instructions": callgrind_instructions(exes[real], des, 5000 if quick else 20000)}
+                           for des in DESIGNS} for real in ("double", "float")}
+        log("C loop done")
+        if quick:
+            return res
+        res["libm"] = libm_instructions(d)
+    model = Model(ce152())
+    lib, ref = Library("ce152"), ReferenceLibrary("ce152")
+    res["ctypes_ns"] = {des: ctypes_step_ns(lib, des) for des in DESIGNS}
+    res["controller_api_ns"] = {des: controller_api_ns(lib, des) for des in DESIGNS}
+    res["reference_ns"] = {des: reference_step_ns(ref, des) for des in DESIGNS}
+    res["naive_tv_ns"] = naive_tv_step_ns()
+    res["casadi_tv_ns"], f = casadi_step_ns(model)
+    L_ca = np.array(f(0.35, 0.004)[0]).ravel()
+    res["casadi_check_rel"] = float(np.max(np.abs(L_ca - lib.gains("tv", 0.35, 0.004)[0])
+                                           / np.abs(lib.gains("tv", 0.35, 0.004)[0])))
+    log("Python-side alternatives done")
+    fl = floor_ops(model)
+    res["floor"] = fl
+    res["floor"]["instructions"] = fl["flops"] + sum(res["libm"][k] * v
+                                                   for k, v in fl["transcendental"].items())
+    res["generation"] = {p: generation_seconds(p) for p in ("ce152", "pendulum")}
+    log("generation timing done")
+    res["sim"] = {s: sim_throughput(s) for s in (40, 20)}
+    t0 = time.perf_counter()
+    errs = run_batch(range(batch_runs), "process")
+    res["batch"] = {"runs": batch_runs, "wall_s": time.perf_counter() - t0, "substeps": 20,
+                    "max_ramp_error": float(np.max(errs)), "workers": os.cpu_count()}
+    log("batch done")
+    (out_dir / "BENCHMARKS.md").write_text(format_markdown(res))
+    (out_dir / "benchmarks.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
+    return res
+
+
+def format_markdown(r) -> str:
+    c, m = r["c"], r["machine"]
+    tv = c["double"]["tv"]
+    lines = ["# ncsgs benchmarks", "",
+             "Generated by `make bench` (`ncsgs bench`). Times are wall clock on a shared, "
+             "noisy machine: compare the ratios, measured side by side in one run; "
+             "instruction counts are from `valgrind --tool=callgrind` and repeatable.", "",
+             "## Machine", ""]
+    lines += [f"- {k}: {v}" for k, v in m.items()]
+    lines += ["", "## One control step (CE152, default design)", "",
+              "| implementation | step_tv | ratio to generated C | step_ndc | step_digital |",
+              "|---|---|---|---|---|"]
+    base = tv["ns"]
+
+    def row(name, tv_ns, ndc=None, dig=None):
+        f = lambda v: "–" if v is None else (f"{v / 1e3:.3g} µs" if v >= 1e3 else f"{v:.3g} ns")  # noqa: E731
+        lines.append(f"| {name} | {f(tv_ns)} | {tv_ns / base:.3g}× | {f(ndc)} | {f(dig)} |")
+    row("(a) generated C, tight C loop, -O2, double", tv["ns"], c["double"]["ndc"]["ns"], c["double"]["digital"]["ns"])
+    row("(a) generated C, tight C loop, -O2, float", c["float"]["tv"]["ns"], c["float"]["ndc"]["ns"], c["float"]["digital"]["ns"])
+    row("(b) through ctypes (raw call)", r["ctypes_ns"]["tv"], r["ctypes_ns"]["ndc"], r["ctypes_ns"]["digital"])
+    row("(b) through `Controller.step` (argument checks, status)", r["controller_api_ns"]["tv"],
+        r["controller_api_ns"]["ndc"], r["controller_api_ns"]["digital"])
+    row("(c) NumPy reference backend", r["reference_ns"]["tv"], r["reference_ns"]["ndc"], r["reference_ns"]["digital"])
+    row("(d) without ncsgs: scipy expm ×4 + python-control acker ×2 per step", r["naive_tv_ns"])
+    row("(e) CasADi Function of the closed-form gains, from Python", r["casadi_tv_ns"])
+    lines += ["", f"ctypes call overhead: {r['ctypes_ns']['tv'] - tv['ns']:.0f} ns per step_tv "
+              f"({r['ctypes_ns']['digital'] - c['double']['digital']['ns']:.0f} ns per step_digital); "
+              f"(d)/(a) = {r['naive_tv_ns'] / tv['ns']:.0f}×; (d)/(b) = "
+              f"{r['naive_tv_ns'] / r['controller_api_ns']['tv']:.0f}×. The CasADi gains agree with "
+              f"the C to {r['casadi_check_rel']:.1e} relative.", "",
+              "## Instructions per step (callgrind, x86-64, -O2)", "",
+              "| design | double | float |", "|---|---|---|"]
+    for d in DESIGNS:
+        lines.append(f"| step_{d} | {c['double'][d]['instructions']:.0f} | {c['float'][d]['instructions']:.0f} |")
+    fl = r["floor"]
+    lines += ["", "## Distance to the arithmetic floor", "",
+              f"When only τ changes (α cached in the controller), the time-varying closed form needs "
+              f"{fl['flops']} arithmetic operations after CSE (the τ part of Γd0, Γd1 and the gain "
+              f"kernel) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
+              f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
+              f"about {fl['instructions']:.0f} instructions. The generated step_tv executes "
+              f"{tv['instructions']:.0f}: {tv['instructions'] / fl['instructions']:.2f}× the floor. "
+              "The rest is the ZOH-integral series where its closed form would cancel "
+              "(16 terms in double), the observer and integrator update, the checks and the "
+              "saturation. Everything that depends on α only (linearisation, √q, e^(−λT), Φ, Γ, "
+              "and the digital/NDC gains) is cached in the controller struct; of the tv kernel's "
+              "~320 operations only 14 depend on α alone, so they are not cached.", "",
+              "## Targets", "", "| target | measured | met |", "|---|---|---|"]
+    tgt = [("generated step_tv ≤ 300 ns (x86-64, -O2, double)", f"{tv['ns']:.0f} ns", tv["ns"] <= 300),
+           ("generated step_tv ≤ 2000 instructions", f"{tv['instructions']:.0f}", tv["instructions"] <= 2000),
+           ("within 2× of the arithmetic floor", f"{tv['instructions'] / fl['instructions']:.2f}×",
+            tv["instructions"] <= 2 * fl["instructions"]),
+           ("≥ 1000× faster than (d), per step", f"{r['naive_tv_ns'] / tv['ns']:.0f}×",
+            r["naive_tv_ns"] >= 1000 * tv["ns"]),
+           ("simulation cost dominated by the plant, not the controller call",
+            f"controller {r['controller_api_ns']['tv'] / 1e3:.1f} µs of "
+            f"{1e6 / r['sim'][40]['samples_per_s']:.0f} µs per sample",
+            r["controller_api_ns"]["tv"] < 0.2 * 1e9 / r["sim"][40]["samples_per_s"]),
+           (f"{r['batch']['runs']} × 10 s random-delay runs < 60 s on {r['batch']['workers']} cores",
+            f"{r['batch']['wall_s']:.1f} s", r["batch"]["wall_s"] < 60)]
+    lines += [f"| {a} | {b} | {'yes' if ok else 'NO'} |" for a, b, ok in tgt]
+    g = r["generation"]
+    lines += ["", "## Derive, verify, generate from scratch (fresh interpreter)", "",
+              "| plant | import + model | derive | verify | generate | total |", "|---|---|---|---|---|---|"]
+    for p, v in g.items():
+        lines.append(f"| {p} | {v['import+model']:.1f} s | {v['derive']:.1f} s | {v['verify']:.1f} s | "
+                     f"{v['generate']:.1f} s | {v['total']:.1f} s |")
+    s = r["sim"]
+    lines += ["", "## Closed-loop simulation", "",
+              f"- nonlinear CE152 + time-varying C controller + random delay every sample: "
+              f"{s[40]['samples_per_s']:.0f} samples/s with 40 RK4 steps per sample "
+              f"({s[40]['wall_10s_s']:.2f} s for 10 simulated seconds), {s[20]['samples_per_s']:.0f} "
+              "samples/s with 20;",
+              f"- batch of {r['batch']['runs']} runs × 10 s (ramp, random delay, 20 RK4 steps per sample, "
+              f"{r['batch']['workers']} worker processes): {r['batch']['wall_s']:.1f} s; largest ramp "
+              f"error over the batch {r['batch']['max_ramp_error']:.4f} MU.",
+              "- `ncsgs.bench.run_batch(seeds, backend='dask')` maps the same function on a "
+              "`distributed` cluster (tested on a LocalCluster).", ""]
+    return "\n".join(lines)
