@@ -12,7 +12,7 @@ SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime si
 DEB_PKGS := gcc clang cppcheck clang-tidy valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 DEB_CMDS := gcc clang cppcheck clang-tidy valgrind arm-none-eabi-gcc qemu-system-arm
 
-.PHONY: all demo test system-deps venv clean firmware
+.PHONY: all demo test system-deps venv clean firmware bench
 
 all: test
 
@@ -57,3 +57,7 @@ clean:
 # The generated controller in Cortex-M4F firmware under QEMU (examples/firmware/cortex-m4).
 firmware: system-deps $(STAMP)
 	$(BIN)/python examples/firmware/cortex-m4/firmware.py --out build/firmware
+
+# Benchmarks: writes BENCHMARKS.md (ratios measured side by side, callgrind instruction counts).
+bench: system-deps $(STAMP)
+	$(BIN)/ncsgs bench --out .

@@ -125,9 +125,16 @@ def floor_ops(model) -> dict:
     kern = gain_assignments(model, "tv")
     sub = {sp.Symbol("D0[0]"): D0[0], sp.Symbol("D0[1]"): D0[1], sp.Symbol("D1[0]"): D1[0],
            sp.Symbol("D1[1]"): D1[1]}
-    exprs = [e.subs(sub) for _, e in kern]
+    exprs = [e.subs(sub) for t, e in kern if t.startswith("K")]      # H depends on alpha only
     reps, red = sp.cse(exprs, order="canonical")
-    flops = int(sum(sp.count_ops(e) for _, e in reps) + sum(sp.count_ops(e) for e in red))
+    slow = {sp.Symbol(s) for s in ("P[0]", "P[1]", "P[2]", "P[3]", "c1")} | {lam, q, r, a2, b2, E_T}
+    tau_ops = 0
+    for s, e in reps:              # operations that depend on alpha only are not per-step work
+        if e.free_symbols <= slow:
+            slow.add(s)
+        else:
+            tau_ops += sp.count_ops(e)
+    flops = int(tau_ops + sum(sp.count_ops(e) for e in red))
     return {"flops": flops, "transcendental": {"exp": 1, "expm1": 2}}
 
 
@@ -457,16 +464,18 @@ def format_markdown(r) -> str:
     fl = r["floor"]
     lines += ["", "## Distance to the arithmetic floor", "",
               f"When only τ changes (α cached in the controller), the time-varying closed form needs "
-              f"{fl['flops']} arithmetic operations after CSE (the τ part of Γd0, Γd1 and the gain "
-              f"kernel) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
+              f"{fl['flops']} arithmetic operations after CSE (the τ-dependent part of Γd0, Γd1 and of the "
+              f"gain kernel) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
               f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
               f"about {fl['instructions']:.0f} instructions. The generated step_tv executes "
               f"{tv['instructions']:.0f}: {tv['instructions'] / fl['instructions']:.2f}× the floor. "
-              "The rest is the ZOH-integral series where its closed form would cancel "
-              "(16 terms in double), the observer and integrator update, the checks and the "
-              "saturation. Everything that depends on α only (linearisation, √q, e^(−λT), Φ, Γ, "
-              "and the digital/NDC gains) is cached in the controller struct; of the tv kernel's "
-              "~320 operations only 14 depend on α alone, so they are not cached.", "",
+              "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < 0.01, "
+              "11 terms in double), the observer and integrator update, the checks and the "
+              "saturation, and the gain kernel's loads and stores (about 1.7 instructions per "
+              "arithmetic operation at -O2). Everything that depends on α only (linearisation, √q, "
+              "e^(−λT), Φ, Γ, the digital/NDC gains, the time-varying observer gain and the "
+              "α-only part of its state-feedback kernel) is computed once per operating point and "
+              "cached in the controller struct.", "",
               "## Targets", "", "| target | measured | met |", "|---|---|---|"]
     tgt = [("generated step_tv ≤ 300 ns (x86-64, -O2, double)", f"{tv['ns']:.0f} ns", tv["ns"] <= 300),
            ("generated step_tv ≤ 2000 instructions", f"{tv['instructions']:.0f}", tv["instructions"] <= 2000),

@@ -99,6 +99,39 @@ def cse_block(assignments, indent="    ", tmp_prefix="t") -> str:
     return "\n".join(lines)
 
 
+def split_cse_block(assignments, slow_symbols, cache="A", indent="    "):
+    """CSE, then split the statements into a slow part (depends on ``slow_symbols`` only)
+    and a fast part.
+
+    Returns ``(slow_code, fast_code, n_cache)``: the slow code computes the slow
+    temporaries, stores those the fast part needs into ``cache[0..n_cache-1]`` and
+    assigns the targets whose value is slow; the fast code reads ``cache[j]`` and
+    assigns the other targets.  Used to compute once per operating point what does not
+    depend on tau.
+    """
+    targets = [t for t, _ in assignments]
+    exprs = [sp.sympify(e) for _, e in assignments]
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
+    slow = set(slow_symbols)
+    slow_tmp = []
+    for s, e in reps:
+        if e.free_symbols <= slow:
+            slow.add(s)
+            slow_tmp.append(s)
+    fast_reps = [(s, e) for s, e in reps if s not in slow]
+    fast_out = [(t, e) for t, e in zip(targets, reduced) if not e.free_symbols <= slow]
+    slow_out = [(t, e) for t, e in zip(targets, reduced) if e.free_symbols <= slow]
+    used = set().union(*[e.free_symbols for _, e in fast_reps + fast_out]) if fast_reps or fast_out else set()
+    needed = [s for s in slow_tmp if s in used]
+    cache_of = {s: sp.Symbol(f"{cache}[{j}]") for j, s in enumerate(needed)}
+    slow_lines = [f"{indent}const ncsgs_real {s} = {ccode(e)};" for s, e in reps if s in slow_tmp]
+    slow_lines += [f"{indent}{cache}[{j}] = {s};" for j, s in enumerate(needed)]
+    slow_lines += [f"{indent}{t} = {ccode(e)};" for t, e in slow_out]
+    fast_lines = [f"{indent}const ncsgs_real {s} = {ccode(e.subs(cache_of))};" for s, e in fast_reps]
+    fast_lines += [f"{indent}{t} = {ccode(e.subs(cache_of))};" for t, e in fast_out]
+    return "\n".join(slow_lines), "\n".join(fast_lines), len(needed)
+
+
 def count_ops(assignments) -> int:
     """Operations after CSE (the arithmetic floor the generated code reaches)."""
     exprs = [sp.sympify(e) for _, e in assignments]

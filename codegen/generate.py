@@ -29,7 +29,7 @@ from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic.plant import alpha
 
 from . import templates
-from .cprinter import cse_block, count_ops
+from .cprinter import cse_block, count_ops, split_cse_block
 
 REALS = ("double", "float")
 
@@ -83,18 +83,24 @@ def lin_assignments(model: Model):
                          ("c1", lin["c1"]), ("x1ss", x1s), ("uss", us))]
 
 
-def series_terms(model: Model, eps: float) -> int:
+#: |a2| t^2 below which the generated C sums the ZOH integral as a series. Above it
+#: the closed form (1 - Phi11)/a2 loses log10(2/threshold) digits: 2.3 of double's 16
+#: (relative error < 5e-14), 0.9 of float's 7; the series is short below it.
+C_SERIES_THRESHOLD = {"double": 0.01, "float": 0.25}
+
+
+def series_terms(model: Model, eps: float, threshold: float = SERIES_THRESHOLD) -> int:
     """Terms of the ZOH-integral series (numeric.zoh_integral) enough for ``eps``.
 
-    The series runs where |a2| t^2 < SERIES_THRESHOLD; its terms are bounded by
-    s^n / n! with s = sqrt(SERIES_THRESHOLD) + 2 max |lambda| T over the design range.
+    The series runs where |a2| t^2 < threshold; its terms are bounded by
+    s^n / n! with s = sqrt(threshold) + 2 max |lambda| T over the design range.
     """
     import math
 
     import numpy as np
     lo, hi = model.plant.alpha_range
     lam = max(abs(float(model.linearisation(a)[0])) / 2 for a in np.linspace(lo, hi, 21))
-    s = math.sqrt(SERIES_THRESHOLD) + 2 * lam * model.spec.T
+    s = math.sqrt(threshold) + 2 * lam * model.spec.T
     n, term = 1, s
     while term > eps / 16:
         n += 1
@@ -123,15 +129,21 @@ def generate(model: Model, real: str = "double") -> dict:
     P = prefix.upper()
     kernels = {name: gain_assignments(model, name) for name in ds.DESIGN_NAMES}
     ops = {name: count_ops(a) for name, a in kernels.items()}
+    # time-varying: what depends on alpha only (H, parts of Tc) once per operating point
+    tv_slow, tv_fast, n_tv_cache = split_cse_block(
+        kernels["tv"], [sp.Symbol(s) for s in ("P[0]", "P[1]", "P[2]", "P[3]", "c1")])
     ctx = dict(
         prefix=prefix, P=P, plant=plant, spec=spec, real=real, version=__version__,
         ops=ops,
         lin=cse_block(lin_assignments(model)),
-        kernels={name: cse_block(a) for name, a in kernels.items()},
-        series_threshold=repr(SERIES_THRESHOLD),
-        series_terms_double=series_terms(model, 2.0**-53),
-        series_terms_float=series_terms(model, 2.0**-24),
-        **series_tables(series_terms(model, 2.0**-53)),
+        kernels={name: cse_block(a) for name, a in kernels.items() if name != "tv"},
+        tv_slow=tv_slow, tv_fast=tv_fast, n_tv_cache=n_tv_cache,
+        series_threshold_double=repr(C_SERIES_THRESHOLD["double"]),
+        series_threshold_float=repr(C_SERIES_THRESHOLD["float"]),
+        series_terms_double=series_terms(model, 2.0**-53, C_SERIES_THRESHOLD["double"]),
+        series_terms_float=series_terms(model, 2.0**-24, C_SERIES_THRESHOLD["float"]),
+        **series_tables(max(series_terms(model, 2.0**-53, C_SERIES_THRESHOLD["double"]),
+                            series_terms(model, 2.0**-24, C_SERIES_THRESHOLD["float"]))),
     )
     files = {
         f"{prefix}.h": templates.header(ctx),

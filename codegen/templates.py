@@ -86,11 +86,13 @@ typedef NCSGS_REAL ncsgs_real;
 
 /* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
    alpha-only cache; terms of the ZOH-integral series in this precision. */
-#define {P}_NOP 23
+#define {P}_NOP {23 + ctx['n_tv_cache']}
 #if NCSGS_SINGLE
 #define {P}_SERIES_TERMS {ctx['series_terms_float']}
+#define {P}_SERIES_THRESHOLD NCSGS_LIT({ctx['series_threshold_float']})
 #else
 #define {P}_SERIES_TERMS {ctx['series_terms_double']}
+#define {P}_SERIES_THRESHOLD NCSGS_LIT({ctx['series_threshold_double']})
 #endif
 #define {P}_NK_CONTINUOUS 3
 #define {P}_NH_CONTINUOUS 2
@@ -210,9 +212,11 @@ def source(ctx) -> str:
                 "ncsgs_real K[3], ncsgs_real H[2]", k["digital"], ["P", "G", "c1"]),
         _kernel(p, "ndc", "const ncsgs_real P[4], const ncsgs_real G[2], ncsgs_real c1, "
                 "ncsgs_real K[4], ncsgs_real H[3]", k["ndc"], ["P", "G", "c1"]),
+        _kernel(p, "tv_prep", "const ncsgs_real P[4], ncsgs_real c1, ncsgs_real A[], "
+                "ncsgs_real H[3]", ctx["tv_slow"], ["P", "c1"]),
         _kernel(p, "tv", "const ncsgs_real P[4], const ncsgs_real D0[2], const ncsgs_real D1[2], "
-                "ncsgs_real c1, ncsgs_real K[4], ncsgs_real H[3]", k["tv"],
-                ["P", "D0", "D1", "c1"]),
+                "ncsgs_real c1, const ncsgs_real A[], ncsgs_real K[4]", ctx["tv_fast"],
+                ["P", "D0", "D1", "c1", "A"]),
     ])
     return _banner(ctx, ".c") + f"""#include <math.h>
 #include <stddef.h>
@@ -272,7 +276,8 @@ enum {{
     {P}_OP_PHI = 10,              /* Phi(T), 4 */
     {P}_OP_GAM = 14,              /* Gamma(T), 2 */
     {P}_OP_K = 16,                /* digital/ndc: L1, L2, Ld, La */
-    {P}_OP_H = 20                 /* digital/ndc: H, 3 */
+    {P}_OP_H = 20,                /* all designs: H, 3 */
+    {P}_OP_A = 23                 /* tv: alpha-only parts of the gain kernel */
 }};
 
 /* c = cosh(r t), s = sinh(r t)/r for q > 0 (r = sqrt(q)), from one expm1 without
@@ -307,7 +312,7 @@ static ncsgs_real {p}_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t,
     ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc;
     const ncsgs_real p = NCSGS_LIT(-2.0) * lam * t, qt = -a2 * t * t;
     int i;
-    if (-qt >= NCSGS_LIT({ctx['series_threshold']}) || qt >= NCSGS_LIT({ctx['series_threshold']})) {{
+    if (-qt >= {P}_SERIES_THRESHOLD || qt >= {P}_SERIES_THRESHOLD) {{
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }}
     acc = NCSGS_LIT(0.5) * w;
@@ -334,6 +339,15 @@ static void {p}_phigam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E, ncsgs_
     Phi[3] = E * (c - lam * s);
     G[0] = b2 * {p}_zohint(lam, a2, t, E, c, s);
     G[1] = b2 * E * s;
+}}
+
+/* Gamma(t) alone (phigam without Phi), given E = e^(-lambda t). */
+static void {p}_gam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E, ncsgs_real G[2])
+{{
+    ncsgs_real c, s;
+    {p}_chs(op[{P}_OP_Q], op[{P}_OP_R], t, &c, &s);
+    G[0] = op[{P}_OP_B2] * {p}_zohint(op[{P}_OP_LAM], op[{P}_OP_A2], t, E, c, s);
+    G[1] = op[{P}_OP_B2] * E * s;
 }}
 
 /* The alpha-only data: linearisation, lambda, q, sqrt|q|, e^(-lambda T), Phi(T), Gamma(T). */
@@ -364,14 +378,15 @@ static void {p}_op_point(ncsgs_real a, ncsgs_real op[])
 static void {p}_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
 {{
     const ncsgs_real Et = NCSGS_EXP(-op[{P}_OP_LAM] * tau);
-    ncsgs_real Pr[4], Pt[4], Gt[2];
+    ncsgs_real Pr[4], Gt[2];
     {p}_phigam(op, {P}_TS - tau, op[{P}_OP_ET] / Et, Pr, D0);
-    {p}_phigam(op, tau, Et, Pt, Gt);
+    {p}_gam(op, tau, Et, Gt);
     D1[0] = Pr[0] * Gt[0] + Pr[1] * Gt[1];
     D1[1] = Pr[2] * Gt[0] + Pr[3] * Gt[1];
 }}
 
-/* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx).
+/* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx);
+   tv_prep computes once per operating point what does not depend on tau (H, A).
    Operations after CSE: continuous {ops['continuous']}, digital {ops['digital']}, ndc {ops['ndc']}, tv {ops['tv']}. */
 {kern}
 static int {p}_alpha_ok(ncsgs_real a)
@@ -464,8 +479,9 @@ int {p}_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsgs_real H
     if (!{p}_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > {P}_TS) return NCSGS_E_TAU;
     {p}_op_point(alpha, op);
+    {p}_k_tv_prep(op + {P}_OP_PHI, op[{P}_OP_C1], op + {P}_OP_A, h);
     {p}_delay(op, tau, D0, D1);
-    {p}_k_tv(op + {P}_OP_PHI, D0, D1, op[{P}_OP_C1], k, h);
+    {p}_k_tv(op + {P}_OP_PHI, D0, D1, op[{P}_OP_C1], op + {P}_OP_A, k);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -519,6 +535,8 @@ static void {p}_op_gains(ncsgs_real op[], int design)
         op[{P}_OP_H + 2] = NCSGS_LIT(0.0);
     }} else if (design == {P}_NDC) {{
         {p}_k_ndc(op + {P}_OP_PHI, op + {P}_OP_GAM, op[{P}_OP_C1], op + {P}_OP_K, op + {P}_OP_H);
+    }} else {{
+        {p}_k_tv_prep(op + {P}_OP_PHI, op[{P}_OP_C1], op + {P}_OP_A, op + {P}_OP_H);
     }}
 }}
 
@@ -527,7 +545,7 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
 {{
     ncsgs_real fresh[{P}_NOP];
     const ncsgs_real *op, *L, *H, *D0, *D1;
-    ncsgs_real Ltv[4], Htv[3], D0tv[2], D1tv[2];
+    ncsgs_real Ltv[4], D0tv[2], D1tv[2];
     static const ncsgs_real zero2[2] = {{NCSGS_LIT(0.0), NCSGS_LIT(0.0)}};
     ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn;
     const int measured = !(flags & NCSGS_NO_MEASUREMENT);
@@ -540,7 +558,7 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     if (a != r) status |= NCSGS_CLAMPED;
 
     /* alpha-only data from the cache when alpha (and the design) did not change */
-    cached = a == c->alpha && (c->op_design == design || design == {P}_TV);
+    cached = a == c->alpha && c->op_design == design;
     if (cached) {{
         op = c->op;
     }} else {{
@@ -550,8 +568,8 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
     }}
     if (design == {P}_TV) {{
         {p}_delay(op, tau, D0tv, D1tv);
-        {p}_k_tv(op + {P}_OP_PHI, D0tv, D1tv, op[{P}_OP_C1], Ltv, Htv);
-        L = Ltv; H = Htv; D0 = D0tv; D1 = D1tv;
+        {p}_k_tv(op + {P}_OP_PHI, D0tv, D1tv, op[{P}_OP_C1], op + {P}_OP_A, Ltv);
+        L = Ltv; H = op + {P}_OP_H; D0 = D0tv; D1 = D1tv;
     }} else {{
         L = op + {P}_OP_K;
         H = op + {P}_OP_H;

@@ -75,7 +75,8 @@ enum {
     NCSGS_CE152_OP_PHI = 10,              /* Phi(T), 4 */
     NCSGS_CE152_OP_GAM = 14,              /* Gamma(T), 2 */
     NCSGS_CE152_OP_K = 16,                /* digital/ndc: L1, L2, Ld, La */
-    NCSGS_CE152_OP_H = 20                 /* digital/ndc: H, 3 */
+    NCSGS_CE152_OP_H = 20,                /* all designs: H, 3 */
+    NCSGS_CE152_OP_A = 23                 /* tv: alpha-only parts of the gain kernel */
 };
 
 /* c = cosh(r t), s = sinh(r t)/r for q > 0 (r = sqrt(q)), from one expm1 without
@@ -104,13 +105,13 @@ static ncsgs_real ncsgs_ce152_zohint(ncsgs_real lam, ncsgs_real a2, ncsgs_real t
                              ncsgs_real E, ncsgs_real c, ncsgs_real s)
 {
     /* 1/(n+2), 1/((n+1)(n+2)), 1/(n+3): the recurrence's coefficients, n = 0, 1, ... */
-    static const ncsgs_real c1[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.07692307692307693), NCSGS_LIT(0.07142857142857142)};
-    static const ncsgs_real c2[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.05), NCSGS_LIT(0.03333333333333333), NCSGS_LIT(0.023809523809523808), NCSGS_LIT(0.017857142857142856), NCSGS_LIT(0.013888888888888888), NCSGS_LIT(0.011111111111111112), NCSGS_LIT(0.00909090909090909), NCSGS_LIT(0.007575757575757576), NCSGS_LIT(0.00641025641025641), NCSGS_LIT(0.005494505494505495)};
-    static const ncsgs_real c3[] = {NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.07692307692307693), NCSGS_LIT(0.07142857142857142), NCSGS_LIT(0.06666666666666667)};
+    static const ncsgs_real c1[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333)};
+    static const ncsgs_real c2[] = {NCSGS_LIT(0.5), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.05), NCSGS_LIT(0.03333333333333333), NCSGS_LIT(0.023809523809523808), NCSGS_LIT(0.017857142857142856), NCSGS_LIT(0.013888888888888888), NCSGS_LIT(0.011111111111111112), NCSGS_LIT(0.00909090909090909), NCSGS_LIT(0.007575757575757576)};
+    static const ncsgs_real c3[] = {NCSGS_LIT(0.3333333333333333), NCSGS_LIT(0.25), NCSGS_LIT(0.2), NCSGS_LIT(0.16666666666666666), NCSGS_LIT(0.14285714285714285), NCSGS_LIT(0.125), NCSGS_LIT(0.1111111111111111), NCSGS_LIT(0.1), NCSGS_LIT(0.09090909090909091), NCSGS_LIT(0.08333333333333333), NCSGS_LIT(0.07692307692307693)};
     ncsgs_real w_prev = NCSGS_LIT(0.0), w = t, acc;
     const ncsgs_real p = NCSGS_LIT(-2.0) * lam * t, qt = -a2 * t * t;
     int i;
-    if (-qt >= NCSGS_LIT(0.05) || qt >= NCSGS_LIT(0.05)) {
+    if (-qt >= NCSGS_CE152_SERIES_THRESHOLD || qt >= NCSGS_CE152_SERIES_THRESHOLD) {
         return (NCSGS_LIT(1.0) - E * (c + lam * s)) / a2;
     }
     acc = NCSGS_LIT(0.5) * w;
@@ -137,6 +138,15 @@ static void ncsgs_ce152_phigam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E
     Phi[3] = E * (c - lam * s);
     G[0] = b2 * ncsgs_ce152_zohint(lam, a2, t, E, c, s);
     G[1] = b2 * E * s;
+}
+
+/* Gamma(t) alone (phigam without Phi), given E = e^(-lambda t). */
+static void ncsgs_ce152_gam(const ncsgs_real op[], ncsgs_real t, ncsgs_real E, ncsgs_real G[2])
+{
+    ncsgs_real c, s;
+    ncsgs_ce152_chs(op[NCSGS_CE152_OP_Q], op[NCSGS_CE152_OP_R], t, &c, &s);
+    G[0] = op[NCSGS_CE152_OP_B2] * ncsgs_ce152_zohint(op[NCSGS_CE152_OP_LAM], op[NCSGS_CE152_OP_A2], t, E, c, s);
+    G[1] = op[NCSGS_CE152_OP_B2] * E * s;
 }
 
 /* The alpha-only data: linearisation, lambda, q, sqrt|q|, e^(-lambda T), Phi(T), Gamma(T). */
@@ -167,14 +177,15 @@ static void ncsgs_ce152_op_point(ncsgs_real a, ncsgs_real op[])
 static void ncsgs_ce152_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real D0[2], ncsgs_real D1[2])
 {
     const ncsgs_real Et = NCSGS_EXP(-op[NCSGS_CE152_OP_LAM] * tau);
-    ncsgs_real Pr[4], Pt[4], Gt[2];
+    ncsgs_real Pr[4], Gt[2];
     ncsgs_ce152_phigam(op, NCSGS_CE152_TS - tau, op[NCSGS_CE152_OP_ET] / Et, Pr, D0);
-    ncsgs_ce152_phigam(op, tau, Et, Pt, Gt);
+    ncsgs_ce152_gam(op, tau, Et, Gt);
     D1[0] = Pr[0] * Gt[0] + Pr[1] * Gt[1];
     D1[1] = Pr[2] * Gt[0] + Pr[3] * Gt[1];
 }
 
-/* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx).
+/* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx);
+   tv_prep computes once per operating point what does not depend on tau (H, A).
    Operations after CSE: continuous 16, digital 82, ndc 180, tv 322. */
 static void ncsgs_ce152_k_continuous(ncsgs_real a1, ncsgs_real a2, ncsgs_real b2, ncsgs_real c1, ncsgs_real K[3], ncsgs_real H[2])
 {
@@ -267,81 +278,92 @@ static void ncsgs_ce152_k_ndc(const ncsgs_real P[4], const ncsgs_real G[2], ncsg
     H[2] = NCSGS_LIT(3.775134544279097e-11)/t5;
 }
 
-static void ncsgs_ce152_k_tv(const ncsgs_real P[4], const ncsgs_real D0[2], const ncsgs_real D1[2], ncsgs_real c1, ncsgs_real K[4], ncsgs_real H[3])
+static void ncsgs_ce152_k_tv_prep(const ncsgs_real P[4], ncsgs_real c1, ncsgs_real A[], ncsgs_real H[3])
 {
-    const ncsgs_real t0 = D0[0]*c1;
-    const ncsgs_real t1 = D0[1]*t0;
     const ncsgs_real t2 = P[0]*P[3];
     const ncsgs_real t3 = P[1]*P[2];
     const ncsgs_real t4 = t2 - t3;
     const ncsgs_real t5 = P[0] + P[3];
     const ncsgs_real t6 = t4 + t5;
     const ncsgs_real t7 = NCSGS_LIT(0.0001507330750954766)*t6;
+    const ncsgs_real t14 = -t5 + NCSGS_LIT(-1.0);
+    const ncsgs_real t22 = t2 - t3 + NCSGS_LIT(-0.016870237912986388);
+    const ncsgs_real t25 = -t4;
+    const ncsgs_real t32 = NCSGS_LIT(0.4945161316123755) - t6;
+    const ncsgs_real t37 = t5 + NCSGS_LIT(-0.26104133356971637);
+    const ncsgs_real t65 = (NCSGS_LIT(1.0)/(c1));
+    A[0] = t6;
+    A[1] = t7;
+    A[2] = t14;
+    A[3] = t22;
+    A[4] = t25;
+    A[5] = t32;
+    A[6] = t37;
+    H[0] = t65*(t5 + NCSGS_LIT(0.018126007688426645));
+    H[1] = t65*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t3 + NCSGS_LIT(0.00033546262790251174))/P[1];
+    H[2] = NCSGS_LIT(0.0);
+}
+
+static void ncsgs_ce152_k_tv(const ncsgs_real P[4], const ncsgs_real D0[2], const ncsgs_real D1[2], ncsgs_real c1, const ncsgs_real A[], ncsgs_real K[4])
+{
+    const ncsgs_real t0 = D0[0]*c1;
+    const ncsgs_real t1 = D0[1]*t0;
     const ncsgs_real t8 = D1[1]*P[0];
     const ncsgs_real t9 = D1[0]*P[2];
     const ncsgs_real t10 = D0[0]*P[2] - D0[1]*P[0] + D1[1];
     const ncsgs_real t11 = t10 + t8 - t9;
     const ncsgs_real t12 = -t11;
     const ncsgs_real t13 = NCSGS_LIT(0.0001507330750954766)*t12;
-    const ncsgs_real t14 = -t5 + NCSGS_LIT(-1.0);
-    const ncsgs_real t15 = D0[1]*t14;
+    const ncsgs_real t15 = A[2]*D0[1];
     const ncsgs_real t16 = D0[1]*P[1];
     const ncsgs_real t17 = D0[0]*P[3];
     const ncsgs_real t18 = D1[0]*c1 + c1*t16 - c1*t17;
     const ncsgs_real t19 = NCSGS_LIT(0.0001507330750954766)*t18;
     const ncsgs_real t20 = -D0[1] + t10;
     const ncsgs_real t21 = t19*t20;
-    const ncsgs_real t22 = t2 - t3 + NCSGS_LIT(-0.016870237912986388);
     const ncsgs_real t23 = t8 - t9;
     const ncsgs_real t24 = t0*t23;
-    const ncsgs_real t25 = -t4;
     const ncsgs_real t26 = D1[0]*P[3];
     const ncsgs_real t27 = c1*t26;
     const ncsgs_real t28 = D1[1]*P[1];
     const ncsgs_real t29 = c1*t28;
     const ncsgs_real t30 = -t27 + t29;
     const ncsgs_real t31 = t20*t30;
-    const ncsgs_real t32 = NCSGS_LIT(0.4945161316123755) - t6;
     const ncsgs_real t33 = t18*t23;
-    const ncsgs_real t34 = t18*t25;
-    const ncsgs_real t35 = t30*t6;
+    const ncsgs_real t34 = A[4]*t18;
+    const ncsgs_real t35 = A[0]*t30;
     const ncsgs_real t36 = t12*t30;
-    const ncsgs_real t37 = t5 + NCSGS_LIT(-0.26104133356971637);
-    const ncsgs_real t38 = t12*t14;
+    const ncsgs_real t38 = A[2]*t12;
     const ncsgs_real t39 = t26 - t28;
     const ncsgs_real t40 = t1 + t18;
-    const ncsgs_real t41 = t15 + t6;
+    const ncsgs_real t41 = A[0] + t15;
     const ncsgs_real t42 = D0[1]*t20 - t11;
     const ncsgs_real t43 = -D1[0] - t16 + t17 - t39;
     const ncsgs_real t44 = -D1[0] - t16 + t17;
     const ncsgs_real t45 = -D0[0] - t44;
-    const ncsgs_real t46 = -t27 + t29 + t6;
+    const ncsgs_real t46 = A[0] - t27 + t29;
     const ncsgs_real t47 = D0[1]*t45;
     const ncsgs_real t48 = -t46;
     const ncsgs_real t49 = t24 + t38;
-    const ncsgs_real t50 = -t30*t6 + t34;
-    const ncsgs_real t51 = t14*t18;
-    const ncsgs_real t52 = t0*t25;
-    const ncsgs_real t53 = (NCSGS_LIT(1.0)/((-D0[0]*(-t12*(t14*t6 + t52) + t20*t50 - t23*(t0*t30 + t51) - t48*t49) - t39*(t0*t42 + t18*t41 + t30*t40) - t43*(t14*t42 + t25*t40 + t41*t6) - t45*(t12*t41 + t20*t42 + t23*t40) + (-t20 - t46)*(-t39*t40 - t41*t43 - t42*t45) + (-t20*t48 - t49 - t50)*(t26 - t28 - t44 - t47))));
+    const ncsgs_real t50 = -A[0]*t30 + t34;
+    const ncsgs_real t51 = A[2]*t18;
+    const ncsgs_real t52 = A[4]*t0;
+    const ncsgs_real t53 = (NCSGS_LIT(1.0)/((-D0[0]*(-t12*(A[0]*A[2] + t52) + t20*t50 - t23*(t0*t30 + t51) - t48*t49) - t39*(t0*t42 + t18*t41 + t30*t40) - t43*(A[0]*t41 + A[2]*t42 + A[4]*t40) - t45*(t12*t41 + t20*t42 + t23*t40) + (-t20 - t46)*(-t39*t40 - t41*t43 - t42*t45) + (-t20*t48 - t49 - t50)*(t26 - t28 - t44 - t47))));
     const ncsgs_real t54 = D0[0]*D0[0]*c1;
     const ncsgs_real t55 = NCSGS_LIT(0.0001507330750954766)*t43;
     const ncsgs_real t56 = NCSGS_LIT(0.0001507330750954766)*D0[0];
     const ncsgs_real t57 = t0*t39;
-    const ncsgs_real t58 = D0[0]*t14;
+    const ncsgs_real t58 = A[2]*D0[0];
     const ncsgs_real t59 = t30*t43;
     const ncsgs_real t60 = t18*t39;
     const ncsgs_real t61 = t23*t43;
     const ncsgs_real t62 = t12*t39;
-    const ncsgs_real t63 = D0[0]*t6;
+    const ncsgs_real t63 = A[0]*D0[0];
     const ncsgs_real t64 = t20*t39;
-    const ncsgs_real t65 = (NCSGS_LIT(1.0)/(c1));
-    K[0] = t53*(-t0*t13 + t1*t7 - t15*t19 + t21 + t22*(D0[1]*t14*t30 - t1*t25 + t24 - t31) + t32*(D0[1]*t34 - D0[1]*t35 - t33 + t36) + t37*(D0[0]*c1*t12*t25 + t14*t18*t23 + t20*t30*t6 - t20*t34 - t24*t6 - t30*t38));
-    K[1] = t53*(t0*t55 - t19*t45 + t22*(t25*t54 + t30*t45 - t30*t58 - t57) + t32*(D0[0]*t30*t6 - D0[0]*t34 + t18*t39 - t59) + t37*(t14*t59 + t34*t45 - t35*t45 - t39*t51 - t43*t52 + t57*t6) + t51*t56 - t54*t7);
-    K[2] = t53*(-D0[0]*t21 - t1*t55 + t13*t54 + t19*t47 + t22*(D0[0]*D0[1]*c1*t39 + D0[0]*t20*t30 - t23*t54 - t30*t47) + t32*(D0[0]*t33 - D0[0]*t36 + D0[1]*t59 - D0[1]*t60) + t37*(t0*t61 - t0*t62 + t20*t60 - t31*t43 - t33*t45 + t36*t45));
-    K[3] = t53*(t13*t45 + t15*t55 - t20*t55 + NCSGS_LIT(0.0001507330750954766)*t20*t63 + t22*(-D0[0]*t20*t25 - t15*t39 - t23*t45 + t23*t58 + t25*t47 + t64) + t32*(D0[0]*t12*t25 - D0[1]*t25*t43 + D0[1]*t39*t6 + t23*t43 - t23*t63 - t62) + t37*(t12*t14*t39 - t12*t25*t45 - t14*t61 + t20*t25*t43 + t23*t45*t6 - t6*t64) - t38*t56 - t47*t7);
-    H[0] = t65*(t5 + NCSGS_LIT(0.018126007688426645));
-    H[1] = t65*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t3 + NCSGS_LIT(0.00033546262790251174))/P[1];
-    H[2] = NCSGS_LIT(0.0);
+    K[0] = t53*(A[1]*t1 + A[3]*(A[2]*D0[1]*t30 - A[4]*t1 + t24 - t31) + A[5]*(D0[1]*t34 - D0[1]*t35 - t33 + t36) + A[6]*(A[0]*t20*t30 - A[0]*t24 + A[2]*t18*t23 + A[4]*D0[0]*c1*t12 - t20*t34 - t30*t38) - t0*t13 - t15*t19 + t21);
+    K[1] = t53*(-A[1]*t54 + A[3]*(A[4]*t54 + t30*t45 - t30*t58 - t57) + A[5]*(A[0]*D0[0]*t30 - D0[0]*t34 + t18*t39 - t59) + A[6]*(A[0]*t57 + A[2]*t59 + t34*t45 - t35*t45 - t39*t51 - t43*t52) + t0*t55 - t19*t45 + t51*t56);
+    K[2] = t53*(A[3]*(D0[0]*D0[1]*c1*t39 + D0[0]*t20*t30 - t23*t54 - t30*t47) + A[5]*(D0[0]*t33 - D0[0]*t36 + D0[1]*t59 - D0[1]*t60) + A[6]*(t0*t61 - t0*t62 + t20*t60 - t31*t43 - t33*t45 + t36*t45) - D0[0]*t21 - t1*t55 + t13*t54 + t19*t47);
+    K[3] = t53*(-A[1]*t47 + A[3]*(-A[4]*D0[0]*t20 + A[4]*t47 - t15*t39 - t23*t45 + t23*t58 + t64) + A[5]*(A[0]*D0[1]*t39 + A[4]*D0[0]*t12 - A[4]*D0[1]*t43 + t23*t43 - t23*t63 - t62) + A[6]*(A[0]*t23*t45 - A[0]*t64 + A[2]*t12*t39 - A[2]*t61 - A[4]*t12*t45 + A[4]*t20*t43) + t13*t45 + t15*t55 - t20*t55 + NCSGS_LIT(0.0001507330750954766)*t20*t63 - t38*t56);
 }
 
 static int ncsgs_ce152_alpha_ok(ncsgs_real a)
@@ -434,8 +456,9 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
     if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
     if (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS) return NCSGS_E_TAU;
     ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_k_tv_prep(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_A, h);
     ncsgs_ce152_delay(op, tau, D0, D1);
-    ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0, D1, op[NCSGS_CE152_OP_C1], k, h);
+    ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0, D1, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_A, k);
     L[0] = k[0]; L[1] = k[1]; L[2] = k[2]; L[3] = k[3];
     H[0] = h[0]; H[1] = h[1]; H[2] = h[2];
     return NCSGS_OK;
@@ -489,6 +512,8 @@ static void ncsgs_ce152_op_gains(ncsgs_real op[], int design)
         op[NCSGS_CE152_OP_H + 2] = NCSGS_LIT(0.0);
     } else if (design == NCSGS_CE152_NDC) {
         ncsgs_ce152_k_ndc(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_K, op + NCSGS_CE152_OP_H);
+    } else {
+        ncsgs_ce152_k_tv_prep(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_A, op + NCSGS_CE152_OP_H);
     }
 }
 
@@ -497,7 +522,7 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
 {
     ncsgs_real fresh[NCSGS_CE152_NOP];
     const ncsgs_real *op, *L, *H, *D0, *D1;
-    ncsgs_real Ltv[4], Htv[3], D0tv[2], D1tv[2];
+    ncsgs_real Ltv[4], D0tv[2], D1tv[2];
     static const ncsgs_real zero2[2] = {NCSGS_LIT(0.0), NCSGS_LIT(0.0)};
     ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn;
     const int measured = !(flags & NCSGS_NO_MEASUREMENT);
@@ -510,7 +535,7 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     if (a != r) status |= NCSGS_CLAMPED;
 
     /* alpha-only data from the cache when alpha (and the design) did not change */
-    cached = a == c->alpha && (c->op_design == design || design == NCSGS_CE152_TV);
+    cached = a == c->alpha && c->op_design == design;
     if (cached) {
         op = c->op;
     } else {
@@ -520,8 +545,8 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     }
     if (design == NCSGS_CE152_TV) {
         ncsgs_ce152_delay(op, tau, D0tv, D1tv);
-        ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0tv, D1tv, op[NCSGS_CE152_OP_C1], Ltv, Htv);
-        L = Ltv; H = Htv; D0 = D0tv; D1 = D1tv;
+        ncsgs_ce152_k_tv(op + NCSGS_CE152_OP_PHI, D0tv, D1tv, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_A, Ltv);
+        L = Ltv; H = op + NCSGS_CE152_OP_H; D0 = D0tv; D1 = D1tv;
     } else {
         L = op + NCSGS_CE152_OP_K;
         H = op + NCSGS_CE152_OP_H;

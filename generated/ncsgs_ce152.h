@@ -64,11 +64,13 @@ typedef NCSGS_REAL ncsgs_real;
 
 /* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
    alpha-only cache; terms of the ZOH-integral series in this precision. */
-#define NCSGS_CE152_NOP 23
+#define NCSGS_CE152_NOP 30
 #if NCSGS_SINGLE
-#define NCSGS_CE152_SERIES_TERMS 8
+#define NCSGS_CE152_SERIES_TERMS 10
+#define NCSGS_CE152_SERIES_THRESHOLD NCSGS_LIT(0.25)
 #else
-#define NCSGS_CE152_SERIES_TERMS 13
+#define NCSGS_CE152_SERIES_TERMS 11
+#define NCSGS_CE152_SERIES_THRESHOLD NCSGS_LIT(0.01)
 #endif
 #define NCSGS_CE152_NK_CONTINUOUS 3
 #define NCSGS_CE152_NH_CONTINUOUS 2

@@ -43,7 +43,7 @@ def test_float_build_has_no_double_runtime(report):
 def test_embedded_cost(report):
     lib = __import__("ncsgs.runtime", fromlist=["Library"]).Library("ce152")
     assert report["sizeof_ctrl_double"] == lib.ctrl_size              # host and target agree
-    assert report["sizeof_ctrl_float"] == 4 * (11 + 23) + 4
+    assert report["sizeof_ctrl_float"] * 2 == report["sizeof_ctrl_double"]       # 4-byte vs 8-byte reals
     s = report["sizes"]
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state

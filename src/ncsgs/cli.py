@@ -125,6 +125,12 @@ def _register_more(sub):
         reg_sim = None
     if reg_sim:
         reg_sim(sub, _out_dir)
+    try:
+        from ncsgs.bench.cli import register as reg_bench
+    except ImportError:
+        reg_bench = None
+    if reg_bench:
+        reg_bench(sub, _out_dir)
 
 
 def main(argv=None):

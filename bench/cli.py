@@ -1,0 +1,24 @@
+"""``ncsgs bench``: run the benchmark suite and write BENCHMARKS.md."""
+
+from __future__ import annotations
+
+
+def register(sub, out_dir):
+    p = sub.add_parser("bench", help="benchmark one control step against the alternatives")
+    p.add_argument("--out", default=".", help="folder for BENCHMARKS.md (default: .)")
+    p.add_argument("--batch-runs", type=int, default=1000,
+                   help="random-delay runs of 10 s in the batch (default 1000)")
+
+    def run(args):
+        from .suite import run as run_suite
+        if args.batch_runs < 1:
+            from ncsgs.cli import CliError
+            raise CliError(f"--batch-runs must be >= 1, got {args.batch_runs}")
+        res = run_suite(out_dir(args.out), batch_runs=args.batch_runs, log=lambda m: print(f"  {m}"))
+        tv = res["c"]["double"]["tv"]
+        print(f"step_tv: {tv['ns']:.0f} ns, {tv['instructions']:.0f} instructions; "
+              f"batch {res['batch']['runs']} x 10 s: {res['batch']['wall_s']:.1f} s")
+        print(f"wrote {out_dir(args.out) / 'BENCHMARKS.md'}")
+        return 0
+
+    p.set_defaults(func=run)
