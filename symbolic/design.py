@@ -231,7 +231,7 @@ def entry_map(name: str) -> dict:
 def coefficient_map(name: str, spec) -> dict:
     """{d_i, p_i: numeric coefficient} of the desired polynomials for ``spec``."""
     dd = design(name)
-    ds = spec.coefficients(dd.poly) if name == "continuous" else spec.coefficients(dd.poly)
+    ds = spec.coefficients(dd.poly)
     ps = spec.coefficients(dd.obs_poly)
     m = dict(zip((d1, d2, d3, d4), ds))
     m.update(zip((p1, p2, p3), ps))
