@@ -95,6 +95,12 @@ def derivation(model: Model) -> str:
         lines += _item(eq[1], "open-loop characteristic coefficients abar", sp.Matrix([d.feedback.abar]))
         lines += _item(eq[1], "Tc = Cm Cmx^-1", d.feedback.Tc)
         lines += _item(eq[1], "det Tc", d.feedback.Tc_det)
+        if sum(e.count_ops() for e in d.feedback.Tc_adj) <= MAX_SHOWN_OPS:
+            lines += _item(eq[1], "Tc^-1 = adj(Tc) / det(Tc)", d.feedback.Tc_inv.applyfunc(sp.factor))
+        else:
+            lines += [f"### {eq[1]} Tc^-1 = adj(Tc) / det(Tc)", "",
+                      f"adj(Tc) has {sum(e.count_ops() for e in d.feedback.Tc_adj)} operations "
+                      "expanded; it is evaluated from Tc's entries.", ""]
         lines += _item(eq[2], "Kx = d - abar (CCF gains)", d.feedback.Kx)
         K = d.K.applyfunc(sp.factor)
         if sum(e.count_ops() for e in K) <= MAX_SHOWN_OPS:
@@ -105,6 +111,7 @@ def derivation(model: Model) -> str:
                       f"{sum(e.count_ops() for e in d.K)} operations before CSE, so it is "
                       "given through Tc above; the generated C evaluates it after CSE.", ""]
         lines += _item(eq[3], "To = Om^-1 Omx", d.observer.To)
+        lines += _item(eq[3], "To^-1 = Omx^-1 Om", d.observer.To_inv)
         lines += _item(eq[4], "Hx = p - abar (OCF gains)", d.observer.Hx)
         lines += _item(eq[4], "observer gain H = To Hx", d.H.applyfunc(sp.factor))
         if name != "continuous":

@@ -121,6 +121,7 @@ class Observer:
     C: sp.Matrix
     abar: list
     To: sp.Matrix
+    To_inv: sp.Matrix
     Hx: sp.Matrix
     H: sp.Matrix
 
@@ -130,9 +131,10 @@ class Observer:
         Abar, Cbar = ocf(abar)
         Om, Omx = observability_matrix(A, C), observability_matrix(Abar, Cbar)
         To = (Om.inv(method="ADJ") * Omx).applyfunc(sp.cancel)
+        To_inv = (Omx.inv() * Om).applyfunc(sp.expand)        # polynomial: Omx is unit triangular
         Hx = sp.Matrix([p[i] - abar[i] for i in range(len(abar))])
         H = (To * Hx).applyfunc(sp.cancel)
-        return cls(A, C, abar, To, Hx, H)
+        return cls(A, C, abar, To, To_inv, Hx, H)
 
 
 @dataclass
@@ -208,7 +210,7 @@ def design(name: str) -> Design:
             # gain leaves it there (ERRATA.md, section 4.8.2).  With p3 = 0
             # the gain is the finite limit, free of 1/(Phi12 D12 - Phi22 D11).
             H = ob.H.subs(p3, 0).applyfunc(sp.factor)
-            ob = Observer(ob.A, ob.C, ob.abar, ob.To, ob.Hx.subs(p3, 0), H)
+            ob = Observer(ob.A, ob.C, ob.abar, ob.To, ob.To_inv, ob.Hx.subs(p3, 0), H)
         return Design(name, Aa, Ba, Ct.row_join(sp.zeros(1, 1)), fb, ob, entries,
                       "ndc", "ndc_observer" if name == "ndc" else "tv_observer")
     raise ValueError(f"design must be one of {', '.join(DESIGN_NAMES)}; got {name!r}")

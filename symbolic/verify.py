@@ -205,7 +205,9 @@ def run(model: Model) -> list:
         A_fun = _lambdify_matrix(d.A, d.entries)
         B_fun = _lambdify_matrix(d.B, d.entries)
         Tc_fun = _lambdify_matrix(d.feedback.Tc, d.entries)
+        Tci_fun = _lambdify_matrix(d.feedback.Tc_inv, d.entries)
         To_fun = _lambdify_matrix(d.observer.To, d.entries)
+        Toi_fun = _lambdify_matrix(d.observer.To_inv, d.entries)
         fb_poles = spec.poles(d.poly)
         ob_poles = spec.poles(d.obs_poly)
         for a in A_grid:
@@ -221,7 +223,8 @@ def run(model: Model) -> list:
                 Abar = np.linalg.solve(Tc, Aa @ Tc)
                 Bbar = np.linalg.solve(Tc, Ba)
                 ccf = np.zeros((n, n)); ccf[0] = -charpoly(Aa); ccf[np.arange(1, n), np.arange(n - 1)] = 1
-                e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]))
+                e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]),
+                           _abs_rel(Tci_fun(vals) @ Tc, np.eye(n)))
                 m = Ao_r.shape[0]
                 if name == "tv" and t < 1e-2 * spec.T:
                     # To(alpha, tau) does not exist where u(k-1) is unobservable
@@ -234,7 +237,8 @@ def run(model: Model) -> list:
                     Ab_o = np.linalg.solve(To, Ao_r @ To)
                     ocf = np.zeros((m, m)); ocf[:, 0] = -charpoly(Ao_r)
                     ocf[np.arange(m - 1), np.arange(1, m)] = 1
-                    e_to = max(e_to, _abs_rel(Ab_o, ocf), _abs_rel(Co_r @ To, np.eye(m)[0]))
+                    e_to = max(e_to, _abs_rel(Ab_o, ocf), _abs_rel(Co_r @ To, np.eye(m)[0]),
+                               _abs_rel(Toi_fun(vals) @ To, np.eye(m)))
                 # gains
                 K, H = model.gains(name, a, t)
                 e_k = max(e_k, relerr(K, ackermann(Aa_r, Ba_r[:, None], fb_poles)))
@@ -249,9 +253,9 @@ def run(model: Model) -> list:
                 e_ol = max(e_ol, _abs_rel(charpoly(Ao_r - np.outer(H, Co_r)), want_ob))
         eq = _EQUATIONS[name]
         rows.append(Check(f"{name}: augmented model vs expm construction", eq["model"], grid, e_aug))
-        rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1", eq["Tc"], grid, e_tc, 1e-9,
+        rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid, e_tc, 1e-9,
                           f"max cond(Tc) = {cond_tc:.1e}"))
-        rows.append(Check(f"{name}: To^-1 A To = OCF, C To = e1", eq["To"], grid, e_to, 1e-9,
+        rows.append(Check(f"{name}: To^-1 A To = OCF, C To = e1, To^-1 To = I", eq["To"], grid, e_to, 1e-9,
                           "tau >= T/100: To does not exist at tau = 0" if name == "tv" else ""))
         rows.append(Check(f"{name}: state feedback gain vs Ackermann", eq["K"], grid, e_k, 1e-9))
         rows.append(Check(f"{name}: observer gain vs Ackermann", eq["H"], grid, e_h, 1e-9))
