@@ -46,7 +46,7 @@ demo: system-deps $(STAMP)
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
 	$(BIN)/ncsgs verify --plant pendulum
 	$(BIN)/ncsgs generate --out build/generated
-	diff -r -x __init__.py generated build/generated && echo "generated/ is up to date"
+	diff -r -x __pycache__ generated build/generated && echo "generated/ is up to date"
 	$(BIN)/ncsgs report --out report
 	$(BIN)/ncsgs robustness --out report
 	@echo "report: report/index.md, report/robustness.md"

@@ -11,7 +11,8 @@ Files for plant ``p``:
   range constants, the controller struct, prototypes, documented equations);
 * ``ncsgs_p.c``  -- design functions and per-sample controllers;
 * ``ncsgs_p_model.json`` -- what the NumPy reference backend of ``runtime``
-  needs (ranges, T, desired poles, the linearisation as NumPy expressions).
+  needs (ranges, T, desired poles, the linearisation as NumPy expressions);
+* ``__init__.py`` -- so that the folder installs as the package ``ncsgs.generated``.
 """
 
 from __future__ import annotations
@@ -146,6 +147,7 @@ def generate(model: Model, real: str = "double") -> dict:
                             series_terms(model, 2.0**-24, C_SERIES_THRESHOLD["float"]))),
     )
     files = {
+        "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
         f"{prefix}.h": templates.header(ctx),
         f"{prefix}.c": templates.source(ctx),
         f"{prefix}_model.json": model_card(model),

@@ -1,0 +1,1 @@
+"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""

@@ -24,7 +24,9 @@ def test_regenerate_is_byte_for_byte_identical(tmp_path):
                         f"sys.exit(main(['generate', '--out', r'{tmp_path}']))"],
                        capture_output=True, text=True, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    for name in ("ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json"):
+    produced = {p.name for p in tmp_path.iterdir()}
+    assert produced == {"__init__.py", "ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json"}
+    for name in produced:
         assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
 
 
