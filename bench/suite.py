@@ -289,6 +289,10 @@ def generation_seconds(plant: str) -> dict:
             "total": setup + derive + verify_ + gen}
 
 
+#: per-process model, library and plant of the batch workers (built on first use)
+_WORKER: dict = {}
+
+
 def _one_run(seed, substeps=20, duration=10.0):
     from ncsgs.runtime import Library
     from ncsgs.simulation.closed_loop import simulate
@@ -297,7 +301,7 @@ def _one_run(seed, substeps=20, duration=10.0):
     from ncsgs.simulation.scenarios import ramp, summary
     from ncsgs.symbolic.model import Model
     from ncsgs.symbolic.plants import ce152
-    cache = _one_run.__dict__.setdefault("cache", {})
+    cache = _WORKER
     if "model" not in cache:
         cache["model"] = Model(ce152())
         cache["lib"] = Library("ce152")

@@ -116,6 +116,6 @@ def derivation(model: Model) -> str:
         lines += _item(eq[4], "observer gain H = To Hx", d.H.applyfunc(sp.factor))
         if name != "continuous":
             cm = model.coefficients[name]
-            lines += [f"Desired coefficients for this design: "
+            lines += ["Desired coefficients for this design: "
                       + ", ".join(f"{k} = {v:.10g}" for k, v in cm.items()), ""]
     return "\n".join(lines)

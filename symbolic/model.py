@@ -18,7 +18,7 @@ import sympy as sp
 
 from . import design as ds
 from . import discretise as dz
-from .errors import NcsgsValueError, check_finite_range
+from .errors import NcsgsValueError
 from .numeric import check_sampling, lambdify
 from .plant import Plant, alpha
 from .spec import DesignSpec
@@ -146,5 +146,3 @@ class Model:
         H = np.moveaxis(np.array([np.broadcast_to(h, shape) for h in H], float), 0, -1)
         return K, H
 
-
-__all__ = ["Model", "check_finite_range"]

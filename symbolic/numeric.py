@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from . import discretise as dz
 
 #: |a2| t^2 below which I(t) is summed as a series instead of (1 - Phi11)/a2;
 #: above it the closed form loses at most log10(2 / 0.05) ~ 1.6 digits.
@@ -66,6 +65,3 @@ def check_sampling(a1_value, T_value):
         raise ValueError(f"|a1/2| T = {abs(a1_value) / 2 * T_value:.3g} > 1: "
                          "the sampling period is too long for this plant's damping")
 
-
-__all__ = ["cosh_q", "sinh_q", "zoh_integral", "lambdify", "check_sampling",
-           "SERIES_THRESHOLD", "SERIES_TERMS", "dz"]

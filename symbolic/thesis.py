@@ -118,7 +118,7 @@ def printed_numbers(model: Model) -> list:
     add("(6.16)", "kz2 slope", 5.62836, slope[1])
     add("(6.16)", "ksigma slope", 99.2927, slope[2])
     add("(6.19)", "hz1", 5.0010, H[0])
-    add("(6.20)", "hz2 constant part", 2094.6, H[1] - g * 2 / (cc - a) * 1.0)
+    add("(6.20)", "hz2 constant part", 2094.6, H[1] - 2 * g / (cc - a))
     add("(6.20)", "hz2 pole residue 19.62", 19.62, (H[1] - model.gains("continuous", a + 0.1)[1][1])
         / (1 / (cc - a) - 1 / (cc - a - 0.1)))
     # (6.24)-(6.25) ZOH model

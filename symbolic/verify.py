@@ -18,7 +18,6 @@ Tolerances are relative, ``RTOL = 1e-9`` unless a row says otherwise.
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 
@@ -313,4 +312,4 @@ def format_table(rows, title="") -> str:
     return "\n".join(out)
 
 
-__all__ = ["Check", "run", "format_table", "ackermann", "charpoly", "relerr", "RTOL", "math"]
+__all__ = ["Check", "run", "format_table", "ackermann", "charpoly", "relerr", "RTOL"]

@@ -284,7 +284,6 @@ def main(argv=None):
     except FirmwareError as exc:
         print(f"firmware: error: {exc}", file=sys.stderr)
         return 2
-    a = rep["agreement"]
     ok = check(rep)
     print(json.dumps(rep, indent=2))
     print("target and host outputs agree" if ok else "target and host outputs DISAGREE")
