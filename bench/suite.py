@@ -57,16 +57,17 @@ def c_loop_ns(exe: Path, design: str, n=1_000_000, repeats=3) -> float:
     return best
 
 
-def callgrind_instructions(exe: Path, design: str, n=20000) -> float:
-    """Instructions per step: (run with n steps - run with 0 steps) / n."""
-    counts = []
+def _callgrind_total(exe: Path, *args) -> int:
     with tempfile.TemporaryDirectory() as d:
-        for k in (0, n):
-            f = Path(d) / f"cg.{k}"
-            r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={f}",
-                                str(exe), design, str(k)], capture_output=True, text=True, check=True)
-            counts.append(int(re.search(r"Collected : (\d+)", r.stderr).group(1)))
-    return (counts[1] - counts[0]) / n
+        r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={Path(d) / 'cg'}",
+                            str(exe), *map(str, args)], capture_output=True, text=True, check=True)
+    return int(re.search(r"Collected : (\d+)", r.stderr).group(1))
+
+
+def callgrind_instructions(exe: Path, design: str, n=20000) -> float:
+    """Instructions of one controller call: the loop with the call minus the loop without
+    it (same n, same inputs), per step."""
+    return (_callgrind_total(exe, design, n) - _callgrind_total(exe, "none", n)) / n
 
 
 def libm_instructions(out: Path) -> dict:
@@ -85,14 +86,7 @@ int main(int argc, char **argv) {
     subprocess.run(["gcc", "-O2", str(src), "-lm", "-o", str(exe)], check=True)
     res = {}
     for which, name in ((0, "exp"), (1, "expm1")):
-        counts = []
-        with tempfile.TemporaryDirectory() as d:
-            for k in (0, 20000):
-                f = Path(d) / "cg"
-                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={f}",
-                                    str(exe), str(which), str(k)], capture_output=True, text=True,
-                                   check=True)
-                counts.append(int(re.search(r"Collected : (\d+)", r.stderr).group(1)))
+        counts = [_callgrind_total(exe, which, k) for k in (0, 20000)]
         res[name] = (counts[1] - counts[0]) / 20000 - 4   # minus the loop's own add/compare/branch
     return res
 
@@ -135,7 +129,22 @@ def floor_ops(model) -> dict:
         else:
             tau_ops += sp.count_ops(e)
     flops = int(tau_ops + sum(sp.count_ops(e) for e in red))
-    return {"flops": flops, "transcendental": {"exp": 1, "expm1": 2}}
+    # the step's own update (templates.py, step): bumpless shift, law, integral action,
+    # observer prediction; L, H, Gd0, Gd1 as symbols
+    L1, L2, Ld, La, H1, H2, H3 = sp.symbols("L1 L2 Ld La H1 H2 H3")
+    w0, us0, xs0, us, xs, y, a, x1, x2, up, u, c1 = sp.symbols("w0 us0 xs0 us xs y a x1 x2 up u c1")
+    P = sp.symbols("P0:4")
+    g0, g1, h0, h1 = sp.symbols("g0 g1 h0 h1")
+    dx1, dup = x1 - xs, up - us
+    w = w0 + (us0 - us) * (1 + Ld) + L1 * (xs0 - xs)
+    update = [us - L1 * dx1 - L2 * x2 - Ld * dup + w, w - La * (y - a),
+              xs + P[0] * dx1 + P[1] * x2 + h0 * dup + g0 * (u - us) + H1 * (y - a - c1 * dx1),
+              P[2] * dx1 + P[3] * x2 + h1 * dup + g1 * (u - us) + H2 * (y - a - c1 * dx1),
+              u + H3 * (y - a - c1 * dx1)]
+    reps, red = sp.cse(update, order="canonical")
+    update_ops = int(sum(sp.count_ops(e) for _, e in reps) + sum(sp.count_ops(e) for e in red))
+    return {"flops": flops + update_ops, "gain_and_delay_flops": flops, "update_flops": update_ops,
+            "transcendental": {"exp": 1, "expm1": 2}}
 
 
 # -- Python-side alternatives --------------------------------------------------------
@@ -467,16 +476,17 @@ def format_markdown(r) -> str:
         lines.append(f"| step_{d} | {c['double'][d]['instructions']:.0f} | {c['float'][d]['instructions']:.0f} |")
     fl = r["floor"]
     lines += ["", "## Distance to the arithmetic floor", "",
-              f"When only τ changes (α cached in the controller), the time-varying closed form needs "
-              f"{fl['flops']} arithmetic operations after CSE (the τ-dependent part of Γd0, Γd1 and of the "
-              f"gain kernel) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
+              f"When only τ changes (α cached in the controller), one time-varying step needs "
+              f"{fl['flops']} arithmetic operations after CSE ({fl['gain_and_delay_flops']} for the "
+              f"τ-dependent part of Γd0, Γd1 and of the gain kernel, {fl['update_flops']} for the law, "
+              f"the integral action and the observer update) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
               f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
               f"about {fl['instructions']:.0f} instructions. The generated step_tv executes "
               f"{tv['instructions']:.0f}: {tv['instructions'] / fl['instructions']:.2f}× the floor. "
               "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < 0.01, "
-              "11 terms in double), the observer and integrator update, the checks and the "
-              "saturation, and the gain kernel's loads and stores (about 1.7 instructions per "
-              "arithmetic operation at -O2). Everything that depends on α only (linearisation, √q, "
+              "11 terms in double), the argument checks, the saturation and the final check that "
+              "nothing non-finite leaves the step, and the gain kernel's loads and stores (about "
+              "1.7 instructions per arithmetic operation at -O2). Everything that depends on α only (linearisation, √q, "
               "e^(−λT), Φ, Γ, the digital/NDC gains, the time-varying observer gain and the "
               "α-only part of its state-feedback kernel) is computed once per operating point and "
               "cached in the controller struct.", "",
