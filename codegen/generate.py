@@ -62,7 +62,7 @@ def gain_assignments(model: Model, name: str):
                      lambda i, j: Tc[i, j] if Tc[i, j].is_number else sp.Symbol(f"Tc{i}{j}"))
     adj = tsym.adjugate(method="berkowitz")
     # det by Laplace expansion along the first column, from the cofactors adj holds
-    det = sp.expand(sum(tsym[i, 0] * adj[0, i] for i in range(Tc.rows)))
+    det = sum(tsym[i, 0] * adj[0, i] for i in range(Tc.rows))
     Kx = d.feedback.Kx.subs(cm)
     back = {tsym[i, j]: Tc[i, j] for i in range(Tc.rows) for j in range(Tc.cols)
             if not Tc[i, j].is_number}

@@ -602,7 +602,9 @@ static int {p}_step({p}_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, int
         + D0[0] * du + H[0] * e;
     x2n = op[{P}_OP_PHI + 2] * dx1 + op[{P}_OP_PHI + 3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
     upn = u_cmd + H[2] * e;
-    if (!isfinite(u_cmd) || !isfinite(x1n) || !isfinite(x2n) || !isfinite(upn) || !isfinite(w)) {{
+    /* One test for all five: NaN and Inf survive the sum (a finite sum beyond the range of
+       ncsgs_real, which only astronomically large states give, is refused as well). */
+    if (!isfinite(u_cmd + x1n + x2n + upn + w)) {{
         return NCSGS_E_NONFINITE;    /* cannot happen for finite input in range; no state change */
     }}
     c->xhat[0] = x1n;

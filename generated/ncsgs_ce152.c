@@ -186,7 +186,7 @@ static void ncsgs_ce152_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real 
 
 /* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx);
    tv_prep computes once per operating point what does not depend on tau (H, A).
-   Operations after CSE: continuous 16, digital 82, ndc 147, tv 309. */
+   Operations after CSE: continuous 16, digital 75, ndc 147, tv 264. */
 static void ncsgs_ce152_k_continuous(ncsgs_real a1, ncsgs_real a2, ncsgs_real b2, ncsgs_real c1, ncsgs_real K[3], ncsgs_real H[2])
 {
     const ncsgs_real t0 = (NCSGS_LIT(1.0)/(b2));
@@ -203,29 +203,29 @@ static void ncsgs_ce152_k_digital(const ncsgs_real P[4], const ncsgs_real G[2], 
     const ncsgs_real t0 = G[0]*P[2];
     const ncsgs_real t1 = G[1]*P[0];
     const ncsgs_real t2 = -t0 + t1;
-    const ncsgs_real t3 = G[0]*G[0]*c1;
+    const ncsgs_real t3 = G[0]*t2;
     const ncsgs_real t4 = G[0]*P[3];
-    const ncsgs_real t5 = -G[1]*P[1] + t4;
-    const ncsgs_real t6 = G[1]*P[1]*c1 - c1*t4;
-    const ncsgs_real t7 = -G[0] - t5;
-    const ncsgs_real t8 = t6*t7;
-    const ncsgs_real t9 = -G[1] + t0 - t1;
-    const ncsgs_real t10 = (NCSGS_LIT(1.0)/((G[0]*G[1]*c1*t5 + G[0]*t6*t9 - G[1]*t8 - t2*t3)));
-    const ncsgs_real t11 = P[1]*P[2];
-    const ncsgs_real t12 = P[0]*P[3];
-    const ncsgs_real t13 = -t11 + t12 + NCSGS_LIT(-0.00822974704902003);
-    const ncsgs_real t14 = G[0]*c1;
-    const ncsgs_real t15 = P[0] + P[3];
-    const ncsgs_real t16 = t11 - t12 - t15 + NCSGS_LIT(0.47175481655084733);
-    const ncsgs_real t17 = t16*t6;
-    const ncsgs_real t18 = t15 + NCSGS_LIT(-0.24272569468098215);
-    const ncsgs_real t19 = G[0]*t2;
+    const ncsgs_real t5 = G[1]*P[1]*c1 - c1*t4;
+    const ncsgs_real t6 = -G[1] + t0 - t1;
+    const ncsgs_real t7 = -c1*t3 + t5*t6;
+    const ncsgs_real t8 = -G[1]*P[1] + t4;
+    const ncsgs_real t9 = G[0]*c1;
+    const ncsgs_real t10 = -G[0] - t8;
+    const ncsgs_real t11 = -t10*t5 + t8*t9;
+    const ncsgs_real t12 = (NCSGS_LIT(1.0)/((G[0]*t7 + G[1]*t11)));
+    const ncsgs_real t13 = P[1]*P[2];
+    const ncsgs_real t14 = P[0]*P[3];
+    const ncsgs_real t15 = -t13 + t14 + NCSGS_LIT(-0.00822974704902003);
+    const ncsgs_real t16 = P[0] + P[3];
+    const ncsgs_real t17 = t13 - t14 - t16 + NCSGS_LIT(0.47175481655084733);
+    const ncsgs_real t18 = t17*t5;
+    const ncsgs_real t19 = t16 + NCSGS_LIT(-0.24272569468098215);
     const ncsgs_real t20 = (NCSGS_LIT(1.0)/(c1));
-    K[0] = t10*(G[1]*t13*t14 - G[1]*t17 + t18*(-c1*t19 + t6*t9));
-    K[1] = t10*(G[0]*t17 - t13*t3 + t18*(t14*t5 - t8));
-    K[2] = t10*(t13*(G[0]*t9 - G[1]*t7) + t16*(G[1]*t5 - t19) + t18*(t2*t7 - t5*t9));
-    H[0] = t20*(t15 + NCSGS_LIT(0.018126007688426645));
-    H[1] = t20*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t11 + NCSGS_LIT(0.00033546262790251174))/P[1];
+    K[0] = t12*(G[1]*t15*t9 - G[1]*t18 + t19*t7);
+    K[1] = t12*(-G[0]*G[0]*c1*t15 + G[0]*t18 + t11*t19);
+    K[2] = t12*(t15*(G[0]*t6 - G[1]*t10) + t17*(G[1]*t8 - t3) + t19*(t10*t2 - t6*t8));
+    H[0] = t20*(t16 + NCSGS_LIT(0.018126007688426645));
+    H[1] = t20*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t13 + NCSGS_LIT(0.00033546262790251174))/P[1];
 }
 
 static void ncsgs_ce152_k_ndc(const ncsgs_real P[4], const ncsgs_real G[2], ncsgs_real c1, ncsgs_real K[4], ncsgs_real H[3])
@@ -276,85 +276,77 @@ static void ncsgs_ce152_k_ndc(const ncsgs_real P[4], const ncsgs_real G[2], ncsg
 
 static void ncsgs_ce152_k_tv_prep(const ncsgs_real P[4], ncsgs_real c1, ncsgs_real A[], ncsgs_real H[3])
 {
-    const ncsgs_real t1 = P[0]*P[3];
-    const ncsgs_real t2 = P[1]*P[2];
-    const ncsgs_real t3 = t1 - t2;
-    const ncsgs_real t4 = P[0] + P[3];
-    const ncsgs_real t5 = t3 + t4;
-    const ncsgs_real t6 = NCSGS_LIT(0.0001507330750954766)*t5;
-    const ncsgs_real t13 = -t4 + NCSGS_LIT(-1.0);
-    const ncsgs_real t21 = t1 - t2 + NCSGS_LIT(-0.016870237912986388);
-    const ncsgs_real t23 = -t3;
-    const ncsgs_real t28 = NCSGS_LIT(0.4945161316123755) - t5;
-    const ncsgs_real t32 = t4 + NCSGS_LIT(-0.26104133356971637);
-    const ncsgs_real t60 = (NCSGS_LIT(1.0)/(c1));
-    A[0] = t5;
-    A[1] = t6;
+    const ncsgs_real t2 = P[0]*P[3];
+    const ncsgs_real t3 = P[1]*P[2];
+    const ncsgs_real t4 = t2 - t3;
+    const ncsgs_real t5 = P[0] + P[3];
+    const ncsgs_real t6 = t4 + t5;
+    const ncsgs_real t7 = NCSGS_LIT(0.0001507330750954766)*t6;
+    const ncsgs_real t13 = -t5 + NCSGS_LIT(-1.0);
+    const ncsgs_real t22 = t2 - t3 + NCSGS_LIT(-0.016870237912986388);
+    const ncsgs_real t24 = -t4;
+    const ncsgs_real t27 = NCSGS_LIT(0.4945161316123755) - t6;
+    const ncsgs_real t31 = t5 + NCSGS_LIT(-0.26104133356971637);
+    const ncsgs_real t52 = (NCSGS_LIT(1.0)/(c1));
+    A[0] = t6;
+    A[1] = t7;
     A[2] = t13;
-    A[3] = t21;
-    A[4] = t23;
-    A[5] = t28;
-    A[6] = t32;
-    H[0] = t60*(t4 + NCSGS_LIT(0.018126007688426645));
-    H[1] = t60*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t2 + NCSGS_LIT(0.00033546262790251174))/P[1];
+    A[3] = t22;
+    A[4] = t24;
+    A[5] = t27;
+    A[6] = t31;
+    H[0] = t52*(t5 + NCSGS_LIT(0.018126007688426645));
+    H[1] = t52*(P[3]*P[3] + NCSGS_LIT(0.018126007688426645)*P[3] + t3 + NCSGS_LIT(0.00033546262790251174))/P[1];
     H[2] = NCSGS_LIT(0.0);
 }
 
 static void ncsgs_ce152_k_tv(const ncsgs_real P[4], const ncsgs_real D0[2], const ncsgs_real D1[2], ncsgs_real c1, const ncsgs_real A[], ncsgs_real K[4])
 {
     const ncsgs_real t0 = D0[0]*c1;
-    const ncsgs_real t7 = A[1]*D0[1];
+    const ncsgs_real t1 = D0[1]*t0;
     const ncsgs_real t8 = D1[1]*P[0];
     const ncsgs_real t9 = D1[0]*P[2];
     const ncsgs_real t10 = D0[0]*P[2] - D0[1]*P[0] + D1[1];
     const ncsgs_real t11 = -t10 - t8 + t9;
     const ncsgs_real t12 = NCSGS_LIT(0.0001507330750954766)*t11;
-    const ncsgs_real t14 = D0[1]*P[1];
-    const ncsgs_real t15 = D0[0]*P[3];
-    const ncsgs_real t16 = D1[0]*c1 + c1*t14 - c1*t15;
-    const ncsgs_real t17 = NCSGS_LIT(0.0001507330750954766)*t16;
-    const ncsgs_real t18 = A[2]*t17;
-    const ncsgs_real t19 = -D0[1] + t10;
-    const ncsgs_real t20 = t17*t19;
-    const ncsgs_real t22 = t8 - t9;
-    const ncsgs_real t24 = A[4]*D0[1];
-    const ncsgs_real t25 = D1[0]*P[3];
-    const ncsgs_real t26 = D1[1]*P[1]*c1 - c1*t25;
-    const ncsgs_real t27 = t19*t26;
-    const ncsgs_real t29 = t16*t22;
-    const ncsgs_real t30 = A[4]*t16;
-    const ncsgs_real t31 = t11*t26;
-    const ncsgs_real t33 = t19*t30;
-    const ncsgs_real t34 = A[2]*t31;
-    const ncsgs_real t35 = D0[0]*D0[0];
-    const ncsgs_real t36 = c1*t35;
-    const ncsgs_real t37 = t22*t36;
-    const ncsgs_real t38 = -D1[1]*P[1] + t25;
-    const ncsgs_real t39 = t11*t38;
-    const ncsgs_real t40 = t0*t39;
-    const ncsgs_real t41 = -D1[0] - t14 + t15 - t38;
-    const ncsgs_real t42 = t24*t41;
-    const ncsgs_real t43 = t16*t38;
-    const ncsgs_real t44 = A[2]*t43;
-    const ncsgs_real t45 = -D0[0] + D1[0] + t14 - t15;
-    const ncsgs_real t46 = t29*t45;
-    const ncsgs_real t47 = t26*t45;
-    const ncsgs_real t48 = A[0]*t47;
-    const ncsgs_real t49 = t27*t41;
-    const ncsgs_real t50 = (NCSGS_LIT(1.0)/((A[0]*D0[0]*D0[1]*c1*t38 + A[0]*D0[0]*t19*t26 - A[0]*t37 + A[2]*D0[0]*t16*t22 + A[2]*D0[1]*t26*t41 + A[4]*D0[1]*t16*t45 + A[4]*c1*t11*t35 + D0[0]*c1*t22*t41 - D0[0]*t33 - D0[0]*t34 - D0[1]*t44 - D0[1]*t48 - t0*t42 + t11*t26*t45 + t16*t19*t38 - t40 - t46 - t49)));
-    const ncsgs_real t51 = NCSGS_LIT(0.0001507330750954766)*t41;
-    const ncsgs_real t52 = t0*t51;
-    const ncsgs_real t53 = t17*t45;
-    const ncsgs_real t54 = t0*t38;
-    const ncsgs_real t55 = t26*t41;
-    const ncsgs_real t56 = t22*t41;
-    const ncsgs_real t57 = D0[0]*t22;
-    const ncsgs_real t58 = t19*t38;
-    const ncsgs_real t59 = A[4]*t45;
-    K[0] = t50*(A[3]*(A[2]*D0[1]*t26 + D0[0]*c1*t22 - t0*t24 - t27) + A[5]*(-A[0]*D0[1]*t26 + D0[1]*t30 - t29 + t31) + A[6]*(-A[0]*t0*t22 + A[0]*t19*t26 + A[2]*t16*t22 + A[4]*D0[0]*c1*t11 - t33 - t34) - D0[1]*t18 - t0*t12 + t0*t7 + t20);
-    K[1] = t50*(-A[1]*t36 + A[3]*(-A[2]*D0[0]*t26 + A[4]*t36 + t47 - t54) + A[5]*(A[0]*D0[0]*t26 - D0[0]*t30 + t16*t38 - t55) + A[6]*(A[0]*t54 + A[2]*t55 - A[4]*t0*t41 + t30*t45 - t44 - t48) + D0[0]*t18 + t52 - t53);
-    K[2] = t50*(A[3]*(D0[0]*D0[1]*c1*t38 + D0[0]*t19*t26 - D0[1]*t47 - t37) + A[5]*(D0[0]*t29 - D0[0]*t31 - D0[1]*t43 + D0[1]*t55) + A[6]*(t0*t56 + t19*t43 + t31*t45 - t40 - t46 - t49) - D0[0]*t20 - D0[1]*t52 + D0[1]*t53 + t12*t36);
-    K[3] = t50*(A[1]*D0[0]*t19 - A[2]*D0[0]*t12 + A[2]*D0[1]*t51 + A[3]*(-A[2]*D0[1]*t38 + A[2]*t57 - A[4]*D0[0]*t19 + D0[1]*t59 - t22*t45 + t58) + A[5]*(A[0]*D0[1]*t38 - A[0]*t57 + A[4]*D0[0]*t11 + t22*t41 - t39 - t42) + A[6]*(A[0]*t22*t45 - A[0]*t58 + A[2]*t11*t38 - A[2]*t56 + A[4]*t19*t41 - t11*t59) + t12*t45 - t19*t51 - t45*t7);
+    const ncsgs_real t14 = D1[0]*c1;
+    const ncsgs_real t15 = D0[1]*P[1];
+    const ncsgs_real t16 = D0[0]*P[3];
+    const ncsgs_real t17 = c1*t15 - c1*t16 + t14;
+    const ncsgs_real t18 = NCSGS_LIT(0.0001507330750954766)*t17;
+    const ncsgs_real t19 = A[2]*t18;
+    const ncsgs_real t20 = -D0[1] + t10;
+    const ncsgs_real t21 = t18*t20;
+    const ncsgs_real t23 = t8 - t9;
+    const ncsgs_real t25 = D1[1]*P[1]*c1 - P[3]*t14;
+    const ncsgs_real t26 = t20*t25;
+    const ncsgs_real t28 = t17*t23;
+    const ncsgs_real t29 = A[4]*t17;
+    const ncsgs_real t30 = t11*t25;
+    const ncsgs_real t32 = -A[0]*t0*t23 + A[0]*t20*t25 + A[2]*t17*t23 - A[2]*t30 + A[4]*D0[0]*c1*t11 - t20*t29;
+    const ncsgs_real t33 = D1[0]*P[3] - D1[1]*P[1];
+    const ncsgs_real t34 = t0*t33;
+    const ncsgs_real t35 = -D1[0] - t15 + t16 - t33;
+    const ncsgs_real t36 = A[4]*t35;
+    const ncsgs_real t37 = t17*t33;
+    const ncsgs_real t38 = -D0[0] + D1[0] + t15 - t16;
+    const ncsgs_real t39 = t25*t38;
+    const ncsgs_real t40 = t25*t35;
+    const ncsgs_real t41 = A[0]*t34 - A[0]*t39 - A[2]*t37 + A[2]*t40 - t0*t36 + t29*t38;
+    const ncsgs_real t42 = t23*t35;
+    const ncsgs_real t43 = t11*t33;
+    const ncsgs_real t44 = t0*t42 - t0*t43 + t20*t37 - t26*t35 - t28*t38 + t30*t38;
+    const ncsgs_real t45 = (NCSGS_LIT(1.0)/((D0[0]*t32 + D0[1]*t41 + t44)));
+    const ncsgs_real t46 = D0[0]*D0[0]*c1;
+    const ncsgs_real t47 = NCSGS_LIT(0.0001507330750954766)*t35;
+    const ncsgs_real t48 = t18*t38;
+    const ncsgs_real t49 = D0[0]*t23;
+    const ncsgs_real t50 = t20*t33;
+    const ncsgs_real t51 = A[4]*t38;
+    K[0] = t45*(A[1]*t1 + A[3]*(A[2]*D0[1]*t25 - A[4]*t1 + D0[0]*c1*t23 - t26) + A[5]*(-A[0]*D0[1]*t25 + D0[1]*t29 - t28 + t30) + A[6]*t32 - D0[1]*t19 - t0*t12 + t21);
+    K[1] = t45*(-A[1]*t46 + A[3]*(-A[2]*D0[0]*t25 + A[4]*t46 - t34 + t39) + A[5]*(A[0]*D0[0]*t25 - D0[0]*t29 + t17*t33 - t40) + A[6]*t41 + D0[0]*t19 + t0*t47 - t48);
+    K[2] = t45*(A[3]*(D0[0]*D0[1]*c1*t33 + D0[0]*t20*t25 - D0[1]*t39 - t23*t46) + A[5]*(D0[0]*t28 - D0[0]*t30 - D0[1]*t37 + D0[1]*t40) + A[6]*t44 - D0[0]*t21 + D0[1]*t48 - t1*t47 + t12*t46);
+    K[3] = t45*(A[1]*D0[0]*t20 - A[1]*D0[1]*t38 - A[2]*D0[0]*t12 + A[2]*D0[1]*t47 + A[3]*(-A[2]*D0[1]*t33 + A[2]*t49 - A[4]*D0[0]*t20 + D0[1]*t51 - t23*t38 + t50) + A[5]*(A[0]*D0[1]*t33 - A[0]*t49 + A[4]*D0[0]*t11 - D0[1]*t36 + t23*t35 - t43) + A[6]*(A[0]*t23*t38 - A[0]*t50 + A[2]*t11*t33 - A[2]*t42 + A[4]*t20*t35 - t11*t51) + t12*t38 - t20*t47);
 }
 
 static int ncsgs_ce152_alpha_ok(ncsgs_real a)
@@ -570,7 +562,9 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
         + D0[0] * du + H[0] * e;
     x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
     upn = u_cmd + H[2] * e;
-    if (!isfinite(u_cmd) || !isfinite(x1n) || !isfinite(x2n) || !isfinite(upn) || !isfinite(w)) {
+    /* One test for all five: NaN and Inf survive the sum (a finite sum beyond the range of
+       ncsgs_real, which only astronomically large states give, is refused as well). */
+    if (!isfinite(u_cmd + x1n + x2n + upn + w)) {
         return NCSGS_E_NONFINITE;    /* cannot happen for finite input in range; no state change */
     }
     c->xhat[0] = x1n;
