@@ -29,8 +29,10 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 DESIGNS = ("tv", "ndc", "digital")
-#: Regression guard (tests/test_bench.py): callgrind instructions per step, x86-64 -O2 double.
-INSTRUCTION_LIMITS = {"tv": 2000, "ndc": 400, "digital": 400}
+#: Regression guard (tests/test_bench.py): callgrind instructions per step, x86-64 -O2,
+#: about 15 % above what this generator reaches (BENCHMARKS.md: 1055 / 218 / 209; float tv 1252).
+INSTRUCTION_LIMITS = {"tv": 1200, "ndc": 250, "digital": 250}
+INSTRUCTION_LIMIT_TV_FLOAT = 1450
 
 
 def _sources():

@@ -20,7 +20,7 @@ def test_instructions_per_step_within_limit(loops, design):
 
 def test_float_step_within_limit(loops):
     """float sums the ZOH series more often (threshold 0.25 for accuracy) but stays in budget."""
-    assert suite.callgrind_instructions(loops["float"], "tv", n=2000) <= suite.INSTRUCTION_LIMITS["tv"]
+    assert suite.callgrind_instructions(loops["float"], "tv", n=2000) <= suite.INSTRUCTION_LIMIT_TV_FLOAT
 
 
 def test_floor_counts_the_closed_form(ce152_model):
