@@ -321,7 +321,6 @@ def _one_run(seed, substeps=20, duration=10.0):
     ref = ramp()
     res = simulate(m, "tv", ref, duration, RandomDelay(0.0, 0.9 * m.spec.T, seed),
                    library=cache["lib"], plant=cache["plant"])
-    res.kind = "ramp"
     return summary(res)["max_error"]
 
 

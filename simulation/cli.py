@@ -48,7 +48,6 @@ def register(sub, out_dir):
             net = parse_network(args.network, T, args.seed)
         t0 = time.perf_counter()
         res = simulate(model, design, ref, ref.duration, net)
-        res.kind = ref.kind
         wall = time.perf_counter() - t0
         out = out_dir(args.out)
         stem = f"{args.scenario}_{design}"

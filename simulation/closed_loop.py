@@ -35,6 +35,7 @@ class Result:
     network: str
     status: np.ndarray = field(default=None)
     on_stop: np.ndarray = field(default=None)
+    kind: str = "steps"          # the reference's kind: "steps" or "ramp" (selects the metrics)
 
     def to_csv(self, path):
         data = np.column_stack([self.t, self.r, self.y, self.u, self.tau,
@@ -105,7 +106,9 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         if library is None:
             from ncsgs.runtime import Library
             library = Library(model.plant.name)
-        return _simulate_continuous(model, library, plant, lin, t, r, x, network, progress)
+        res = _simulate_continuous(model, library, plant, lin, t, r, x, network, progress)
+        res.kind = getattr(reference, "kind", "steps")
+        return res
     if library is None:
         from ncsgs.runtime import Library
         library = Library(model.plant.name)
@@ -156,7 +159,7 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         if progress is not None:
             progress(1)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
-    return Result(t, r, y, u, actual, design, net, status, on_stop)
+    return Result(t, r, y, u, actual, design, net, status, on_stop, getattr(reference, "kind", "steps"))
 
 
 def _simulate_continuous(model, library, plant, lin, t, r, x, network, progress):

@@ -33,10 +33,8 @@ def _fmt(v, unit="", digits=3):
 
 
 def run_case(model, case, library=None, progress=None):
-    res = simulate(model, case.design, case.reference, case.reference.duration, case.network,
-                   library=library, progress=progress)
-    res.kind = case.reference.kind
-    return res
+    return simulate(model, case.design, case.reference, case.reference.duration, case.network,
+                    library=library, progress=progress)
 
 
 def build(out_dir, model: Model | None = None, seed: int = 1, progress_bar=True) -> Path:

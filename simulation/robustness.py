@@ -31,7 +31,6 @@ CONTROLLERS = {
 
 
 def tolerated(res) -> bool:
-    res.kind = "steps"
     if summary(res)["hit_stop"] or not np.all(np.isfinite(res.y)):
         return False
     edges = [0, *np.nonzero(np.abs(np.diff(res.r)) > 1e-9)[0] + 1, len(res.r)]

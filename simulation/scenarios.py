@@ -88,7 +88,7 @@ def summary(res):
     hit = bool(np.any(contact))
     diverged = bool(hit or not np.all(np.isfinite(res.y)) or
                     np.max(np.abs(res.y[-int(0.2 / T):] - res.r[-int(0.2 / T):])) > 0.05)
-    if getattr(res, "kind", "steps") == "ramp":
+    if res.kind == "ramp":
         skip = int(1.0 / T)
         e = np.abs(res.y - res.r)[skip:]
         return {"overshoot": np.nan, "settling": np.nan, "ss_error": float(e[-int(0.2 / T):].mean()),

@@ -194,7 +194,6 @@ def test_all_commands_lost_holds_the_last_one(ce152_model):
     controller sends; the open-loop unstable ball creeps off it and hits a stop."""
     ref = staircase(0.3, 0.4, 0.1, 0.25)
     res = simulate(ce152_model, "tv", ref, 1.5, RandomDelay(0, 0.5 * T, 1), faults=Faults(loss=1.0))
-    res.kind = "steps"
     assert np.max(np.abs(res.y[:30] - 0.3)) < 1e-6          # held input = u_ss(0.3)
     assert np.ptp(res.u) > 0.01 and summary(res)["hit_stop"]
 
@@ -208,7 +207,6 @@ def test_notifying_lost_commands_helps(ce152_model):
         for notify, acc in ((True, told), (False, untold)):
             r = simulate(ce152_model, "digital", ref, ref.duration, NoDelay(),
                          faults=Faults(loss=0.05, notify=notify, seed=seed))
-            r.kind = "steps"
             acc.append(summary(r))
     assert all(a["iae"] <= b["iae"] for a, b in zip(told, untold))
     assert not any(a["hit_stop"] for a in told) and any(b["hit_stop"] for b in untold)

@@ -23,9 +23,7 @@ def lib():
 
 
 def run(model, lib, design, ref, net=None, **kw):
-    res = simulate(model, design, ref, ref.duration, net, library=lib, **kw)
-    res.kind = ref.kind
-    return res
+    return simulate(model, design, ref, ref.duration, net, library=lib, **kw)
 
 
 def test_integration_converges_to_dop853(ce152_model, lib):
