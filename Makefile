@@ -1,18 +1,20 @@
 # ncsgs: two commands from a fresh clone.
 #   make demo   set everything up, then derive, verify, generate and simulate
 #   make test   set everything up, then run the whole test suite
+# Development: make dev (editable install), then .venv/bin/pytest -m "not slow" for a quick loop.
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation \
-             -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' \) 2>/dev/null)
+SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation bench \
+             -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' -o -name '*.json' \
+             -o -name '*.j2' -o -name '*.md' \) 2>/dev/null)
 # Debian packages the checks need (C compilers and analysers, the ARM
 # cross-toolchain and QEMU); installed with apt-get when missing and root.
 DEB_PKGS := gcc clang cppcheck clang-tidy valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 DEB_CMDS := gcc clang cppcheck clang-tidy valgrind arm-none-eabi-gcc qemu-system-arm
 
-.PHONY: all demo test system-deps venv clean firmware bench
+.PHONY: all demo test test-fast dev system-deps venv clean firmware bench
 
 all: test
 
@@ -25,6 +27,11 @@ $(STAMP): $(SOURCES) | $(BIN)/python
 	touch $@
 
 venv: $(STAMP)
+
+# An editable install for development: edits under the layer folders take effect at once.
+dev: | $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test]"
+	rm -f $(STAMP)
 
 system-deps:
 	@missing=""; for c in $(DEB_CMDS); do command -v $$c >/dev/null 2>&1 || missing="$$missing $$c"; done; \
@@ -39,6 +46,10 @@ system-deps:
 
 test: system-deps $(STAMP)
 	$(BIN)/pytest -q
+
+# The quick loop: everything but the slow checks (no system packages needed beyond a C compiler).
+test-fast: $(STAMP)
+	$(BIN)/pytest -q -m "not slow"
 
 demo: system-deps $(STAMP)
 	$(BIN)/ncsgs derive --out build/derivation

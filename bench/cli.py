@@ -12,11 +12,12 @@ def register(sub, out_dir):
     def run(args):
         from .suite import run as run_suite
         if args.batch_runs < 1:
-            from ncsgs.cli import CliError
-            raise CliError(f"--batch-runs must be >= 1, got {args.batch_runs}")
+            from ncsgs.errors import UsageError
+            raise UsageError(f"--batch-runs must be >= 1, got {args.batch_runs}")
         res = run_suite(out_dir(args.out), batch_runs=args.batch_runs, log=lambda m: print(f"  {m}"))
-        tv = res["c"]["double"]["tv"]
-        print(f"step_tv: {tv['ns']:.0f} ns, {tv['instructions']:.0f} instructions; "
+        from .suite import HEADLINE
+        tv = res["c"]["double"][HEADLINE]
+        print(f"step_{HEADLINE}: {tv['ns']:.0f} ns, {tv['instructions']:.0f} instructions; "
               f"batch {res['batch']['runs']} x 10 s: {res['batch']['wall_s']:.1f} s")
         print(f"wrote {out_dir(args.out) / 'BENCHMARKS.md'}")
         return 0

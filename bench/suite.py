@@ -27,12 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs.errors import ToolMissingError
+from ncsgs.symbolic import designs as registry
+
 HERE = Path(__file__).resolve().parent
-DESIGNS = ("tv", "ndc", "digital")
-#: Regression guard (tests/test_bench.py): callgrind instructions per step, x86-64 -O2,
-#: about 15 % above what this generator reaches (BENCHMARKS.md: 1055 / 218 / 209; float tv 1252).
-INSTRUCTION_LIMITS = {"tv": 1200, "ndc": 250, "digital": 250}
-INSTRUCTION_LIMIT_TV_FLOAT = 1450
+#: the per-sample controllers measured (step_loop.c's design argument), headline first
+DESIGNS = tuple(d.name for d in sorted((d for d in registry.REGISTRY if d.has_step),
+                                       key=lambda d: not d.needs_tau))
+HEADLINE = registry.TV.name
 
 
 def _sources():
@@ -102,7 +104,7 @@ def floor_ops(model) -> dict:
     """
     import sympy as sp
 
-    from ncsgs.codegen.generate import gain_assignments
+    from ncsgs.codegen.kernels import gain_assignments
     lam, q, r, a2, b2, E_T, tau, T = sp.symbols("lam q r a2 b2 E_T tau T", positive=True)
     em1, em2, Et = sp.symbols("em1 em2 Et")        # the three transcendental results
 
@@ -118,7 +120,7 @@ def floor_ops(model) -> dict:
     Pr, D0 = phigam(Er, *chs(em2))
     Pt, Gt = phigam(Et, *chs(em1))
     D1 = [Pr[0] * Gt[0] + Pr[1] * Gt[1], Pr[2] * Gt[0] + Pr[3] * Gt[1]]
-    kern = gain_assignments(model, "tv")
+    kern = gain_assignments(model, registry.TV)
     sub = {sp.Symbol("D0[0]"): D0[0], sp.Symbol("D0[1]"): D0[1], sp.Symbol("D1[0]"): D1[0],
            sp.Symbol("D1[1]"): D1[1]}
     exprs = [e.subs(sub) for t, e in kern if t.startswith("K")]      # H depends on alpha only
@@ -163,12 +165,15 @@ def ctypes_step_ns(lib, design, n=200_000):
     rng = np.random.default_rng(0)
     taus = rng.uniform(0, lib.T, 1024).tolist()
     state = {"k": 0}
-    step = c._step
-    st = c._state
+    step = c.raw()
+    extra = bool(c.design.knows)
 
     def one():
         k = state["k"] = state["k"] + 1
-        step(st, 0.3, 0.35, taus[k & 1023])
+        if extra:
+            step(0.3, 0.35, taus[k & 1023])
+        else:
+            step(0.3, 0.35)
     return _per_call(one, n) * 1e9
 
 
@@ -189,8 +194,9 @@ def naive_tv_step_ns(n=200):
 
     from ncsgs.runtime import ReferenceLibrary
     ref = ReferenceLibrary("ce152")
-    poles_k = ref._poles["ndc"]
-    poles_h = ref._poles["tv_observer"][:2]
+    tv = ref.design(registry.TV)
+    poles_k = tv.poles["feedback"]
+    poles_h = tv.poles["observer"][tv.poles["observer"] != 0]
     T = ref.T
     state = {"x": np.array([ref.lin(0.3)["x1ss"], 0.0]), "up": ref.lin(0.3)["uss"], "w": 0.0}
 
@@ -222,12 +228,11 @@ def casadi_tv_function(model):
     import casadi as ca
     import sympy as sp
 
-    from ncsgs.symbolic import design as ds
     from ncsgs.symbolic import discretise as dz
     a_sx, tau_sx = ca.SX.sym("alpha"), ca.SX.sym("tau")
     lin = model.linear
-    K, H = model.gain_expressions("tv")
-    emap = ds.entry_map("tv")
+    K, H = model.gain_expressions(registry.TV)
+    emap = registry.TV.entry_closed_forms()
     T = model.spec.T
 
     def conv(e, env):
@@ -319,7 +324,7 @@ def _one_run(seed, substeps=20, duration=10.0):
         cache["plant"] = NonlinearPlant(cache["model"].plant, cache["model"].spec.T, substeps)
     m = cache["model"]
     ref = ramp()
-    res = simulate(m, "tv", ref, duration, RandomDelay(0.0, 0.9 * m.spec.T, seed),
+    res = simulate(m, registry.TV, ref, duration, RandomDelay(0.0, 0.9 * m.spec.T, seed),
                    library=cache["lib"], plant=cache["plant"])
     return summary(res)["max_error"]
 
@@ -369,7 +374,7 @@ def sim_throughput(substeps=40):
     lib = Library("ce152")
     plant = NonlinearPlant(m.plant, m.spec.T, substeps)
     t0 = time.perf_counter()
-    simulate(m, "tv", lambda t: 0.5 + 0 * t, 10.0, RandomDelay(0, 0.9 * m.spec.T, 1), library=lib,
+    simulate(m, registry.TV, lambda t: 0.5 + 0 * t, 10.0, RandomDelay(0, 0.9 * m.spec.T, 1), library=lib,
              plant=plant)
     wall = time.perf_counter() - t0
     return {"substeps": substeps, "wall_10s_s": wall, "samples_per_s": 1000 / wall}
@@ -399,7 +404,7 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     from ncsgs.symbolic.model import Model
     from ncsgs.symbolic.plants import ce152
     if shutil.which("valgrind") is None:
-        raise RuntimeError("valgrind not found (Debian: apt-get install valgrind)")
+        raise ToolMissingError("valgrind not found (Debian: apt-get install valgrind)")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
@@ -421,8 +426,8 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     res["naive_tv_ns"] = naive_tv_step_ns()
     res["casadi_tv_ns"], f = casadi_step_ns(model)
     L_ca = np.array(f(0.35, 0.004)[0]).ravel()
-    res["casadi_check_rel"] = float(np.max(np.abs(L_ca - lib.gains("tv", 0.35, 0.004)[0])
-                                           / np.abs(lib.gains("tv", 0.35, 0.004)[0])))
+    L_c = lib.gains(registry.TV, 0.35, 0.004)[0]
+    res["casadi_check_rel"] = float(np.max(np.abs(L_ca - L_c) / np.abs(L_c)))
     log("Python-side alternatives done")
     fl = floor_ops(model)
     res["floor"] = fl
@@ -443,7 +448,8 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
 
 def format_markdown(r) -> str:
     c, m = r["c"], r["machine"]
-    tv = c["double"]["tv"]
+    tv = c["double"][HEADLINE]
+    others = [d for d in DESIGNS if d != HEADLINE]
     lines = ["# ncsgs benchmarks", "",
              "Generated by `make bench` (`ncsgs bench`). Times are wall clock on a shared, "
              "noisy machine: compare the ratios, measured side by side in one run; "
@@ -451,25 +457,31 @@ def format_markdown(r) -> str:
              "## Machine", ""]
     lines += [f"- {k}: {v}" for k, v in m.items()]
     lines += ["", "## One control step (CE152, default design)", "",
-              "| implementation | step_tv | ratio to generated C | step_ndc | step_digital |",
-              "|---|---|---|---|---|"]
+              f"| implementation | step_{HEADLINE} | ratio to generated C | "
+              + " | ".join(f"step_{d}" for d in others) + " |",
+              "|---|---|---|" + "---|" * len(others)]
     base = tv["ns"]
 
-    def row(name, tv_ns, ndc=None, dig=None):
-        f = lambda v: "–" if v is None else (f"{v / 1e3:.3g} µs" if v >= 1e3 else f"{v:.3g} ns")  # noqa: E731
-        lines.append(f"| {name} | {f(tv_ns)} | {tv_ns / base:.3g}× | {f(ndc)} | {f(dig)} |")
-    row("(a) generated C, tight C loop, -O2, double", tv["ns"], c["double"]["ndc"]["ns"], c["double"]["digital"]["ns"])
-    row("(a) generated C, tight C loop, -O2, float", c["float"]["tv"]["ns"], c["float"]["ndc"]["ns"], c["float"]["digital"]["ns"])
-    row("(b) through ctypes (raw call)", r["ctypes_ns"]["tv"], r["ctypes_ns"]["ndc"], r["ctypes_ns"]["digital"])
-    row("(b) through `Controller.step` (argument checks, status)", r["controller_api_ns"]["tv"],
-        r["controller_api_ns"]["ndc"], r["controller_api_ns"]["digital"])
-    row("(c) NumPy reference backend", r["reference_ns"]["tv"], r["reference_ns"]["ndc"], r["reference_ns"]["digital"])
-    row("(d) without ncsgs: scipy expm ×4 + python-control acker ×2 per step", r["naive_tv_ns"])
-    row("(e) CasADi Function of the closed-form gains, from Python", r["casadi_tv_ns"])
-    lines += ["", f"ctypes call overhead: {r['ctypes_ns']['tv'] - tv['ns']:.0f} ns per step_tv "
-              f"({r['ctypes_ns']['digital'] - c['double']['digital']['ns']:.0f} ns per step_digital); "
+    def f(v):
+        return "–" if v is None else (f"{v / 1e3:.3g} µs" if v >= 1e3 else f"{v:.3g} ns")
+
+    def row(name, per_design):
+        head = per_design.get(HEADLINE)
+        lines.append(f"| {name} | {f(head)} | {head / base:.3g}× | "
+                     + " | ".join(f(per_design.get(d)) for d in others) + " |")
+    row("(a) generated C, tight C loop, -O2, double", {d: c["double"][d]["ns"] for d in DESIGNS})
+    row("(a) generated C, tight C loop, -O2, float", {d: c["float"][d]["ns"] for d in DESIGNS})
+    row("(b) through ctypes (raw call)", r["ctypes_ns"])
+    row("(b) through `Controller.step` (argument checks, status)", r["controller_api_ns"])
+    row("(c) NumPy reference backend", r["reference_ns"])
+    row("(d) without ncsgs: scipy expm ×4 + python-control acker ×2 per step",
+        {HEADLINE: r["naive_tv_ns"]})
+    row("(e) CasADi Function of the closed-form gains, from Python", {HEADLINE: r["casadi_tv_ns"]})
+    dig = registry.DIGITAL.name
+    lines += ["", f"ctypes call overhead: {r['ctypes_ns'][HEADLINE] - tv['ns']:.0f} ns per step_{HEADLINE} "
+              f"({r['ctypes_ns'][dig] - c['double'][dig]['ns']:.0f} ns per step_{dig}); "
               f"(d)/(a) = {r['naive_tv_ns'] / tv['ns']:.0f}×; (d)/(b) = "
-              f"{r['naive_tv_ns'] / r['controller_api_ns']['tv']:.0f}×. The CasADi gains agree with "
+              f"{r['naive_tv_ns'] / r['controller_api_ns'][HEADLINE]:.0f}×. The CasADi gains agree with "
               f"the C to {r['casadi_check_rel']:.1e} relative.", "",
               "## Instructions per step (callgrind, x86-64, -O2)", "",
               "| design | double | float |", "|---|---|---|"]
@@ -499,9 +511,9 @@ def format_markdown(r) -> str:
            ("≥ 1000× faster than (d), per step", f"{r['naive_tv_ns'] / tv['ns']:.0f}×",
             r["naive_tv_ns"] >= 1000 * tv["ns"]),
            ("simulation cost dominated by the plant, not the controller call",
-            f"controller {r['controller_api_ns']['tv'] / 1e3:.1f} µs of "
+            f"controller {r['controller_api_ns'][HEADLINE] / 1e3:.1f} µs of "
             f"{1e6 / r['sim'][40]['samples_per_s']:.0f} µs per sample",
-            r["controller_api_ns"]["tv"] < 0.2 * 1e9 / r["sim"][40]["samples_per_s"]),
+            r["controller_api_ns"][HEADLINE] < 0.2 * 1e9 / r["sim"][40]["samples_per_s"]),
            (f"{r['batch']['runs']} × 10 s random-delay runs < 60 s on {r['batch']['workers']} cores",
             f"{r['batch']['wall_s']:.1f} s", r["batch"]["wall_s"] < 60)]
     lines += [f"| {a} | {b} | {'yes' if ok else 'NO'} |" for a, b, ok in tgt]

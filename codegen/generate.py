@@ -5,78 +5,58 @@
 order is pinned, CSE runs in canonical order, and nothing time- or
 machine-dependent enters the text.
 
+The C lives in Jinja2 templates (``templates/``); SymPy emits only the
+kernels (linearisation, gains, ``kernels``); the C API is one table
+(``capi``) that renders the prototypes, the definitions' signatures, the API
+reference and the runtime's ctypes declarations (through the model card).
+
 Files for plant ``p``:
 
-* ``ncsgs_p.h``  -- the C API of DESIGN.md (types, status codes, size and
-  range constants, the controller struct, prototypes, documented equations);
+* ``ncsgs_p.h``  -- the C API (types, status codes, size and range
+  constants, the controller struct, prototypes, documented equations);
 * ``ncsgs_p.c``  -- design functions and per-sample controllers;
-* ``ncsgs_p_model.json`` -- what the NumPy reference backend of ``runtime``
-  needs (ranges, T, desired poles, the linearisation as NumPy expressions);
+* ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
+  designs and what the NumPy reference backend needs;
+* ``ncsgs_p_api.md`` -- the API reference;
 * ``__init__.py`` -- so that the folder installs as the package ``ncsgs.generated``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
-import sympy as sp
+import jinja2
+import numpy as np
+from sympy.printing.numpy import NumPyPrinter
 
 from ncsgs import __version__
-from ncsgs.symbolic import design as ds
-from ncsgs.symbolic import discretise as dz
+from ncsgs.errors import GenerateError
+from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic.plant import alpha
 
-from . import templates
-from .cprinter import cse_block, count_ops, split_cse_block
+from .capi import STATE_FIELDS, api, op_layout
+from .cprinter import cse_block
+from .kernels import kernel
 
 REALS = ("double", "float")
-
-
-class GenerateError(ValueError):
-    """Invalid generation request (unknown precision, unwritable folder)."""
-
-
-def _entry_arrays(name):
-    """C names of the entry symbols of design ``name``: P[0..3], G[..], D0[..], D1[..], c1."""
-    names = {ds.P11: "P[0]", ds.P12: "P[1]", ds.P21: "P[2]", ds.P22: "P[3]",
-             ds.G1: "G[0]", ds.G2: "G[1]", ds.D01: "D0[0]", ds.D02: "D0[1]",
-             ds.D11: "D1[0]", ds.D12: "D1[1]", dz.c1: "c1", dz.a1: "a1", dz.a2: "a2",
-             dz.b2: "b2"}
-    return names
-
-
-def gain_assignments(model: Model, name: str):
-    """[(C target, expression)] computing K and H of ``name`` from its entries.
-
-    The state feedback is written as K = Kx adj(Tc) / det(Tc) through the
-    entries of Tc (not the expanded rational function of ``design``): the
-    same exact value, far fewer operations after CSE.
-    """
-    d = ds.design(name)
-    cm = {k: sp.Float(v, 17) for k, v in model.coefficients[name].items()}
-    Tc = d.feedback.Tc
-    tsym = sp.Matrix(Tc.rows, Tc.cols,
-                     lambda i, j: Tc[i, j] if Tc[i, j].is_number else sp.Symbol(f"Tc{i}{j}"))
-    adj = tsym.adjugate(method="berkowitz")
-    # det by Laplace expansion along the first column, from the cofactors adj holds
-    det = sum(tsym[i, 0] * adj[0, i] for i in range(Tc.rows))
-    Kx = d.feedback.Kx.subs(cm)
-    back = {tsym[i, j]: Tc[i, j] for i in range(Tc.rows) for j in range(Tc.cols)
-            if not Tc[i, j].is_number}
-    K = [(sum(Kx[k] * adj[k, j] for k in range(Tc.rows)) / det).subs(back)
-         for j in range(Tc.cols)]
-    H = list(d.H.subs(cm))
-    ren = {s: sp.Symbol(c) for s, c in _entry_arrays(name).items()}
-    out = [(f"K[{i}]", k.subs(ren)) for i, k in enumerate(K)]
-    out += [(f"H[{i}]", h.subs(ren)) for i, h in enumerate(H)]
-    return out
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+#: The C math functions the generated code may call, as NCSGS_<NAME> (float: <name>f).
+MATH = (("EXP", "exp"), ("EXPM1", "expm1"), ("SQRT", "sqrt"), ("SIN", "sin"), ("COS", "cos"),
+        ("SINH", "sinh"), ("COSH", "cosh"), ("ASIN", "asin"), ("ACOS", "acos"),
+        ("ATAN", "atan"), ("LOG", "log"), ("TAN", "tan"), ("FABS", "fabs"), ("POW", "pow"))
+#: |a2| t^2 below which the generated C sums the ZOH integral as a series. Above it
+#: the closed form (1 - Phi11)/a2 loses log10(2/threshold) digits: 2.3 of double's 16
+#: (relative error < 5e-14), 0.9 of float's 7; the series is short below it.
+C_SERIES_THRESHOLD = {"double": 0.01, "float": 0.25}
 
 
 def lin_assignments(model: Model):
     """[(C target, expression)] of the linearisation family and operating point at ``a``."""
+    import sympy as sp
     lin = model.plant.linearisation_numeric
     x1s, us = model.plant.equilibrium_numeric
     a = sp.Symbol("a")
@@ -85,21 +65,12 @@ def lin_assignments(model: Model):
                          ("c1", lin["c1"]), ("x1ss", x1s), ("uss", us))]
 
 
-#: |a2| t^2 below which the generated C sums the ZOH integral as a series. Above it
-#: the closed form (1 - Phi11)/a2 loses log10(2/threshold) digits: 2.3 of double's 16
-#: (relative error < 5e-14), 0.9 of float's 7; the series is short below it.
-C_SERIES_THRESHOLD = {"double": 0.01, "float": 0.25}
-
-
 def series_terms(model: Model, eps: float, threshold: float = SERIES_THRESHOLD) -> int:
     """Terms of the ZOH-integral series (numeric.zoh_integral) enough for ``eps``.
 
     The series runs where |a2| t^2 < threshold; its terms are bounded by
     s^n / n! with s = sqrt(threshold) + 2 max |lambda| T over the design range.
     """
-    import math
-
-    import numpy as np
     lo, hi = model.plant.alpha_range
     lam = max(abs(float(model.linearisation(a)[0])) / 2 for a in np.linspace(lo, hi, 21))
     s = math.sqrt(threshold) + 2 * lam * model.spec.T
@@ -110,70 +81,106 @@ def series_terms(model: Model, eps: float, threshold: float = SERIES_THRESHOLD) 
     return min(n, SERIES_TERMS)
 
 
-def series_tables(n: int) -> dict:
-    """C initialisers of the series coefficients 1/(k+2), 1/((k+1)(k+2)), 1/(k+3), k < n.
+def series_context(model: Model) -> dict:
+    """Terms, thresholds and the coefficient tables 1/(k+2), 1/((k+1)(k+2)), 1/(k+3).
 
-    The float build uses the first of them (``SERIES_TERMS`` is smaller there).
+    The float build uses the first of the tables' entries (it needs fewer terms).
     """
+    terms = {r: series_terms(model, eps, C_SERIES_THRESHOLD[r])
+             for r, eps in (("double", 2.0**-53), ("float", 2.0**-24))}
+    n = max(terms.values())
+
     def lits(f):
         return ", ".join(f"NCSGS_LIT({f(k)!r})" for k in range(n))
-    return {"series_c1": lits(lambda k: 1.0 / (k + 2)),
-            "series_c2": lits(lambda k: 1.0 / ((k + 1) * (k + 2))),
-            "series_c3": lits(lambda k: 1.0 / (k + 3))}
+    return {"terms_double": terms["double"], "terms_float": terms["float"],
+            "threshold_double": repr(C_SERIES_THRESHOLD["double"]),
+            "threshold_float": repr(C_SERIES_THRESHOLD["float"]),
+            "c1": lits(lambda k: 1.0 / (k + 2)), "c2": lits(lambda k: 1.0 / ((k + 1) * (k + 2))),
+            "c3": lits(lambda k: 1.0 / (k + 3))}
+
+
+def _environment() -> jinja2.Environment:
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), trim_blocks=True,
+                             lstrip_blocks=True, keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined, autoescape=False)
+    env.filters["pyrepr"] = lambda v: repr(float(v))
+    env.filters["block"] = lambda text: str(text).strip("\n")     # a macro's lines, no blank ends
+    return env
+
+
+def context(model: Model, real: str) -> dict:
+    """Everything the templates need (see ``templates/``)."""
+    plant, spec = model.plant, model.spec
+    prefix = f"ncsgs_{plant.name}"
+    kernels, offset = [], 0
+    for d in registry.REGISTRY:
+        k = kernel(model, d, prefix, offset)
+        offset += k.cache_size
+        kernels.append(k)
+    layout, nop = op_layout(offset)
+    fns = api(registry.REGISTRY)
+    protos = [{"group": f.group, "prototype": f.prototype(prefix)} for f in fns]
+    width = max(len(d.name) for d in registry.REGISTRY)
+
+    step = [k for k in kernels if k.design.has_step]
+    no_delay = [k for k in step if k.design.split is registry.Split.NO_DELAY]
+    return dict(
+        prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
+        units=plant.units, alpha_range=[float(v) for v in plant.alpha_range],
+        u_range=[float(v) for v in plant.u_range], nop=nop, layout=layout,
+        series=series_context(model), designs=registry.REGISTRY, width=width, api=protos,
+        sig={f.name: f.prototype(prefix)[:-1] for f in fns}, state_fields=[
+            (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
+        math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
+        tau_kernels=[k for k in step if k.design.needs_tau],
+        no_delay_test="(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in no_delay)
+                      + ")" if no_delay else "0",
+        functions=fns)
 
 
 def generate(model: Model, real: str = "double") -> dict:
     """Return ``{filename: text}`` of the C library for ``model`` (see module doc)."""
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
-    plant, spec = model.plant, model.spec
-    prefix = f"ncsgs_{plant.name}"
-    P = prefix.upper()
-    kernels = {name: gain_assignments(model, name) for name in ds.DESIGN_NAMES}
-    ops = {name: count_ops(a) for name, a in kernels.items()}
-    # time-varying: what depends on alpha only (H, parts of Tc) once per operating point
-    tv_slow, tv_fast, n_tv_cache = split_cse_block(
-        kernels["tv"], [sp.Symbol(s) for s in ("P[0]", "P[1]", "P[2]", "P[3]", "c1")])
-    ctx = dict(
-        prefix=prefix, P=P, plant=plant, spec=spec, real=real, version=__version__,
-        ops=ops,
-        lin=cse_block(lin_assignments(model)),
-        kernels={name: cse_block(a) for name, a in kernels.items() if name != "tv"},
-        tv_slow=tv_slow, tv_fast=tv_fast, n_tv_cache=n_tv_cache,
-        series_threshold_double=repr(C_SERIES_THRESHOLD["double"]),
-        series_threshold_float=repr(C_SERIES_THRESHOLD["float"]),
-        series_terms_double=series_terms(model, 2.0**-53, C_SERIES_THRESHOLD["double"]),
-        series_terms_float=series_terms(model, 2.0**-24, C_SERIES_THRESHOLD["float"]),
-        **series_tables(max(series_terms(model, 2.0**-53, C_SERIES_THRESHOLD["double"]),
-                            series_terms(model, 2.0**-24, C_SERIES_THRESHOLD["float"]))),
-    )
-    files = {
+    ctx = context(model, real)
+    env = _environment()
+    prefix = ctx["prefix"]
+    return {
         "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
-        f"{prefix}.h": templates.header(ctx),
-        f"{prefix}.c": templates.source(ctx),
-        f"{prefix}_model.json": model_card(model),
+        f"{prefix}.h": env.get_template("header.h.j2").render(ctx),
+        f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
+        f"{prefix}_api.md": env.get_template("api.md.j2").render(ctx),
+        f"{prefix}_model.json": model_card(model, ctx),
     }
-    return files
 
 
-def model_card(model: Model) -> str:
-    """JSON for the NumPy reference backend: no SymPy needed to read it."""
-    from sympy.printing.numpy import NumPyPrinter
+def model_card(model: Model, ctx: dict) -> str:
+    """JSON read by the runtime (constants, the API table, designs) and its NumPy backend."""
     plant, spec = model.plant, model.spec
     pr = NumPyPrinter({"fully_qualified_modules": True})
     lin = plant.linearisation_numeric
     x1s, us = plant.equilibrium_numeric
+
+    def poles(p):
+        return [[float(z.real), float(z.imag)] for z in p]
     card = {
         "generator": f"ncsgs {__version__}",
         "plant": plant.name,
-        "prefix": f"ncsgs_{plant.name}",
+        "prefix": ctx["prefix"],
         "T": spec.T,
-        "alpha_range": list(map(float, plant.alpha_range)),
-        "u_range": list(map(float, plant.u_range)),
+        "alpha_range": ctx["alpha_range"],
+        "u_range": ctx["u_range"],
         "design": spec.as_dict(),
-        "poles": {k: [[float(p.real), float(p.imag)] for p in spec.poles(k)]
-                  for k in ("digital", "digital_observer", "ndc", "ndc_observer",
-                            "tv_observer", "continuous", "continuous_observer")},
+        "designs": {d.name: {"nk": d.nk, "nh": d.nh, "gain_args": list(d.gain_args),
+                             "step": d.has_step, "knows": list(d.knows),
+                             "split": d.split.value if d.split else "analog",
+                             "delay_state": d.delay_state,
+                             "slots": [list(s) for s in d.slots()],
+                             "poles": {"feedback": poles(d.feedback_poles(spec)),
+                                       "observer": poles(d.observer_poles(spec))}}
+                    for d in registry.REGISTRY},
+        "api": [f.card() for f in ctx["functions"]],
+        "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),
                                                  ("b2", lin["b2"]), ("c1", lin["c1"]),
                                                  ("x1ss", x1s), ("uss", us))},

@@ -67,16 +67,21 @@ static void ncsgs_ce152_lin(ncsgs_real a, ncsgs_ce152_lin_t *m)
 
 /* Layout of the operating-point data (ctrl.op): everything that depends on alpha only. */
 enum {
-    NCSGS_CE152_OP_A1, NCSGS_CE152_OP_A2, NCSGS_CE152_OP_B2, NCSGS_CE152_OP_C1, NCSGS_CE152_OP_X1SS, NCSGS_CE152_OP_USS,
-    NCSGS_CE152_OP_LAM,                   /* lambda = a1/2 */
-    NCSGS_CE152_OP_Q,                     /* q = psi^2 = lambda^2 - a2 */
-    NCSGS_CE152_OP_R,                     /* sqrt(|q|) */
-    NCSGS_CE152_OP_ET,                    /* e^(-lambda T) */
-    NCSGS_CE152_OP_PHI = 10,              /* Phi(T), 4 */
-    NCSGS_CE152_OP_GAM = 14,              /* Gamma(T), 2 */
-    NCSGS_CE152_OP_K = 16,                /* digital/ndc: L1, L2, Ld, La */
-    NCSGS_CE152_OP_H = 20,                /* all designs: H, 3 */
-    NCSGS_CE152_OP_A = 23                 /* tv: alpha-only parts of the gain kernel */
+    NCSGS_CE152_OP_A1 = 0,
+    NCSGS_CE152_OP_A2 = 1,
+    NCSGS_CE152_OP_B2 = 2,
+    NCSGS_CE152_OP_C1 = 3,
+    NCSGS_CE152_OP_X1SS = 4,
+    NCSGS_CE152_OP_USS = 5,
+    NCSGS_CE152_OP_LAM = 6,      /* lambda = a1/2 */
+    NCSGS_CE152_OP_Q = 7,        /* q = psi^2 = lambda^2 - a2 */
+    NCSGS_CE152_OP_R = 8,        /* sqrt(|q|) */
+    NCSGS_CE152_OP_ET = 9,       /* e^(-lambda T) */
+    NCSGS_CE152_OP_PHI = 10,     /* Phi(T), 4 */
+    NCSGS_CE152_OP_GAM = 14,     /* Gamma(T), 2 */
+    NCSGS_CE152_OP_K = 16,       /* gains of the alpha-only designs: L1, L2, Ld, La, 4 */
+    NCSGS_CE152_OP_H = 20,       /* observer gain of every design: H1, H2, Hd, 3 */
+    NCSGS_CE152_OP_A = 23        /* alpha-only parts of the tau-scheduled gain kernels, 7 */
 };
 
 /* c = cosh(r t), s = sinh(r t)/r for q > 0 (r = sqrt(q)), from one expm1 without
@@ -185,7 +190,7 @@ static void ncsgs_ce152_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real 
 }
 
 /* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx);
-   tv_prep computes once per operating point what does not depend on tau (H, A).
+   tau-scheduled kernels compute once per operating point what does not depend on tau.
    Operations after CSE: continuous 16, digital 75, ndc 147, tv 264. */
 static void ncsgs_ce152_k_continuous(ncsgs_real a1, ncsgs_real a2, ncsgs_real b2, ncsgs_real c1, ncsgs_real K[3], ncsgs_real H[2])
 {
@@ -480,7 +485,7 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0)
 
 enum { NCSGS_CE152_DIGITAL, NCSGS_CE152_NDC, NCSGS_CE152_TV };
 
-/* Gains of the time-invariant designs at the operating point, into op[K..], op[H..]. */
+/* Gains of the designs at the operating point, into op[K..], op[H..] (and op[A..]). */
 static void ncsgs_ce152_op_gains(ncsgs_real op[], int design)
 {
     if (design == NCSGS_CE152_DIGITAL) {
@@ -488,14 +493,14 @@ static void ncsgs_ce152_op_gains(ncsgs_real op[], int design)
         ncsgs_ce152_k_digital(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], k, h);
         op[NCSGS_CE152_OP_K] = k[0];
         op[NCSGS_CE152_OP_K + 1] = k[1];
-        op[NCSGS_CE152_OP_K + 2] = NCSGS_LIT(0.0);     /* no delay state */
-        op[NCSGS_CE152_OP_K + 3] = k[2];               /* La */
+        op[NCSGS_CE152_OP_K + 2] = NCSGS_LIT(0.0);
+        op[NCSGS_CE152_OP_K + 3] = k[2];
         op[NCSGS_CE152_OP_H] = h[0];
         op[NCSGS_CE152_OP_H + 1] = h[1];
         op[NCSGS_CE152_OP_H + 2] = NCSGS_LIT(0.0);
     } else if (design == NCSGS_CE152_NDC) {
         ncsgs_ce152_k_ndc(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_K, op + NCSGS_CE152_OP_H);
-    } else {
+    } else {    /* NCSGS_CE152_TV */
         ncsgs_ce152_k_tv_prep(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_A, op + NCSGS_CE152_OP_H);
     }
 }
@@ -533,8 +538,8 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     } else {
         L = op + NCSGS_CE152_OP_K;
         H = op + NCSGS_CE152_OP_H;
-        D0 = design == NCSGS_CE152_DIGITAL ? op + NCSGS_CE152_OP_GAM : zero2;
-        D1 = design == NCSGS_CE152_DIGITAL ? zero2 : op + NCSGS_CE152_OP_GAM;
+        D0 = (design == NCSGS_CE152_DIGITAL) ? op + NCSGS_CE152_OP_GAM : zero2;
+        D1 = (design == NCSGS_CE152_DIGITAL) ? zero2 : op + NCSGS_CE152_OP_GAM;
     }
 
     /* bumpless move of the operating point: the reference acts through w only */
@@ -602,7 +607,8 @@ int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_r
     return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, 0u, u);
 }
 
-int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u)
+int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags,
+                                ncsgs_real *u)
 {
     return ncsgs_ce152_step(c, y, r, NCSGS_LIT(0.0), NCSGS_CE152_DIGITAL, flags, u);
 }
@@ -613,7 +619,7 @@ int ncsgs_ce152_step_ndc_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, uns
 }
 
 int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
-                   ncsgs_real *u)
+                           ncsgs_real *u)
 {
     return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, flags, u);
 }

@@ -89,8 +89,8 @@ typedef NCSGS_REAL ncsgs_real;
  *   gains_continuous: u = -K [x1, x2, sigma], observer x^' = A x^ + B u + H (y - C x^)
  *   gains_digital:    u = -L [x1, x2, xa],  observer on (Phi, Gamma, C)
  *   gains_ndc:        u = -L [x1, x2, u(k-1), xa], observer on [x1, x2, u(k-1)], tau = T
- *   gains_tv:         the same at (alpha, tau); the observer's delay pole is at
- *                     z = 0, so H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2)
+ *   gains_tv:         the same at (alpha, tau); the observer's delay pole is at z = 0, so
+ *                     H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2)
  * Returns NCSGS_E_NULL, NCSGS_E_NONFINITE, NCSGS_E_ALPHA (alpha outside
  * [ALPHA_MIN, ALPHA_MAX]) or NCSGS_E_TAU (tau outside [0, TS]).
  */
@@ -140,7 +140,7 @@ struct ncsgs_ce152_ctrl {
     ncsgs_real alpha;     /* operating point of the last call */
     ncsgs_real x1ss;      /* x1_ss(alpha) */
     ncsgs_real uss;       /* u_ss(alpha) */
-    ncsgs_real g0[2];     /* Gd0 of the last step (digital: Gamma; ndc: 0) */
+    ncsgs_real g0[2];     /* Gd0 of the last step (no-delay designs: Gamma; buffered: 0) */
     ncsgs_real u_last;    /* the last command sent */
     ncsgs_real u_held;    /* the command in force before it */
     /* internal cache of everything that depends on alpha only (valid for `alpha`) */
@@ -154,10 +154,11 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0);
 int ncsgs_ce152_step_digital(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_ndc(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u);
-int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
+int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags,
+                                ncsgs_real *u);
 int ncsgs_ce152_step_ndc_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
 int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
-                   ncsgs_real *u);
+                           ncsgs_real *u);
 int ncsgs_ce152_command_lost(ncsgs_ce152_ctrl *c);
 
 #ifdef __cplusplus

@@ -15,19 +15,9 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from ncsgs.errors import CompileError, CompilerNotFoundError, NcsgsValueError
+
 DEFAULT_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
-
-
-class CompileError(RuntimeError):
-    """The C compiler failed; ``stderr`` holds its diagnostics."""
-
-    def __init__(self, message, stderr=""):
-        super().__init__(f"{message}\n{stderr}".rstrip())
-        self.stderr = stderr
-
-
-class CompilerNotFoundError(CompileError):
-    """No C compiler: set CC or install gcc/clang."""
 
 
 def find_compiler(cc=None) -> str:
@@ -58,7 +48,7 @@ def build_shared(sources, real="double", flags=DEFAULT_FLAGS, extra=(), cc=None)
         If compilation fails; the compiler's stderr is kept in the message.
     """
     if real not in ("double", "float"):
-        raise ValueError(f"real must be 'double' or 'float', got {real!r}")
+        raise NcsgsValueError(f"real must be 'double' or 'float', got {real!r}")
     compiler = find_compiler(cc)
     sources = [Path(s) for s in sources]
     cmd_flags = [*flags, f"-DNCSGS_REAL={real}", *extra]

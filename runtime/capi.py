@@ -5,6 +5,9 @@
 >>> ctrl = lib.controller("tv", y0=0.2, r0=0.2)
 >>> u = ctrl.step(y=0.2, r=0.3, tau=0.004)
 
+Everything the runtime knows about a generated library comes from its model
+card (``ncsgs_<plant>_model.json``): the constants, the designs and the API
+table from which the ctypes declarations are made once at load.
 ``Library`` and ``reference.ReferenceLibrary`` have the same methods; every
 negative status becomes a ``ValueError`` subclass naming the argument,
 ``NCSGS_CLAMPED`` is reported in ``Controller.status`` (and as a
@@ -15,21 +18,19 @@ from __future__ import annotations
 
 import ctypes
 import json
-import re
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from .build import build_shared
-from .errors import check, warn_clamped
+from ncsgs.errors import MissingGeneratedError, NcsgsValueError, UnknownDesignError
 
-DESIGNS = ("digital", "ndc", "tv")
-#: fields of the controller struct, in order (all ncsgs_real); xhat and g0 are arrays
-STATE_FIELDS = ("xhat0", "xhat1", "xhat2", "w", "alpha", "x1ss", "uss", "g00", "g01", "u_last",
-                "u_held")
+from .build import build_shared
+from .status import check, warn_clamped
+
+#: flags of the step_*_ex functions
 NO_MEASUREMENT = 1
-GAINS = {"continuous": (3, 2), "digital": (3, 2), "ndc": (4, 3), "tv": (4, 3)}
 
 
 def generated_dir() -> Path:
@@ -37,32 +38,86 @@ def generated_dir() -> Path:
     return Path(str(resources.files("ncsgs.generated")))
 
 
-def parse_constants(header_text: str, prefix: str) -> dict:
-    """``{'TS': 0.01, 'ALPHA_MIN': ..}`` from the ``#define PREFIX_NAME NCSGS_LIT(x)`` lines."""
-    P = prefix.upper()
-    out = {}
-    for m in re.finditer(rf"#define {P}_(\w+)\s+NCSGS_LIT\(([^)]+)\)", header_text):
-        out[m.group(1)] = float(m.group(2))
-    for m in re.finditer(rf"#define {P}_(N[KH]_\w+)\s+(\d+)", header_text):
-        out[m.group(1)] = int(m.group(2))
-    return out
+def load_card(source_dir, plant: str) -> dict:
+    """The model card of ``plant`` in ``source_dir`` (default: the installed ``ncsgs.generated``)."""
+    src = Path(source_dir) if source_dir is not None else generated_dir()
+    path = src / f"ncsgs_{plant}_model.json"
+    if not path.exists():
+        raise MissingGeneratedError(f"no generated C for plant {plant!r} in {src} "
+                                    f"(write it with: ncsgs generate --plant {plant} --out DIR)")
+    return json.loads(path.read_text())
+
+
+@dataclass(frozen=True)
+class DesignInfo:
+    """A design as the runtime sees it (from the model card)."""
+
+    name: str
+    nk: int
+    nh: int
+    gain_args: tuple
+    step: bool
+    knows: tuple
+    split: str
+    delay_state: bool
+    slots: tuple
+    poles: dict
+
+    @classmethod
+    def from_card(cls, name, d):
+        poles = {k: np.array([complex(a, b) for a, b in v]) for k, v in d["poles"].items()}
+        return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
+                   d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles)
 
 
 class _Backend:
     """What ``Controller`` needs from a backend; see Library and ReferenceLibrary."""
 
-    plant: str
-    T: float
-    alpha_range: tuple
-    u_range: tuple
+    def _read_card(self, card):
+        self.card = card
+        self.plant, self.prefix = card["plant"], card["prefix"]
+        self.T = float(card["T"])
+        self.alpha_range = tuple(card["alpha_range"])
+        self.u_range = tuple(card["u_range"])
+        self.designs = {n: DesignInfo.from_card(n, d) for n, d in card["designs"].items()}
+        self.state_fields = [(n, c) for n, c in card["state_fields"]]
 
     @property
     def limits(self):
         return {"alpha": self.alpha_range, "tau": (0.0, self.T)}
 
-    def controller(self, design: str, y0: float, r0: float, warn: bool = False):
-        """A new per-sample controller of ``design`` in {'digital', 'ndc', 'tv'}."""
-        return Controller(self, design, y0, r0, warn)
+    def design(self, design) -> DesignInfo:
+        """The ``DesignInfo`` of ``design`` (a name or an object with ``.name``)."""
+        name = getattr(design, "name", design)
+        try:
+            return self.designs[name]
+        except (KeyError, TypeError):
+            raise UnknownDesignError(f"design must be one of {', '.join(self.designs)}, "
+                                     f"got {design!r}") from None
+
+    def controller(self, design, y0: float, r0: float, warn: bool = False):
+        """A new per-sample controller of ``design`` (one with a step function)."""
+        return Controller(self, self.design(design), y0, r0, warn)
+
+    def _gain_inputs(self, info, alpha, tau):
+        ins = {"alpha": alpha}
+        if "tau" in info.gain_args:
+            if tau is None:
+                raise NcsgsValueError(f"gains({info.name!r}, alpha, tau): tau is required")
+            ins["tau"] = tau
+        return ins
+
+    def state_view(self, values) -> dict:
+        """{field: value or array} of a flat state vector, in the struct's order."""
+        out, i = {}, 0
+        for name, count in self.state_fields:
+            out[name] = values[i] if count == 1 else values[i:i + count].copy()
+            i += count
+        return out
+
+
+_CTYPES = {"unsigned": ctypes.c_uint, "int": ctypes.c_int, "size_t": ctypes.c_size_t,
+           "ctrl*": ctypes.c_void_p}
 
 
 class Library(_Backend):
@@ -76,64 +131,46 @@ class Library(_Backend):
         Folder of the generated files (default: the installed ``ncsgs.generated``).
     real : {'double', 'float'}
         Precision to compile with (``-DNCSGS_REAL``).
+    cc : str, optional
+        C compiler (default: ``$CC``, then cc, gcc, clang).
+    extra_flags : tuple of str
+        More compiler flags (sanitizers, -O0 ...).
     """
 
     def __init__(self, plant="ce152", source_dir=None, real="double", cc=None, extra_flags=()):
         src = Path(source_dir) if source_dir is not None else generated_dir()
-        self.prefix = f"ncsgs_{plant}"
-        c_file, h_file = src / f"{self.prefix}.c", src / f"{self.prefix}.h"
-        if not c_file.exists() or not h_file.exists():
-            raise FileNotFoundError(f"no generated C for plant {plant!r} in {src} "
-                                    f"(run: ncsgs generate --plant {plant} --out {src})")
-        self.plant, self.real, self.source_dir = plant, real, src
-        k = parse_constants(h_file.read_text(), self.prefix)
-        self.T = k["TS"]
-        self.alpha_range = (k["ALPHA_MIN"], k["ALPHA_MAX"])
-        self.u_range = (k["U_MIN"], k["U_MAX"])
-        card = src / f"{self.prefix}_model.json"
-        self.card = json.loads(card.read_text()) if card.exists() else None
+        self._read_card(load_card(src, plant))
+        c_file = src / f"{self.prefix}.c"
+        if not c_file.exists() or not (src / f"{self.prefix}.h").exists():
+            raise MissingGeneratedError(f"no generated C for plant {plant!r} in {src}")
+        self.real, self.source_dir = real, src
         self.path = build_shared([c_file], real=real, cc=cc, extra=extra_flags)
         self._lib = ctypes.CDLL(str(self.path))
-        self._declare()
+        self._R = ctypes.c_float if real == "float" else ctypes.c_double
+        self._dtype = np.float32 if real == "float" else np.float64
+        self.functions = {f["name"]: self._declare(f) for f in self.card["api"]}
+        self.ctrl_size = int(self.functions["ctrl_size"]())
 
-    def _declare(self):
-        """argtypes/restype of every function, once."""
-        R = ctypes.c_float if self.real == "float" else ctypes.c_double
-        self._R = R
-        Rp = ctypes.POINTER(R)
-        vp = ctypes.c_void_p
-        f = self._fn
-        f("zoh", [R, Rp, Rp])
-        f("delay_input", [R, R, Rp, Rp])
-        for name in ("gains_continuous", "gains_digital", "gains_ndc"):
-            f(name, [R, Rp, Rp])
-        f("gains_tv", [R, R, Rp, Rp])
-        f("ctrl_size", [], ctypes.c_size_t)
-        f("init", [vp, R, R])
-        f("step_digital", [vp, R, R, Rp])
-        f("step_ndc", [vp, R, R, Rp])
-        f("step_tv", [vp, R, R, R, Rp])
-        u32 = ctypes.c_uint
-        f("step_digital_ex", [vp, R, R, u32, Rp])
-        f("step_ndc_ex", [vp, R, R, u32, Rp])
-        f("step_tv_ex", [vp, R, R, R, u32, Rp])
-        f("command_lost", [vp])             # self._command_lost(state): the controller hook
-        self.ctrl_size = int(self._ctrl_size())
+    def _declare(self, f):
+        """The ctypes function of one API table row, argtypes and restype set once."""
+        R = self._R
 
-    def _fn(self, name, argtypes, restype=ctypes.c_int):
-        fn = getattr(self._lib, f"{self.prefix}_{name}")
-        fn.argtypes, fn.restype = argtypes, restype
-        setattr(self, f"_{name}", fn)
-
-    def _out(self, n):
-        return (self._R * n)()
+        def ctype(t):
+            if t == "real":
+                return R
+            if t == "real*" or t.startswith("real["):
+                return ctypes.POINTER(R)
+            return _CTYPES[t]
+        fn = getattr(self._lib, f"{self.prefix}_{f['name']}")
+        fn.argtypes = [ctype(t) for t, _ in f["args"]]
+        fn.restype = _CTYPES[f["ret"]]
+        return fn
 
     def _call(self, name, ins: dict, nout):
-        outs = [self._out(n) for n in nout]
-        st = getattr(self, f"_{name}")(*ins.values(), *outs)
+        outs = [(self._R * n)() for n in nout]
+        st = self.functions[name](*ins.values(), *outs)
         check(st, f"{self.prefix}_{name}", ins, self.limits)
-        return [np.frombuffer(o, dtype=np.float32 if self.real == "float" else np.float64)
-                .astype(float) for o in outs]
+        return [np.frombuffer(o, dtype=self._dtype).astype(float) for o in outs]
 
     # -- design functions (shapes as in the C API) --------------------------
     def zoh(self, alpha):
@@ -146,93 +183,104 @@ class Library(_Backend):
         return tuple(self._call("delay_input", {"alpha": alpha, "tau": tau}, (2, 2)))
 
     def gains(self, design, alpha, tau=None):
-        """(K, H) of ``design`` in {'continuous', 'digital', 'ndc', 'tv'}."""
-        if design not in GAINS:
-            raise ValueError(f"design must be one of {', '.join(GAINS)}, got {design!r}")
-        ins = {"alpha": alpha}
-        if design == "tv":
-            if tau is None:
-                raise ValueError("gains('tv', alpha, tau): tau is required")
-            ins["tau"] = tau
-        return tuple(self._call(f"gains_{design}", ins, GAINS[design]))
+        """(K, H) of ``design``: shapes (nk,), (nh,) of the model card."""
+        info = self.design(design)
+        return tuple(self._call(f"gains_{info.name}", self._gain_inputs(info, alpha, tau),
+                                (info.nk, info.nh)))
 
     # -- controller hooks ------------------------------------------------------
     def _new_state(self):
         return ctypes.create_string_buffer(self.ctrl_size)
 
     def _ctrl_init(self, state, y0, r0):
-        return self._init(state, y0, r0)         # the ctypes function declared above
+        return self.functions["init"](state, y0, r0)
 
-    def _stepper(self, design):
-        """A fast closure ``(state, y, r, tau, flags) -> (status, u)`` for ``design``."""
+    def _command_lost(self, state):
+        return self.functions["command_lost"](state)
+
+    def _stepper(self, info):
+        """A fast closure ``(state, y, r, extra, flags) -> (status, u)`` for ``info``."""
         u = self._R()
         ref = ctypes.byref(u)
-        if design == "tv":
-            fn, fx = self._step_tv, self._step_tv_ex
-
-            def step(state, y, r, tau, flags=0):
-                if flags:
-                    return fx(state, y, r, tau, flags, ref), u.value
-                return fn(state, y, r, tau, ref), u.value
-        else:
-            fn, fx = ((self._step_digital, self._step_digital_ex) if design == "digital"
-                      else (self._step_ndc, self._step_ndc_ex))
-
-            def step(state, y, r, tau, flags=0):
+        fn, fx = self.functions[f"step_{info.name}"], self.functions[f"step_{info.name}_ex"]
+        if not info.knows:
+            def step(state, y, r, extra=(), flags=0):
                 if flags:
                     return fx(state, y, r, flags, ref), u.value
                 return fn(state, y, r, ref), u.value
+        else:
+            def step(state, y, r, extra, flags=0):
+                if flags:
+                    return fx(state, y, r, *extra, flags, ref), u.value
+                return fn(state, y, r, *extra, ref), u.value
         return step
 
     def _state_bytes(self, state):
         return bytes(state.raw)
 
-    def _state_view(self, state):
-        """The struct's fields in order (see ``Controller.state``)."""
-        dt = np.float32 if self.real == "float" else np.float64
-        return np.frombuffer(state.raw, dtype=dt)[:len(STATE_FIELDS)].astype(float)
+    def _state_values(self, state):
+        n = sum(c for _, c in self.state_fields)
+        return np.frombuffer(state.raw, dtype=self._dtype)[:n].astype(float)
 
 
 class Controller:
-    """A per-sample controller; all state lives in one C struct (or its NumPy twin)."""
+    """A per-sample controller; all state lives in one C struct (or its NumPy twin).
 
-    def __init__(self, backend, design, y0, r0, warn=False):
-        if design not in DESIGNS:
-            raise ValueError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
+    Parameters
+    ----------
+    backend : Library or ReferenceLibrary
+    design : DesignInfo
+        A design with a step function (``backend.design(name)``).
+    y0, r0 : float
+        Initial measurement and reference (``init``).
+    warn : bool
+        Issue a ``ClampedWarning`` whenever the status has ``NCSGS_CLAMPED``.
+    """
+
+    def __init__(self, backend, design: DesignInfo, y0, r0, warn=False):
+        if not design.step:
+            raise UnknownDesignError(f"design {design.name!r} has no per-sample controller; "
+                                     f"choose one of {', '.join(n for n, d in backend.designs.items() if d.step)}")
         self.backend, self.design, self.warn = backend, design, warn
         self._state = backend._new_state()
         self._step = backend._stepper(design)
-        self._what = f"{getattr(backend, 'prefix', 'ncsgs')}_step_{design}"
+        self._what = f"{backend.prefix}_step_{design.name}"
         st = backend._ctrl_init(self._state, y0, r0)
-        check(st, f"{getattr(backend, 'prefix', 'ncsgs')}_init", {"y0": y0, "r0": r0},
-              backend.limits)
+        check(st, f"{backend.prefix}_init", {"y0": y0, "r0": r0}, backend.limits)
         self.status = st
 
     def step(self, y, r, tau=None, measured=True):
         """One sample: the command u for measurement ``y`` and reference ``r``.
 
-        ``tau`` (time-varying design only) is the delay this command will see;
-        ``measured=False`` when no sample arrived (``y`` is ignored, the
-        observer predicts; ``status`` then has the NCSGS_PREDICTED bit).
+        ``tau`` is the delay this command will see, for designs that need it
+        (``design.knows``); others ignore it.  ``measured=False`` when no
+        sample arrived (``y`` is ignored, the observer predicts; ``status``
+        then has the NCSGS_PREDICTED bit).
         """
-        if self.design == "tv":
+        extra = ()
+        if self.design.knows:
             if tau is None:
-                raise ValueError("step_tv needs tau, the forward delay of this command")
-        else:
-            tau = 0.0
-        st, u = self._step(self._state, y, r, tau, 0 if measured else NO_MEASUREMENT)
+                raise NcsgsValueError(f"step_{self.design.name} needs tau, the forward "
+                                      "delay of this command")
+            extra = (tau,)
+        st, u = self._step(self._state, y, r, extra, 0 if measured else NO_MEASUREMENT)
         if st < 0:
-            args = {"y": y, "r": r} if self.design != "tv" else {"y": y, "r": r, "tau": tau}
+            args = {"y": y, "r": r, **dict(zip(self.design.knows, extra))}
             check(st, self._what, args, self.backend.limits)
         self.status = st
         if self.warn:
             warn_clamped(st, self._what)
         return u
 
+    def raw(self):
+        """The unchecked step ``(y, r, *extra) -> (status, u)`` (benchmarks, tight loops)."""
+        step, state = self._step, self._state
+        return lambda y, r, *extra: step(state, y, r, extra)
+
     def command_lost(self):
         """Tell the controller its last command never reached the actuator."""
         st = self.backend._command_lost(self._state)
-        check(st, self._what.replace("step_" + self.design, "command_lost"), {}, self.backend.limits)
+        check(st, f"{self.backend.prefix}_command_lost", {}, self.backend.limits)
 
     def state_bytes(self) -> bytes:
         """The raw controller state (byte-for-byte comparisons)."""
@@ -240,6 +288,5 @@ class Controller:
 
     @property
     def state(self) -> dict:
-        v = self.backend._state_view(self._state)
-        return {"xhat": v[:3].copy(), "w": v[3], "alpha": v[4], "x1ss": v[5], "uss": v[6],
-                "g0": v[7:9].copy(), "u_last": v[9], "u_held": v[10]}
+        """The state fields of the struct by name (``xhat``, ``w``, ...)."""
+        return self.backend.state_view(self.backend._state_values(self._state))

@@ -5,6 +5,9 @@ from __future__ import annotations
 import json
 import time
 
+from ncsgs.errors import UsageError
+from ncsgs.symbolic import designs as registry
+
 SCENARIOS = ("steps", "ramp", "square", "top-step")
 
 
@@ -12,8 +15,8 @@ def register(sub, out_dir):
     p = sub.add_parser("simulate", help="simulate one case on the nonlinear plant over a network")
     p.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)} or a chapter-6 case "
                                     "(fig6_2 ... fig6_13_tv)")
-    p.add_argument("--controller", choices=("continuous", "digital", "ndc", "tv"),
-                   help="controller (default: the case's, or tv)")
+    p.add_argument("--controller", choices=registry.names(),
+                   help=f"controller (default: the case's, or {registry.TV.name})")
     p.add_argument("--network", help="none | constant:TAU | random:MIN:MAX | "
                                      "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
     p.add_argument("--seed", type=int, default=1, help="seed of random delays (default 1)")
@@ -38,24 +41,23 @@ def register(sub, out_dir):
         elif args.scenario in SCENARIOS:
             ref = {"steps": staircase, "ramp": ramp, "square": square,
                    "top-step": top_step}[args.scenario]()
-            design, net, title = "tv", None, args.scenario
+            design, net, title = registry.TV, None, args.scenario
         else:
-            from ncsgs.cli import CliError
-            raise CliError(f"unknown scenario {args.scenario!r}; choose one of "
-                           f"{', '.join(SCENARIOS + tuple(cases))}")
-        design = args.controller or design
+            raise UsageError(f"unknown scenario {args.scenario!r}; choose one of "
+                             f"{', '.join(SCENARIOS + tuple(cases))}")
+        design = registry.get(args.controller) if args.controller else design
         if args.network:
             net = parse_network(args.network, T, args.seed)
         t0 = time.perf_counter()
         res = simulate(model, design, ref, ref.duration, net)
         wall = time.perf_counter() - t0
         out = out_dir(args.out)
-        stem = f"{args.scenario}_{design}"
+        stem = f"{args.scenario}_{design.name}"
         res.to_csv(out / f"{stem}.csv")
-        plot([res], f"{title} — {design}\n{res.network}", out / f"{stem}.png", model.plant.units)
+        plot([res], f"{title} — {design.name}\n{res.network}", out / f"{stem}.png", model.plant.units)
         s = summary(res)
         (out / f"{stem}_metrics.json").write_text(json.dumps(s, indent=2) + "\n")
-        print(f"{design} on {res.network}: {len(res.t)} samples in {wall:.2f} s")
+        print(f"{design.name} on {res.network}: {len(res.t)} samples in {wall:.2f} s")
         for k, v in s.items():
             print(f"  {k:13s} {v}")
         print(f"wrote {out / stem}.csv, .png, _metrics.json")
@@ -70,7 +72,7 @@ def register(sub, out_dir):
 
     def run_report(args):
         from .report import build
-        path = build(out_dir(args.out), seed=args.seed, progress_bar=not args.no_progress)
+        path = build(out_dir(args.out), seed=args.seed, show_progress=not args.no_progress)
         print(f"wrote {path}")
         return 0
 
@@ -84,10 +86,10 @@ def register(sub, out_dir):
         from ncsgs.symbolic.model import Model
         from ncsgs.symbolic.plants import ce152
 
-        from .report import _progress
+        from .report import progress_bar
         from .robustness import TRACKING_TOLERANCE, format_table, study
         t0 = time.perf_counter()
-        bar = _progress(None, True)
+        bar = progress_bar(None)
         table = format_table(study(Model(ce152()), Library("ce152"), progress=bar))
         bar.close()
         out = out_dir(args.out) / "robustness.md"

@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ncsgs.errors import FaultError, NcsgsValueError
+from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
-from .network import Network, NoDelay
-from .plant import NonlinearPlant
-
-DESIGNS = ("continuous", "digital", "ndc", "tv")
+from .network import NDCBuffer, Network, NoDelay
+from .plant import NonlinearPlant, rk4_step
 
 
 @dataclass
@@ -31,7 +31,7 @@ class Result:
     y: np.ndarray
     u: np.ndarray
     tau: np.ndarray
-    design: str
+    design: str                  # the design's name
     network: str
     status: np.ndarray = field(default=None)
     on_stop: np.ndarray = field(default=None)
@@ -61,7 +61,7 @@ class LinearisationCache:
         return v
 
 
-def simulate(model: Model, design: str, reference, duration: float, network: Network = None,
+def simulate(model: Model, design, reference, duration: float, network: Network = None,
              library=None, plant: NonlinearPlant = None, x0=None, progress=None,
              faults=None) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
@@ -70,7 +70,8 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
     ----------
     model : Model
         Plant and design spec (sets T; the plant's parameters).
-    design : {'continuous', 'digital', 'ndc', 'tv'}
+    design : Design or str
+        A design of ``ncsgs.symbolic.designs.REGISTRY`` (or its name).
     reference : callable
         r(t) for an array of times.
     duration : float
@@ -85,36 +86,36 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         Initial plant state (default: the equilibrium of r(0)).
     faults : simulation.faults.Faults, optional
         Losses, late commands, lost samples, noise, tau errors (discrete designs).
+
+    Returns
+    -------
+    Result
+        Arrays of shape (n,) with n = round(duration / T).
     """
-    if design not in DESIGNS:
-        raise ValueError(f"design must be one of {', '.join(DESIGNS)}, got {design!r}")
+    design = registry.get(design)
     if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0, got {duration!r}")
+        raise NcsgsValueError(f"duration must be > 0, got {duration!r}")
     T = model.spec.T
     network = network or NoDelay()
     plant = plant or NonlinearPlant(model.plant, T)
     n = int(round(duration / T))
     t = np.arange(n) * T
     r = np.asarray(reference(t), float)
+    kind = getattr(reference, "kind", "steps")
     lin = LinearisationCache(model)
     lo, hi = model.plant.alpha_range
     a0 = min(max(r[0], lo), hi)
     x = np.array([lin(a0)[4], 0.0]) if x0 is None else np.asarray(x0, float)
-    if design == "continuous":
-        if faults is not None:
-            raise ValueError("faults apply to the discrete designs (digital, ndc, tv)")
-        if library is None:
-            from ncsgs.runtime import Library
-            library = Library(model.plant.name)
-        res = _simulate_continuous(model, library, plant, lin, t, r, x, network, progress)
-        res.kind = getattr(reference, "kind", "steps")
-        return res
     if library is None:
         from ncsgs.runtime import Library
         library = Library(model.plant.name)
+    if design.continuous:
+        if faults is not None:
+            raise FaultError("faults apply to the discrete designs: "
+                             f"{', '.join(registry.names(step_only=True))}")
+        return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
     actual, known = network.delays(n, T)
     if faults is not None:
-        from .network import NDCBuffer
         f = faults.draw(n, T, actual, known, buffered=isinstance(network, NDCBuffer))
         delay, told, sensor_lost, noise, failed = (f["delay"], f["told"], f["sensor_lost"],
                                                    f["noise"], f["failed"])
@@ -128,6 +129,7 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0])
+    told_now = bool(design.knows)       # the controller is told the delay of this command
     applied = lin(a0)[5]          # the command the actuator holds
     newest = -1                   # sequence number of that command
     pending = []                  # (arrival time, seq, value) still in flight
@@ -140,8 +142,7 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
             ctrl.command_lost()
         measured = not sensor_lost[k]
         yk = y[k] if measured else float("nan")
-        u[k] = (ctrl.step(yk, r[k], told[k], measured) if design == "tv"
-                else ctrl.step(yk, r[k], None, measured))
+        u[k] = ctrl.step(yk, r[k], told[k] if told_now else None, measured)
         status[k] = ctrl.status
         if np.isfinite(delay[k]):
             pending.append((t0 + delay[k], k, u[k]))
@@ -159,67 +160,65 @@ def simulate(model: Model, design: str, reference, duration: float, network: Net
         if progress is not None:
             progress(1)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
-    return Result(t, r, y, u, actual, design, net, status, on_stop, getattr(reference, "kind", "steps"))
+    return Result(t, r, y, u, actual, design.name, net, status, on_stop, kind)
 
 
-def _simulate_continuous(model, library, plant, lin, t, r, x, network, progress):
-    """Analog observer-based integral controller (2.38), bumpless in alpha, in the ODE."""
+def _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind):
+    """Analog observer-based integral controller (2.38), bumpless in alpha, in the ODE.
+
+    The plant and the controller's state z = (x1^, x2^, w) are integrated
+    together by the plant's RK4 step on s = (x1, x2, x1^, x2^, w).
+    """
     T = model.spec.T
     n = len(t)
-    m = plant.substeps
-    h = T / m
+    h = T / plant.substeps
     lo, hi = model.plant.alpha_range
     ulo, uhi = plant.u_range
-    f = plant._f
+    f, hy = plant.f, plant.h
     y_out = np.empty(n)
     u_out = np.empty(n)
     on_stop = np.zeros(n, bool)
     a = min(max(r[0], lo), hi)
     a1, a2, b2, c1, x1s, us = lin(a)
-    K, H = library.gains("continuous", a)
-    z = np.array([x1s + (plant.output(x) - a) / c1, 0.0, 0.0])   # x1^, x2^, w
-    x1, x2 = float(x[0]), float(x[1])
+    K, H = library.gains(registry.CONTINUOUS, a)
+    s = np.array([float(x[0]), float(x[1]), x1s + (plant.output(x) - a) / c1, 0.0, 0.0])
 
-    def rhs(x1_, x2_, z_, pars):
+    def command(s_, pars):
         a_, a1_, a2_, b2_, c1_, x1s_, us_, k1, k2, ks, h1, h2 = pars
-        y_ = plant._h(x1_)
-        u_raw = us_ - k1 * (z_[0] - x1s_) - k2 * z_[1] + z_[2]
-        u_ = min(max(u_raw, ulo), uhi)
-        e = y_ - a_ - c1_ * (z_[0] - x1s_)
+        u_raw = us_ - k1 * (s_[2] - x1s_) - k2 * s_[3] + s_[4]
+        return u_raw, min(max(u_raw, ulo), uhi)
+
+    def deriv(s_, pars):
+        a_, a1_, a2_, b2_, c1_, x1s_, us_, k1, k2, ks, h1, h2 = pars
+        x1_, x2_, z0, z1, _ = s_
+        y_ = hy(x1_)
+        u_raw, u_ = command(s_, pars)
+        e = y_ - a_ - c1_ * (z0 - x1s_)
         dw = -ks * (y_ - a_)
         if (u_raw > uhi and dw > 0) or (u_raw < ulo and dw < 0):
             dw = 0.0
-        return (x2_, f(x1_, x2_, u_),
-                np.array([z_[1] + h1 * e, -a2_ * (z_[0] - x1s_) - a1_ * z_[1] + b2_ * (u_ - us_) + h2 * e,
-                          dw]), u_)
+        return np.array([x2_, f(x1_, x2_, u_), z1 + h1 * e,
+                         -a2_ * (z0 - x1s_) - a1_ * z1 + b2_ * (u_ - us_) + h2 * e, dw])
 
     for k in range(n):
         a_new = min(max(r[k], lo), hi)
         if a_new != a:
-            K, H = library.gains("continuous", a_new)
+            K, H = library.gains(registry.CONTINUOUS, a_new)
             a1n, a2n, b2n, c1n, x1sn, usn = lin(a_new)
-            z[2] += (us - usn) + K[0] * (x1s - x1sn)       # bumpless: no kick from the reference
+            s[4] += (us - usn) + K[0] * (x1s - x1sn)       # bumpless: no kick from the reference
             a, a1, a2, b2, c1, x1s, us = a_new, a1n, a2n, b2n, c1n, x1sn, usn
         pars = (a, a1, a2, b2, c1, x1s, us, K[0], K[1], K[2], H[0], H[1])
-        y_out[k] = plant.output((x1, x2))
-        u_out[k] = rhs(x1, x2, z, pars)[3]
-        for _ in range(m):
-            if plant.stops is not None and x2 == 0.0 and x1 in plant.stops \
-                    and plant._pushes_into_stop(x1, rhs(x1, x2, z, pars)[3]):
-                _, _, dz, _ = rhs(x1, x2, z, pars)
-                z = z + h * dz
+        y_out[k] = hy(s[0])
+        u_out[k] = command(s, pars)[1]
+        for _ in range(plant.substeps):
+            if plant.resting(s[0], s[1], command(s, pars)[1]):   # only the controller moves
+                s = s + h * deriv(s, pars) * np.array([0, 0, 1, 1, 1])
                 continue
-            k1 = rhs(x1, x2, z, pars)
-            k2 = rhs(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1], z + 0.5 * h * k1[2], pars)
-            k3 = rhs(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1], z + 0.5 * h * k2[2], pars)
-            k4 = rhs(x1 + h * k3[0], x2 + h * k3[1], z + h * k3[2], pars)
-            x1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            x2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            z = z + h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+            s = rk4_step(lambda v: deriv(v, pars), s, h)
             if plant.stops is not None:
-                x1, x2 = plant._stop(x1, x2, k4[3])
-        on_stop[k] = plant.stops is not None and x2 == 0.0 and x1 in plant.stops
+                s[0], s[1] = plant.apply_stops(s[0], s[1], command(s, pars)[1])
+        on_stop[k] = plant.stops is not None and s[1] == 0.0 and s[0] in plant.stops
         if progress is not None:
             progress(1)
-    return Result(t, r, y_out, u_out, np.zeros(n), "continuous", "analog, no network",
-                  np.zeros(n, int), on_stop)
+    return Result(t, r, y_out, u_out, np.zeros(n), registry.CONTINUOUS.name, "analog, no network",
+                  np.zeros(n, int), on_stop, kind)

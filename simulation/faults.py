@@ -23,9 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-class FaultError(ValueError):
-    """Invalid fault parameters."""
+from ncsgs.errors import FaultError
 
 
 @dataclass

@@ -1,19 +1,28 @@
-"""Figures in the style of the thesis: reference vs output, and the command."""
+"""Figures in the style of the thesis: reference vs output, and the command.
+
+Drawn through matplotlib's object API on an Agg canvas: importing this module
+never switches the global backend of the caller's matplotlib.
+"""
 
 from __future__ import annotations
 
-import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+
+def new_figure(**kw):
+    """A ``Figure`` with its own Agg canvas (no pyplot state)."""
+    fig = Figure(**kw)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot(results, title, path, units=None, labels=None):
     """One PNG: top, r and y of every result; bottom, the commands u (and delays)."""
     units = units or {}
     yu, uu = units.get("y", ""), units.get("u", "")
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.2), sharex=True,
-                                   gridspec_kw={"height_ratios": [2.2, 1]})
+    fig = new_figure(figsize=(8, 5.2))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
     ax1.step(results[0].t, results[0].r, where="post", color="k", lw=1.2, ls="--",
              label="reference r")
     for i, res in enumerate(results):
@@ -31,5 +40,4 @@ def plot(results, title, path, units=None, labels=None):
         ax2.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

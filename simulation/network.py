@@ -14,9 +14,7 @@ from typing import Callable, ClassVar
 
 import numpy as np
 
-
-class NetworkError(ValueError):
-    """Invalid network parameters (delays outside [0, T], bad schedule)."""
+from ncsgs.errors import NetworkError
 
 
 def _check_tau(name, v, T):

@@ -21,7 +21,23 @@ import numpy as np
 import sympy as sp
 from scipy.integrate import solve_ivp
 
+from ncsgs.errors import NcsgsValueError
 from ncsgs.symbolic.plant import Plant, u as U, x1 as X1, x2 as X2
+
+
+def rk4_step(deriv, state, h):
+    """One classical Runge-Kutta step of state' = deriv(state).
+
+    ``state`` is anything with + and scalar *: a NumPy array (the continuous
+    controller integrated with the plant) or a complex number x1 + i x2 (the
+    plant alone: Python's native complex arithmetic runs the four stages of a
+    second-order system without array overhead).
+    """
+    k1 = deriv(state)
+    k2 = deriv(state + 0.5 * h * k1)
+    k3 = deriv(state + 0.5 * h * k2)
+    k4 = deriv(state + h * k3)
+    return state + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 class NonlinearPlant:
@@ -43,31 +59,40 @@ class NonlinearPlant:
     def __init__(self, plant: Plant, T: float, substeps: int = 40, method: str = "rk4",
                  param_scale: dict | None = None):
         if method not in ("rk4", "dop853"):
-            raise ValueError(f"method must be 'rk4' or 'dop853', got {method!r}")
+            raise NcsgsValueError(f"method must be 'rk4' or 'dop853', got {method!r}")
         if substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
+            raise NcsgsValueError(f"substeps must be >= 1, got {substeps}")
         values = dict(plant.values)
         for name, k in (param_scale or {}).items():
             values[plant.symbol(name)] = values[plant.symbol(name)] * sp.Rational(str(k))
         self.plant, self.T, self.substeps, self.method = plant, T, substeps, method
-        self._f = sp.lambdify((X1, X2, U), plant.f.subs(values), "math")
-        self._h = sp.lambdify((X1,), plant.h.subs(values), "math")
+        self.f = sp.lambdify((X1, X2, U), plant.f.subs(values), "math")
+        self.h = sp.lambdify((X1,), plant.h.subs(values), "math")
         self.u_range = tuple(float(v) for v in plant.u_range)
         self.stops = tuple(float(v) for v in plant.x1_range) if plant.x1_range else None
 
     def output(self, x) -> float:
-        return float(self._h(x[0]))
+        """y = h(x1)."""
+        return float(self.h(x[0]))
 
-    def _stop(self, x1, x2, u):
-        """Apply the stops: returns (x1, x2) and whether the state rests on a stop."""
+    def apply_stops(self, x1, x2, u):
+        """(x1, x2) after a step that may have crossed a stop: on it with zero velocity."""
         if self.stops is None:
             return x1, x2
         lo, hi = self.stops
-        if x1 <= lo and (x2 < 0 or (x2 == 0 and self._f(lo, 0.0, u) <= 0)):
+        if x1 <= lo and (x2 < 0 or (x2 == 0 and self.f(lo, 0.0, u) <= 0)):
             return lo, 0.0
-        if x1 >= hi and (x2 > 0 or (x2 == 0 and self._f(hi, 0.0, u) >= 0)):
+        if x1 >= hi and (x2 > 0 or (x2 == 0 and self.f(hi, 0.0, u) >= 0)):
             return hi, 0.0
         return min(max(x1, lo), hi), x2
+
+    def resting(self, x1, x2, u) -> bool:
+        """The state rests on a stop and the net force with input ``u`` pushes into it."""
+        if self.stops is None or x2 != 0.0 or x1 not in self.stops:
+            return False
+        lo, hi = self.stops
+        a = self.f(x1, 0.0, u)
+        return (x1 == lo and a <= 0) or (x1 == hi and a >= 0)
 
     def advance(self, x, u: float, duration: float):
         """State after ``duration`` with the input held at ``u`` (saturated)."""
@@ -79,35 +104,26 @@ class NonlinearPlant:
         if self.method == "dop853":
             return self._advance_dop853(x1, x2, u, duration)
         n = max(1, math.ceil(duration / self.T * self.substeps - 1e-9))
-        h = duration / n
-        f, stops = self._f, self.stops
-        for _ in range(n):
-            if stops is not None and x2 == 0.0 and x1 in stops and self._pushes_into_stop(x1, u):
-                continue                               # resting on a stop
-            k1a, k1b = x2, f(x1, x2, u)
-            k2a = x2 + 0.5 * h * k1b
-            k2b = f(x1 + 0.5 * h * k1a, k2a, u)
-            k3a = x2 + 0.5 * h * k2b
-            k3b = f(x1 + 0.5 * h * k2a, k3a, u)
-            k4a = x2 + h * k3b
-            k4b = f(x1 + h * k3a, k4a, u)
-            x1 += h / 6.0 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
-            x2 += h / 6.0 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
-            if stops is not None and not stops[0] < x1 < stops[1]:
-                x1, x2 = self._stop(x1, x2, u)
-        return np.array([x1, x2])
+        h = float(duration) / n             # Python floats: NumPy scalars would slow every stage
+        f, stops = self.f, self.stops
+        z = complex(x1, x2)
 
-    def _pushes_into_stop(self, x1, u):
-        lo, hi = self.stops
-        a = self._f(x1, 0.0, u)
-        return (x1 == lo and a <= 0) or (x1 == hi and a >= 0)
+        def deriv(s):
+            return complex(s.imag, f(s.real, s.imag, u))
+        for _ in range(n):
+            if z.imag == 0.0 and stops is not None and self.resting(z.real, 0.0, u):
+                continue
+            z = rk4_step(deriv, z, h)
+            if stops is not None and not stops[0] < z.real < stops[1]:
+                z = complex(*self.apply_stops(z.real, z.imag, u))
+        return np.array([z.real, z.imag])
 
     def _advance_dop853(self, x1, x2, u, duration):
-        f = self._f
+        f = self.f
         events = []
         if self.stops is not None:
             lo, hi = self.stops
-            if self._pushes_into_stop(x1, u) and x2 == 0.0 and x1 in self.stops:
+            if self.resting(x1, x2, u):
                 return np.array([x1, x2])
 
             def hit_lo(t, x):
@@ -127,7 +143,7 @@ class NonlinearPlant:
                 stop = lo if sol.t_events[0].size else hi
                 state = [stop, 0.0]
                 t0 = float(sol.t[-1])
-                if self._pushes_into_stop(stop, u):
+                if self.resting(stop, 0.0, u):
                     return np.array(state)
                 continue
             break

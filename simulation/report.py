@@ -11,6 +11,7 @@ import math
 import time
 from pathlib import Path
 
+from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL
 from ncsgs.symbolic.model import Model
 
 from .closed_loop import simulate
@@ -37,7 +38,7 @@ def run_case(model, case, library=None, progress=None):
                     library=library, progress=progress)
 
 
-def build(out_dir, model: Model | None = None, seed: int = 1, progress_bar=True) -> Path:
+def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True) -> Path:
     """Run all cases and write the report; return the path of index.md."""
     from ncsgs.runtime import Library
     from ncsgs.symbolic.plants import ce152
@@ -51,17 +52,17 @@ def build(out_dir, model: Model | None = None, seed: int = 1, progress_bar=True)
     total = sum(int(round(c.reference.duration / T)) for c in cases)
     total += int(round(staircase().duration / T)) + int(round(ramp().duration / T))
     total += int(round(top_step().duration / T)) * 2
-    bar = _progress(total, progress_bar)
+    bar = progress_bar(total, show_progress)
     t0 = time.perf_counter()
     results = {}
     for c in cases:
         results[c.key] = run_case(model, c, lib, bar)
     # comparisons with the no-delay digital system (fig 6.14, 6.15)
     from .scenarios import Case
-    ref_steps = run_case(model, Case("d", "", "digital", staircase(), NoDelay(), ""), lib, bar)
-    ref_ramp = run_case(model, Case("d", "", "digital", ramp(), NoDelay(), ""), lib, bar)
-    tops = {d: run_case(model, Case("t", "", d, top_step(), NoDelay(), ""), lib, bar)
-            for d in ("continuous", "digital")}
+    ref_steps = run_case(model, Case("d", "", DIGITAL, staircase(), NoDelay(), ""), lib, bar)
+    ref_ramp = run_case(model, Case("d", "", DIGITAL, ramp(), NoDelay(), ""), lib, bar)
+    tops = [run_case(model, Case("t", "", d, top_step(), NoDelay(), ""), lib, bar)
+            for d in (CONTINUOUS, DIGITAL)]
     bar.close()
     elapsed = time.perf_counter() - t0
 
@@ -82,9 +83,8 @@ def build(out_dir, model: Model | None = None, seed: int = 1, progress_bar=True)
          "Fig. 6.15 — ramp: no-delay digital vs compensated (NDC, time-varying)",
          out / "fig6_15.png", units,
          labels=["digital, no delay", "NDC", "time-varying"])
-    plot([tops["continuous"], tops["digital"]],
-         "Beyond the thesis — the top step 0.9 -> 1.0: the coil stop is at y = c1 L = 1.0048",
-         out / "top_step.png", units, labels=["continuous", "digital"])
+    plot(tops, "Beyond the thesis — the top step 0.9 -> 1.0: the coil stop is at y = c1 L = 1.0048",
+         out / "top_step.png", units, labels=[res.design for res in tops])
     figs += [("6.14", "Comparison of steps with the no-delay digital system", "fig6_14.png"),
              ("6.15", "Comparison of ramps with the no-delay digital system", "fig6_15.png"),
              ("—", "The top step 0.9 → 1.0 touches the coil", "top_step.png")]
@@ -151,7 +151,7 @@ class _NullBar:
         self.update(n)
 
 
-def _progress(total, enabled):
+def progress_bar(total, enabled=True):
     if not enabled:
         return _NullBar()
     try:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncsgs.symbolic.designs import DIGITAL, NDC, TV
+
 from .closed_loop import simulate
 from .faults import Faults
 from .network import NDCBuffer, NoDelay, RandomDelay
@@ -24,9 +26,9 @@ from .scenarios import staircase, summary
 TRACKING_TOLERANCE = 0.01
 
 CONTROLLERS = {
-    "digital (no delay)": ("digital", lambda T, s: NoDelay()),
-    "NDC (random delay <= T)": ("ndc", lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
-    "time-varying (known delay <= 0.9T)": ("tv", lambda T, s: RandomDelay(0.0, 0.9 * T, s)),
+    "digital (no delay)": (DIGITAL, lambda T, s: NoDelay()),
+    "NDC (random delay <= T)": (NDC, lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
+    "time-varying (known delay <= 0.9T)": (TV, lambda T, s: RandomDelay(0.0, 0.9 * T, s)),
 }
 
 
@@ -47,7 +49,7 @@ class Sweep:
     unit: str
     levels: tuple
     make: object          # level, seed -> dict(faults=..., plant_scale=...)
-    only: tuple = ()      # controller designs it applies to (default all)
+    only: tuple = ()      # the designs it applies to (default all)
 
 
 def sweeps(T):
@@ -61,11 +63,11 @@ def sweeps(T):
         Sweep("late commands > T, dropped (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
               lambda v, s: {"faults": Faults(late=v, seed=s)}),
         Sweep("late commands > T, applied late (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2),
-              lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)}, ("digital", "tv")),
+              lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)}, (DIGITAL, TV)),
         Sweep("sensor sample loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
               lambda v, s: {"faults": Faults(sensor_loss=v, seed=s)}),
         Sweep("tau prediction error |tau^ - tau| (uniform)", "ms", (0.25, 0.5, 1, 2, 3, 4, 6, 9),
-              lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, ("tv",)),
+              lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, (TV,)),
         Sweep("sensor noise (std)", "MU", (0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
               lambda v, s: {"faults": Faults(noise=v, seed=s)}),
         Sweep("ball mass m_k error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),

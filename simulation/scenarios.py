@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, TV, Design
+
 from .network import NDCBuffer, Network, NoDelay, RandomDelay
 
 
@@ -111,7 +113,7 @@ class Case:
 
     key: str
     title: str
-    design: str
+    design: Design
     reference: object
     network: Network
     figure: str
@@ -124,17 +126,17 @@ def chapter6_cases(T, seed=1):
     ndc_net = NDCBuffer(RandomDelay(0.0, T, seed))
     tv_net = RandomDelay(0.0, 0.9 * T, seed)
     return [
-        Case("fig6_2", "Continuous controller: sequence of steps", "continuous", stair, NoDelay(), "6.2"),
-        Case("fig6_3", "Continuous controller: slow ramp, slope 0.1", "continuous", rmp, NoDelay(), "6.3"),
-        Case("fig6_4", "Continuous controller: square wave", "continuous", sq, NoDelay(), "6.4"),
-        Case("fig6_6", "Digital controller, no delay: sequence of steps", "digital", stair, NoDelay(), "6.6"),
-        Case("fig6_7", "Digital controller, no delay: slow ramp", "digital", rmp, NoDelay(), "6.7"),
-        Case("fig6_9", "Digital controller, uncompensated, random delay in [0.2T, T]", "digital",
+        Case("fig6_2", "Continuous controller: sequence of steps", CONTINUOUS, stair, NoDelay(), "6.2"),
+        Case("fig6_3", "Continuous controller: slow ramp, slope 0.1", CONTINUOUS, rmp, NoDelay(), "6.3"),
+        Case("fig6_4", "Continuous controller: square wave", CONTINUOUS, sq, NoDelay(), "6.4"),
+        Case("fig6_6", "Digital controller, no delay: sequence of steps", DIGITAL, stair, NoDelay(), "6.6"),
+        Case("fig6_7", "Digital controller, no delay: slow ramp", DIGITAL, rmp, NoDelay(), "6.7"),
+        Case("fig6_9", "Digital controller, uncompensated, random delay in [0.2T, T]", DIGITAL,
              stair, RandomDelay(0.2 * T, T, seed), "6.9"),
         Case("fig6_12_ndc", "NDC (time-invariant), random delay in [0, T] buffered to T: steps",
-             "ndc", stair, ndc_net, "6.12"),
-        Case("fig6_12_tv", "Time-varying, known random delay in [0, 0.9T]: steps", "tv", stair,
+             NDC, stair, ndc_net, "6.12"),
+        Case("fig6_12_tv", "Time-varying, known random delay in [0, 0.9T]: steps", TV, stair,
              tv_net, "6.12"),
-        Case("fig6_13_ndc", "NDC (time-invariant): slow ramp", "ndc", rmp, ndc_net, "6.13"),
-        Case("fig6_13_tv", "Time-varying: slow ramp", "tv", rmp, tv_net, "6.13"),
+        Case("fig6_13_ndc", "NDC (time-invariant): slow ramp", NDC, rmp, ndc_net, "6.13"),
+        Case("fig6_13_tv", "Time-varying: slow ramp", TV, rmp, tv_net, "6.13"),
     ]

@@ -7,9 +7,10 @@ writing it to disk is the caller's business (``ncsgs derive``).
 
 from __future__ import annotations
 
+import numpy as np
 import sympy as sp
 
-from . import design as ds
+from . import designs
 from . import discretise as dz
 from .model import Model
 
@@ -57,15 +58,14 @@ def derivation(model: Model) -> str:
               f"{spec.beta3:g}, {spec.beta4:g}", "",
               f"zeta = {spec.zeta:.10g} (6.8), omega_n = 4/(zeta t_s) = {spec.omega_n:.10g} rad/s, "
               f"omega_d = {spec.omega_d:.10g} rad/s", ""]
-    names = {"continuous": "(2.43)", "continuous_observer": "(2.59)", "digital": "(3.12)",
-             "digital_observer": "(3.14)", "ndc": "(4.35)", "ndc_observer": "(4.38)",
-             "tv_observer": "(4.38), delay pole at 0"}
-    for name, eq in names.items():
-        var = dz.s if name.startswith("continuous") else dz.z
-        n = len(spec.coefficients(name))
-        poly = var**n + sum(sp.Float(c, 10) * var ** (n - 1 - i)
-                            for i, c in enumerate(spec.coefficients(name)))
-        lines += _item(eq, f"desired polynomial: {name}", poly)
+    for d in designs.REGISTRY:
+        var = dz.s if d.continuous else dz.z
+        for what, poles, eq in (("state feedback", d.feedback_poles(spec), d.equations["poly"]),
+                                ("observer", d.observer_poles(spec), d.equations["obs_poly"])):
+            coeffs = np.real(np.poly(poles))[1:]
+            n = len(coeffs)
+            poly = var**n + sum(sp.Float(c, 10) * var ** (n - 1 - i) for i, c in enumerate(coeffs))
+            lines += _item(eq, f"desired polynomial: {d.name} {what}", poly)
 
     lines += ["## ZOH and fractional-delay discretisation", ""]
     Phi, Gam = dz.zoh()
@@ -79,43 +79,35 @@ def derivation(model: Model) -> str:
     lines += _item("(4.11)", "Gd0(tau) = int_0^{T-tau} e^{A s} ds B", Gd0)
     lines += _item("(4.12)", "Gd1(tau) = e^{A (T-tau)} int_0^tau e^{A s} ds B", Gd1)
 
-    titles = {"continuous": "Continuous design (chapter 2)",
-              "digital": "Digital design (chapter 3)",
-              "ndc": "Time-invariant design with the NDC buffer (4.7)",
-              "tv": "Time-varying design in tau (4.8)"}
-    for name in ds.DESIGN_NAMES:
-        d = ds.design(name)
-        eq = {"continuous": ("(2.36)", "(2.51)", "(2.57)", "(2.65)", "(2.70)"),
-              "digital": ("(3.27)", "(3.34)", "(3.40)", "(3.48)", "(3.54)"),
-              "ndc": ("(4.23)", "(4.45)", "(4.51)", "(4.56)", "(4.61)"),
-              "tv": ("(4.16)", "4.8.1", "(4.66)", "(4.69)", "(4.69)")}[name]
-        lines += [f"## {titles[name]}", ""]
-        lines += _item(eq[0], "augmented model A", d.A)
-        lines += _item(eq[0], "augmented model B", d.B)
-        lines += _item(eq[1], "open-loop characteristic coefficients abar", sp.Matrix([d.feedback.abar]))
-        lines += _item(eq[1], "Tc = Cm Cmx^-1", d.feedback.Tc)
-        lines += _item(eq[1], "det Tc", d.feedback.Tc_det)
-        if sum(e.count_ops() for e in d.feedback.Tc_adj) <= MAX_SHOWN_OPS:
-            lines += _item(eq[1], "Tc^-1 = adj(Tc) / det(Tc)", d.feedback.Tc_inv.applyfunc(sp.factor))
+    for d in designs.REGISTRY:
+        st, eq = d.structure, d.equations
+        lines += [f"## {d.title}", ""]
+        lines += _item(eq["model"], "augmented model A", st.A)
+        lines += _item(eq["model"], "augmented model B", st.B)
+        lines += _item(eq["Tc"], "open-loop characteristic coefficients abar", sp.Matrix([st.feedback.abar]))
+        lines += _item(eq["Tc"], "Tc = Cm Cmx^-1", st.feedback.Tc)
+        lines += _item(eq["Tc"], "det Tc", st.feedback.Tc_det)
+        if sum(e.count_ops() for e in st.feedback.Tc_adj) <= MAX_SHOWN_OPS:
+            lines += _item(eq["Tc"], "Tc^-1 = adj(Tc) / det(Tc)", st.feedback.Tc_inv.applyfunc(sp.factor))
         else:
-            lines += [f"### {eq[1]} Tc^-1 = adj(Tc) / det(Tc)", "",
-                      f"adj(Tc) has {sum(e.count_ops() for e in d.feedback.Tc_adj)} operations "
+            lines += [f"### {eq['Tc']} Tc^-1 = adj(Tc) / det(Tc)", "",
+                      f"adj(Tc) has {sum(e.count_ops() for e in st.feedback.Tc_adj)} operations "
                       "expanded; it is evaluated from Tc's entries.", ""]
-        lines += _item(eq[2], "Kx = d - abar (CCF gains)", d.feedback.Kx)
-        K = d.K.applyfunc(sp.factor)
+        lines += _item(eq["K"], "Kx = d - abar (CCF gains)", st.feedback.Kx)
+        K = st.K.applyfunc(sp.factor)
         if sum(e.count_ops() for e in K) <= MAX_SHOWN_OPS:
-            lines += _item(eq[2], "state feedback gain K = Kx Tc^-1", K)
+            lines += _item(eq["K"], "state feedback gain K = Kx Tc^-1", K)
         else:
-            lines += [f"### {eq[2]} state feedback gain K = Kx Tc^-1", "",
+            lines += [f"### {eq['K']} state feedback gain K = Kx Tc^-1", "",
                       f"K = Kx adj(Tc) / det(Tc); written out it has "
-                      f"{sum(e.count_ops() for e in d.K)} operations before CSE, so it is "
+                      f"{sum(e.count_ops() for e in st.K)} operations before CSE, so it is "
                       "given through Tc above; the generated C evaluates it after CSE.", ""]
-        lines += _item(eq[3], "To = Om^-1 Omx", d.observer.To)
-        lines += _item(eq[3], "To^-1 = Omx^-1 Om", d.observer.To_inv)
-        lines += _item(eq[4], "Hx = p - abar (OCF gains)", d.observer.Hx)
-        lines += _item(eq[4], "observer gain H = To Hx", d.H.applyfunc(sp.factor))
-        if name != "continuous":
-            cm = model.coefficients[name]
+        lines += _item(eq["To"], "To = Om^-1 Omx", st.observer.To)
+        lines += _item(eq["To"], "To^-1 = Omx^-1 Om", st.observer.To_inv)
+        lines += _item(eq["H"], "Hx = p - abar (OCF gains)", st.observer.Hx)
+        lines += _item(eq["H"], "observer gain H = To Hx", st.H.applyfunc(sp.factor))
+        if not d.continuous:
+            cm = model.coefficients[d.name]
             lines += ["Desired coefficients for this design: "
                       + ", ".join(f"{k} = {v:.10g}" for k, v in cm.items()), ""]
     return "\n".join(lines)

@@ -2,11 +2,11 @@
 
 ``Model(plant, spec)`` substitutes the plant's linearisation family
 a1(alpha), a2(alpha), b2(alpha), c1(alpha) and the spec's polynomial
-coefficients into the designs of ``design``, and evaluates them numerically.
+coefficients into the designs of the registry (``designs``), and evaluates
+them numerically.
 
 Shapes follow the C API: ``zoh`` gives Phi (2, 2), Gamma (2,); ``delay_input``
-Gd0 (2,), Gd1 (2,); ``gains(name)`` K/L (n,), H (m,) with n = 3, 3, 4, 4 and
-m = 2, 2, 3, 3 for continuous, digital, ndc, tv.
+Gd0 (2,), Gd1 (2,); ``gains(design)`` K/L (design.nk,), H (design.nh,).
 """
 
 from __future__ import annotations
@@ -16,16 +16,17 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
-from . import design as ds
+from ncsgs.errors import NcsgsValueError, PlantError
+
+from . import designs
 from . import discretise as dz
-from .errors import NcsgsValueError
 from .numeric import check_sampling, lambdify
 from .plant import Plant, alpha
 from .spec import DesignSpec
 
 
 class Model:
-    """Closed forms of the four designs for one plant and one design spec."""
+    """Closed forms of every registered design for one plant and one design spec."""
 
     def __init__(self, plant: Plant, spec: DesignSpec | None = None):
         self.plant = plant
@@ -38,7 +39,7 @@ class Model:
             a1v, a2v, b2v, c1v = self._lin_f(a)
             check_sampling(float(a1v), self.spec.T)
             if not (np.isfinite([a1v, a2v, b2v, c1v]).all() and b2v != 0 and c1v != 0):
-                raise NcsgsValueError(f"plant {plant.name} is not controllable/observable "
+                raise PlantError(f"plant {plant.name} is not controllable/observable "
                                       f"at alpha={a:g}: b2={b2v:g}, c1={c1v:g}")
 
     # -- inputs ---------------------------------------------------------------
@@ -104,45 +105,33 @@ class Model:
 
     @cached_property
     def coefficients(self):
-        return {n: ds.coefficient_map(n, self.spec) for n in ds.DESIGN_NAMES}
+        """{design name: {d_i, p_i: coefficient}} of the desired polynomials."""
+        return {d.name: d.coefficient_map(self.spec) for d in designs.REGISTRY}
 
-    def gain_expressions(self, name):
-        """(K, H) of design ``name`` in the entry symbols, coefficients substituted."""
-        d = ds.design(name)
-        cm = {k: sp.Float(v) for k, v in self.coefficients[name].items()}
-        return d.K.subs(cm), d.H.subs(cm)
+    def gain_expressions(self, design):
+        """(K, H) of ``design`` in its entry symbols, coefficients substituted."""
+        d = designs.get(design)
+        cm = {k: sp.Float(v) for k, v in self.coefficients[d.name].items()}
+        return d.structure.K.subs(cm), d.structure.H.subs(cm)
 
     @cached_property
     def _gain_f(self):
         out = {}
-        for name in ds.DESIGN_NAMES:
-            d = ds.design(name)
-            K, H = self.gain_expressions(name)
-            out[name] = lambdify(list(d.entries), [list(K), list(H)])
+        for d in designs.REGISTRY:
+            K, H = self.gain_expressions(d)
+            out[d.name] = lambdify(list(d.structure.entries), [list(K), list(H)])
         return out
 
-    def entries(self, name, a, t=None):
-        """Values of the entry symbols of design ``name`` (in ``design(name).entries`` order)."""
-        a1v, a2v, b2v, c1v = self.linearisation(a)
-        if name == "continuous":
-            return [a1v, a2v, b2v, c1v]
-        Phi, Gam = self.zoh(a)
-        base = [Phi[..., 0, 0], Phi[..., 0, 1], Phi[..., 1, 0], Phi[..., 1, 1]]
-        if name in ("digital", "ndc"):
-            return base + [Gam[..., 0], Gam[..., 1], c1v]
-        if name == "tv":
-            if t is None:
-                raise NcsgsValueError("tau is required for the time-varying design")
-            Gd0, Gd1 = self.delay_input(a, t)
-            return base + [Gd0[..., 0], Gd0[..., 1], Gd1[..., 0], Gd1[..., 1], c1v]
-        raise NcsgsValueError(f"design must be one of {', '.join(ds.DESIGN_NAMES)}; got {name!r}")
+    def entries(self, design, a, t=None):
+        """Values of the entry symbols of ``design`` (in ``structure.entries`` order)."""
+        return designs.get(design).entry_values(self, a, t)
 
-    def gains(self, name, a, t=None):
-        """(K, H) of design ``name`` at alpha ``a`` (and tau ``t`` for 'tv')."""
-        vals = self.entries(name, a, t)
-        K, H = self._gain_f[name](*vals)
+    def gains(self, design, a, t=None):
+        """(K, H) of ``design`` at alpha ``a`` (and tau ``t`` where the gains need it)."""
+        d = designs.get(design)
+        vals = d.entry_values(self, a, t)
+        K, H = self._gain_f[d.name](*vals)
         shape = np.broadcast(*vals).shape
         K = np.moveaxis(np.array([np.broadcast_to(k, shape) for k in K], float), 0, -1)
         H = np.moveaxis(np.array([np.broadcast_to(h, shape) for h in H], float), 0, -1)
         return K, H
-

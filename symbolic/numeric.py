@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+from ncsgs.errors import DesignSpecError
+
 
 #: |a2| t^2 below which I(t) is summed as a series instead of (1 - Phi11)/a2;
 #: above it the closed form loses at most log10(2 / 0.05) ~ 1.6 digits.
@@ -60,8 +62,8 @@ def lambdify(args, expr):
 
 
 def check_sampling(a1_value, T_value):
-    """Raise ValueError if |lambda| T > 1, where the I(t) series is not guaranteed."""
+    """Raise DesignSpecError if |lambda| T > 1, where the I(t) series is not guaranteed."""
     if abs(a1_value) / 2 * T_value > 1.0:
-        raise ValueError(f"|a1/2| T = {abs(a1_value) / 2 * T_value:.3g} > 1: "
+        raise DesignSpecError(f"|a1/2| T = {abs(a1_value) / 2 * T_value:.3g} > 1: "
                          "the sampling period is too long for this plant's damping")
 

@@ -16,7 +16,7 @@ from functools import cached_property
 
 import sympy as sp
 
-from .errors import PlantError
+from ncsgs.errors import PlantError
 
 x1, x2, u = sp.symbols("x1 x2 u", real=True)
 alpha = sp.Symbol("alpha", real=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .errors import UnknownPlantError
+from ncsgs.errors import UnknownPlantError
 from .plant import Parameter, Plant, x1, x2, u
 
 

@@ -1,22 +1,8 @@
 """Design specification: overshoot, settling time, T and the beta factors.
 
-They give zeta, omega_n, omega_d and the desired characteristic polynomials
-of the thesis, in s and in z (poles mapped by z = e^{sT}, (3.11)):
-
-=========================  ==========  ======================================
-polynomial                 thesis      roots
-=========================  ==========  ======================================
-``continuous``             (2.43)      -zeta wn +- j wd, -beta1 zeta wn
-``continuous_observer``    (2.59)      beta0 (-zeta wn +- j wd)
-``digital``                (3.12)      e^{T s} of ``continuous``
-``digital_observer``       (3.14)      e^{T s} of ``continuous_observer``
-``ndc``                    (4.35)      pair, e^{-beta1 zeta wn T}, e^{-beta2 zeta wn T}
-``ndc_observer``           (4.38)      e^{beta3 T (-zeta wn +- j wd)}, e^{-beta4 zeta wn T}
-``tv_observer``            (see ERRATA) e^{beta3 T (-zeta wn +- j wd)}, 0
-=========================  ==========  ======================================
-
-Coefficients are returned highest power first without the leading 1:
-``[d1, d2, ...]`` for ``s^n + d1 s^(n-1) + ...``.
+They give zeta, omega_n, omega_d and the s-plane building blocks (the
+dominant pair, extra real poles) from which every design of
+``symbolic.designs`` takes its desired poles, mapped by z = e^{sT} (3.11).
 """
 
 from __future__ import annotations
@@ -26,7 +12,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from .errors import DesignSpecError, check_finite_range
+from ncsgs.errors import DesignSpecError, check_finite_range
 
 try:  # Python 3.11+
     import tomllib
@@ -109,66 +95,21 @@ class DesignSpec:
         """Real part magnitude zeta omega_n of the dominant pair."""
         return self.zeta * self.omega_n
 
-    # -- poles -------------------------------------------------------------
-    def s_poles(self, design: str) -> np.ndarray:
-        """Desired s-plane poles of ``design`` (see module table)."""
-        pair = np.array([-self.sigma + 1j * self.omega_d, -self.sigma - 1j * self.omega_d])
-        if design == "continuous" or design == "digital":
-            return np.r_[pair, -self.beta1 * self.sigma]
-        if design == "continuous_observer" or design == "digital_observer":
-            return self.beta0 * pair
-        if design == "ndc":
-            return np.r_[pair, -self.beta1 * self.sigma, -self.beta2 * self.sigma]
-        if design == "ndc_observer":
-            return np.r_[self.beta3 * pair, -self.beta4 * self.sigma]
-        if design == "tv_observer":
-            return np.r_[self.beta3 * pair, -np.inf]
-        raise DesignSpecError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}")
+    # -- s-plane building blocks of the designs' poles (symbolic.designs) ---
+    @property
+    def pair(self) -> np.ndarray:
+        """The dominant s-plane pair -zeta omega_n +- j omega_d, (4.33)."""
+        return np.array([-self.sigma + 1j * self.omega_d, -self.sigma - 1j * self.omega_d])
 
-    def poles(self, design: str) -> np.ndarray:
-        """Desired poles of ``design``: s-plane for continuous, z = e^{sT} otherwise."""
-        s = self.s_poles(design)
-        if design.startswith("continuous"):
-            return s
+    def real_pole(self, beta: float) -> float:
+        """An extra real s-plane pole -beta zeta omega_n, (2.43), (4.34), (4.37)."""
+        return -beta * self.sigma
+
+    def to_z(self, s_poles) -> np.ndarray:
+        """z = e^{s T} (3.11); s = -inf (an infinitely fast pole) maps to z = 0."""
+        s = np.asarray(s_poles, complex)
         finite = np.isfinite(s.real)
         return np.where(finite, np.exp(np.where(finite, s, 0) * self.T), 0)
-
-    def coefficients(self, design: str) -> list:
-        """Monic polynomial coefficients [d1, d2, ...] of ``design``, real."""
-        return [float(c) for c in np.real(np.poly(self.poles(design)))[1:]]
-
-    def closed_form_coefficients(self, design: str) -> list:
-        """The same coefficients from the thesis's closed forms.
-
-        (2.44)/(2.60) continuous, (3.13)/(3.15) digital, (4.35)/(4.38) NDC,
-        with the errors of (2.44) (missing factors) and (4.38) (sign of P3)
-        corrected (see ERRATA.md).
-        """
-        z, wn, wd, T = self.zeta, self.omega_n, self.omega_d, self.T
-        b0, b1, b2, b3, b4 = self.beta0, self.beta1, self.beta2, self.beta3, self.beta4
-        s = z * wn
-        e = lambda k: math.exp(-k * s * T)  # noqa: E731
-        c = math.cos(wd * T)
-        if design == "continuous":
-            return [(b1 + 2) * s, (1 + 2 * b1 * z**2) * wn**2, b1 * z * wn**3]
-        if design in ("continuous_observer",):
-            return [2 * b0 * s, b0**2 * wn**2]
-        if design == "digital":
-            return [-e(1) * (e(b1 - 1) + 2 * c), e(2) * (1 + 2 * e(b1 - 1) * c), -e(b1 + 2)]
-        if design == "digital_observer":
-            return [-2 * e(b0) * math.cos(b0 * wd * T), e(2 * b0)]
-        if design == "ndc":
-            return [-(2 * e(1) * c + e(b1) + e(b2)),
-                    e(b1 + b2) + e(2) + 2 * (e(b1 + 1) + e(b2 + 1)) * c,
-                    -(e(b1 + 2) + e(b2 + 2)) - 2 * e(b1 + b2 + 1) * c,
-                    e(b1 + b2 + 2)]
-        if design == "ndc_observer":
-            c3 = math.cos(b3 * wd * T)
-            return [-(2 * e(b3) * c3 + e(b4)), 2 * e(b3 + b4) * c3 + e(2 * b3), -e(2 * b3 + b4)]
-        if design == "tv_observer":
-            c3 = math.cos(b3 * wd * T)
-            return [-2 * e(b3) * c3, e(2 * b3), 0.0]
-        raise DesignSpecError(f"design must be one of {', '.join(DESIGNS)}; got {design!r}")
 
     # -- I/O -----------------------------------------------------------------
     def as_dict(self) -> dict:
@@ -197,5 +138,3 @@ class DesignSpec:
         return cls().replace(**data)
 
 
-DESIGNS = ("continuous", "continuous_observer", "digital", "digital_observer",
-           "ndc", "ndc_observer", "tv_observer")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .designs import CONTINUOUS, DIGITAL, NDC, TV
 from .model import Model
 
 ALPHA, TAU_FRACTION = 0.2, 0.3
@@ -68,6 +69,35 @@ class Formula:
         return self.error <= 1e-9
 
 
+def _coefficients(poles) -> list:
+    """Monic polynomial coefficients [c1, c2, ...] with the given roots."""
+    return [float(c) for c in np.real(np.poly(poles))[1:]]
+
+
+def printed_polynomials(spec) -> dict:
+    """The desired polynomials' coefficients from the thesis's closed forms.
+
+    (3.13) digital, (3.15) digital observer, (4.35) NDC, (4.38) NDC observer,
+    with the error of (4.38) (sign of P3) corrected; ``printed_formulas``
+    compares them with the coefficients of the designs' poles.
+    """
+    z, wd, T = spec.zeta, spec.omega_d, spec.T
+    b0, b1, b2, b3, b4 = spec.beta0, spec.beta1, spec.beta2, spec.beta3, spec.beta4
+    sg = spec.sigma
+    e = lambda k: math.exp(-k * sg * T)  # noqa: E731
+    c = math.cos(wd * T)
+    c3 = math.cos(b3 * wd * T)
+    return {
+        "(3.13)": [-e(1) * (e(b1 - 1) + 2 * c), e(2) * (1 + 2 * e(b1 - 1) * c), -e(b1 + 2)],
+        "(3.15)": [-2 * e(b0) * math.cos(b0 * wd * T), e(2 * b0)],
+        "(4.35)": [-(2 * e(1) * c + e(b1) + e(b2)),
+                   e(b1 + b2) + e(2) + 2 * (e(b1 + 1) + e(b2 + 1)) * c,
+                   -(e(b1 + 2) + e(b2 + 2)) - 2 * e(b1 + b2 + 1) * c,
+                   e(b1 + b2 + 2)],
+        "(4.38)": [-(2 * e(b3) * c3 + e(b4)), 2 * e(b3 + b4) * c3 + e(2 * b3), -e(2 * b3 + b4)],
+    }
+
+
 def _ce152_constants(model):
     """c1 x0 (the singular alpha) and friends, computed from Table 5.1."""
     a1, a2, b2, c1 = (float(v) for v in model.linearisation(ALPHA))
@@ -105,13 +135,13 @@ def printed_numbers(model: Model) -> list:
     # (6.8) design
     add("(6.8)", "zeta", 0.6901, s.zeta)
     add("(6.8)", "omega_n = 4/(zeta ts)", 57.862, s.omega_n, "6.8")
-    for i, (p, c) in enumerate(zip((480, 35360, 1343865.854), s.coefficients("continuous"))):
+    for i, (p, c) in enumerate(zip((480, 35360, 1343865.854), _coefficients(CONTINUOUS.feedback_poles(s)))):
         add("(6.11)", f"P(s) coefficient d{i + 1}", p, c)
-    for i, (p, c) in enumerate(zip((800, 335970), s.coefficients("continuous_observer"))):
+    for i, (p, c) in enumerate(zip((800, 335970), _coefficients(CONTINUOUS.observer_poles(s)))):
         add("(6.12)", f"Po(s) coefficient {i + 1}", p, c)
     # (6.16) continuous gains: k = slope (offset - alpha)
-    K, H = model.gains("continuous", a)
-    K1 = model.gains("continuous", a + 0.1)[0]
+    K, H = model.gains(CONTINUOUS, a)
+    K1 = model.gains(CONTINUOUS, a + 0.1)[0]
     slope = (K - K1) / 0.1
     add("(6.16)", "kz1 slope", 416.6856, slope[0])
     add("(6.16)", "kz1 zero (1.4059)", 1.4059, a + K[0] / slope[0])
@@ -119,7 +149,7 @@ def printed_numbers(model: Model) -> list:
     add("(6.16)", "ksigma slope", 99.2927, slope[2])
     add("(6.19)", "hz1", 5.0010, H[0])
     add("(6.20)", "hz2 constant part", 2094.6, H[1] - 2 * g / (cc - a))
-    add("(6.20)", "hz2 pole residue 19.62", 19.62, (H[1] - model.gains("continuous", a + 0.1)[1][1])
+    add("(6.20)", "hz2 pole residue 19.62", 19.62, (H[1] - model.gains(CONTINUOUS, a + 0.1)[1][1])
         / (1 / (cc - a) - 1 / (cc - a - 0.1)))
     # (6.24)-(6.25) ZOH model
     lam, psi = a1 / 2, math.sqrt(a1**2 / 4 - a2)
@@ -144,14 +174,14 @@ def printed_numbers(model: Model) -> list:
     add("(6.32)", "cbar2: coefficient of sinh/psi", 10.1781, k * a1 * E, "6.32")
     add("(6.32)", "cbar3 constant", -4.2234, -k * E * E, "6.32")
     # (6.34)-(6.42) digital design
-    for i, (p, c) in enumerate(zip((-1.2427, 0.4718, -0.0082), s.coefficients("digital"))):
+    for i, (p, c) in enumerate(zip((-1.2427, 0.4718, -0.0082), _coefficients(DIGITAL.feedback_poles(s)))):
         add("(6.34)", f"P(z) coefficient d{i + 1}", p, c)
-    d = s.coefficients("digital")
+    d = _coefficients(DIGITAL.feedback_poles(s))
     add("(6.36)", "Lx2 constant d2 - E^2", -0.5047, d[1] - E * E)
     add("(6.36)", "Lx3 = d3 + E^2", 0.9682, d[2] + E * E)
-    for i, (p, c) in enumerate(zip((0.0181, 0.0003), s.coefficients("digital_observer"))):
+    for i, (p, c) in enumerate(zip((0.0181, 0.0003), _coefficients(DIGITAL.observer_poles(s)))):
         add("(6.37)", f"P(z) observer coefficient {i + 1}", p, c)
-    po = s.coefficients("digital_observer")
+    po = _coefficients(DIGITAL.observer_poles(s))
     add("(6.40)", "hx2 = P2 - E^2", -0.9761, po[1] - E * E)
     add("(6.41)", "1/c1", 0.0063, 1 / c1)
     add("(6.42)", "Hz1: coefficient of cosh (2E/c1)", 0.0124, 2 * E / c1)
@@ -162,8 +192,6 @@ def printed_numbers(model: Model) -> list:
 
 def printed_formulas(model: Model) -> list:
     """The thesis's closed forms as printed vs the derived ones (see module doc)."""
-    from . import design as ds
-
     a, T = ALPHA, model.spec.T
     tau = TAU_FRACTION * T
     a1, a2, b2, c1, _ = _ce152_constants(model)
@@ -179,19 +207,20 @@ def printed_formulas(model: Model) -> list:
                                                      np.asarray(d, float), e))
     z, wn, b1 = s.zeta, s.omega_n, s.beta1
     add("(2.44)", "d1, d2, d3 of P(s)", [b1 + 2, 1 + 2 * b1 * z**2, b1 * z * wn**3],
-        s.coefficients("continuous"), "2.44")
+        _coefficients(CONTINUOUS.feedback_poles(s)), "2.44")
     add("(2.43)", "P(s) expanded", [(b1 + 2) * z * wn, (1 + 2 * b1 * z**2) * wn**2, b1 * z * wn**3],
-        s.coefficients("continuous"))
-    for name in ("digital", "ndc", "digital_observer"):
-        eq = {"digital": "(3.13)", "ndc": "(4.35)", "digital_observer": "(3.15)"}[name]
-        add(eq, f"{name} polynomial coefficients", s.closed_form_coefficients(name),
-            s.coefficients(name))
-    p_ndc = s.closed_form_coefficients("ndc_observer")
+        _coefficients(CONTINUOUS.feedback_poles(s)))
+    printed = printed_polynomials(s)
+    for eq, what, poles in (("(3.13)", DIGITAL.name, DIGITAL.feedback_poles(s)),
+                            ("(4.35)", NDC.name, NDC.feedback_poles(s)),
+                            ("(3.15)", f"{DIGITAL.name}_observer", DIGITAL.observer_poles(s))):
+        add(eq, f"{what} polynomial coefficients", printed[eq], _coefficients(poles))
+    p_ndc = printed["(4.38)"]
     add("(4.38)", "NDC observer polynomial, P3 printed as +e^{-(2b3+b4) zeta wn T}",
-        p_ndc[:2] + [-p_ndc[2]], s.coefficients("ndc_observer"), "4.38")
+        p_ndc[:2] + [-p_ndc[2]], _coefficients(NDC.observer_poles(s)), "4.38")
     # (2.23)/(2.38): observer written x^' = A x^ + B u - H (y - y^)
     A = np.array([[0, 1], [-a2, -a1]])
-    Kc, Hc = model.gains("continuous", a)
+    Kc, Hc = model.gains(CONTINUOUS, a)
     add("(2.23), (2.38)", "max Re eig of the observer error matrix (A + H C as printed, A - H C)",
         [np.max(np.linalg.eigvals(A + np.outer(Hc, [c1, 0])).real)],
         [np.max(np.linalg.eigvals(A - np.outer(Hc, [c1, 0])).real)], "2.38")
@@ -212,8 +241,8 @@ def printed_formulas(model: Model) -> list:
     add("(3.30)", "cbar1, cbar2, cbar3 as z^2, z, 1 coefficients", [cb1, cb2, cb3], true_num)
     add("(3.29)", "numerator as printed: cbar2 z^2 + cbar3 z + cbar1", [cb2, cb3, cb1], true_num,
         "3.29")
-    dd = ds.design("digital")
-    vals = model.entries("digital", a)
+    dd = DIGITAL.structure
+    vals = model.entries(DIGITAL, a)
     sub = dict(zip(dd.entries, [float(v) for v in vals]))
     Tc = np.array(dd.feedback.Tc.subs(sub), float)
     Tc_printed = np.array([[G1, cb2, cb3], [G2, c1, c1], [0, cb1, -cb3]])
@@ -226,8 +255,8 @@ def printed_formulas(model: Model) -> list:
     # (3.48) To and (3.54)/(3.65) H of the digital observer
     To = np.array(dd.observer.To.subs(sub), float)
     add("(3.48)", "To of the digital observer", np.array([[P12, 0], [P22, 1]]) / (c1 * P12), To)
-    Kd, Hd = model.gains("digital", a)
-    po = s.coefficients("digital_observer")
+    Kd, Hd = model.gains(DIGITAL, a)
+    po = _coefficients(DIGITAL.observer_poles(s))
     hx = [po[0] + tr, po[1] - det]
     add("(3.65)", "digital observer gain", [hx[0] / c1, (hx[1] + P22 * hx[0]) / (c1 * P12)], Hd)
     # (4.12) Gd1 second entry printed with + instead of -
@@ -239,14 +268,14 @@ def printed_formulas(model: Model) -> list:
         [b2 * (PhiR[0] - P11) / a2, b2 * (P12 + PhiR[1])], Gd1, "4.12")
     # (4.15)/(4.16)/(4.20)/(4.23)/(4.63): x_a row printed [C 0 0]: no integrator
     Aint = np.zeros((4, 4)); Aint[:2, :2] = Phi; Aint[:2, 2] = Gam; Aint[3, 0] = c1
-    from .verify import charpoly
+    from ncsgs.linalg import charpoly
     add("(4.16), (4.23)", "char. polynomial of the augmented NDC model",
         charpoly(Aint), np.r_[-(tr + 1), tr + det, -det, 0.0], "4.16")
     # (4.40): z coefficient printed with a minus sign
     add("(4.40)-(4.41)", "NDC TF numerator (z^2, z, 1)", [cb1, -cb2, cb3], true_num, "4.40")
     # (4.45) Tc of the NDC design
-    dn = ds.design("ndc")
-    subn = dict(zip(dn.entries, [float(v) for v in model.entries("ndc", a)]))
+    dn = NDC.structure
+    subn = dict(zip(dn.entries, [float(v) for v in model.entries(NDC, a)]))
     Tcn = np.array(dn.feedback.Tc.subs(subn), float)
     pb = [-(tr + 1), tr + det, -det]
     Tcn_printed = np.array([[0, G1, cb2 / c1, -cb3 / c1], [0, G2, -2 * G2, G2],
@@ -273,8 +302,8 @@ def printed_formulas(model: Model) -> list:
     # (4.64)-(4.65): constant of the TV characteristic polynomial
     add("(4.64)-(4.65)", "Phibar3 of the TV model", [-(P11 + P22 - P12 * P21)], [-det], "4.65")
     # Tc(alpha, tau) of 4.8.1
-    dt = ds.design("tv")
-    subt = dict(zip(dt.entries, [float(v) for v in model.entries("tv", a, tau)]))
+    dt = TV.structure
+    subt = dict(zip(dt.entries, [float(v) for v in model.entries(TV, a, tau)]))
     Tct = np.array(dt.feedback.Tc.subs(subt), float)
     e01, e02 = Gd0
     f13, f23 = Gd1
@@ -300,9 +329,9 @@ def printed_formulas(model: Model) -> list:
     H3 = []
     for frac in (1e-2, 1e-4):
         Ht = np.array(dt.observer.To.subs(dict(zip(dt.entries, [float(v) for v in model.entries(
-            "tv", a, frac * T)]))), float) @ np.array(
-            [s.coefficients("ndc_observer")[0] + tr, s.coefficients("ndc_observer")[1] - det,
-             s.coefficients("ndc_observer")[2]])
+            TV, a, frac * T)]))), float) @ np.array(
+            [_coefficients(NDC.observer_poles(s))[0] + tr, _coefficients(NDC.observer_poles(s))[1] - det,
+             _coefficients(NDC.observer_poles(s))[2]])
         H3.append(abs(Ht[2]))
     add("4.8.2", "|H3| ratio tau=1e-4 T vs 1e-2 T with beta4 = 40 (finite limit would be ~1)",
         [H3[1] / H3[0]], [1.0], "4.8.2")

@@ -8,9 +8,9 @@ and compares it with a computation that shares no formula with it:
 * the transfer function (3.10): ``scipy.signal.cont2discrete`` (ZOH);
 * linearisation: central finite differences of f at the equilibrium;
 * canonical forms: Tc^{-1} A Tc and Tc^{-1} B equal the CCF, To likewise;
-* gains: Ackermann's formula in NumPy (and ``scipy.signal.place_poles`` where
-  the poles are distinct), and the closed-loop characteristic polynomial
-  (Faddeev-LeVerrier, exact in its arithmetic) equal to the desired one.
+* gains: Ackermann's formula in NumPy (``ncsgs.linalg.acker``), and the
+  closed-loop characteristic polynomial (Faddeev-LeVerrier) equal to the
+  desired one.
 
 ``run(plant, spec)`` returns ``Check`` rows; ``format_table`` prints them.
 Tolerances are relative, ``RTOL = 1e-9`` unless a row says otherwise.
@@ -26,7 +26,9 @@ import scipy.linalg as sl
 import scipy.signal as sg
 import sympy as sp
 
-from . import design as ds
+from ncsgs.linalg import acker, charpoly
+
+from . import designs
 from .model import Model
 
 RTOL = 1e-9
@@ -58,32 +60,6 @@ def relerr(x, ref, floor=0.0):
     return float(np.max(r)) if r.size else 0.0
 
 
-def ackermann(A, B, poles):
-    """State-feedback gain placing eig(A - B K) at ``poles`` (Ackermann's formula)."""
-    n = A.shape[0]
-    Cm = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(n)])
-    coeffs = np.real(np.poly(poles))
-    PA = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
-    e = np.zeros((1, n))
-    e[0, -1] = 1.0
-    return (e @ np.linalg.solve(Cm, PA)).ravel()
-
-
-def charpoly(M):
-    """Monic characteristic polynomial coefficients [c1..cn] (Faddeev-LeVerrier).
-
-    Unlike ``np.poly(eigvals)`` it stays accurate for repeated eigenvalues
-    (beta1 = beta2 puts a double pole in the NDC and time-varying designs).
-    """
-    n = M.shape[0]
-    Mk, ck, c = np.zeros_like(M), 1.0, []
-    for k in range(1, n + 1):
-        Mk = M @ Mk + ck * np.eye(n)
-        ck = -np.trace(M @ Mk) / k
-        c.append(ck)
-    return np.array(c)
-
-
 class _Refs:
     """Independent numeric references at (alpha, tau)."""
 
@@ -109,20 +85,10 @@ class _Refs:
         Gd1 = Phi_r @ self.zoh(a, tau)[1]
         return Gd0, Gd1
 
-    def augmented(self, name, a, tau=None):
-        """(A, B, observer A, observer C) of design ``name`` from expm."""
+    def augmented(self, design, a, tau=None):
+        """(A, B, observer A, observer C) of ``design`` from expm."""
         A, B, c1 = self.ab(a)
-        if name == "continuous":
-            Aa = np.zeros((3, 3)); Aa[:2, :2] = A; Aa[2, 0] = c1
-            return Aa, np.r_[B, 0.0], A, np.array([c1, 0.0])
-        Phi, Gam = self.zoh(a)
-        if name == "digital":
-            Aa = np.zeros((3, 3)); Aa[:2, :2] = Phi; Aa[2, 0] = c1; Aa[2, 2] = 1
-            return Aa, np.r_[Gam, 0.0], Phi, np.array([c1, 0.0])
-        g0, g1 = (np.zeros(2), Gam) if name == "ndc" else self.delay(a, tau)
-        At = np.zeros((3, 3)); At[:2, :2] = Phi; At[:2, 2] = g1
-        Aa = np.zeros((4, 4)); Aa[:3, :3] = At; Aa[3, 0] = c1; Aa[3, 3] = 1
-        return Aa, np.r_[g0, 1.0, 0.0], At, np.array([c1, 0.0, 0.0])
+        return design.reference_model(A, B, c1, lambda: self.zoh(a), lambda t: self.delay(a, t), tau)
 
 
 def _grid(model, n=9):
@@ -196,23 +162,23 @@ def run(model: Model) -> list:
                       grid_at, e1))
 
     # -- augmented models, canonical forms and gains -----------------------------
-    for name in ds.DESIGN_NAMES:
-        d = ds.design(name)
-        taus = t_grid if name == "tv" else [None]
-        grid = grid_at if name == "tv" else grid_a
+    for d in designs.REGISTRY:
+        st = d.structure
+        taus = t_grid if d.needs_tau else [None]
+        grid = grid_at if d.needs_tau else grid_a
         e_aug = e_tc = e_to = e_k = e_h = e_cl = e_ol = cond_tc = 0.0
-        A_fun = _lambdify_matrix(d.A, d.entries)
-        B_fun = _lambdify_matrix(d.B, d.entries)
-        Tc_fun = _lambdify_matrix(d.feedback.Tc, d.entries)
-        Tci_fun = _lambdify_matrix(d.feedback.Tc_inv, d.entries)
-        To_fun = _lambdify_matrix(d.observer.To, d.entries)
-        Toi_fun = _lambdify_matrix(d.observer.To_inv, d.entries)
-        fb_poles = spec.poles(d.poly)
-        ob_poles = spec.poles(d.obs_poly)
+        A_fun = _lambdify_matrix(st.A, st.entries)
+        B_fun = _lambdify_matrix(st.B, st.entries)
+        Tc_fun = _lambdify_matrix(st.feedback.Tc, st.entries)
+        Tci_fun = _lambdify_matrix(st.feedback.Tc_inv, st.entries)
+        To_fun = _lambdify_matrix(st.observer.To, st.entries)
+        Toi_fun = _lambdify_matrix(st.observer.To_inv, st.entries)
+        fb_poles = d.feedback_poles(spec)
+        ob_poles = d.observer_poles(spec)
         for a in A_grid:
             for t in taus:
-                Aa_r, Ba_r, Ao_r, Co_r = ref.augmented(name, a, t)
-                vals = [float(v) for v in model.entries(name, a, t)]
+                Aa_r, Ba_r, Ao_r, Co_r = ref.augmented(d, a, t)
+                vals = [float(v) for v in model.entries(d, a, t)]
                 Aa, Ba = A_fun(vals), B_fun(vals).ravel()
                 e_aug = max(e_aug, relerr(Aa, Aa_r, 1e-300), relerr(Ba, Ba_r, 1e-300))
                 n = Aa.shape[0]
@@ -225,7 +191,7 @@ def run(model: Model) -> list:
                 e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]),
                            _abs_rel(Tci_fun(vals) @ Tc, np.eye(n)))
                 m = Ao_r.shape[0]
-                if name == "tv" and t < 1e-2 * spec.T:
+                if d.needs_tau and t < 1e-2 * spec.T:
                     # To(alpha, tau) does not exist where u(k-1) is unobservable
                     # (tau = 0) and cond(To) grows like (T/tau)^2 next to it; the
                     # gain is checked there below, through its finite limit.
@@ -239,23 +205,23 @@ def run(model: Model) -> list:
                     e_to = max(e_to, _abs_rel(Ab_o, ocf), _abs_rel(Co_r @ To, np.eye(m)[0]),
                                _abs_rel(Toi_fun(vals) @ To, np.eye(m)))
                 # gains
-                K, H = model.gains(name, a, t)
-                e_k = max(e_k, relerr(K, ackermann(Aa_r, Ba_r[:, None], fb_poles)))
-                if name == "tv":   # delay pole at 0: Ackermann is singular at tau = 0
-                    H_ref = np.r_[ackermann(Ao_r[:2, :2].T, Co_r[:2, None], ob_poles[:2]), 0.0]
+                K, H = model.gains(d, a, t)
+                e_k = max(e_k, relerr(K, acker(Aa_r, Ba_r, fb_poles)))
+                if d.observer_delay_pole_at_zero:   # Ackermann is singular at tau = 0
+                    H_ref = np.r_[acker(Ao_r[:2, :2].T, Co_r[:2], ob_poles[:2]), 0.0]
                 else:
-                    H_ref = ackermann(Ao_r.T, Co_r[:, None], ob_poles)
+                    H_ref = acker(Ao_r.T, Co_r, ob_poles)
                 e_h = max(e_h, relerr(H, H_ref))
                 want_fb = np.real(np.poly(fb_poles))[1:]
                 want_ob = np.real(np.poly(ob_poles))[1:]
                 e_cl = max(e_cl, _abs_rel(charpoly(Aa_r - np.outer(Ba_r, K)), want_fb))
                 e_ol = max(e_ol, _abs_rel(charpoly(Ao_r - np.outer(H, Co_r)), want_ob))
-        eq = _EQUATIONS[name]
+        eq, name = d.equations, d.name
         rows.append(Check(f"{name}: augmented model vs expm construction", eq["model"], grid, e_aug))
         rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid, e_tc, 1e-9,
                           f"max cond(Tc) = {cond_tc:.1e}"))
         rows.append(Check(f"{name}: To^-1 A To = OCF, C To = e1, To^-1 To = I", eq["To"], grid, e_to, 1e-9,
-                          "tau >= T/100: To does not exist at tau = 0" if name == "tv" else ""))
+                          "tau >= T/100: To does not exist at tau = 0" if d.needs_tau else ""))
         rows.append(Check(f"{name}: state feedback gain vs Ackermann", eq["K"], grid, e_k, 1e-9))
         rows.append(Check(f"{name}: observer gain vs Ackermann", eq["H"], grid, e_h, 1e-9))
         rows.append(Check(f"{name}: closed-loop char. polynomial = desired", eq["poly"], grid,
@@ -275,21 +241,6 @@ def _lambdify_matrix(M, entries):
     from .numeric import lambdify
     f = lambdify([list(entries)], M)
     return lambda vals: np.array(f(vals), float)
-
-
-_EQUATIONS = {
-    "continuous": dict(model="(2.36)-(2.37)", Tc="(2.46)-(2.51)", To="(2.62)-(2.65)",
-                       K="(2.57)-(2.58), (6.16)", H="(2.70)-(2.71), (6.19)-(6.20)",
-                       poly="(2.43)", obs_poly="(2.59)"),
-    "digital": dict(model="(3.27)", Tc="(3.28)-(3.35)", To="(3.44)-(3.48)",
-                    K="(3.40), (3.61), (6.36)", H="(3.54), (3.65), (6.42)",
-                    poly="(3.12)-(3.13)", obs_poly="(3.14)-(3.15)"),
-    "ndc": dict(model="(4.23), (4.31)-(4.32)", Tc="(4.39)-(4.46)", To="(4.53)-(4.56)",
-                K="(4.50)-(4.51)", H="(4.57)-(4.61)", poly="(4.35)", obs_poly="(4.38)"),
-    "tv": dict(model="(4.16), (4.62)-(4.63)", Tc="(4.64)-(4.65), Tc(alpha, tau) of 4.8.1",
-               To="(4.68)-(4.69)", K="(4.66)", H="(4.69); delay pole at 0 (ERRATA)",
-               poly="(4.35)", obs_poly="(4.38) with beta4 -> inf"),
-}
 
 
 def format_table(rows, title="") -> str:
@@ -312,4 +263,4 @@ def format_table(rows, title="") -> str:
     return "\n".join(out)
 
 
-__all__ = ["Check", "run", "format_table", "ackermann", "charpoly", "relerr", "RTOL"]
+__all__ = ["Check", "run", "format_table", "relerr", "RTOL"]

@@ -1,9 +1,17 @@
 """Benchmark regression guard: instruction counts (deterministic), never wall time."""
 
+import json
+
 import numpy as np
 import pytest
 
+from helpers import ROOT
+
 from ncsgs.bench import suite
+
+#: callgrind counts are repeatable for one binary; a few percent absorbs compiler updates.
+MARGIN = 1.05
+MEASURED = json.loads((ROOT / "benchmarks.json").read_text())["c"]
 
 
 @pytest.fixture(scope="module")
@@ -12,15 +20,13 @@ def loops(tmp_path_factory):
     return {real: suite.build_loop(d, real) for real in ("double", "float")}
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("design", suite.DESIGNS)
-def test_instructions_per_step_within_limit(loops, design):
-    n = suite.callgrind_instructions(loops["double"], design, n=3000)
-    assert 50 < n <= suite.INSTRUCTION_LIMITS[design], n
-
-
-def test_float_step_within_limit(loops):
-    """float sums the ZOH series more often (threshold 0.25 for accuracy) but stays in budget."""
-    assert suite.callgrind_instructions(loops["float"], "tv", n=2000) <= suite.INSTRUCTION_LIMIT_TV_FLOAT
+def test_instructions_per_step_not_above_the_recorded_benchmark(loops, design, real):
+    """Instructions per step no more than benchmarks.json records (make bench), + MARGIN."""
+    n = suite.callgrind_instructions(loops[real], design, n=3000)
+    assert 50 < n <= MARGIN * MEASURED[real][design]["instructions"], n
 
 
 def test_floor_counts_the_closed_form(ce152_model):
@@ -34,11 +40,12 @@ def test_casadi_function_is_the_same_closed_form(ce152_model):
     f = suite.casadi_tv_function(ce152_model)
     for a, tau in ((0.1, 0.001), (0.6, 0.009)):
         L, H = (np.array(v).ravel() for v in f(a, tau))
-        Lc, Hc = lib.gains("tv", a, tau)
+        Lc, Hc = lib.gains(suite.HEADLINE, a, tau)
         np.testing.assert_allclose(L, Lc, rtol=1e-9)
         np.testing.assert_allclose(H, Hc, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_batch_backends_agree():
     seeds = range(4)
     serial = suite.run_batch(seeds, "serial")

@@ -1,5 +1,6 @@
 """Generated C: deterministic, strict-clean in both precisions, embedded rules."""
 
+import platform
 import re
 import subprocess
 import sys
@@ -9,7 +10,10 @@ import pytest
 
 from helpers import GENERATED, STRICT, cc, require
 
-from ncsgs.codegen.generate import GenerateError, generate
+from ncsgs.codegen.capi import api
+from ncsgs.codegen.generate import generate
+from ncsgs.errors import GenerateError
+from ncsgs.symbolic import designs
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import pendulum
 from ncsgs.symbolic.spec import DesignSpec
@@ -25,7 +29,8 @@ def test_regenerate_is_byte_for_byte_identical(tmp_path):
                        capture_output=True, text=True, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     produced = {p.name for p in tmp_path.iterdir()}
-    assert produced == {"__init__.py", "ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json"}
+    assert produced == {"__init__.py", "ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json",
+                        "ncsgs_ce152_api.md"}
     for name in produced:
         assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
 
@@ -45,7 +50,18 @@ def test_float_build_has_no_double_arithmetic(tmp_path):
     funcs = {f for f in funcs if not f.startswith("mem")}     # the compiler may call memcpy
     assert funcs and all(f.endswith("f") for f in funcs), funcs
     asm = subprocess.run([require("objdump"), "-d", obj], capture_output=True, text=True).stdout
-    assert not re.search(r"cvtss2sd|cvtsd2ss|\w+sd\s", asm), "double instructions in float build"
+    # double-precision instructions of the host's ISA (conversions and arithmetic on doubles)
+    double_insn = {"x86_64": r"cvtss2sd|cvtsd2ss|\b\w+sd\s",
+                   "aarch64": r"\bfcvt\s+[ds]\d+, [sd]\d+|\bf\w+\s+d\d+,"}
+    machine = platform.machine()
+    if machine not in double_insn:
+        pytest.skip(f"no double-instruction pattern for {machine} (the nm check above ran)")
+    # the pattern is not vacuous: it finds the double instructions of the double build
+    dobj = tmp_path / "d.o"
+    cc("-std=c99", "-O2", f"-I{GENERATED}", "-c", C_FILE, "-o", dobj)
+    dasm = subprocess.run([require("objdump"), "-d", dobj], capture_output=True, text=True).stdout
+    assert re.search(double_insn[machine], dasm)
+    assert not re.search(double_insn[machine], asm), "double instructions in float build"
 
 
 def test_embedded_rules():
@@ -109,3 +125,30 @@ def test_generate_cli_errors(tmp_path):
         r = subprocess.run([ncsgs, "generate", "--out", str(tmp_path / "o"), *args],
                            capture_output=True, text=True)
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_one_api_table_drives_header_source_card_and_reference():
+    """Each prototype is written once: the table renders the header, the definitions,
+    the model card (the runtime's ctypes) and the API reference."""
+    fns = api(designs.REGISTRY)
+    header, source = H_FILE.read_text(), C_FILE.read_text()
+    card = __import__("json").loads((GENERATED / "ncsgs_ce152_model.json").read_text())
+    reference = (GENERATED / "ncsgs_ce152_api.md").read_text()
+    assert [f["name"] for f in card["api"]] == [f.name for f in fns]
+    for f in fns:
+        proto = f.prototype("ncsgs_ce152")
+        assert proto in header, proto
+        assert proto[:-1] + "\n{" in source, proto          # the definition's signature
+        assert f"`ncsgs_ce152_{f.name}`" in reference
+    # and nothing else is declared
+    declared = re.findall(r"^(?:int|size_t) (ncsgs_ce152_\w+)\(", header, re.M)
+    assert sorted(declared) == sorted(f"ncsgs_ce152_{f.name}" for f in fns)
+
+
+def test_codegen_python_holds_no_hand_written_c():
+    """The fixed C lives in templates/; Python files of codegen/ keep at most a few C lines."""
+    root = Path(__import__("ncsgs.codegen", fromlist=["x"]).__file__).parent
+    c_lines = [ln for p in root.glob("*.py") for ln in p.read_text().splitlines()
+               if re.search(r";\s*(\\n)?[\"']?\)?,?\s*$", ln) and not ln.lstrip().startswith("#")]
+    assert len(c_lines) <= 40, c_lines
+    assert (root / "templates" / "source.c.j2").exists()

@@ -1,15 +1,18 @@
-"""Closed forms of the four designs against independent numerics."""
+"""Closed forms of every registered design against independent numerics."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from ncsgs.symbolic import design as ds
-from ncsgs.symbolic.errors import DesignSpecError
+from ncsgs.errors import ControllabilityError, DesignSpecError, UnknownDesignError
+from ncsgs.linalg import acker, charpoly
+from ncsgs.symbolic import designs
+from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, TV
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import pendulum
 from ncsgs.symbolic.spec import DesignSpec
-from ncsgs.symbolic.verify import ackermann, charpoly, run
+from ncsgs.symbolic.thesis import printed_polynomials
+from ncsgs.symbolic.verify import run
 
 
 @pytest.mark.parametrize("which", ["ce152_model", "pendulum_model"])
@@ -21,8 +24,8 @@ def test_verify_passes_every_family(which, request):
     for name in ("Phi", "Gamma", "Gd0", "Gd1", "transfer function", "augmented", "Tc", "To",
                  "state feedback", "observer gain"):
         assert name in families
-    for d in ds.DESIGN_NAMES:
-        assert sum(r.family.startswith(d + ":") for r in rows) == 7
+    for d in designs.REGISTRY:
+        assert sum(r.family.startswith(d.name + ":") for r in rows) == 7
 
 
 def _expm_zoh(model, a, t):
@@ -85,18 +88,18 @@ def test_psi_zero_gives_finite_exact_values(pendulum_model):
         assert np.isfinite(K).all() and np.isfinite(H).all()
 
 
-@pytest.mark.parametrize("name", ["digital", "ndc"])
-def test_placed_eigenvalues(ce152_model, name):
+@pytest.mark.parametrize("d", [DIGITAL, NDC], ids=lambda d: d.name)
+def test_placed_eigenvalues(ce152_model, d):
     m = ce152_model
-    d = ds.design(name)
+    st = d.structure
     for a in np.linspace(0, 1, 6):
-        vals = [float(v) for v in m.entries(name, a)]
-        sub = dict(zip(d.entries, vals))
-        A = np.array(d.A.subs(sub), float)
-        B = np.array(d.B.subs(sub), float).ravel()
-        K, H = m.gains(name, a)
-        want = m.spec.poles(d.poly)
-        if name == "digital":   # distinct poles: eigenvalues are well conditioned
+        vals = [float(v) for v in m.entries(d, a)]
+        sub = dict(zip(st.entries, vals))
+        A = np.array(st.A.subs(sub), float)
+        B = np.array(st.B.subs(sub), float).ravel()
+        K, H = m.gains(d, a)
+        want = d.feedback_poles(m.spec)
+        if d is DIGITAL:   # distinct poles: eigenvalues are well conditioned
             got = np.linalg.eigvals(A - np.outer(B, K))
             np.testing.assert_allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-12)
         np.testing.assert_allclose(charpoly(A - np.outer(B, K)), np.real(np.poly(want))[1:],
@@ -106,8 +109,8 @@ def test_placed_eigenvalues(ce152_model, name):
 def test_tv_gains_finite_limit_at_tau_zero(ce152_model):
     m, T = ce152_model, ce152_model.spec.T
     for a in (0.0, 0.4, 1.0):
-        K0, H0 = m.gains("tv", a, 0.0)
-        Ke, He = m.gains("tv", a, 1e-12 * T)
+        K0, H0 = m.gains(TV, a, 0.0)
+        Ke, He = m.gains(TV, a, 1e-12 * T)
         assert np.isfinite(K0).all() and np.isfinite(H0).all()
         np.testing.assert_allclose(K0, Ke, rtol=1e-9, atol=1e-10)   # dK/dtau ~ 200 / s
         np.testing.assert_allclose(H0, He, rtol=1e-15)
@@ -115,10 +118,10 @@ def test_tv_gains_finite_limit_at_tau_zero(ce152_model):
         # The limit is the digital observer gain with the beta3 pair.
         Phi, _ = m.zoh(a)
         c1 = float(m.linearisation(a)[3])
-        Hd = ackermann(Phi.T, np.array([[c1], [0.0]]), m.spec.poles("tv_observer")[:2])
+        Hd = acker(Phi.T, [c1, 0.0], TV.observer_poles(m.spec)[:2])
         np.testing.assert_allclose(H0[:2], Hd, rtol=1e-12)
         # and K at tau = T is the NDC gain
-        np.testing.assert_allclose(m.gains("tv", a, T)[0], m.gains("ndc", a)[0], rtol=1e-10)
+        np.testing.assert_allclose(m.gains(TV, a, T)[0], m.gains(NDC, a)[0], rtol=1e-10)
 
 
 def test_gains_match_python_control(ce152_model):
@@ -127,8 +130,8 @@ def test_gains_match_python_control(ce152_model):
     a1, a2, b2, c1 = (float(v) for v in m.linearisation(0.6))
     A = np.array([[0, 1, 0], [-a2, -a1, 0], [c1, 0, 0]])
     B = np.array([[0], [b2], [0]])
-    K, _ = m.gains("continuous", 0.6)
-    np.testing.assert_allclose(K, np.ravel(control.acker(A, B, m.spec.poles("continuous"))),
+    K, _ = m.gains(CONTINUOUS, 0.6)
+    np.testing.assert_allclose(K, np.ravel(control.acker(A, B, CONTINUOUS.feedback_poles(m.spec))),
                                rtol=1e-10)
     sysd = control.c2d(control.ss(A[:2, :2], B[:2], [[c1, 0]], 0), m.spec.T, "zoh")
     Phi, Gam = m.zoh(0.6)
@@ -140,10 +143,10 @@ def test_design_spec_defaults_and_errors(tmp_path):
     s = DesignSpec()
     assert s.zeta == pytest.approx(0.6901067, rel=1e-6)
     assert s.omega_n == pytest.approx(57.96205, rel=1e-6)
-    for name in ("continuous", "continuous_observer", "digital", "digital_observer", "ndc",
-                 "ndc_observer", "tv_observer"):
-        np.testing.assert_allclose(s.closed_form_coefficients(name), s.coefficients(name),
-                                   rtol=1e-12, atol=1e-16)
+    printed = printed_polynomials(s)
+    for eq, poles in (("(3.13)", DIGITAL.feedback_poles(s)), ("(3.15)", DIGITAL.observer_poles(s)),
+                      ("(4.35)", NDC.feedback_poles(s)), ("(4.38)", NDC.observer_poles(s))):
+        np.testing.assert_allclose(printed[eq], np.real(np.poly(poles))[1:], rtol=1e-12, atol=1e-16)
     with pytest.raises(DesignSpecError, match=r"overshoot must be in \(0, 1\), got 1.5"):
         DesignSpec(overshoot=1.5)
     with pytest.raises(DesignSpecError, match=r"T must be in \(0, inf\]"):
@@ -165,3 +168,19 @@ def test_design_spec_defaults_and_errors(tmp_path):
 def test_other_design_is_placed_too():
     m = Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3, beta1=6, beta2=8))
     assert all(r.ok for r in run(m))
+
+
+def test_registry_lookup_and_sizes():
+    assert designs.get("tv") is TV and designs.get(TV) is TV
+    assert designs.names(step_only=True) == ("digital", "ndc", "tv")
+    assert [(d.nk, d.nh) for d in designs.REGISTRY] == [(3, 2), (3, 2), (4, 3), (4, 3)]
+    with pytest.raises(UnknownDesignError, match="design must be one of continuous, digital"):
+        designs.get("pid")
+
+
+def test_acker_refuses_an_uncontrollable_pair():
+    A = np.diag([0.5, 0.7])
+    with pytest.raises(ControllabilityError, match="not controllable"):
+        acker(A, [1.0, 0.0], [0.1, 0.2])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(A - np.outer([1, 1], acker(A, [1, 1], [0.1, 0.2])))),
+                               [0.1, 0.2], atol=1e-12)

@@ -13,10 +13,11 @@ import pytest
 from helpers import GENERATED, ROOT, cc, require
 
 from ncsgs.runtime import Library, ReferenceLibrary
-from ncsgs.runtime.errors import (CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_NULL, E_TAU, OK,
+from ncsgs.errors import FaultError
+from ncsgs.runtime.status import (CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_NULL, E_TAU, OK,
                                   PREDICTED)
 from ncsgs.simulation.closed_loop import simulate
-from ncsgs.simulation.faults import FaultError, Faults
+from ncsgs.simulation.faults import Faults
 from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
 from ncsgs.simulation.plant import NonlinearPlant
 from ncsgs.simulation.robustness import sweeps, tolerated
@@ -31,8 +32,12 @@ def lib(request):
     return Library("ce152", real=request.param)
 
 
+def _real(lib):
+    return ctypes.c_float if lib.real == "float" else ctypes.c_double
+
+
 def _arr(lib, n, fill=-7777.0):
-    a = (lib._R * n)()
+    a = (_real(lib) * n)()
     for i in range(n):
         a[i] = fill
     return a
@@ -51,7 +56,7 @@ OUT_OF_RANGE = {"alpha": (-1e-6, 1.0 + 1e-6, 1.3174044156, 1e30, -1e30),
 @pytest.mark.parametrize("name", list(DESIGN_FUNCS))
 def test_design_functions_contract(lib, name):
     args, outs = DESIGN_FUNCS[name]
-    fn = getattr(lib, f"_{name}")
+    fn = lib.functions[name]
 
     def call(vals, bufs):
         return fn(*vals, *bufs)
@@ -90,11 +95,11 @@ STEPS = {"digital": ("y", "r"), "ndc": ("y", "r"), "tv": ("y", "r", "tau")}
 @pytest.mark.parametrize("design", list(STEPS))
 def test_step_functions_contract(lib, design):
     c = _ctrl(lib, design)
-    fn = getattr(lib, f"_step_{design}")
-    fx = getattr(lib, f"_step_{design}_ex")
+    fn = lib.functions[f"step_{design}"]
+    fx = lib.functions[f"step_{design}_ex"]
     names = STEPS[design]
     valid = {"y": 0.42, "r": 0.5, "tau": 0.004}
-    u = lib._R(-7777.0)
+    u = _real(lib)(-7777.0)
     before = c.state_bytes()
     for i, arg in enumerate(names):
         bads = [(b, E_NONFINITE) for b in BAD_REALS]
@@ -157,13 +162,14 @@ def test_no_measurement_and_command_lost(lib):
     assert c.state["w"] == w                                  # integral held without samples
     s0 = c.state
     c.command_lost()
-    s1 = c.state
+    s1, b1 = c.state, c.state_bytes()
     d = s0["u_held"] - s0["u_last"]
+    assert d != 0.0                                           # the correction is not trivial
     np.testing.assert_allclose(s1["xhat"][:2], s0["xhat"][:2] + s0["g0"] * d, rtol=1e-6, atol=1e-12)
     assert s1["u_last"] == s0["u_held"]
-    c.command_lost()                                          # idempotent
-    assert c.state_bytes() == c.state_bytes() and c.state["xhat"][0] == s1["xhat"][0]
-    assert lib._command_lost(None) == E_NULL
+    c.command_lost()                                          # idempotent: nothing changes
+    assert c.state_bytes() == b1
+    assert lib.functions["command_lost"](None) == E_NULL
 
 
 def test_reference_backend_follows_fault_api():
@@ -198,6 +204,7 @@ def test_all_commands_lost_holds_the_last_one(ce152_model):
     assert np.ptp(res.u) > 0.01 and summary(res)["hit_stop"]
 
 
+@pytest.mark.slow
 def test_notifying_lost_commands_helps(ce152_model):
     """command_lost: with 5 % lost commands, telling the controller never makes the IAE worse
     and avoids the stop hits that happen without it (seed 3)."""
@@ -212,6 +219,7 @@ def test_notifying_lost_commands_helps(ce152_model):
     assert not any(a["hit_stop"] for a in told) and any(b["hit_stop"] for b in untold)
 
 
+@pytest.mark.slow
 #: The main figures of the robustness table (README), pinned at their grid level and the next.
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.05, 0.1),
@@ -238,6 +246,7 @@ def test_robustness_figures(ce152_model, design, net, sweep, ok_level, fail_leve
     assert not ok(fail_level)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_libfuzzer_under_sanitizers(tmp_path, real):
     exe = tmp_path / "fuzz"
@@ -254,6 +263,7 @@ def test_libfuzzer_under_sanitizers(tmp_path, real):
     assert "ERROR" not in r.stderr and "runtime error" not in r.stderr
 
 
+@pytest.mark.slow
 def test_cppcheck_and_clang_tidy_are_clean():
     r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
                         "--std=c99", "--error-exitcode=1", "--inline-suppr", "--quiet",
@@ -275,3 +285,38 @@ def test_cli_missing_compiler(tmp_path):
                        capture_output=True, text=True, env=env)
     assert r.returncode == 2 and "no C compiler found" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+# -- property-based: the status contract for any inputs (hypothesis) -------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+ANY_REAL = st.floats(allow_nan=True, allow_infinity=True, width=64)
+CALL = st.tuples(st.sampled_from(list(STEPS)), ANY_REAL, ANY_REAL,
+                 st.one_of(ANY_REAL, st.floats(0.0, T)), st.integers(0, 7))
+
+
+@pytest.fixture(scope="module")
+def dlib():
+    return Library("ce152")
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(calls=st.lists(CALL, min_size=1, max_size=40))
+def test_status_contract_for_any_inputs(dlib, calls):
+    """An error leaves the struct and u byte-for-byte unchanged; a success gives a finite
+    u in [U_MIN, U_MAX] and a finite state, whatever the sequence of calls."""
+    c = dlib.controller("tv", 0.4, 0.4)
+    lo, hi = dlib.u_range
+    for design, y, r, tau, flags in calls:
+        fx = dlib.functions[f"step_{design}_ex"]
+        extra = (tau,) if design == "tv" else ()
+        u = ctypes.c_double(-7777.0)
+        before = c.state_bytes()
+        st_ = fx(c._state, y, r, *extra, flags, ctypes.byref(u))
+        if st_ < 0:
+            assert c.state_bytes() == before and u.value == -7777.0, (design, y, r, tau, flags)
+        else:
+            assert flags & ~1 == 0 and math.isfinite(u.value) and lo <= u.value <= hi
+            assert np.all(np.isfinite(np.frombuffer(c.state_bytes(), np.float64)[:11]))

@@ -12,17 +12,19 @@ spec = importlib.util.spec_from_file_location(
 firmware = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(firmware)
 
-missing = firmware.missing_tools()
-pytestmark = pytest.mark.skipif(
-    bool(missing), reason=f"ARM toolchain / QEMU not installed ({', '.join(missing)}): "
-                          "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm")
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    """The whole firmware run; fails (not skips) without the tools: make test installs them."""
+    missing = firmware.missing_tools()
+    assert not missing, (f"ARM toolchain / QEMU not installed ({', '.join(missing)}): run "
+                         "'make test' (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi "
+                         "qemu-system-arm)")
     return firmware.run_all(tmp_path_factory.mktemp("fw"), log=lambda *a: None)
 
 
+@pytest.mark.slow
 def test_target_matches_host(report):
     a = report["agreement"]
     assert len(a["double target vs host (relative)"]) == 6
@@ -33,6 +35,7 @@ def test_target_matches_host(report):
     assert firmware.check(report)
 
 
+@pytest.mark.slow
 def test_float_build_has_no_double_runtime(report):
     assert report["double_routines_float"] == []
     math = [f for f in report["controller_float_undefined"] if not f.startswith("mem")]
@@ -40,6 +43,7 @@ def test_float_build_has_no_double_runtime(report):
     assert any(r.startswith("__aeabi_d") for r in report["double_routines_double"])
 
 
+@pytest.mark.slow
 def test_embedded_cost(report):
     lib = __import__("ncsgs.runtime", fromlist=["Library"]).Library("ce152")
     assert report["sizeof_ctrl_double"] == lib.ctrl_size              # host and target agree
@@ -53,6 +57,7 @@ def test_embedded_cost(report):
 
 
 def test_missing_tool_message(monkeypatch):
+    """Needs no tools: the message names what is missing."""
     monkeypatch.setattr(shutil, "which", lambda t: None)
     with pytest.raises(firmware.FirmwareError, match="missing tools: arm-none-eabi-gcc"):
         firmware.run_all(ROOT / "build" / "never")

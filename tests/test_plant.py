@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from ncsgs.symbolic.errors import PlantError, UnknownPlantError
+from ncsgs.errors import PlantError, UnknownPlantError
 from ncsgs.symbolic.plant import Plant, alpha, u, x1, x2
 from ncsgs.symbolic.plants import ce152, get_plant, pendulum
 

@@ -9,10 +9,11 @@ import pytest
 
 from helpers import GENERATED, ROOT, STRICT, cc
 
+from ncsgs.errors import CompileError, CompilerNotFoundError, MissingGeneratedError
+from ncsgs.linalg import charpoly
 from ncsgs.runtime import (AlphaRangeError, ClampedWarning, Library, NonFiniteError,
                            ReferenceLibrary, TauRangeError)
-from ncsgs.runtime.build import CompileError, CompilerNotFoundError, build_shared
-from ncsgs.symbolic.verify import charpoly
+from ncsgs.runtime.build import build_shared
 
 DESIGN_FUNCS = ("zoh", "delay", "continuous", "digital", "ndc", "tv")
 #: float32 bound, normwise relative: measured max 2.3e-6 over 1000 random (alpha, tau)
@@ -91,10 +92,10 @@ def test_placed_eigenvalues_from_c_gains(lib, ref):
             A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = Gd1; A[3, 0] = c1; A[3, 3] = 1
             B = np.r_[Gd0, 1.0, 0.0]
             L, H = lib.gains("tv", a, tau)
-            want = np.real(np.poly(ref._poles["ndc"]))[1:]
+            want = np.real(np.poly(ref.design("tv").poles["feedback"]))[1:]
             np.testing.assert_allclose(charpoly(A - np.outer(B, L)), want, atol=1e-12)
             Ao = A[:3, :3]
-            wo = np.real(np.poly(ref._poles["tv_observer"]))[1:]
+            wo = np.real(np.poly(ref.design("tv").poles["observer"]))[1:]
             np.testing.assert_allclose(charpoly(Ao - np.outer(H, [c1, 0, 0])), wo, atol=1e-12)
 
 
@@ -209,6 +210,7 @@ def test_runtime_never_imports_symbolic_layers():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_long_random_run_under_sanitizers(tmp_path, real):
     exe = tmp_path / "san"
@@ -242,3 +244,15 @@ int main(void)
         cc(*STRICT, f"-DNCSGS_REAL={real}", f"-I{GENERATED}", main, GENERATED / "ncsgs_ce152.c",
            "-lm", "-o", exe)
         assert subprocess.run([str(exe)]).returncode == 0
+
+
+def test_runtime_reads_the_model_card(lib, tmp_path):
+    """Constants, designs and the ctypes declarations come from the card, not the header."""
+    assert lib.T == lib.card["T"] == 0.01 and lib.alpha_range == (0.0, 1.0)
+    assert set(lib.functions) == {f["name"] for f in lib.card["api"]}
+    assert {n for n, d in lib.designs.items() if d.step} == {"digital", "ndc", "tv"}
+    assert lib.designs["tv"].knows == ("tau",) and lib.designs["ndc"].knows == ()
+    with pytest.raises(MissingGeneratedError, match="no generated C for plant 'x'"):
+        Library("x", source_dir=tmp_path)
+    with pytest.raises(ValueError, match="has no per-sample controller"):
+        lib.controller("continuous", 0.3, 0.3)

@@ -26,6 +26,7 @@ def run(model, lib, design, ref, net=None, **kw):
     return simulate(model, design, ref, ref.duration, net, library=lib, **kw)
 
 
+@pytest.mark.slow
 def test_integration_converges_to_dop853(ce152_model, lib):
     """RK4 error against DOP853 (rtol 1e-12) falls as h^4: the 40-step default is ~1e-10."""
     ref = staircase(0.2, 0.5, 0.1, 0.5)
@@ -122,6 +123,7 @@ def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net):
     assert summary(res)["contact_time"] <= 0.03 + T_     # a brief touch of the coil at 1.0 at most
 
 
+@pytest.mark.slow
 def test_cli_simulate_and_report(tmp_path):
     ncsgs = str(Path(sys.executable).with_name("ncsgs"))
     r = subprocess.run([ncsgs, "simulate", "steps", "--controller", "ndc", "--network", "ndc",

@@ -1,7 +1,8 @@
-"""The ``ncsgs`` command line: derive, verify, generate, simulate, report.
+"""The ``ncsgs`` command line: derive, verify, generate, simulate, report, ...
 
 Bad arguments give a one-line message on stderr and exit status 2; a failed
-verification exits 1.  No traceback reaches the user for expected errors.
+verification exits 1.  Every expected failure is an ``NcsgsError``, caught
+once in ``main``: no traceback reaches the user.
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ import sys
 import time
 from pathlib import Path
 
+from ncsgs import __version__
+from ncsgs.errors import NcsgsError, UsageError
 
-class CliError(Exception):
-    """An expected failure: printed as one line, exit status 2."""
 
 
 def _model(args):
@@ -39,7 +40,7 @@ def _out_dir(path) -> Path:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
-        raise CliError(f"output folder {out} is not writable: {exc.strerror}") from None
+        raise UsageError(f"output folder {out} is not writable: {exc.strerror}") from None
     return out
 
 
@@ -65,7 +66,7 @@ def cmd_verify(args):
     failed = [r for r in rows if not r.ok]
     if args.thesis:
         if model.plant.name != "ce152":
-            raise CliError("--thesis compares with the thesis's CE152 numbers: use --plant ce152")
+            raise UsageError("--thesis compares with the thesis's CE152 numbers: use --plant ce152")
         nums, forms = thesis.printed_numbers(model), thesis.printed_formulas(model)
         print()
         print(thesis.format_tables(nums, forms))
@@ -96,7 +97,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser():
+    from ncsgs.bench.cli import register as register_bench
+    from ncsgs.codegen.cli import register as register_codegen
+    from ncsgs.simulation.cli import register as register_simulation
+
     parser = _Parser(prog="ncsgs", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"ncsgs {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("derive", help="write the derived formulas (Markdown with LaTeX)")
     _add_design_args(p)
@@ -107,46 +113,17 @@ def build_parser():
     p.add_argument("--thesis", action="store_true",
                    help="also compare with the thesis's printed numbers and formulas")
     p.set_defaults(func=cmd_verify)
-    _register_more(sub)
+    register_codegen(sub, _add_design_args, _model, _out_dir)
+    register_simulation(sub, _out_dir)
+    register_bench(sub, _out_dir)
     return parser
 
 
-def _register_more(sub):
-    """Subcommands of the later layers (code generation, simulation)."""
-    try:
-        from ncsgs.codegen.cli import register as reg_codegen
-    except ImportError:
-        reg_codegen = None
-    if reg_codegen:
-        reg_codegen(sub, _add_design_args, _model, _out_dir)
-    try:
-        from ncsgs.simulation.cli import register as reg_sim
-    except ImportError:
-        reg_sim = None
-    if reg_sim:
-        reg_sim(sub, _out_dir)
-    try:
-        from ncsgs.bench.cli import register as reg_bench
-    except ImportError:
-        reg_bench = None
-    if reg_bench:
-        reg_bench(sub, _out_dir)
-
-
 def main(argv=None):
-    from ncsgs.symbolic.errors import NcsgsValueError
     args = build_parser().parse_args(argv)
-    expected = (CliError, NcsgsValueError)
-    try:
-        from ncsgs.runtime.build import CompileError
-        from ncsgs.runtime.errors import NcsgsStatusError
-        from ncsgs.simulation.network import NetworkError
-        expected += (CompileError, NcsgsStatusError, NetworkError, FileNotFoundError)
-    except ImportError:     # pragma: no cover - layers absent
-        pass
     try:
         return args.func(args)
-    except expected as exc:
+    except NcsgsError as exc:
         print(f"ncsgs: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs.errors import NcsgsError
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 GENERATED = ROOT / "generated"
@@ -41,7 +43,7 @@ QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic"
         "-monitor", "none", "-serial", "none", "-semihosting-config", "enable=on,target=native"]
 
 
-class FirmwareError(RuntimeError):
+class FirmwareError(NcsgsError, RuntimeError):
     pass
 
 

@@ -4,39 +4,11 @@ from __future__ import annotations
 
 import warnings
 
+from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, NcsgsStatusError,
+                          NonFiniteError, NullPointerError, TauRangeError)
+
 OK, CLAMPED, PREDICTED = 0, 1, 2
 E_NONFINITE, E_TAU, E_ALPHA, E_NULL, E_FLAGS = -1, -2, -3, -4, -5
-
-
-class NcsgsStatusError(ValueError):
-    """A negative status from the C API: nothing was written, no state changed."""
-
-    status = None
-
-
-class NonFiniteError(NcsgsStatusError):
-    status = E_NONFINITE
-
-
-class TauRangeError(NcsgsStatusError):
-    status = E_TAU
-
-
-class AlphaRangeError(NcsgsStatusError):
-    status = E_ALPHA
-
-
-class NullPointerError(NcsgsStatusError):
-    status = E_NULL
-
-
-class FlagsError(NcsgsStatusError):
-    status = E_FLAGS
-
-
-class ClampedWarning(UserWarning):
-    """The reference was clamped into the design range or u saturated."""
-
 
 _ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,
                                  FlagsError)}
@@ -57,7 +29,8 @@ def check(status: int, what: str, args: dict, limits: dict) -> int:
               ", ".join(f"{k}={args[k]!r}" for k in bad or args) + ")"
     elif status == E_TAU:
         lo, hi = limits["tau"]
-        msg = f"{what}: tau must be in [{lo:g}, {hi:g}], got {args.get('tau')!r}"
+        name = next((k for k in args if k.startswith("tau")), "tau")
+        msg = f"{what}: {name} must be in [{lo:g}, {hi:g}], got {args.get(name)!r}"
     elif status == E_ALPHA:
         lo, hi = limits["alpha"]
         msg = f"{what}: alpha must be in [{lo:g}, {hi:g}], got {args.get('alpha')!r}"

@@ -1,0 +1,127 @@
+"""The C API as one table, and the generated data layouts.
+
+``api(designs)`` lists every public function of the generated library (name,
+arguments with C types, return type, one documentation line).  The same
+table renders the header's prototypes (``templates/header.h.j2``), the API
+reference (``templates/api.md.j2``) and, through the model card, the
+runtime's ctypes declarations: a prototype is written once.
+
+``STATE_FIELDS`` is the controller struct's state (the runtime views it) and
+``op_layout`` the cache of everything that depends on alpha only; the
+template renders both from here, so no offset is kept in step by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: C spelling of the table's types; ``{p}`` is the plant prefix.
+C_TYPES = {"real": "ncsgs_real", "real*": "ncsgs_real *", "ctrl*": "{p}_ctrl *",
+           "unsigned": "unsigned", "int": "int", "size_t": "size_t"}
+
+
+@dataclass(frozen=True)
+class Arg:
+    """One argument: ``type`` is a key of ``C_TYPES`` or ``real[n]`` (an output array)."""
+
+    type: str
+    name: str
+
+    def c(self, prefix: str) -> str:
+        if self.type.startswith("real["):
+            return f"ncsgs_real {self.name}{self.type[4:]}"
+        t = C_TYPES[self.type].format(p=prefix)
+        return f"{t}{self.name}" if t.endswith("*") else f"{t} {self.name}"
+
+
+@dataclass(frozen=True)
+class Function:
+    """One public C function (without the ``ncsgs_<plant>_`` prefix)."""
+
+    name: str
+    args: tuple
+    ret: str
+    doc: str
+    group: str = "controller"      # "design": pure design functions; "controller": per-sample
+
+    def prototype(self, prefix: str, width: int = 110) -> str:
+        """``int ncsgs_p_name(...);`` wrapped at ``width`` with aligned continuation lines."""
+        head = f"{self.ret} {prefix}_{self.name}("
+        parts = [a.c(prefix) for a in self.args] or ["void"]
+        lines, line = [], head
+        for i, part in enumerate(parts):
+            piece = part + (", " if i < len(parts) - 1 else ");")
+            if len(line) + len(piece.rstrip()) > width and line.strip() != head.strip():
+                lines.append(line.rstrip())
+                line = " " * len(head)
+            line += piece
+        lines.append(line)
+        return "\n".join(lines)
+
+    def card(self) -> dict:
+        return {"name": self.name, "ret": self.ret, "doc": self.doc, "group": self.group,
+                "args": [[a.type, a.name] for a in self.args]}
+
+
+def _real(*names):
+    return tuple(Arg("real", n) for n in names)
+
+
+def api(designs) -> list:
+    """The public functions for ``designs`` (registry order), grouped as in the header."""
+    fns = [Function("zoh", (*_real("alpha"), Arg("real[4]", "Phi"), Arg("real[2]", "Gamma")), "int",
+                    "Phi = e^(A T) (row-major) and Gamma = int_0^T e^(A s) ds B at alpha.", "design"),
+           Function("delay_input", (*_real("alpha", "tau"), Arg("real[2]", "Gd0"), Arg("real[2]", "Gd1")),
+                    "int", "Gd0 = int_0^(T-tau) e^(A s) ds B and Gd1 = int_(T-tau)^T e^(A s) ds B.",
+                    "design")]
+    for d in designs:
+        gain = Arg(f"real[{d.nk}]", "K" if d.continuous else "L")
+        fns.append(Function(f"gains_{d.name}", (*_real(*d.gain_args), gain, Arg(f"real[{d.nh}]", "H")),
+                            "int", f"State-feedback and observer gains of the {d.name} design.",
+                            "design"))
+    fns += [Function("ctrl_size", (), "size_t", "sizeof the controller struct (for bindings)."),
+            Function("init", (Arg("ctrl*", "c"), *_real("y0", "r0")), "int",
+                     "Put the controller at the equilibrium of alpha = clamp(r0), consistent with y0.")]
+    step = [d for d in designs if d.has_step]
+    for d in step:
+        fns.append(Function(f"step_{d.name}", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows), Arg("real*", "u")),
+                            "int", f"One sample of the {d.name} controller: the command u for y(kT) and r."))
+    for d in step:
+        fns.append(Function(f"step_{d.name}_ex", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows),
+                                                 Arg("unsigned", "flags"), Arg("real*", "u")),
+                            "int", f"step_{d.name} with fault flags (NCSGS_NO_MEASUREMENT)."))
+    fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
+                        "The last command never reached the actuator: correct the observer."))
+    return fns
+
+
+#: The controller struct's state, in order (all ncsgs_real): (name, count, comment).
+STATE_FIELDS = (
+    ("xhat", 3, "observer: x1^, x2^ (absolute), u^(k-1)"),
+    ("w", 1, "integral action [{u}]"),
+    ("alpha", 1, "operating point of the last call"),
+    ("x1ss", 1, "x1_ss(alpha)"),
+    ("uss", 1, "u_ss(alpha)"),
+    ("g0", 2, "Gd0 of the last step (no-delay designs: Gamma; buffered: 0)"),
+    ("u_last", 1, "the last command sent"),
+    ("u_held", 1, "the command in force before it"),
+)
+
+
+def op_layout(n_tau_cache: int) -> list:
+    """The alpha-only cache ``ctrl.op``: [(NAME, offset, size, comment)] and its length.
+
+    ``n_tau_cache`` slots at the end hold the alpha-only parts of the
+    tau-scheduled gain kernels.
+    """
+    parts = (("A1", 1, ""), ("A2", 1, ""), ("B2", 1, ""), ("C1", 1, ""), ("X1SS", 1, ""),
+             ("USS", 1, ""), ("LAM", 1, "lambda = a1/2"), ("Q", 1, "q = psi^2 = lambda^2 - a2"),
+             ("R", 1, "sqrt(|q|)"), ("ET", 1, "e^(-lambda T)"), ("PHI", 4, "Phi(T)"),
+             ("GAM", 2, "Gamma(T)"), ("K", 4, "gains of the alpha-only designs: L1, L2, Ld, La"),
+             ("H", 3, "observer gain of every design: H1, H2, Hd"),
+             ("A", n_tau_cache, "alpha-only parts of the tau-scheduled gain kernels"))
+    out, off = [], 0
+    for name, size, comment in parts:
+        out.append((name, off, size, comment))
+        off += size
+    return out, off

@@ -1,0 +1,296 @@
+"""The design registry: one object per controller design, iterated by every layer.
+
+A ``Design`` says everything the layers need to know about a controller:
+
+* what it is (name, title, the thesis's equation numbers);
+* its augmented model, canonical forms and pole-placement gains, in SymPy
+  (``structure``), and where its desired poles come from (``feedback_poles``,
+  ``observer_poles``);
+* how the command of one sample splits over the sample in its design model
+  (``split``: ``NO_DELAY`` Gamma all at once, ``BUFFERED`` all one sample
+  late, ``SCHEDULED`` Gd0(tau) then Gd1(tau)), which is also how the
+  generated step function's observer predicts;
+* what the per-sample controller needs to be told about the network
+  (``knows``: nothing, or the delay ``tau`` of this command);
+* the sizes of its gains and the slots they fill in the common step law
+  u = u_ss - L1 dx1 - L2 dx2 - Ld du(k-1) + w, w -= La (y - alpha).
+
+``REGISTRY`` lists the designs; ``get`` looks one up by name (the command
+line's choices).  Code generation, the runtime's model card, the simulator
+and the benchmarks iterate over ``REGISTRY`` instead of naming designs.
+Adding a pole-placement design is one more ``Design`` here; a design with a
+new kind of gain law adds its kernel template in ``codegen``.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import sympy as sp
+
+from ncsgs.errors import NcsgsValueError, UnknownDesignError
+
+from . import discretise as dz
+from .canonical import (D01, D02, D11, D12, G1, G2, P11, P12, P21, P22, Observer,
+                        StateFeedback, d1, d2, d3, d4, p1, p2, p3)
+
+
+class Split(enum.Enum):
+    """How the command u(k) acts over [kT, (k+1)T) in a design's model."""
+
+    NO_DELAY = "no_delay"        # all of Gamma at once: x+ = Phi x + Gamma u(k)
+    BUFFERED = "buffered"        # one sample late (NDC): x+ = Phi x + Gamma u(k-1)
+    SCHEDULED = "scheduled"      # after tau_k: x+ = Phi x + Gd1(tau) u(k-1) + Gd0(tau) u(k)
+
+
+@dataclass(frozen=True)
+class Structure:
+    """A design's augmented model with its pole placement, in entry symbols."""
+
+    A: sp.Matrix
+    B: sp.Matrix
+    C: sp.Matrix
+    feedback: StateFeedback
+    observer: Observer
+    entries: tuple            # symbols the gains depend on, in the pinned order of codegen
+
+    @property
+    def K(self):
+        return self.feedback.K
+
+    @property
+    def H(self):
+        return self.observer.H
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """One controller design (see the module docstring).
+
+    Parameters
+    ----------
+    name : str
+        Identifier: the C functions are ``gains_<name>`` and ``step_<name>``.
+    title : str
+        One line for humans.
+    split : Split or None
+        The command's split over a sample in the design model (None: continuous).
+    knows : tuple of str
+        Arguments the step function takes about the network, after y and r.
+    law : str
+        What the gains mean (one line of the generated header).
+    equations : dict
+        Thesis equation numbers: model, Tc, To, K, H, poly, obs_poly.
+    observer_delay_pole_at_zero : bool
+        The delay-state observer pole sits at z = 0 (ERRATA [4.8.2]).
+    """
+
+    name: str
+    title: str
+    split: Split | None
+    knows: tuple = ()
+    law: str = ""
+    equations: dict = field(default_factory=dict)
+    observer_delay_pole_at_zero: bool = False
+
+    # -- what the layers ask ----------------------------------------------
+    @property
+    def continuous(self) -> bool:
+        return self.split is None
+
+    @property
+    def delay_state(self) -> bool:
+        """Augmented with the command in force at kT, u(k-1) (NDC and time-varying)."""
+        return self.split in (Split.BUFFERED, Split.SCHEDULED)
+
+    @property
+    def needs_tau(self) -> bool:
+        """The gains depend on the delay tau of this command."""
+        return self.split is Split.SCHEDULED
+
+    @property
+    def has_step(self) -> bool:
+        """A per-sample controller in the generated C (the continuous one runs as analog)."""
+        return not self.continuous
+
+    @property
+    def nk(self) -> int:
+        return 4 if self.delay_state else 3
+
+    @property
+    def nh(self) -> int:
+        return 3 if self.delay_state else 2
+
+    @property
+    def gain_args(self) -> tuple:
+        """Arguments of ``gains_<name>``."""
+        return ("alpha", "tau") if self.needs_tau else ("alpha",)
+
+    def slots(self):
+        """Where K and H go in the step law's L = [L1, L2, Ld, La], H = [H1, H2, Hd].
+
+        Returns ``(k_slots, h_slots)``: ``k_slots[i]`` is the slot of K[i].
+        """
+        if self.delay_state:
+            return (0, 1, 2, 3), (0, 1, 2)
+        return (0, 1, 3), (0, 1)
+
+    # -- desired poles ------------------------------------------------------
+    def feedback_poles(self, spec) -> np.ndarray:
+        """Desired closed-loop poles of the state feedback (s-plane if continuous, else z)."""
+        s = [*spec.pair, spec.real_pole(spec.beta1)]
+        if self.delay_state:
+            s.append(spec.real_pole(spec.beta2))
+        return np.asarray(s) if self.continuous else spec.to_z(s)
+
+    def observer_poles(self, spec) -> np.ndarray:
+        """Desired observer poles (s-plane if continuous, else z)."""
+        if not self.delay_state:
+            s = spec.beta0 * spec.pair
+            return s if self.continuous else spec.to_z(s)
+        delay = -np.inf if self.observer_delay_pole_at_zero else spec.real_pole(spec.beta4)
+        return spec.to_z([*(spec.beta3 * spec.pair), delay])
+
+    def coefficient_map(self, spec) -> dict:
+        """{d_i, p_i: coefficient} of the desired polynomials (monic, highest power first)."""
+        ds = [float(c) for c in np.real(np.poly(self.feedback_poles(spec)))[1:]]
+        ps = [float(c) for c in np.real(np.poly(self.observer_poles(spec)))[1:]]
+        m = dict(zip((d1, d2, d3, d4), ds))
+        m.update(zip((p1, p2, p3), ps))
+        return m
+
+    # -- symbolic structure -------------------------------------------------
+    def _input_split(self):
+        """(g0, g1): the parts of the command acting at once and one sample late."""
+        if self.split is Split.NO_DELAY:
+            return sp.Matrix([G1, G2]), sp.zeros(2, 1)
+        if self.split is Split.BUFFERED:     # delay buffered to tau = T: Gd0 = 0, Gd1 = Gamma (4.17)
+            return sp.zeros(2, 1), sp.Matrix([G1, G2])
+        return sp.Matrix([D01, D02]), sp.Matrix([D11, D12])
+
+    @cached_property
+    def structure(self) -> Structure:
+        """Augmented model, CCF state feedback and OCF observer, (2.36)-(4.69)."""
+        if self.continuous:
+            A, B, C = dz.continuous_model()
+            Aa = sp.Matrix(sp.BlockMatrix([[A, sp.zeros(2, 1)], [C, sp.zeros(1, 1)]]))  # (2.37)
+            fb = StateFeedback.place(Aa, B.col_join(sp.zeros(1, 1)), [d1, d2, d3])
+            ob = Observer.place(A, C, [p1, p2])
+            return Structure(Aa, fb.B, C.row_join(sp.zeros(1, 1)), fb, ob, (dz.a1, dz.a2, dz.b2, dz.c1))
+        Phi, Cx = sp.Matrix([[P11, P12], [P21, P22]]), sp.Matrix([[dz.c1, 0]])
+        g0, g1 = self._input_split()
+        entries = (P11, P12, P21, P22) + tuple(s for s in (*g0, *g1) if s != 0) + (dz.c1,)
+        if not self.delay_state:
+            Aa = sp.Matrix(sp.BlockMatrix([[Phi, sp.zeros(2, 1)], [Cx, sp.ones(1, 1)]]))  # (3.27)
+            fb = StateFeedback.place(Aa, g0.col_join(sp.zeros(1, 1)), [d1, d2, d3])
+            ob = Observer.place(Phi, Cx, [p1, p2])
+            return Structure(Aa, fb.B, Cx.row_join(sp.zeros(1, 1)), fb, ob, entries)
+        Phit = Phi.row_join(g1).col_join(sp.zeros(1, 3))                          # (4.9)
+        Ct = sp.Matrix([[dz.c1, 0, 0]])
+        Aa = sp.Matrix(sp.BlockMatrix([[Phit, sp.zeros(3, 1)], [Ct, sp.ones(1, 1)]]))  # (4.16)/(4.23)
+        Ba = g0.col_join(sp.ones(1, 1)).col_join(sp.zeros(1, 1))
+        fb = StateFeedback.place(Aa, Ba, [d1, d2, d3, d4])
+        ob = Observer.place(Phit, Ct, [p1, p2, p3])
+        if self.observer_delay_pole_at_zero:
+            # At tau = 0 the delayed input is unobservable with eigenvalue 0 and any
+            # finite gain leaves it there (ERRATA [4.8.2]).  With p3 = 0 the gain is
+            # the finite limit, free of 1/(Phi12 D12 - Phi22 D11).
+            H = ob.H.subs(p3, 0).applyfunc(sp.factor)
+            ob = Observer(ob.A, ob.C, ob.abar, ob.To, ob.To_inv, ob.Hx.subs(p3, 0), H)
+        return Structure(Aa, Ba, Ct.row_join(sp.zeros(1, 1)), fb, ob, entries)
+
+    def entry_closed_forms(self) -> dict:
+        """{entry symbol: closed form in a1, a2, b2, c1, T, tau} (discretise)."""
+        if self.continuous:
+            return {}
+        Phi, Gam = dz.zoh()
+        m = {P11: Phi[0, 0], P12: Phi[0, 1], P21: Phi[1, 0], P22: Phi[1, 1]}
+        if self.split is Split.SCHEDULED:
+            Gd0, Gd1 = dz.delay_input()
+            m.update({D01: Gd0[0], D02: Gd0[1], D11: Gd1[0], D12: Gd1[1]})
+        else:
+            m.update({G1: Gam[0], G2: Gam[1]})
+        return m
+
+    def entry_values(self, model, a, t=None) -> list:
+        """Values of ``structure.entries`` at alpha ``a`` (and tau ``t``) from ``model``."""
+        a1v, a2v, b2v, c1v = model.linearisation(a)
+        if self.continuous:
+            return [a1v, a2v, b2v, c1v]
+        Phi, Gam = model.zoh(a)
+        base = [Phi[..., 0, 0], Phi[..., 0, 1], Phi[..., 1, 0], Phi[..., 1, 1]]
+        if self.split is Split.SCHEDULED:
+            if t is None:
+                raise NcsgsValueError(f"design {self.name}: tau is required")
+            Gd0, Gd1 = model.delay_input(a, t)
+            return base + [Gd0[..., 0], Gd0[..., 1], Gd1[..., 0], Gd1[..., 1], c1v]
+        return base + [Gam[..., 0], Gam[..., 1], c1v]
+
+    # -- an independent numeric construction (verification) -------------------
+    def reference_model(self, A, B, c1, zoh, delay, tau=None):
+        """(augmented A, B, observer A, C) built in NumPy from the plant's ``A``, ``B``, ``c1``.
+
+        ``zoh(t)`` returns Phi(t), Gamma(t); ``delay(tau)`` returns Gd0, Gd1.
+        Shares no code with ``structure``: ``symbolic.verify`` compares the two.
+        """
+        if self.continuous:
+            Aa = np.zeros((3, 3)); Aa[:2, :2] = A; Aa[2, 0] = c1
+            return Aa, np.r_[B, 0.0], A, np.array([c1, 0.0])
+        Phi, Gam = zoh()
+        if self.split is Split.NO_DELAY:
+            Aa = np.zeros((3, 3)); Aa[:2, :2] = Phi; Aa[2, 0] = c1; Aa[2, 2] = 1
+            return Aa, np.r_[Gam, 0.0], Phi, np.array([c1, 0.0])
+        g0, g1 = (np.zeros(2), Gam) if self.split is Split.BUFFERED else delay(tau)
+        At = np.zeros((3, 3)); At[:2, :2] = Phi; At[:2, 2] = g1
+        Aa = np.zeros((4, 4)); Aa[:3, :3] = At; Aa[3, 0] = c1; Aa[3, 3] = 1
+        return Aa, np.r_[g0, 1.0, 0.0], At, np.array([c1, 0.0, 0.0])
+
+
+CONTINUOUS = Design(
+    "continuous", "Continuous design (chapter 2)", None,
+    law="u = -K [x1, x2, sigma], observer x^' = A x^ + B u + H (y - C x^)",
+    equations=dict(model="(2.36)-(2.37)", Tc="(2.46)-(2.51)", To="(2.62)-(2.65)",
+                   K="(2.57)-(2.58), (6.16)", H="(2.70)-(2.71), (6.19)-(6.20)",
+                   poly="(2.43)", obs_poly="(2.59)"))
+DIGITAL = Design(
+    "digital", "Digital design, no delay (chapter 3)", Split.NO_DELAY,
+    law="u = -L [x1, x2, xa],  observer on (Phi, Gamma, C)",
+    equations=dict(model="(3.27)", Tc="(3.28)-(3.35)", To="(3.44)-(3.48)",
+                   K="(3.40), (3.61), (6.36)", H="(3.54), (3.65), (6.42)",
+                   poly="(3.12)-(3.13)", obs_poly="(3.14)-(3.15)"))
+NDC = Design(
+    "ndc", "Time-invariant design with the NDC buffer, tau = T (4.7)", Split.BUFFERED,
+    law="u = -L [x1, x2, u(k-1), xa], observer on [x1, x2, u(k-1)], tau = T",
+    equations=dict(model="(4.23), (4.31)-(4.32)", Tc="(4.39)-(4.46)", To="(4.53)-(4.56)",
+                   K="(4.50)-(4.51)", H="(4.57)-(4.61)", poly="(4.35)", obs_poly="(4.38)"))
+TV = Design(
+    "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
+    observer_delay_pole_at_zero=True,
+    law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
+        "on [0, T] and H[2] = 0 (ERRATA 4.8.2)",
+    equations=dict(model="(4.16), (4.62)-(4.63)", Tc="(4.64)-(4.65), Tc(alpha, tau) of 4.8.1",
+                   To="(4.68)-(4.69)", K="(4.66)", H="(4.69); delay pole at 0 (ERRATA)",
+                   poly="(4.35)", obs_poly="(4.38) with beta4 -> inf"))
+
+#: Every design, in the pinned order of the generated C.
+REGISTRY = (CONTINUOUS, DIGITAL, NDC, TV)
+_BY_NAME = {d.name: d for d in REGISTRY}
+
+
+def get(design) -> Design:
+    """The registered design ``design`` (a ``Design`` is returned as it is)."""
+    if isinstance(design, Design):
+        return design
+    try:
+        return _BY_NAME[design]
+    except (KeyError, TypeError):
+        raise UnknownDesignError(f"design must be one of {', '.join(_BY_NAME)}; "
+                                 f"got {design!r}") from None
+
+
+def names(step_only=False) -> tuple:
+    """Names of the registered designs (only those with a per-sample controller)."""
+    return tuple(d.name for d in REGISTRY if d.has_step or not step_only)
