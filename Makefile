@@ -6,7 +6,7 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation bench \
+SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation certify bench \
              -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' -o -name '*.json' \
              -o -name '*.j2' -o -name '*.md' \) 2>/dev/null)
 # Debian packages the checks need (C compilers and analysers, the ARM

@@ -23,6 +23,7 @@ Files for plant ``p``:
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -52,6 +53,24 @@ MATH = (("EXP", "exp"), ("EXPM1", "expm1"), ("SQRT", "sqrt"), ("SIN", "sin"), ("
 #: the closed form (1 - Phi11)/a2 loses log10(2/threshold) digits: 2.3 of double's 16
 #: (relative error < 5e-14), 0.9 of float's 7; the series is short below it.
 C_SERIES_THRESHOLD = {"double": 0.01, "float": 0.25}
+
+
+def source_key(model: Model) -> str:
+    """A hash of everything the generated text depends on (plant, design, generator)."""
+    plant, spec = model.plant, model.spec
+    h = hashlib.sha256()
+    h.update(json.dumps({
+        "version": __version__, "plant": plant.name, "description": plant.description,
+        "f": str(plant.f), "h": str(plant.h),
+        "parameters": sorted((p.name, p.value) for p in plant.parameters),
+        "alpha_range": [float(v) for v in plant.alpha_range],
+        "u_range": [float(v) for v in plant.u_range],
+        "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
+        "spec": spec.as_dict()}, sort_keys=True).encode())
+    for path in sorted(TEMPLATES.rglob("*.j2")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:20]
 
 
 def lin_assignments(model: Model):
@@ -167,6 +186,7 @@ def model_card(model: Model, ctx: dict) -> str:
         "generator": f"ncsgs {__version__}",
         "plant": plant.name,
         "prefix": ctx["prefix"],
+        "source_key": source_key(model),
         "T": spec.T,
         "alpha_range": ctx["alpha_range"],
         "u_range": ctx["u_range"],

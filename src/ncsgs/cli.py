@@ -98,6 +98,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser():
     from ncsgs.bench.cli import register as register_bench
+    from ncsgs.certify.cli import register as register_certify
     from ncsgs.codegen.cli import register as register_codegen
     from ncsgs.simulation.cli import register as register_simulation
 
@@ -114,6 +115,7 @@ def build_parser():
                    help="also compare with the thesis's printed numbers and formulas")
     p.set_defaults(func=cmd_verify)
     register_codegen(sub, _add_design_args, _model, _out_dir)
+    register_certify(sub, _add_design_args, _model, _out_dir)
     register_simulation(sub, _out_dir)
     register_bench(sub, _out_dir)
     return parser

@@ -1,0 +1,312 @@
+"""``certify``: is the loop the generated C runs stable for every delay sequence?
+
+For each alpha of a grid (frozen), the loop z+ = M(alpha, tau_k) z of
+``loops`` is examined over tau_k in [tau_min, tau_max]:
+
+* ``rho_frozen``: the worst spectral radius over frozen delays (what pole
+  placement controls);
+* ``rho_lower``: the largest growth per sample of a periodic delay sequence
+  found (``search``); above 1 it is a counterexample;
+* ``rho_upper``: a decay rate proved for *every* sequence by a switched
+  quadratic Lyapunov function (``lmi``) over rigorous enclosures of the cells
+  of tau (``enclosure``), re-checked outside the solver (``check``); None
+  where none was found.
+
+Between the grid's alphas a dense re-check (the midpoints, each certified
+with its own Lyapunov function) supports the claim for the whole range.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ncsgs.errors import CertifyError
+from ncsgs.symbolic import designs as registry
+
+from . import check, lmi, search
+from .loops import PredictionLoop
+
+
+@dataclass
+class AlphaResult:
+    """The certificate at one frozen alpha."""
+
+    alpha: float
+    rho_frozen: float
+    rho_lower: float
+    rho_upper: float | None
+    worst: search.Growth
+    solves: int = 0
+
+
+@dataclass
+class Certificate:
+    """The answer of ``certify`` (see the module docstring); ``to_json`` is the CLI's --json."""
+
+    controller: str
+    synthesis: str
+    tau: tuple
+    results: list
+    dense: list = field(default_factory=list)
+
+    @property
+    def alpha(self):
+        return [r.alpha for r in self.results]
+
+    @property
+    def certified(self) -> bool:
+        rows = self.results + self.dense
+        return all(r.rho_upper is not None and r.rho_upper < 1.0 for r in rows)
+
+    @property
+    def counterexample(self):
+        """The worst periodic sequence found, if it grows (None otherwise)."""
+        worst = max(self.results, key=lambda r: r.rho_lower)
+        if worst.rho_lower < 1.0:
+            return None
+        return {"alpha": worst.alpha, "taus": list(worst.worst.taus), "growth": worst.rho_lower}
+
+    def to_dict(self) -> dict:
+        return {"controller": self.controller, "synthesis": self.synthesis,
+                "tau": list(self.tau), "alpha": self.alpha,
+                "rho_frozen": [r.rho_frozen for r in self.results],
+                "rho_upper": [r.rho_upper for r in self.results],
+                "rho_lower": [r.rho_lower for r in self.results],
+                "certified": self.certified, "counterexample": self.counterexample,
+                "dense_alpha": [r.alpha for r in self.dense],
+                "dense_rho_upper": [r.rho_upper for r in self.dense]}
+
+    def to_json(self, path):
+        with open(path, "w") as fh:
+            json.dump(self.to_dict(), fh, indent=2)
+            fh.write("\n")
+
+    def table(self) -> str:
+        """One line per alpha: frozen rho, certified upper bound, lower bound, verdict."""
+        lines = [f"certify {self.controller} ({self.synthesis}) for tau in "
+                 f"[{self.tau[0]:g}, {self.tau[1]:g}] s",
+                 f"{'alpha':>7}  {'rho frozen':>10}  {'rho upper':>10}  {'rho lower':>10}  verdict",
+                 "-" * 56]
+        for r in self.results:
+            up = "—" if r.rho_upper is None else f"{r.rho_upper:.4f}"
+            if r.rho_upper is not None and r.rho_upper < 1:
+                verdict = "certified" + (" (tight)" if r.rho_upper - r.rho_lower < 0.02 else "")
+            elif r.rho_lower >= 1:
+                verdict = "NOT stable: " + ", ".join(f"{t * 1e3:.3g}" for t in r.worst.taus) + " ms"
+            else:
+                verdict = "not certified"
+            lines.append(f"{r.alpha:7.3f}  {r.rho_frozen:10.4f}  {up:>10}  {r.rho_lower:10.4f}  {verdict}")
+        if self.dense:
+            ok = sum(r.rho_upper is not None and r.rho_upper < 1 for r in self.dense)
+            worst = max((r.rho_upper for r in self.dense if r.rho_upper is not None), default=None)
+            lines.append(f"dense re-check between the grid's alphas: {ok}/{len(self.dense)} certified"
+                         + (f", worst rho upper {worst:.4f}" if worst is not None else ""))
+        lines.append("CERTIFIED for every delay sequence in the range" if self.certified else
+                     "not certified" + (f": counterexample at alpha = {self.counterexample['alpha']:g}, "
+                                        f"growth {self.counterexample['growth']:.4f} per sample"
+                                        if self.counterexample else ""))
+        return "\n".join(lines)
+
+
+@dataclass
+class Options:
+    """Knobs of the search; the defaults are what ``ncsgs certify`` uses."""
+
+    cells: int = 8                 # cells of tau for the Lyapunov function (and the gains' tables)
+    lyapunov: str = "switched"     # or "common"
+    search_grid: int = 9           # tau grid of the counterexample search
+    exhaustive_period: int = 4
+    bnb_depth: int = 10
+    frozen_grid: int = 41
+    real: str = "double"
+    tol: float = 2e-3
+
+
+def _scale(model, a, L):
+    """Diagonal scaling of the loop's coordinates to comparable units (MU, MU per sample)."""
+    c1 = float(model.linearisation(a)[3])
+    T = model.spec.T
+    la = abs(L[3]) if L[3] != 0 else 1.0
+    return np.array([c1, c1 * T, 1.0, c1, c1 * T, 1.0, la])
+
+
+#: Coordinates (x1, x2, u_h, x_a, e1, e2, e_u) with e = x - x^, e_u = u_h - u^p: the loop is
+#: block triangular in them when the observer's error does not depend on the state
+#: (it is told the delay the plant sees, or there is none).  Integer, with an integer inverse.
+ERROR_COORDINATES = np.array([[1, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0, 0],
+                              [0, 0, 0, 0, 0, 0, 1], [1, 0, 0, -1, 0, 0, 0], [0, 1, 0, 0, -1, 0, 0],
+                              [0, 0, 1, 0, 0, -1, 0]], float)
+#: relative size below which a block counts as zero (rounding of exact cancellations)
+DECOUPLED = 1e-10
+
+
+def _cascade(verts, lyapunov, rho_lower):
+    """Block-diagonal Lyapunov functions diag(P_xi, mu P_e) for block-triangular vertices.
+
+    ``verts`` are the cells' vertices in scaled error coordinates; the plant-and-
+    controller block (4 states) gets a switched SDP of its own, the observer-error
+    block (3 states) a common one at the same rate (its own decay is much faster;
+    asking no more keeps its matrix well conditioned), and mu weighs the coupling
+    (chosen in float64; ``check`` then proves what the combination gives).
+    Yields candidates, tightest first.
+    """
+    xi = [[V[:4, :4] for V in c] for c in verts]
+    err = [[V[4:, 4:] for c in verts for V in c]]
+    rho_xi = max(search.spectral_radius(m) for c in xi for m in c)
+    for a in lmi.candidates(xi, lyapunov, max(rho_lower, rho_xi)):
+        b = lmi.solve(err, "common", a.rho / 1.01)
+        if b is None:
+            continue
+        best = None
+        for mu in np.logspace(-2, 6, 17):
+            P = [np.block([[Pi, np.zeros((4, 3))], [np.zeros((3, 4)), mu * b.P[0]]])
+                 for Pi in a.P]
+            if a.P[0] is a.P[-1]:
+                P = [P[0]] * len(P)
+            est = check.estimate(P, verts)
+            if best is None or est < best[0]:
+                best = (est, P)
+        yield lmi.LyapunovSolution(best[1], a.rho, a.solves + b.solves)
+
+
+def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
+    """The certificate at one alpha (see the module docstring)."""
+    lo, hi = tau_range
+    taus = np.linspace(lo, hi, opts.frozen_grid) if hi > lo else np.array([lo])
+    rho_frozen = max(search.spectral_radius(loop.matrix(a, t)) for t in taus)
+    grid = np.linspace(lo, hi, opts.search_grid) if hi > lo and not loop.time_invariant \
+        else np.array([lo])
+    mats = [loop.matrix(a, t) for t in grid]
+    scale = _scale(loop.model, a, loop._controller(a, lo)[3])
+    worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
+    if len(grid) > 1:
+        worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst, scale=scale,
+                                        max_nodes=20_000)
+    rho_lower = max(worst.growth, rho_frozen)
+    if rho_lower >= 1.0:
+        return AlphaResult(a, rho_frozen, rho_lower, None, worst)
+    n_cells = 1 if loop.time_invariant or hi == lo else opts.cells
+    cells = loop.cells(a, np.linspace(lo, hi, n_cells + 1))
+    vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
+    solves = 0
+    for sol, transform, s in _lyapunov(cells, scale, opts, rho_lower):
+        solves = sol.solves
+        rho = check.proved(sol.P, vertices, rounding, s, transform)
+        if rho < 1.0:
+            return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves)
+    return AlphaResult(a, rho_frozen, rho_lower, None, worst, solves)
+
+
+#: the scaling vector of the error coordinates (x_a takes La's scale, e takes x's)
+ERROR_ORDER = [0, 1, 2, 6, 3, 4, 5]
+
+
+def _lyapunov(cells, scale, opts, rho_lower):
+    """Candidates (LyapunovSolution, transform, scale): block-triangular fast path, else full."""
+    W, Wi = ERROR_COORDINATES, np.rint(np.linalg.inv(ERROR_COORDINATES))
+    s = scale[ERROR_ORDER]
+    Sw = s[:, None] / s[None, :]
+    verts = [[(W @ V @ Wi) * Sw for V in c.vertices] for c in cells]
+    size = max(np.max(np.abs(V)) for c in verts for V in c)
+    if max(np.max(np.abs(V[4:, :4])) for c in verts for V in c) <= DECOUPLED * size:
+        for sol in _cascade(verts, opts.lyapunov, rho_lower):
+            yield sol, W, s
+        return
+    S = scale[:, None] / scale[None, :]
+    for sol in lmi.candidates([[V * S for V in c.vertices] for c in cells], opts.lyapunov,
+                              rho_lower):
+        yield sol, None, scale
+
+
+# -- over the alpha range, in worker processes ---------------------------------------
+
+_WORKER: dict = {}
+
+
+def _init_worker(plant, spec, source_dir, real, design_name):
+    from ncsgs.runtime import Library
+    from ncsgs.symbolic.model import Model
+    model = Model(plant, spec)
+    lib = Library(plant.name, source_dir=source_dir, real=real)
+    _WORKER["loop"] = loop_for(model, lib, registry.get(design_name), real)
+
+
+def _run_one(args):
+    a, tau_range, opts = args
+    return certify_alpha(_WORKER["loop"], a, tau_range, opts)
+
+
+def loop_for(model, backend, design, real="double"):
+    """The loop model of ``design`` (every design with a step function in the C)."""
+    if not design.has_step:
+        raise CertifyError(f"design {design.name} has no sampled loop to certify (it runs as "
+                           "analog dynamics)")
+    return PredictionLoop(model, backend, design, real)
+
+
+def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: Options = None,
+            workers=None, dense=True, progress=None) -> Certificate:
+    """Certify ``design`` on ``model``'s plant for delays in ``tau_range`` (seconds).
+
+    Parameters
+    ----------
+    model : Model
+    design : Design or str
+    tau_range : (float, float)
+        0 <= tau_min <= tau_max <= T: the delays the network may give a command.
+    alpha_grid : int or sequence of float
+        Number of equally spaced alphas over the design range, or the alphas.
+    source_dir : path, optional
+        The generated C to certify (default: the installed ``ncsgs.generated``).
+    opts : Options
+    workers : int, optional
+        Worker processes (default: all cores; 1 runs in this process).
+    dense : bool
+        Also certify the midpoints between the grid's alphas.
+    progress : callable, optional
+        Called with 1 after each alpha.
+
+    Returns
+    -------
+    Certificate
+    """
+    design = registry.get(design)
+    opts = opts or Options()
+    T = model.spec.T
+    lo, hi = (float(v) for v in tau_range)
+    if not (0.0 <= lo <= hi <= T) or not np.isfinite([lo, hi]).all():
+        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
+    a_lo, a_hi = model.plant.alpha_range
+    if np.isscalar(alpha_grid):
+        n = int(alpha_grid)
+        if n < 1:
+            raise CertifyError(f"alpha grid must have at least 1 point, got {alpha_grid}")
+        alphas = list(np.linspace(a_lo, a_hi, n)) if n > 1 else [0.5 * (a_lo + a_hi)]
+    else:
+        alphas = [float(a) for a in alpha_grid]
+    mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
+    jobs = [(a, (lo, hi), opts) for a in alphas + mids]
+    workers = workers or min(os.cpu_count() or 1, len(jobs))
+    init = (model.plant, model.spec, source_dir, opts.real, design.name)
+    results = []
+    if workers == 1:
+        _init_worker(*init)
+        for job in jobs:
+            results.append(_run_one(job))
+            if progress:
+                progress(1)
+    else:
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=init) as ex:
+            for r in ex.map(_run_one, jobs):
+                results.append(r)
+                if progress:
+                    progress(1)
+    return Certificate(design.name, "poles", (lo, hi), results[:len(alphas)], results[len(alphas):])
+
+
+__all__ = ["certify", "certify_alpha", "Certificate", "AlphaResult", "Options", "loop_for"]

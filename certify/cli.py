@@ -1,0 +1,71 @@
+"""``ncsgs certify``: the switching-stability certificate of a design over a delay range."""
+
+from __future__ import annotations
+
+import time
+
+from ncsgs.errors import UsageError
+from ncsgs.symbolic import designs as registry
+
+
+def parse_tau(text: str, T: float) -> tuple:
+    """'MIN:MAX' in seconds, or in sampling periods with a T suffix ('0:0.9T')."""
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise UsageError(f"--tau must be MIN:MAX (seconds, or e.g. 0:0.9T), got {text!r}")
+
+    def one(p):
+        p = p.strip()
+        try:
+            return (float(p[:-1] or 1) * T) if p.endswith("T") else float(p)
+        except ValueError:
+            raise UsageError(f"--tau must be MIN:MAX (seconds, or e.g. 0:0.9T), got {text!r}") from None
+    return one(parts[0]), one(parts[1])
+
+
+def register(sub, add_design_args, make_model, out_dir):
+    p = sub.add_parser("certify", help="prove a decay rate for every delay sequence, or find one "
+                                       "that breaks the loop")
+    p.add_argument("--controller", required=True, choices=registry.names(step_only=True),
+                   help="the design whose generated C is certified")
+    p.add_argument("--synthesis", default="poles", choices=("poles",),
+                   help="how its gains were made (poles: the thesis's frozen-delay pole placement)")
+    p.add_argument("--tau", required=True, metavar="MIN:MAX",
+                   help="delay range of the network, seconds or in T (e.g. 0:0.9T)")
+    add_design_args(p)
+    p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
+                   help="alphas over the design range (default 21; the midpoints are re-checked too)")
+    p.add_argument("--real", default="double", choices=("double", "float"),
+                   help="precision the C is built in (default double)")
+    p.add_argument("--lyapunov", default="switched", choices=("switched", "common"),
+                   help="one Lyapunov matrix per cell of tau, or one for all (default switched)")
+    p.add_argument("--cells", type=int, default=8, help="cells of tau (default 8)")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
+
+    def run(args):
+        from ncsgs.codegen.cache import generated_for
+        from ncsgs.simulation.report import progress_bar
+
+        from .certificate import Options, certify
+        model = make_model(args)
+        lo, hi = parse_tau(args.tau, model.spec.T)
+        if args.cells < 1:
+            raise UsageError(f"--cells must be >= 1, got {args.cells}")
+        if args.alpha_grid < 1:
+            raise UsageError(f"--alpha-grid must be >= 1, got {args.alpha_grid}")
+        t0 = time.perf_counter()
+        n = args.alpha_grid + max(args.alpha_grid - 1, 0)
+        bar = progress_bar(n)
+        cert = certify(model, args.controller, (lo, hi), args.alpha_grid,
+                       source_dir=generated_for(model), workers=args.workers, progress=bar,
+                       opts=Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real))
+        bar.close()
+        print(cert.table())
+        print(f"({time.perf_counter() - t0:.1f} s)")
+        if args.json:
+            cert.to_json(args.json)
+            print(f"wrote {args.json}")
+        return 0 if cert.certified else 1
+
+    p.set_defaults(func=run)

@@ -1,0 +1,205 @@
+"""Rigorous enclosures of the delay-dependent matrices over an interval of tau.
+
+``delay_parallelogram`` encloses the curve Gd0(tau), tau in [ta, tb], in a
+thin parallelogram (4 vertices) aligned with the curve; the loop matrices are
+affine in Gd0 (Gd1 = Gamma - Gd0), so their values at the vertices span a
+polytope that contains the loop over the whole interval.
+
+With t = T - tau, Gd0 = Gamma(t) = int_0^t e^{A s} ds B.  About the centre
+t_c, for |d| <= h (d = t - t_c):
+
+    Gamma(t_c + d) = Gamma(t_c) + e^{A t_c} (d B + d^2/2 A B + R(d)),
+    |R(d)| <= |A|^2 |B| |d|^3 e^{|A| |d|} / 6          (Taylor, any A)
+
+in a scaled norm (x2 divided by sqrt|a2|, so that |A| is the plant's
+frequency, not the metres-to-seconds mix of its entries).  The centre
+quantities are computed in mpmath at 40 digits, the bounds rounded outward.
+
+``centred`` encloses a smooth gain L(tau) over the interval in the centred
+(mean-value) form L(tau_c) + L'([ta, tb]) [-h, h], with L' from forward-mode
+differentiation in interval arithmetic (``Dual`` over mpmath.iv): the naive
+interval evaluation of a gain through adj(Tc)/det(Tc) overestimates its
+variation a hundredfold; the centred form only to second order in h
+(measured on the thesis's time-varying gain: 4x at cells of 0.9T/64, 1.25x at
+0.9T/512).
+"""
+
+from __future__ import annotations
+
+import mpmath
+import numpy as np
+
+DIGITS = 40
+#: relative widening of every enclosure, above float64 rounding of its vertices
+FLOAT_MARGIN = 1e-13
+
+
+def _mp(x):
+    return mpmath.mpf(float(x))
+
+
+def _block_expm(a1, a2, b2, t):
+    """(e^{A t}, Gamma(t)) in mpmath: Van Loan's block exponential at DIGITS digits."""
+    M = mpmath.matrix([[0, 1, 0], [-_mp(a2), -_mp(a1), _mp(b2)], [0, 0, 0]])
+    E = mpmath.expm(M * t)
+    return E[0:2, 0:2], E[0:2, 2]
+
+
+def _remainder(a1, a2, A, B, E, h, order):
+    """Bound on |e^{A t_c} R| with |R| <= |A|^2 |B| h^order e^{|A| h} / order!.
+
+    Computed in the scaled norm |(x1, x2 / w)| with w = sqrt(max(|a2|, a1^2, 1)),
+    in which |A| is the plant's frequency, then brought back to the 2-norm.
+    """
+    w = mpmath.sqrt(max(abs(_mp(a2)), _mp(a1) ** 2, mpmath.mpf(1)))
+    S, Si = mpmath.diag([1, 1 / w]), mpmath.diag([1, w])
+    nA = mpmath.mnorm(S * A * Si, 'f')
+    nB = mpmath.norm(S * B)
+    nE = mpmath.mnorm(S * E * Si, 'f')
+    bound = nE * nA ** 2 * nB * h ** order * mpmath.exp(nA * h) / mpmath.factorial(order)
+    return bound * mpmath.mnorm(Si, "f")         # |x|_2 <= |Si|_F |S x|_2 (Frobenius >= 2-norm)
+
+
+def delay_parallelogram(a1, a2, b2, T, ta, tb):
+    """Vertices (4, 2) of a parallelogram containing {Gd0(tau) : ta <= tau <= tb}.
+
+    Parameters
+    ----------
+    a1, a2, b2 : float
+        The linearisation at the frozen alpha.
+    T : float
+        Sampling period.
+    ta, tb : float
+        The interval of tau, 0 <= ta <= tb <= T.
+
+    Returns
+    -------
+    V : ndarray, shape (4, 2)
+        Float64 vertices; every Gd0(tau) of the interval is a convex combination.
+    """
+    with mpmath.workdps(DIGITS):
+        T_, ta_, tb_ = _mp(T), _mp(ta), _mp(tb)
+        tc = T_ - (ta_ + tb_) / 2                 # centre of t = T - tau
+        h = (tb_ - ta_) / 2
+        E, g = _block_expm(a1, a2, b2, tc)
+        A = mpmath.matrix([[0, 1], [-_mp(a2), -_mp(a1)]])
+        B = mpmath.matrix([0, _mp(b2)])
+        v1 = E * B                                 # d/dt Gamma at t_c
+        v2 = E * (A * B) / 2
+        r = _remainder(a1, a2, A, B, E, h, order=3)
+        # the curve's frame: along the tangent v1 and across it
+        d = v1 / mpmath.norm(v1)
+        n = mpmath.matrix([-d[1], d[0]])
+        v1d, v2d, v2n = mpmath.norm(v1), (v2.T * d)[0], (v2.T * n)[0]
+        s_vals = [sgn * h * v1d + h * h * v2d for sgn in (-1, 1)]
+        if v2d != 0:                               # the quadratic's vertex, if inside
+            dv = -v1d / (2 * v2d)
+            if abs(dv) <= h:
+                s_vals.append(dv * v1d + dv * dv * v2d)
+        s_lo, s_hi = min(s_vals), max(s_vals)
+        e_lo, e_hi = min(0, h * h * v2n), max(0, h * h * v2n)
+        pad = r + FLOAT_MARGIN * mpmath.norm(g)
+        s_lo, s_hi, e_lo, e_hi = s_lo - pad, s_hi + pad, e_lo - pad, e_hi + pad
+        V = [g + s * d + e * n for s in (s_lo, s_hi) for e in (e_lo, e_hi)]
+        return np.array([[float(v[0]), float(v[1])] for v in V])
+
+
+# -- smooth gains: the centred form ------------------------------------------------
+
+class Dual:
+    """An interval value with an interval derivative (forward mode, mpmath.iv)."""
+
+    __slots__ = ("v", "d")
+
+    def __init__(self, v, d=0):
+        self.v = v if isinstance(v, mpmath.iv.mpf) else mpmath.iv.mpf(v)
+        self.d = d if isinstance(d, mpmath.iv.mpf) else mpmath.iv.mpf(d)
+
+    @staticmethod
+    def _lift(x):
+        return x if isinstance(x, Dual) else Dual(x)
+
+    def __add__(self, o):
+        o = self._lift(o)
+        return Dual(self.v + o.v, self.d + o.d)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Dual(-self.v, -self.d)
+
+    def __sub__(self, o):
+        return self + (-self._lift(o))
+
+    def __rsub__(self, o):
+        return self._lift(o) - self
+
+    def __mul__(self, o):
+        o = self._lift(o)
+        return Dual(self.v * o.v, self.d * o.v + self.v * o.d)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        o = self._lift(o)
+        return Dual(self.v / o.v, (self.d * o.v - self.v * o.d) / (o.v * o.v))
+
+    def __rtruediv__(self, o):
+        return self._lift(o) / self
+
+    def __pow__(self, k):
+        if not (isinstance(k, int) or float(k).is_integer()):
+            raise TypeError("Dual ** k needs an integer k")
+        k = int(k)
+        if k < 0:
+            return Dual(1) / (self ** -k)
+        out = Dual(1)
+        for _ in range(k):
+            out = out * self
+        return out
+
+
+def centred(f, centre, ranged, h):
+    """Enclosures [lo, hi] of f(tau) over |tau - tau_c| <= h in the centred form.
+
+    ``f`` maps a list of ``Dual`` to a list of ``Dual``; ``centre`` are its
+    arguments at tau_c (point values), ``ranged`` its arguments over the
+    interval (value and tau-derivative enclosures, correlations kept: pass
+    Gd1 as Gamma - Gd0, not as a box of its own).
+
+    Returns
+    -------
+    lo, hi : ndarray
+    """
+    with mpmath.workdps(DIGITS):
+        iv = mpmath.iv
+        iv.dps = DIGITS
+        point = f([Dual(iv.mpf(c), 0) for c in centre])
+        spread = f(ranged)
+        hh = iv.mpf([-float(h), float(h)])
+        lo, hi = [], []
+        for p, r in zip(point, spread):
+            enc = p.v + r.d * hh
+            a, b = float(mpmath.mpf(enc.a)), float(mpmath.mpf(enc.b))
+            lo.append(a - FLOAT_MARGIN * abs(a))
+            hi.append(b + FLOAT_MARGIN * abs(b))
+        return np.array(lo), np.array(hi)
+
+
+def delay_slope_box(a1, a2, b2, T, ta, tb):
+    """Componentwise [lo, hi] (2, 2) of dGd0/dtau = -e^{A (T - tau)} B over [ta, tb]."""
+    with mpmath.workdps(DIGITS):
+        T_, ta_, tb_ = _mp(T), _mp(ta), _mp(tb)
+        tc = T_ - (ta_ + tb_) / 2
+        h = (tb_ - ta_) / 2
+        E, _ = _block_expm(a1, a2, b2, tc)
+        A = mpmath.matrix([[0, 1], [-_mp(a2), -_mp(a1)]])
+        B = mpmath.matrix([0, _mp(b2)])
+        v1, v2 = E * B, E * (A * B)
+        r = _remainder(a1, a2, A, B, E, h, order=2) + FLOAT_MARGIN * mpmath.norm(v1)
+        out = []
+        for i in range(2):
+            lo = -v1[i] - h * abs(v2[i]) - r
+            hi = -v1[i] + h * abs(v2[i]) + r
+            out.append((float(lo), float(hi)))
+        return np.array(out)

@@ -1,0 +1,240 @@
+"""The closed loop as the generated C runs it, linearised at a frozen alpha.
+
+State (deviations about the operating point of alpha):
+
+    z = [x1, x2, u_h, x1^, x2^, u^p, x_a]
+
+x the plant, u_h the command the actuator holds at kT (u(k-1)), x^ and u^p the
+observer, x_a the integral of y - alpha (the C keeps w = -La x_a; it rescales
+w when La changes at a fixed alpha, so that x_a is what carries over).  One
+sample of the step function (``codegen/templates/source.c.j2``, anti-windup
+and saturation inactive):
+
+    u     = -L1 x1^ - L2 x2^ - Ld u^p - La x_a
+    x+    = Phi x + Gd1p u_h + Gd0p u          (the plant: the delay it really sees)
+    u_h+  = u
+    x^+   = Phi^ x^ + D1 u^p + D0 u + H[0..1] c1 (x1 - x1^)
+    u^p+  = u + Hd c1 (x1 - x1^)
+    x_a+  = x_a + c1 x1
+
+(D0, D1) is the design's own model of the split: (Gamma, 0) without delay,
+(0, Gamma) with the NDC buffer, (Gd0(tau), Gd1(tau)) for the time-varying
+design, which is told tau.  With the buffer the plant sees tau = T whatever
+the network does: that loop is time-invariant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ncsgs.symbolic.designs import Design, Split
+
+from .enclosure import Dual, centred, delay_parallelogram, delay_slope_box
+
+N_STATE = 7
+#: relative error of the C's design functions (tests/test_runtime.py: 1e-12 double;
+#: float measured 2.3e-6 normwise over random (alpha, tau), bound 1e-5)
+C_ROUNDING = {"double": 1e-12, "float": 1e-5}
+#: relative error of the plant's closed forms in float64 (symbolic.verify: < 1e-13)
+PLANT_ROUNDING = 1e-13
+
+
+def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False):
+    """The 7 x 7 loop matrix of one sample (see the module docstring).
+
+    With ``absolute=True`` every term enters by its absolute value: the sums of
+    |terms| that bound what relative rounding of the inputs can move an entry.
+
+    Parameters
+    ----------
+    Phi : (2, 2)  plant transition
+    G0p : (2,)    plant's Gd0 of this sample (its Gd1 = Gam - G0p)
+    c1 : float    output gain
+    Phi_c, D0, D1 : (2, 2), (2,), (2,)   the controller's model
+    L : (4,)  [L1, L2, Ld, La]
+    H : (3,)  [H1, H2, Hd]
+    Gam : (2,)  Gamma(T) of the plant
+    """
+    f = np.abs if absolute else (lambda v: v)
+    M = np.zeros((N_STATE, N_STATE))
+    k = np.zeros(N_STATE)                 # u = k . z
+    k[3], k[4], k[5], k[6] = -L[0], -L[1], -L[2], -L[3]
+    e = np.zeros(N_STATE)                 # c1 (x1 - x1^)
+    e[0], e[3] = c1, -c1
+    M[0:2, 0:2] = f(Phi)
+    M[0:2, 2] = f(Gam - G0p)
+    M[0:2] += f(np.outer(G0p, k))
+    M[2] = f(k)
+    M[3:5, 3:5] = f(Phi_c)
+    M[3:5, 5] = f(D1)
+    M[3:5] += f(np.outer(D0, k)) + f(np.outer(H[:2], e))
+    M[5] = f(k) + f(H[2] * e)
+    M[6, 6] = 1.0
+    M[6, 0] = f(c1)
+    return M
+
+
+@dataclass
+class Cell:
+    """One interval of tau with the loop matrices at the vertices of its enclosure."""
+
+    lo: float
+    hi: float
+    vertices: list            # (7, 7) arrays: the loop over the cell is in their convex hull
+    rounding: np.ndarray      # (7, 7) entrywise bound on what rounding adds to any of them
+
+
+class PredictionLoop:
+    """The loop of a design of the common step core (digital, NDC, time-varying).
+
+    Parameters
+    ----------
+    model : Model
+        The plant's exact linearisation family (plant side).
+    backend : runtime Library
+        The generated C whose gains and model matrices close the loop (controller side).
+    design : Design
+    real : {'double', 'float'}
+        Precision the C was built in (sets the rounding margin).
+    """
+
+    def __init__(self, model, backend, design: Design, real="double"):
+        self.model, self.backend, self.design = model, backend, design
+        self.T = model.spec.T
+        self.eps = C_ROUNDING[real]
+        self._sym = None
+
+    # -- the plant and the controller at a point ------------------------------
+    def _plant(self, a):
+        a1, a2, b2, c1 = (float(v) for v in self.model.linearisation(a))
+        Phi, Gam = self.model.zoh(a)
+        return (a1, a2, b2, c1), Phi, Gam
+
+    def plant_tau(self, tau):
+        """The delay the plant sees when the network delays the command by ``tau``."""
+        return self.T if self.design.split is Split.BUFFERED else tau
+
+    def _controller(self, a, tau):
+        """(Phi^, D0, D1, L (4,), H (3,)) as the C computes them for a command of delay ``tau``."""
+        b = self.backend
+        Phi_c, Gam_c = b.zoh(a)
+        d = self.design
+        if d.split is Split.SCHEDULED:
+            D0, D1 = b.delay_input(a, tau)
+        elif d.split is Split.BUFFERED:
+            D0, D1 = np.zeros(2), Gam_c
+        else:
+            D0, D1 = Gam_c, np.zeros(2)
+        K, Hk = b.gains(d, a, tau if d.needs_tau else None)
+        L, H = np.zeros(4), np.zeros(3)
+        ks, hs = d.slots()
+        L[list(ks)], H[list(hs)] = K, Hk
+        return Phi_c, D0, D1, L, H
+
+    def matrix(self, a, tau):
+        """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains)."""
+        (a1, a2, b2, c1), Phi, Gam = self._plant(a)
+        G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
+        return loop_matrix(Phi, G0p, c1, *self._controller(a, tau), Gam)
+
+    @property
+    def time_invariant(self) -> bool:
+        """The loop does not depend on the network's delay (the NDC buffer)."""
+        return self.design.split is Split.BUFFERED
+
+    # -- rigorous enclosures over cells of tau ---------------------------------
+    def cells(self, a, edges):
+        """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin."""
+        (a1, a2, b2, c1), Phi, Gam = self._plant(a)
+        out = []
+        for lo, hi in zip(edges[:-1], edges[1:]):
+            mid = 0.5 * (lo + hi)
+            Phi_c, D0c, D1c, L0, H = self._controller(a, mid)
+            if self.time_invariant:
+                parts = [(self.model.delay_input(a, self.T)[0], D0c, D1c, L0)]
+            else:
+                parts = []
+                for Lv in self._gain_vertices(a, lo, hi):
+                    for G0 in delay_parallelogram(a1, a2, b2, self.T, lo, hi):
+                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
+                        parts.append((G0, *D, L0 if Lv is None else Lv))
+            verts = [loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam) for G0, D0, D1, L in parts]
+            E = np.max([self._rounding(loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam,
+                                                    absolute=True)) for G0, D0, D1, L in parts], axis=0)
+            out.append(Cell(lo, hi, verts, E))
+        return out
+
+    def _rounding(self, M_abs):
+        """Entrywise bound on what rounding moves: the plant's rows by PLANT_ROUNDING, the
+        controller's by the C's precision (3 eps per sum of products: product + sum)."""
+        R = 3.0 * self.eps * M_abs
+        R[0:2] = 3.0 * PLANT_ROUNDING * M_abs[0:2]
+        return R
+
+    def _gain_vertices(self, a, lo, hi):
+        """Corners of a box that contains L(tau) over the cell (None: L does not depend on tau)."""
+        if not self.design.needs_tau:
+            return [None]
+        lo_b, hi_b = self._gain_box(a, lo, hi)
+        ks = self.design.slots()[0]
+        L_lo, L_hi = np.zeros(4), np.zeros(4)
+        L_lo[list(ks)], L_hi[list(ks)] = lo_b, hi_b
+        moving = [i for i in range(4) if L_hi[i] > L_lo[i]]
+        out = []
+        for mask in range(2 ** len(moving)):
+            L = L_lo.copy()
+            for j, i in enumerate(moving):
+                if mask >> j & 1:
+                    L[i] = L_hi[i]
+            out.append(L)
+        return out
+
+    def _gain_evaluator(self):
+        """f(entries as Duals) -> K as Duals, through K = Kx adj(Tc) / det(Tc) (as the C does)."""
+        if self._sym is None:
+            import sympy as sp
+            st = self.design.structure
+            n = st.feedback.Tc.rows
+            Tc_f = sp.lambdify(list(st.entries), st.feedback.Tc.tolist(), "math")
+            t = sp.Matrix(n, n, lambda i, j: sp.Symbol(f"t{i}{j}"))
+            adj = t.adjugate(method="berkowitz")
+            det = sum(t[i, 0] * adj[0, i] for i in range(n))
+            adj_f = sp.lambdify(list(t), [adj.tolist(), det], "math")
+            cm = self.model.coefficients[self.design.name]
+            Kx_f = sp.lambdify(list(st.entries), list(st.feedback.Kx.subs(cm)), "math")
+
+            def f(args):
+                T_ = [x for row in Tc_f(*args) for x in row]
+                A, D = adj_f(*T_)
+                Kx = Kx_f(*args)
+                return [sum(Kx[k] * A[k][j] for k in range(n)) / D for j in range(n)]
+            self._sym = f
+        return self._sym
+
+    def _gain_box(self, a, lo, hi):
+        """[lo, hi] of the tau-dependent gain over the cell: centred form, then the C's rounding."""
+        import mpmath
+        f = self._gain_evaluator()
+        entries = self.design.structure.entries
+        a1, a2, b2, c1 = (float(v) for v in self.model.linearisation(a))
+        mid, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        centre = [float(v) for v in self.model.entries(self.design, a, mid)]
+        P = delay_parallelogram(a1, a2, b2, self.T, lo, hi)
+        slope = delay_slope_box(a1, a2, b2, self.T, lo, hi)
+        Gam = self.model.zoh(a)[1]
+        iv = mpmath.iv
+        D0 = [Dual(iv.mpf([P[:, i].min(), P[:, i].max()]), iv.mpf(list(slope[i]))) for i in range(2)]
+        ranged = []
+        for sym, c in zip(entries, centre):
+            name = str(sym)
+            if name in ("D01", "D02"):
+                ranged.append(D0[int(name[-1]) - 1])
+            elif name in ("D11", "D12"):                 # Gd1 = Gamma - Gd0: keep the correlation
+                ranged.append(Gam[int(name[-1]) - 1] - D0[int(name[-1]) - 1])
+            else:
+                ranged.append(Dual(iv.mpf(c), 0))
+        L_lo, L_hi = centred(f, centre, ranged, h)
+        pad = self.eps * np.maximum(np.abs(L_lo), np.abs(L_hi))
+        return L_lo - pad, L_hi + pad
