@@ -380,6 +380,28 @@ def sim_throughput(substeps=40):
     return {"substeps": substeps, "wall_10s_s": wall, "samples_per_s": 1000 / wall}
 
 
+def certify_seconds() -> dict:
+    """Wall time of ``ncsgs certify`` for each design on its documented range (21 alphas and
+    the 20 midpoints, all cores), with the verdict."""
+    from ncsgs.certify.certificate import certify
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    model = Model(ce152())
+    out = {}
+    for d in registry.REGISTRY:
+        if d.delays is None or not d.has_step:
+            continue
+        tau = (d.delays[0] * model.spec.T, d.delays[1] * model.spec.T)
+        t0 = time.perf_counter()
+        cert = certify(model, d, tau, 21)
+        ups = [r.rho_upper for r in cert.results + cert.dense]
+        out[d.name] = {"tau": list(tau), "wall_s": time.perf_counter() - t0,
+                       "certified": cert.certified, "alphas": len(ups),
+                       "rho_upper_max": None if None in ups else max(ups),
+                       "rho_lower_max": max(r.rho_lower for r in cert.results)}
+    return out
+
+
 def machine() -> dict:
     cpu = ""
     try:
@@ -436,6 +458,8 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     res["generation"] = {p: generation_seconds(p) for p in ("ce152", "pendulum")}
     log("generation timing done")
     res["sim"] = {s: sim_throughput(s) for s in (40, 20)}
+    res["certify"] = certify_seconds()
+    log("certificates done")
     t0 = time.perf_counter()
     errs = run_batch(range(batch_runs), "process")
     res["batch"] = {"runs": batch_runs, "wall_s": time.perf_counter() - t0, "substeps": 20,
@@ -515,7 +539,10 @@ def format_markdown(r) -> str:
             f"{1e6 / r['sim'][40]['samples_per_s']:.0f} µs per sample",
             r["controller_api_ns"][HEADLINE] < 0.2 * 1e9 / r["sim"][40]["samples_per_s"]),
            (f"{r['batch']['runs']} × 10 s random-delay runs < 60 s on {r['batch']['workers']} cores",
-            f"{r['batch']['wall_s']:.1f} s", r["batch"]["wall_s"] < 60)]
+            f"{r['batch']['wall_s']:.1f} s", r["batch"]["wall_s"] < 60),
+           ("certify one design over 21 α (and the midpoints) < 60 s",
+            f"{max(v['wall_s'] for v in r['certify'].values()):.1f} s (slowest)",
+            max(v["wall_s"] for v in r["certify"].values()) < 60)]
     lines += [f"| {a} | {b} | {'yes' if ok else 'NO'} |" for a, b, ok in tgt]
     g = r["generation"]
     lines += ["", "## Derive, verify, generate from scratch (fresh interpreter)", "",
@@ -523,6 +550,14 @@ def format_markdown(r) -> str:
     for p, v in g.items():
         lines.append(f"| {p} | {v['import+model']:.1f} s | {v['derive']:.1f} s | {v['verify']:.1f} s | "
                      f"{v['generate']:.1f} s | {v['total']:.1f} s |")
+    lines += ["", "## Certificates (`ncsgs certify`, 21 α and their 20 midpoints, "
+              f"{m['cores']} cores)", "",
+              "| design | delays [s] | wall time | certified | max ρ upper | max ρ lower |",
+              "|---|---|---|---|---|---|"]
+    for name, v in r["certify"].items():
+        up = "—" if v["rho_upper_max"] is None else f"{v['rho_upper_max']:.4f}"
+        lines.append(f"| {name} | [{v['tau'][0]:g}, {v['tau'][1]:g}] | {v['wall_s']:.1f} s | "
+                     f"{'yes' if v['certified'] else 'no'} | {up} | {v['rho_lower_max']:.4f} |")
     s = r["sim"]
     lines += ["", "## Closed-loop simulation", "",
               f"- nonlinear CE152 + time-varying C controller + random delay every sample: "

@@ -118,13 +118,15 @@ class Options:
     """Knobs of the search; the defaults are what ``ncsgs certify`` uses."""
 
     cells: int = 8                 # cells of tau for the Lyapunov function (and the gains' tables)
-    lyapunov: str = "switched"     # or "common"
+    lyapunov: str = "auto"         # "switched", "common", or auto: switched where gains move with tau
     search_grid: int = 9           # tau grid of the counterexample search
     exhaustive_period: int = 4
     bnb_depth: int = 10
+    bnb_nodes: int = 5000
     frozen_grid: int = 41
     real: str = "double"
     tol: float = 2e-3
+    max_split: int = 4             # halvings of a cell whose gain enclosure is unbounded
 
 
 def _scale(model, a, L):
@@ -137,7 +139,7 @@ def _scale(model, a, L):
 
 #: Coordinates (x1, x2, u_h, x_a, e1, e2, e_u) with e = x - x^, e_u = u_h - u^p: the loop is
 #: block triangular in them when the observer's error does not depend on the state
-#: (it is told the delay the plant sees, or there is none).  Integer, with an integer inverse.
+#: (it is told the delay the plant sees, or there is none).
 ERROR_COORDINATES = np.array([[1, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0, 0],
                               [0, 0, 0, 0, 0, 0, 1], [1, 0, 0, -1, 0, 0, 0], [0, 1, 0, 0, -1, 0, 0],
                               [0, 0, 1, 0, 0, -1, 0]], float)
@@ -145,10 +147,23 @@ ERROR_COORDINATES = np.array([[1, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0], [0, 
 DECOUPLED = 1e-10
 
 
+def normaliser(M, scale):
+    """W with W M W^-1 well conditioned for Lyapunov matrices: the Cholesky factor of the
+    Lyapunov matrix of M at a rate halfway between its spectral radius and 1 (in ``scale``'s
+    units first), so that the SDP's matrices stay near the identity."""
+    import scipy.linalg as sl
+    S = np.diag(scale)
+    Ms = S @ M @ np.linalg.inv(S)
+    rho = min(0.5 * (search.spectral_radius(Ms) + 1.0), 0.995)
+    P = sl.solve_discrete_lyapunov((Ms / rho).T, np.eye(M.shape[0]))
+    P = 0.5 * (P + P.T)
+    return np.linalg.cholesky(P / np.max(np.diag(P))).T @ S
+
+
 def _cascade(verts, lyapunov, rho_lower):
     """Block-diagonal Lyapunov functions diag(P_xi, mu P_e) for block-triangular vertices.
 
-    ``verts`` are the cells' vertices in scaled error coordinates; the plant-and-
+    ``verts`` are the cells' vertices in normalised error coordinates; the plant-and-
     controller block (4 states) gets a switched SDP of its own, the observer-error
     block (3 states) a common one at the same rate (its own decay is much faster;
     asking no more keeps its matrix well conditioned), and mu weighs the coupling
@@ -174,6 +189,39 @@ def _cascade(verts, lyapunov, rho_lower):
         yield lmi.LyapunovSolution(best[1], a.rho, a.solves + b.solves)
 
 
+def _lyapunov(cells, scale, lyapunov, rho_lower):
+    """Candidates (LyapunovSolution, W): block-triangular fast path, else the full SDP.
+
+    W maps the loop's coordinates to those the Lyapunov matrices live in.
+    """
+    mid = cells[len(cells) // 2]
+    centre = np.mean(mid.vertices, axis=0)
+    E, Ei = ERROR_COORDINATES, np.linalg.inv(ERROR_COORDINATES)
+    err = [[E @ V @ Ei for V in c.vertices] for c in cells]
+    size = max(np.max(np.abs(V)) for c in err for V in c)
+    if max(np.max(np.abs(V[4:, :4])) for c in err for V in c) <= DECOUPLED * size:
+        se = scale[ERROR_ORDER]
+        Ce = E @ centre @ Ei
+        W = np.zeros((7, 7))
+        W[:4, :4] = normaliser(Ce[:4, :4], se[:4])
+        W[4:, 4:] = normaliser(Ce[4:, 4:], se[4:])
+        W = W @ E
+        Wi = np.linalg.inv(W)
+        for sol in _cascade([[W @ V @ Wi for V in c.vertices] for c in cells], lyapunov,
+                            rho_lower):
+            yield sol, W
+        return
+    W = normaliser(centre, scale)
+    Wi = np.linalg.inv(W)
+    for sol in lmi.candidates([[W @ V @ Wi for V in c.vertices] for c in cells], lyapunov,
+                              rho_lower):
+        yield sol, W
+
+
+#: the scaling vector of the error coordinates (x_a takes La's scale, e takes x's)
+ERROR_ORDER = [0, 1, 2, 6, 3, 4, 5]
+
+
 def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     """The certificate at one alpha (see the module docstring)."""
     lo, hi = tau_range
@@ -186,41 +234,25 @@ def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
         worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst, scale=scale,
-                                        max_nodes=20_000)
+                                        max_nodes=opts.bnb_nodes)
     rho_lower = max(worst.growth, rho_frozen)
     if rho_lower >= 1.0:
         return AlphaResult(a, rho_frozen, rho_lower, None, worst)
     n_cells = 1 if loop.time_invariant or hi == lo else opts.cells
-    cells = loop.cells(a, np.linspace(lo, hi, n_cells + 1))
+    cells = loop.cells(a, np.linspace(lo, hi, n_cells + 1), opts.max_split)
+    if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
+        return AlphaResult(a, rho_frozen, rho_lower, None, worst)
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
     solves = 0
-    for sol, transform, s in _lyapunov(cells, scale, opts, rho_lower):
+    lyapunov = opts.lyapunov
+    if lyapunov == "auto":
+        lyapunov = "switched" if loop.design.needs_tau else "common"
+    for sol, W in _lyapunov(cells, scale, lyapunov, rho_lower):
         solves = sol.solves
-        rho = check.proved(sol.P, vertices, rounding, s, transform)
+        rho = check.proved(sol.P, vertices, rounding, W)
         if rho < 1.0:
             return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves)
     return AlphaResult(a, rho_frozen, rho_lower, None, worst, solves)
-
-
-#: the scaling vector of the error coordinates (x_a takes La's scale, e takes x's)
-ERROR_ORDER = [0, 1, 2, 6, 3, 4, 5]
-
-
-def _lyapunov(cells, scale, opts, rho_lower):
-    """Candidates (LyapunovSolution, transform, scale): block-triangular fast path, else full."""
-    W, Wi = ERROR_COORDINATES, np.rint(np.linalg.inv(ERROR_COORDINATES))
-    s = scale[ERROR_ORDER]
-    Sw = s[:, None] / s[None, :]
-    verts = [[(W @ V @ Wi) * Sw for V in c.vertices] for c in cells]
-    size = max(np.max(np.abs(V)) for c in verts for V in c)
-    if max(np.max(np.abs(V[4:, :4])) for c in verts for V in c) <= DECOUPLED * size:
-        for sol in _cascade(verts, opts.lyapunov, rho_lower):
-            yield sol, W, s
-        return
-    S = scale[:, None] / scale[None, :]
-    for sol in lmi.candidates([[V * S for V in c.vertices] for c in cells], opts.lyapunov,
-                              rho_lower):
-        yield sol, None, scale
 
 
 # -- over the alpha range, in worker processes ---------------------------------------
@@ -310,3 +342,92 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
 
 
 __all__ = ["certify", "certify_alpha", "Certificate", "AlphaResult", "Options", "loop_for"]
+
+
+@dataclass
+class DesignVerdict:
+    """One row of ``verify_designs``: a design on its documented delay range."""
+
+    design: str
+    tau: tuple
+    certificate: Certificate
+    known_failure: dict | None
+
+    @property
+    def ok(self) -> bool:
+        """Certified, or a recorded failure that still fails as recorded."""
+        if self.known_failure is None:
+            return self.certificate.certified
+        return not self.certificate.certified and self.certificate.counterexample is not None
+
+
+def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress=None) -> list:
+    """Certify every design with a sampled loop on its documented range (``Design.delays``)."""
+    from .known import KNOWN_FAILURES
+    rows = []
+    for d in registry.REGISTRY:
+        if d.delays is None or not d.has_step:
+            continue
+        tau = (d.delays[0] * model.spec.T, d.delays[1] * model.spec.T)
+        cert = certify(model, d, tau, alpha_grid, source_dir=source_dir, workers=workers,
+                       progress=progress)
+        known = KNOWN_FAILURES.get(d.name)
+        rows.append(DesignVerdict(d.name, tau, cert,
+                                  known if known and known["synthesis"] == cert.synthesis else None))
+    return rows
+
+
+def format_verdicts(rows) -> str:
+    head = ("design", "tau range [s]", "max rho upper", "max rho lower", "result")
+    body = []
+    for r in rows:
+        c = r.certificate
+        ups = [x.rho_upper for x in c.results + c.dense]
+        up = "—" if any(u is None for u in ups) else f"{max(ups):.4f}"
+        low = max(x.rho_lower for x in c.results)
+        if r.known_failure is not None:
+            res = ("known failure (certify/known.py): " + r.known_failure["why"]) if r.ok else \
+                "FAIL: the recorded failure no longer fails; update certify/known.py"
+        else:
+            res = "certified" if r.ok else "FAIL: not certified"
+        body.append((r.design, f"[{r.tau[0]:g}, {r.tau[1]:g}]", up, f"{low:.4f}", res))
+    w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
+    out = ["Switching stability of the generated C on each design's documented delay range "
+           "(every delay sequence; ncsgs certify):",
+           "  ".join(h.ljust(x) for h, x in zip(head, w)).rstrip(), "  ".join("-" * x for x in w)]
+    out += ["  ".join(c.ljust(x) for c, x in zip(b, w)).rstrip() for b in body]
+    return "\n".join(out)
+
+
+#: states of a point of the certified region
+CERTIFIED, REFUTED, OPEN = 1, -1, 0
+
+
+def _region_job(args):
+    a, tmax, opts = args
+    r = certify_alpha(_WORKER["loop"], a, (0.0, tmax), opts)
+    if r.rho_upper is not None and r.rho_upper < 1:
+        return CERTIFIED
+    return REFUTED if r.rho_lower >= 1 else OPEN
+
+
+def region(model, design, alphas, fractions, source_dir=None, workers=None, progress=None,
+           opts: Options = None):
+    """The certified region: state[i, j] for alpha_i and delays in [0, fractions[j] T].
+
+    ``CERTIFIED`` (a decay rate is proved for every sequence), ``REFUTED`` (a
+    periodic sequence grows) or ``OPEN`` (neither was found).  Coarser search
+    settings than ``certify`` (common Lyapunov function, 4 cells) by default.
+    """
+    design = registry.get(design)
+    opts = opts or Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
+    jobs = [(float(a), float(f) * model.spec.T, opts) for a in alphas for f in fractions]
+    init = (model.plant, model.spec, source_dir, opts.real, design.name)
+    with ProcessPoolExecutor(workers or os.cpu_count(), initializer=_init_worker,
+                             initargs=init) as ex:
+        states = []
+        for s in ex.map(_region_job, jobs):
+            states.append(s)
+            if progress:
+                progress(1)
+    return np.array(states).reshape(len(alphas), len(fractions))

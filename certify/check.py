@@ -40,22 +40,21 @@ def estimate(P, cells) -> float:
                for V in verts for j in succ)
 
 
-def proved(P, cells, E, scale=None, transform=None) -> float:
+def proved(P, cells, E, transform=None) -> float:
     """The decay rate that ``P`` proves for the vertex matrices ``cells`` (inf if none).
 
     Parameters
     ----------
     P : list of ndarray (n, n)
-        Lyapunov matrix per cell (in the scaled coordinates).
+        Lyapunov matrix per cell, in the coordinates ``transform`` maps to.
     cells : list of list of ndarray (n, n)
-        Vertex loop matrices per cell, unscaled.
+        Vertex loop matrices per cell, in the loop's own coordinates.
     E : list of ndarray (n, n)
-        Entrywise rounding bound per cell, unscaled.
-    scale : ndarray (n,), optional
-        The diagonal scaling S of the coordinates P lives in (M -> S M S^-1).
-    transform : ndarray (n, n) of integers, optional
-        A change of coordinates W applied first (M -> W M W^-1, exact in mpmath);
-        W^-1 must be integer too.
+        Entrywise rounding bound per cell, in the loop's own coordinates.
+    transform : ndarray (n, n), optional
+        The change of coordinates W of ``P`` (M -> W M W^-1); its inverse is
+        computed in mpmath, so the transformed matrices are exactly similar to
+        the loop's (to DIGITS digits).
 
     Returns
     -------
@@ -64,18 +63,17 @@ def proved(P, cells, E, scale=None, transform=None) -> float:
         when a P is not positive definite.
     """
     n = P[0].shape[0]
-    s = np.ones(n) if scale is None else np.asarray(scale, float)
     W = np.eye(n) if transform is None else np.asarray(transform, float)
-    Wi = np.rint(np.linalg.inv(W))
-    if not np.array_equal(W @ Wi, np.eye(n)):
-        raise ValueError("transform must have an integer inverse")
     with mpmath.workdps(DIGITS):
-        S = mpmath.diag([mpmath.mpf(float(v)) for v in s]) * _mpm(W)
-        Si = _mpm(Wi) * mpmath.diag([1 / mpmath.mpf(float(v)) for v in s])
-        Sa, Sia = mpmath.diag([mpmath.mpf(float(v)) for v in s]) * _mpm(np.abs(W)), \
-            _mpm(np.abs(Wi)) * mpmath.diag([1 / mpmath.mpf(float(v)) for v in s])
-        R, Ri, nR, nRi = [], [], [], []
+        Wm = _mpm(W)
+        try:
+            Wi = mpmath.inverse(Wm)
+        except ZeroDivisionError:
+            return float("inf")
+        Wa = _mpm(np.abs(W))
+        Wia = mpmath.matrix([[abs(Wi[i, j]) for j in range(n)] for i in range(n)])
         unique = {}
+        R, Ri, nR, nRi = [], [], [], []
         for Pi in P:
             key = id(Pi)
             if key not in unique:
@@ -94,10 +92,9 @@ def proved(P, cells, E, scale=None, transform=None) -> float:
         succ = sorted({id(p): j for j, p in enumerate(P)}.values())
         worst = mpmath.mpf(0)
         for i, verts in enumerate(cells):
-            Ei = _spectral_norm(Sa * _mpm(E[i]) * Sia)      # |W dM W^-1| <= |W| E |W^-1|
+            Ei = _spectral_norm(Wa * _mpm(E[i]) * Wia)      # |W dM W^-1| <= |W| E |W^-1|
             for V in verts:
-                Mt = S * _mpm(V) * Si
-                left = Mt * Ri[i]
+                left = Wm * _mpm(V) * Wi * Ri[i]
                 for j in succ:
                     rho = _spectral_norm(R[j] * left) + nR[j] * nRi[i] * Ei
                     if rho > worst:

@@ -37,15 +37,16 @@ def register(sub, add_design_args, make_model, out_dir):
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
     p.add_argument("--real", default="double", choices=("double", "float"),
                    help="precision the C is built in (default double)")
-    p.add_argument("--lyapunov", default="switched", choices=("switched", "common"),
-                   help="one Lyapunov matrix per cell of tau, or one for all (default switched)")
+    p.add_argument("--lyapunov", default="auto", choices=("auto", "switched", "common"),
+                   help="one Lyapunov matrix per cell of tau, or one for all (default auto: "
+                        "switched where the gains change with tau)")
     p.add_argument("--cells", type=int, default=8, help="cells of tau (default 8)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
 
     def run(args):
         from ncsgs.codegen.cache import generated_for
-        from ncsgs.simulation.report import progress_bar
+        from ncsgs.progress import progress_bar
 
         from .certificate import Options, certify
         model = make_model(args)
@@ -56,7 +57,7 @@ def register(sub, add_design_args, make_model, out_dir):
             raise UsageError(f"--alpha-grid must be >= 1, got {args.alpha_grid}")
         t0 = time.perf_counter()
         n = args.alpha_grid + max(args.alpha_grid - 1, 0)
-        bar = progress_bar(n)
+        bar = progress_bar(n, desc="ncsgs certify", unit="alpha")
         cert = certify(model, args.controller, (lo, hi), args.alpha_grid,
                        source_dir=generated_for(model), workers=args.workers, progress=bar,
                        opts=Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real))

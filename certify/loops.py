@@ -145,18 +145,32 @@ class PredictionLoop:
         return self.design.split is Split.BUFFERED
 
     # -- rigorous enclosures over cells of tau ---------------------------------
-    def cells(self, a, edges):
-        """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin."""
+    def cells(self, a, edges, max_split=4):
+        """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin.
+
+        Where the enclosure of a tau-dependent gain is not finite (the centred form
+        needs narrow cells), the interval is halved, up to ``max_split`` times; a cell
+        that stays unbounded has no vertices (nothing can be certified over it).
+        """
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         out = []
-        for lo, hi in zip(edges[:-1], edges[1:]):
+        todo = [(lo, hi, 0) for lo, hi in zip(edges[:-1], edges[1:])]
+        while todo:
+            lo, hi, depth = todo.pop(0)
             mid = 0.5 * (lo + hi)
             Phi_c, D0c, D1c, L0, H = self._controller(a, mid)
             if self.time_invariant:
                 parts = [(self.model.delay_input(a, self.T)[0], D0c, D1c, L0)]
             else:
+                gains = self._gain_vertices(a, lo, hi)
+                if any(g is not None and not np.all(np.isfinite(g)) for g in gains):
+                    if depth < max_split:
+                        todo[:0] = [(lo, mid, depth + 1), (mid, hi, depth + 1)]
+                        continue
+                    out.append(Cell(lo, hi, [], np.full((N_STATE, N_STATE), np.inf)))
+                    continue
                 parts = []
-                for Lv in self._gain_vertices(a, lo, hi):
+                for Lv in gains:
                     for G0 in delay_parallelogram(a1, a2, b2, self.T, lo, hi):
                         D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
                         parts.append((G0, *D, L0 if Lv is None else Lv))

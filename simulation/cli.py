@@ -86,11 +86,18 @@ def register(sub, out_dir):
         from ncsgs.symbolic.model import Model
         from ncsgs.symbolic.plants import ce152
 
-        from .report import progress_bar
-        from .robustness import TRACKING_TOLERANCE, format_table, study
+        from ncsgs.certify.certificate import certify
+        from ncsgs.progress import progress_bar
+
+        from .robustness import (TRACKING_TOLERANCE, format_schedules, format_table,
+                                 schedule_study, study)
         t0 = time.perf_counter()
-        bar = progress_bar(None)
-        table = format_table(study(Model(ce152()), Library("ce152"), progress=bar))
+        model, lib = Model(ce152()), Library("ce152")
+        bar = progress_bar(None, desc="ncsgs robustness", unit="run")
+        table = format_table(study(model, lib, progress=bar))
+        cert = certify(model, registry.TV, (0.0, 0.9 * model.spec.T), [0.9], dense=False)
+        cx = cert.counterexample["taus"] if cert.counterexample else None
+        sched = format_schedules(schedule_study(model, lib, cx, progress=bar))
         bar.close()
         out = out_dir(args.out) / "robustness.md"
         out.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
@@ -98,8 +105,13 @@ def register(sub, out_dir):
                        "tolerated when no run touches a stop and on every step the mean |y - r| "
                        f"over the last 40 % of the hold stays below {TRACKING_TOLERANCE} MU. "
                        "Grids are swept upwards and stop at the first failure.\n\n"
-                       + table + f"\n\n({time.perf_counter() - t0:.0f} s)\n")
+                       + table + "\n\n## Delay schedules: i.i.d. and adversarial\n\n"
+                       "The same staircase with the delays of a cyclic-service network (the "
+                       "time-varying controller is told each delay; the NDC buffers it to T):\n\n"
+                       + sched + f"\n\n({time.perf_counter() - t0:.0f} s)\n")
         print(table)
+        print()
+        print(sched)
         print(f"wrote {out}")
         return 0
 

@@ -14,6 +14,8 @@ from pathlib import Path
 from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL
 from ncsgs.symbolic.model import Model
 
+from ncsgs.progress import progress_bar
+
 from .closed_loop import simulate
 from .figures import plot
 from .network import NoDelay
@@ -52,7 +54,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     total = sum(int(round(c.reference.duration / T)) for c in cases)
     total += int(round(staircase().duration / T)) + int(round(ramp().duration / T))
     total += int(round(top_step().duration / T)) * 2
-    bar = progress_bar(total, show_progress)
+    bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
     results = {}
     for c in cases:
@@ -123,12 +125,15 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
                  f"{_fmt(s_ref['settling'], ' s')} |")
     sc = summary(results["fig6_2"])
     lines.append(f"| ncsgs continuous | no | {_fmt(sc['overshoot'], ' %')} | {_fmt(sc['settling'], ' s')} |")
+    from .stability import section
+    stab_lines, stab_figs = section(model, lib, out)
+    figs += [("—", title, png) for title, png in stab_figs]
     lines += ["", "The design asks for 5 % overshoot (ζ = 0.690) and 0.1 s: on small steps every "
               "design reaches it (4.9 %, 0.12 s, `tests/test_runtime.py`). On steps of 0.1 the "
               "nonlinearity adds overshoot that grows towards the coil (the unstable pole grows "
               "from 53 rad/s at α = 0.2 to 86 rad/s at α = 0.9), more with the delay compensation; "
-              "the thesis's 0 % is not reproduced by the method it describes.", "",
-              "## Figures", ""]
+              "the thesis's 0 % is not reproduced by the method it describes.", ""]
+    lines += stab_lines + ["## Figures", ""]
     for fig, title, png in figs:
         lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]
     index = out / "index.md"
@@ -138,32 +143,3 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
 
 def _contact(s):
     return f"{s['contact_time']:.2f} s" if s["hit_stop"] else "none"
-
-
-class _NullBar:
-    def update(self, n=1):
-        pass
-
-    def close(self):
-        pass
-
-    def __call__(self, n=1):
-        self.update(n)
-
-
-def progress_bar(total, enabled=True):
-    if not enabled:
-        return _NullBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return _NullBar()
-    bar = tqdm(total=total, unit="sample", desc="ncsgs report", leave=False, disable=None)
-
-    class _Bar(_NullBar):
-        def update(self, n=1):
-            bar.update(n)
-
-        def close(self):
-            bar.close()
-    return _Bar()

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ncsgs.symbolic.designs import DIGITAL, NDC, TV
+from ncsgs.symbolic.designs import DIGITAL, NDC, TV, Split
 
 from .closed_loop import simulate
 from .faults import Faults
-from .network import NDCBuffer, NoDelay, RandomDelay
+from .network import CyclicSchedule, NDCBuffer, NoDelay, RandomDelay
 from .plant import NonlinearPlant
 from .scenarios import staircase, summary
 
@@ -145,4 +145,67 @@ def format_table(result) -> str:
             return f"{v:g} {unit}{suffix}".replace("  ", " ")
         grid = ", ".join(f"{v:g}" for v in levels)
         lines.append(f"| {name} | {grid} | " + " | ".join(cell(row[c]) for c in names) + " |")
+    return "\n".join(lines)
+
+
+# -- adversarial delay schedules next to i.i.d. delays ---------------------------------
+
+def schedules(T, counterexample=None):
+    """[(name, network)]: i.i.d. delays and periodic schedules a cyclic-service network gives.
+
+    ``counterexample`` (delays of one period) is the sequence ``ncsgs certify`` found.
+    """
+    out = [("i.i.d. uniform in [0, 0.9T]", lambda s: RandomDelay(0.0, 0.9 * T, s)),
+           ("alternating 0 / 0.9T", lambda s: CyclicSchedule((0.0, 0.9 * T))),
+           ("cyclic 0.1T / 0.9T", lambda s: CyclicSchedule((0.1 * T, 0.9 * T))),
+           ("cyclic 0.1T / 0.5T / 0.9T", lambda s: CyclicSchedule((0.1 * T, 0.5 * T, 0.9 * T)))]
+    if counterexample:
+        taus = tuple(counterexample)
+        out.append(("the counterexample of ncsgs certify ("
+                    + ", ".join(f"{t / T:.2g}T" for t in taus) + ")",
+                    lambda s: CyclicSchedule(taus)))
+    return out
+
+
+def network_for(design, inner):
+    """The network ``design`` meets on a link with ``inner``'s delays (None: no such link)."""
+    if design.split is Split.BUFFERED:
+        return NDCBuffer(inner)
+    return inner if design.knows else None
+
+
+def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=None):
+    """{schedule: {controller: (tolerated, worst overshoot %) or 'n/a'}} on the staircase."""
+    T = model.spec.T
+    ref = staircase()
+    out = {}
+    for name, make in schedules(T, counterexample):
+        row = {}
+        for cname, (design, _) in CONTROLLERS.items():
+            if network_for(design, make(0)) is None:
+                row[cname] = "n/a"
+                continue
+            ok, worst = True, 0.0
+            for s in seeds:
+                res = simulate(model, design, ref, ref.duration, network_for(design, make(s)),
+                               library=lib)
+                if progress:
+                    progress(1)
+                ok = ok and tolerated(res)
+                worst = max(worst, summary(res)["overshoot"])
+            row[cname] = (ok, worst)
+        out[name] = row
+    return out
+
+
+def format_schedules(result) -> str:
+    names = list(CONTROLLERS)
+    lines = ["| delay schedule | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for name, row in result.items():
+        def cell(v):
+            if v == "n/a":
+                return "n/a"
+            ok, os_ = v
+            return f"tracks (overshoot {os_:.1f} %)" if ok else "**fails**"
+        lines.append(f"| {name} | " + " | ".join(cell(row[c]) for c in names) + " |")
     return "\n".join(lines)

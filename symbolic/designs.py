@@ -82,6 +82,9 @@ class Design:
         Arguments the step function takes about the network, after y and r.
     law : str
         What the gains mean (one line of the generated header).
+    delays : (float, float) or None
+        The documented range of network delays, in sampling periods, on which
+        ``ncsgs verify`` certifies the design (None: no sampled loop).
     equations : dict
         Thesis equation numbers: model, Tc, To, K, H, poly, obs_poly.
     observer_delay_pole_at_zero : bool
@@ -93,6 +96,7 @@ class Design:
     split: Split | None
     knows: tuple = ()
     law: str = ""
+    delays: tuple | None = None
     equations: dict = field(default_factory=dict)
     observer_delay_pole_at_zero: bool = False
 
@@ -257,17 +261,18 @@ CONTINUOUS = Design(
                    poly="(2.43)", obs_poly="(2.59)"))
 DIGITAL = Design(
     "digital", "Digital design, no delay (chapter 3)", Split.NO_DELAY,
-    law="u = -L [x1, x2, xa],  observer on (Phi, Gamma, C)",
+    law="u = -L [x1, x2, xa],  observer on (Phi, Gamma, C)", delays=(0.0, 0.0),
     equations=dict(model="(3.27)", Tc="(3.28)-(3.35)", To="(3.44)-(3.48)",
                    K="(3.40), (3.61), (6.36)", H="(3.54), (3.65), (6.42)",
                    poly="(3.12)-(3.13)", obs_poly="(3.14)-(3.15)"))
 NDC = Design(
     "ndc", "Time-invariant design with the NDC buffer, tau = T (4.7)", Split.BUFFERED,
-    law="u = -L [x1, x2, u(k-1), xa], observer on [x1, x2, u(k-1)], tau = T",
+    law="u = -L [x1, x2, u(k-1), xa], observer on [x1, x2, u(k-1)], tau = T", delays=(0.0, 1.0),
     equations=dict(model="(4.23), (4.31)-(4.32)", Tc="(4.39)-(4.46)", To="(4.53)-(4.56)",
                    K="(4.50)-(4.51)", H="(4.57)-(4.61)", poly="(4.35)", obs_poly="(4.38)"))
 TV = Design(
     "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
+    delays=(0.0, 0.9),
     observer_delay_pole_at_zero=True,
     law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
         "on [0, T] and H[2] = 0 (ERRATA 4.8.2)",

@@ -138,7 +138,9 @@ def test_cli_simulate_and_report(tmp_path):
     for fig in ("6.2", "6.3", "6.4", "6.6", "6.7", "6.9", "6.12", "6.13", "6.14", "6.15"):
         assert f"### Fig. {fig}" in index
     assert "Table 6.1" in index and "0.11 s" in index and "0.09 s" in index
-    assert len(list((tmp_path / "rep").glob("*.png"))) == 13
+    pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
+    assert len(pngs) == 15 and {"certified_region.png", "counterexample_tv.png"} <= pngs
+    assert "Switching stability" in index and "known failure" in index
     r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "tau_max must be in" in r.stderr

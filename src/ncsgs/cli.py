@@ -76,6 +76,14 @@ def cmd_verify(args):
             print(f"\n{len(unexplained)} disagreement(s) without an ERRATA entry, "
                   f"{len(wrong_erratum)} ERRATA entr(ies) that now agree")
             failed += unexplained + wrong_erratum
+    if not args.no_certify:
+        from ncsgs.certify.certificate import format_verdicts, verify_designs
+        from ncsgs.codegen.cache import generated_for
+        verdicts = verify_designs(model, generated_for(model))
+        print()
+        print(format_verdicts(verdicts))
+        failed += [v for v in verdicts if not v.ok]
+        rows = rows + verdicts
     print(f"\n{len(rows)} checks, {len(failed)} failed, {time.perf_counter() - t0:.1f} s")
     return 1 if failed else 0
 
@@ -113,6 +121,8 @@ def build_parser():
     _add_design_args(p)
     p.add_argument("--thesis", action="store_true",
                    help="also compare with the thesis's printed numbers and formulas")
+    p.add_argument("--no-certify", action="store_true",
+                   help="skip the switching-stability certificates of the generated C")
     p.set_defaults(func=cmd_verify)
     register_codegen(sub, _add_design_args, _model, _out_dir)
     register_certify(sub, _add_design_args, _model, _out_dir)

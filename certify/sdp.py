@@ -1,0 +1,132 @@
+"""A small semidefinite-programming front end on Clarabel.
+
+    sdp = SDP()
+    P = sdp.symmetric(4)                     # a symmetric matrix variable
+    sdp.lmi(lambda x: P(x) - np.eye(4), [P])  # P >= I
+    x = sdp.solve()                          # the variables, or None if infeasible
+    P(x)                                     # the matrix
+
+An LMI is any function of the variable vector that is affine and returns a
+symmetric matrix; its coefficients are found by evaluating it at zero and at
+the unit vectors of the variables it names.  Building a few hundred LMIs this
+way takes a fraction of a second where a modelling layer spends seconds
+compiling, which is what the certificates of many alphas and cells need.
+Clarabel's PSD cone takes the upper triangle by columns with sqrt(2) on the
+off-diagonal entries (``svec``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sps
+
+from ncsgs.errors import SolverError
+
+SQRT2 = np.sqrt(2.0)
+
+
+def svec_index(n):
+    """(rows, cols, weights) of svec: upper triangle by columns, sqrt(2) off the diagonal."""
+    rows, cols, w = [], [], []
+    for j in range(n):
+        for i in range(j + 1):
+            rows.append(i)
+            cols.append(j)
+            w.append(1.0 if i == j else SQRT2)
+    return np.array(rows), np.array(cols), np.array(w)
+
+
+class Variable:
+    """A block of the variable vector: ``idx`` its entries; calling it builds the value."""
+
+    def __init__(self, idx, build):
+        self.idx, self._build = idx, build
+
+    def __call__(self, x):
+        return self._build(np.asarray(x)[self.idx])
+
+
+class SDP:
+    """Feasibility (or a linear objective) subject to LMIs, solved by Clarabel."""
+
+    def __init__(self):
+        self.n = 0
+        self._rows, self._cols, self._vals, self._b, self._cones = [], [], [], [], []
+        self._m = 0
+        self.c = None
+
+    # -- variables -------------------------------------------------------------
+    def _new(self, k):
+        idx = np.arange(self.n, self.n + k)
+        self.n += k
+        return idx
+
+    def symmetric(self, n) -> Variable:
+        """An n x n symmetric matrix (n (n + 1) / 2 unknowns)."""
+        r, c, _ = svec_index(n)
+        idx = self._new(len(r))
+
+        def build(v):
+            M = np.zeros((n, n))
+            M[r, c] = v
+            M[c, r] = v
+            return M
+        return Variable(idx, build)
+
+    def matrix(self, m, n) -> Variable:
+        """An m x n matrix (m n unknowns)."""
+        idx = self._new(m * n)
+        return Variable(idx, lambda v: v.reshape(m, n))
+
+    def scalar(self) -> Variable:
+        idx = self._new(1)
+        return Variable(idx, lambda v: float(v[0]))
+
+    # -- constraints -------------------------------------------------------------
+    def lmi(self, F, uses):
+        """F(x) >= 0 for an affine, symmetric-valued F of the variables in ``uses``."""
+        idx = np.concatenate([v.idx for v in uses])
+        x = np.zeros(self.n)
+        F0 = np.asarray(F(x), float)
+        k = F0.shape[0]
+        r, c, w = svec_index(k)
+        self._b.append(F0[r, c] * w)
+        for i in idx:
+            x[i] = 1.0
+            Fi = np.asarray(F(x), float) - F0
+            x[i] = 0.0
+            col = Fi[r, c] * w
+            nz = np.nonzero(col)[0]
+            self._rows.append(self._m + nz)
+            self._cols.append(np.full(len(nz), i))
+            self._vals.append(-col[nz])                  # A x + s = b, s in the cone
+        self._cones.append(k)
+        self._m += len(r)
+
+    def minimize(self, c: dict):
+        """Objective sum of coefficient * variable entry ({Variable: array of coefficients})."""
+        self.c = c
+
+    # -- solving ---------------------------------------------------------------
+    def solve(self, tol=1e-9):
+        """The variable vector at the solution, or None (infeasible or failed)."""
+        try:
+            import clarabel
+        except ImportError:
+            raise SolverError("the SDP solver Clarabel is not installed (pip install clarabel)") from None
+        A = sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
+                            np.concatenate(self._cols))), shape=(self._m, self.n))
+        q = np.zeros(self.n)
+        if self.c:
+            for v, coef in self.c.items():
+                q[v.idx] += coef
+        st = clarabel.DefaultSettings()
+        st.verbose = False
+        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+        solver = clarabel.DefaultSolver(sps.csc_matrix((self.n, self.n)), q, A,
+                                        np.concatenate(self._b),
+                                        [clarabel.PSDTriangleConeT(k) for k in self._cones], st)
+        res = solver.solve()
+        if str(res.status) not in ("Solved", "AlmostSolved"):
+            return None
+        return np.array(res.x)

@@ -1,0 +1,102 @@
+"""The report's switching-stability section: certified regions and counterexamples on the plant.
+
+``section(model, library, out)`` certifies every design on its documented
+delay range (``ncsgs certify``), maps each design's certified region (alpha
+against the largest delay tau_max of the range [0, tau_max]), simulates the
+worst periodic delay sequence found on the nonlinear plant, and returns the
+Markdown lines and the figures it wrote.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ncsgs.certify.certificate import CERTIFIED, OPEN, REFUTED, format_verdicts, region, verify_designs
+from ncsgs.symbolic import designs as registry
+
+from .closed_loop import simulate
+from .figures import new_figure, plot
+from .network import CyclicSchedule
+from .scenarios import staircase, summary
+
+#: the report's grid of the certified regions
+REGION_ALPHAS = np.linspace(0.0, 1.0, 6)
+REGION_FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
+
+
+def region_figure(regions, path):
+    """One panel per design: certified (green), refuted (red), open (grey) over (alpha, tau_max)."""
+    from matplotlib.colors import ListedColormap
+    fig = new_figure(figsize=(3.2 * len(regions), 3.4))
+    axes = np.atleast_1d(fig.subplots(1, len(regions), sharey=True))
+    cmap = ListedColormap(["#d62728", "#bbbbbb", "#2ca02c"])
+    for ax, (name, (alphas, fractions, states)) in zip(axes, regions.items()):
+        ax.pcolormesh(_edges(alphas), _edges(fractions), states.T, cmap=cmap, vmin=REFUTED,
+                      vmax=CERTIFIED, shading="flat")
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("alpha")
+    axes[0].set_ylabel("tau_max / T  (delays in [0, tau_max])")
+    fig.suptitle("Certified for every delay sequence (green), a growing periodic sequence found "
+                 "(red), neither (grey)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _edges(centres):
+    c = np.asarray(centres, float)
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.r_[c[0] - (mid[0] - c[0]), mid, c[-1] + (c[-1] - mid[-1])]
+
+
+def section(model, library, out, source_dir=None, progress=None):
+    """(Markdown lines, [(title, png)]) of the switching-stability section."""
+    T = model.spec.T
+    verdicts = verify_designs(model, source_dir, alpha_grid=11, progress=progress)
+    regions = {}
+    for d in registry.REGISTRY:
+        if d.has_step:
+            regions[d.name] = (REGION_ALPHAS, REGION_FRACTIONS,
+                               region(model, d, REGION_ALPHAS, REGION_FRACTIONS, source_dir,
+                                      progress=progress))
+    figs = [("Certified regions of the shipped designs",
+             region_figure(regions, out / "certified_region.png").name)]
+    lines = ["## Switching stability: every delay sequence, not each frozen delay", "",
+             "Pole placement for each frozen delay says nothing about a loop whose delay changes "
+             "every sample. `ncsgs certify` proves a decay rate for every delay sequence in a "
+             "range (a switched quadratic Lyapunov function over rigorous enclosures of the "
+             "delay-dependent matrices, re-checked in 34-digit arithmetic) or finds a periodic "
+             "sequence that makes the loop grow.", "", "```text", format_verdicts(verdicts), "```", ""]
+    lines += ["Certified regions (α on 6 points, delays [0, τ_max]):", "",
+              "| design | " + " | ".join(f"τ_max = {f:g} T" for f in REGION_FRACTIONS) + " |",
+              "|---|" + "---|" * len(REGION_FRACTIONS)]
+    mark = {CERTIFIED: "certified", REFUTED: "refuted", OPEN: "open"}
+    for name, (_, _, st) in regions.items():
+        cells = []
+        for j in range(len(REGION_FRACTIONS)):
+            col = st[:, j]
+            kinds = sorted({mark[int(v)] for v in col})
+            cells.append(kinds[0] if len(kinds) == 1 else
+                         ", ".join(f"{k} {np.sum(col == v)}/{len(col)}" for v, k in mark.items() if k in kinds))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for v in verdicts:
+        cx = v.certificate.counterexample
+        if cx is None:
+            continue
+        taus = tuple(cx["taus"])
+        ref = staircase()
+        res = simulate(model, v.design, ref, ref.duration, CyclicSchedule(taus), library=library)
+        s = summary(res)
+        png = out / f"counterexample_{v.design}.png"
+        schedule = ", ".join(f"{t * 1e3:.3g}" for t in taus)
+        plot([res], f"{v.design}: the counterexample of ncsgs certify, delays [{schedule}] ms "
+                    f"repeated (growth {cx['growth']:.3f} per sample at alpha = {cx['alpha']:g})",
+             png, model.plant.units)
+        figs.append((f"{v.design} under its counterexample schedule", png.name))
+        lines += [f"The counterexample of `{v.design}` — the delays [{schedule}] ms in turn, "
+                  f"{cx['growth']:.3f} growth per sample of the linearised loop at α = "
+                  f"{cx['alpha']:g} — on the nonlinear plant: "
+                  + ("it diverges (" + ("hits a stop" if s["hit_stop"] else "loses track") + ")."
+                     if s["diverged"] else f"overshoot {s['overshoot']:.1f} %."), ""]
+    return lines, figs

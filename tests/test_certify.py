@@ -1,0 +1,153 @@
+"""Switching stability: certificates, counterexamples, and the checks behind them."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ncsgs.certify import check, search
+from ncsgs.certify.certificate import Options, certify, certify_alpha, loop_for, verify_designs
+from ncsgs.certify.enclosure import delay_parallelogram
+from ncsgs.certify.known import KNOWN_FAILURES
+from ncsgs.runtime import Library
+from ncsgs.symbolic.designs import DIGITAL, NDC, TV
+
+T = 0.01
+NCSGS = str(Path(sys.executable).with_name("ncsgs"))
+
+
+@pytest.fixture(scope="module")
+def lib():
+    return Library("ce152")
+
+
+def test_enclosure_contains_the_delay_curve(ce152_model, pendulum_model):
+    """Every Gd0(tau) of a cell is a convex combination of the parallelogram's vertices."""
+    rng = np.random.default_rng(4)
+    for m in (ce152_model, pendulum_model):
+        lo_a, hi_a = m.plant.alpha_range
+        for _ in range(12):
+            a = rng.uniform(lo_a, hi_a)
+            ta = rng.uniform(0, 0.95 * T)
+            tb = min(T, ta + rng.uniform(0, T / 8))
+            a1, a2, b2, _ = (float(v) for v in m.linearisation(a))
+            V = delay_parallelogram(a1, a2, b2, T, ta, tb)
+            basis = np.column_stack([V[2] - V[0], V[1] - V[0]])
+            G = np.array([m.delay_input(a, t)[0] for t in np.linspace(ta, tb, 101)])
+            c = np.linalg.solve(basis, (G - V[0]).T)
+            assert c.min() >= 0 and c.max() <= 1, (a, ta, tb)
+
+
+def test_known_answers_both_ways(ce152_model, lib):
+    """ndc certified on [0, T]; the thesis's tv not on [0, 0.9T]; uncompensated digital not
+    on [0.2T, 0.9T] (alpha 0.1, 0.5, 0.9)."""
+    alphas = [0.1, 0.5, 0.9]
+    ndc = certify(ce152_model, NDC, (0, T), alphas, dense=False, workers=1)
+    assert ndc.certified and max(r.rho_upper for r in ndc.results) < 0.69
+    tv = certify(ce152_model, TV, (0, 0.9 * T), alphas, dense=False, workers=1)
+    assert not tv.certified and tv.counterexample["growth"] > 1.4
+    assert all(r.rho_upper is None and r.rho_lower > 1.34 for r in tv.results)
+    assert sorted(tv.counterexample["taus"]) == pytest.approx([0.0, 0.9 * T])
+    dig = certify(ce152_model, DIGITAL, (0.2 * T, 0.9 * T), alphas, dense=False, workers=1)
+    assert not dig.certified and dig.counterexample["growth"] > 1.0
+
+
+@pytest.mark.slow
+def test_tv_counterexample_breaks_the_nonlinear_plant_too(ce152_model, lib):
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import CyclicSchedule
+    from ncsgs.simulation.scenarios import staircase, summary
+    cert = certify(ce152_model, TV, (0, 0.9 * T), [0.9], dense=False, workers=1)
+    taus = tuple(cert.counterexample["taus"])
+    ref = staircase()
+    res = simulate(ce152_model, TV, ref, ref.duration, CyclicSchedule(taus), library=lib)
+    assert summary(res)["diverged"]
+
+
+@pytest.mark.parametrize("design,tau", [(NDC, (0, T)), (DIGITAL, (0, 0.05 * T)),
+                                        (TV, (0.45 * T, 0.47 * T))], ids=lambda v: str(v)[:12])
+def test_certificate_never_contradicts_brute_force(ce152_model, lib, design, tau):
+    """Every periodic product on a grid grows by at most the certified rate."""
+    loop = loop_for(ce152_model, lib, design)
+    r = certify_alpha(loop, 0.6, tau, Options(lyapunov="common"))
+    assert r.rho_upper is not None and r.rho_upper < 1
+    grid = np.linspace(*tau, 7)
+    mats = [loop.matrix(0.6, t) for t in grid]
+    brute = search.exhaustive(mats, list(grid), 3)
+    assert brute.growth <= r.rho_upper
+    assert r.rho_lower <= r.rho_upper
+
+
+def test_planted_lyapunov_matrices_are_rejected(ce152_model, lib):
+    """The a-posteriori check does not trust a P: the identity, a non-definite matrix, or a
+    solver answer nudged off the LMIs prove nothing (or less)."""
+    loop = loop_for(ce152_model, lib, TV)
+    cells = loop.cells(0.5, np.linspace(0.45 * T, 0.47 * T, 3))
+    verts, E = [c.vertices for c in cells], [c.rounding for c in cells]
+    eye = np.eye(7)
+    assert check.proved([eye, eye], verts, E) > 1.0            # |M| is not a decay rate
+    bad = eye.copy()
+    bad[0, 0] = -1.0
+    assert check.proved([bad, bad], verts, E) == float("inf")
+    r = certify_alpha(loop, 0.5, (0.45 * T, 0.47 * T), Options(lyapunov="common"))
+    assert r.rho_upper < 0.7
+    from ncsgs.certify.certificate import _lyapunov, _scale
+    sol, W = next(_lyapunov(cells, _scale(ce152_model, 0.5, loop._controller(0.5, 0.46 * T)[3]),
+                            "common", r.rho_lower))
+    good = check.proved(sol.P, verts, E, W)
+    planted = [p + 0.5 * np.outer(np.eye(7)[0], np.eye(7)[0]) * np.max(p) for p in sol.P]
+    assert good < 1.0 and check.proved(planted, verts, E, W) > good
+
+
+def test_verify_records_the_thesis_tv_as_a_known_failure(ce152_model):
+    """verify certifies digital and ndc, and the recorded failure of tv still fails as
+    recorded: if tv ever certifies, or its counterexample stops growing, this fails until
+    certify/known.py changes."""
+    rows = {r.design: r for r in verify_designs(ce152_model, alpha_grid=5, workers=1)}
+    assert rows["digital"].ok and rows["ndc"].ok and rows["digital"].known_failure is None
+    tv = rows["tv"]
+    assert tv.known_failure is KNOWN_FAILURES["tv"] and tv.ok
+    assert not tv.certificate.certified
+    assert tv.certificate.counterexample["growth"] >= KNOWN_FAILURES["tv"]["growth_at_least"]
+    assert min(r.rho_lower for r in tv.certificate.results) >= KNOWN_FAILURES["tv"]["growth_at_least"]
+
+
+def test_cli_exit_codes_and_json(tmp_path):
+    out = tmp_path / "c.json"
+    r = subprocess.run([NCSGS, "certify", "--controller", "ndc", "--tau", "0:T", "--alpha-grid",
+                        "3", "--json", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert set(data) >= {"controller", "tau", "alpha", "rho_frozen", "rho_upper", "rho_lower",
+                         "certified", "counterexample"}
+    assert data["certified"] is True and data["counterexample"] is None and data["tau"] == [0, T]
+    assert all(0.67 < v < 0.69 for v in data["rho_upper"])
+    r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--tau", "0:0.9T", "--alpha-grid",
+                        "2", "--json", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1 and "NOT stable" in r.stdout
+    data = json.loads(out.read_text())
+    assert data["certified"] is False and data["counterexample"]["growth"] > 1.3
+    assert all(v is None for v in data["rho_upper"])
+    for args, msg in ((["--tau", "0.5T:0.2T"], "tau must satisfy 0 <= MIN <= MAX"),
+                      (["--tau", "nope"], "--tau must be MIN:MAX"),
+                      (["--tau", "0:2T"], "tau must satisfy")):
+        r = subprocess.run([NCSGS, "certify", "--controller", "ndc", *args], capture_output=True,
+                           text=True)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
+    """i.i.d. delays are tracked by the thesis's tv; the periodic schedules of a cyclic-service
+    network are not; the NDC buffer tracks them all."""
+    from ncsgs.simulation.robustness import schedule_study
+    rows = schedule_study(ce152_model, lib, (0.0, 0.9 * T), seeds=(1,))
+    tv, ndc = "time-varying (known delay <= 0.9T)", "NDC (random delay <= T)"
+    assert rows["i.i.d. uniform in [0, 0.9T]"][tv][0]
+    for name, row in rows.items():
+        assert row[ndc][0], name
+        if not name.startswith("i.i.d."):
+            assert not row[tv][0], name
