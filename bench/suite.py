@@ -37,15 +37,20 @@ DESIGNS = tuple(d.name for d in sorted((d for d in registry.REGISTRY if d.has_st
 HEADLINE = registry.TV.name
 
 
-def _sources():
+def poles_model():
+    """CE152 with the thesis's pole-placement tv (``--synthesis poles``), for comparison."""
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    from ncsgs.symbolic.spec import DesignSpec
+    return Model(ce152(), DesignSpec(synthesis="poles"))
+
+
+def build_loop(out: Path, real: str, gen: Path | None = None) -> Path:
+    """The step loop on the generated C in ``gen`` (default: the shipped ``generated/``)."""
     from ncsgs.runtime import generated_dir
-    gen = generated_dir()
-    return gen, gen / "ncsgs_ce152.c"
-
-
-def build_loop(out: Path, real: str) -> Path:
-    gen, c_file = _sources()
-    exe = out / f"step_loop_{real}"
+    gen = Path(gen) if gen is not None else generated_dir()
+    c_file = gen / "ncsgs_ce152.c"
+    exe = out / f"step_loop_{real}_{gen.name}"
     subprocess.run(["gcc", "-std=c99", "-O2", f"-DNCSGS_REAL={real}", f"-I{gen}",
                     str(HERE / "step_loop.c"), str(c_file), "-lm", "-o", str(exe)], check=True,
                    capture_output=True, text=True)
@@ -96,10 +101,11 @@ int main(int argc, char **argv) {
 
 
 def floor_ops(model) -> dict:
-    """Arithmetic the tv closed form needs per step when only tau changed.
+    """Arithmetic one time-varying step needs when only tau changed.
 
     Counted after CSE: the tau-dependent part of Gd0, Gd1 (closed-form ZOH
-    integral) plus the tv gain kernel; transcendental calls: e^(-lambda tau)
+    integral) plus, for closed-form gains, the tv gain kernel (tabulated gains
+    cost a row pick, no arithmetic); transcendental calls: e^(-lambda tau)
     and one expm1 for each of cosh/sinh(psi tau) and cosh/sinh(psi (T - tau)).
     """
     import sympy as sp
@@ -120,10 +126,10 @@ def floor_ops(model) -> dict:
     Pr, D0 = phigam(Er, *chs(em2))
     Pt, Gt = phigam(Et, *chs(em1))
     D1 = [Pr[0] * Gt[0] + Pr[1] * Gt[1], Pr[2] * Gt[0] + Pr[3] * Gt[1]]
-    kern = gain_assignments(model, registry.TV)
+    kern = [] if registry.TV.tabulated(model.spec) else gain_assignments(model, registry.TV)
     sub = {sp.Symbol("D0[0]"): D0[0], sp.Symbol("D0[1]"): D0[1], sp.Symbol("D1[0]"): D1[0],
            sp.Symbol("D1[1]"): D1[1]}
-    exprs = [e.subs(sub) for t, e in kern if t.startswith("K")]      # H depends on alpha only
+    exprs = [e.subs(sub) for t, e in kern if t.startswith("K")] + D0 + D1   # H: alpha only
     reps, red = sp.cse(exprs, order="canonical")
     slow = {sp.Symbol(s) for s in ("P[0]", "P[1]", "P[2]", "P[3]", "c1")} | {lam, q, r, a2, b2, E_T}
     tau_ops = 0
@@ -289,20 +295,27 @@ def casadi_step_ns(model, n=5000):
 # -- generation, simulation ------------------------------------------------------------
 
 def generation_seconds(plant: str) -> dict:
-    """derive + verify + generate from scratch in a fresh interpreter."""
+    """derive + verify + synthesis + generate from scratch: a fresh interpreter and an empty
+    cache (the switched synthesis' SDPs run, on every core)."""
     code = (f"import time; t0 = time.perf_counter()\n"
             f"from ncsgs.symbolic.model import Model\nfrom ncsgs.symbolic.plants import get_plant\n"
             f"from ncsgs.symbolic import verify\nfrom ncsgs.symbolic.derive import derivation\n"
+            f"from ncsgs.symbolic.designs import REGISTRY\n"
+            f"from ncsgs.certify.synthesis import tables\n"
             f"from ncsgs.codegen.generate import generate\n"
             f"m = Model(get_plant('{plant}')); t1 = time.perf_counter()\n"
             f"derivation(m); t2 = time.perf_counter()\n"
             f"assert all(r.ok for r in verify.run(m)); t3 = time.perf_counter()\n"
-            f"generate(m); t4 = time.perf_counter()\n"
-            f"print(t1 - t0, t2 - t1, t3 - t2, t4 - t3)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    setup, derive, verify_, gen = map(float, out.stdout.split())
-    return {"import+model": setup, "derive": derive, "verify": verify_, "generate": gen,
-            "total": setup + derive + verify_ + gen}
+            f"[tables(m, d.synthesis(m.spec)) for d in REGISTRY if d.tabulated(m.spec)]\n"
+            f"t4 = time.perf_counter()\n"
+            f"generate(m); t5 = time.perf_counter()\n"
+            f"print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)")
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, env={**os.environ, "NCSGS_CACHE": cache})
+    setup, derive, verify_, synth, gen = map(float, out.stdout.split())
+    return {"import+model": setup, "derive": derive, "verify": verify_, "synthesis": synth,
+            "generate": gen, "total": setup + derive + verify_ + synth + gen}
 
 
 #: per-process model, library and plant of the batch workers (built on first use)
@@ -430,12 +443,19 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     res = {"machine": machine()}
+    from ncsgs.codegen.cache import generated_for
+    poles_dir = generated_for(poles_model())
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         exes = {real: build_loop(d, real) for real in ("double", "float")}
         res["c"] = {real: {des: {"ns": c_loop_ns(exes[real], des, 200_000 if quick else 1_000_000),
                                  "instructions": callgrind_instructions(exes[real], des, 5000 if quick else 20000)}
                            for des in DESIGNS} for real in ("double", "float")}
+        poles = {real: build_loop(d, real, poles_dir) for real in ("double", "float")}
+        res["c_poles"] = {real: {"ns": c_loop_ns(poles[real], HEADLINE, 200_000 if quick else 1_000_000),
+                                 "instructions": callgrind_instructions(poles[real], HEADLINE,
+                                                                        5000 if quick else 20000)}
+                          for real in ("double", "float")}
         log("C loop done")
         if quick:
             return res
@@ -446,15 +466,16 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     res["controller_api_ns"] = {des: controller_api_ns(lib, des) for des in DESIGNS}
     res["reference_ns"] = {des: reference_step_ns(ref, des) for des in DESIGNS}
     res["naive_tv_ns"] = naive_tv_step_ns()
-    res["casadi_tv_ns"], f = casadi_step_ns(model)
+    res["casadi_tv_ns"], f = casadi_step_ns(poles_model())
     L_ca = np.array(f(0.35, 0.004)[0]).ravel()
-    L_c = lib.gains(registry.TV, 0.35, 0.004)[0]
+    L_c = Library("ce152", source_dir=poles_dir).gains(registry.TV, 0.35, 0.004)[0]
     res["casadi_check_rel"] = float(np.max(np.abs(L_ca - L_c) / np.abs(L_c)))
     log("Python-side alternatives done")
-    fl = floor_ops(model)
-    res["floor"] = fl
-    res["floor"]["instructions"] = fl["flops"] + sum(res["libm"][k] * v
-                                                   for k, v in fl["transcendental"].items())
+    for key, m in (("floor", model), ("floor_poles", poles_model())):
+        fl = floor_ops(m)
+        fl["instructions"] = fl["flops"] + sum(res["libm"][k] * v
+                                               for k, v in fl["transcendental"].items())
+        res[key] = fl
     res["generation"] = {p: generation_seconds(p) for p in ("ce152", "pendulum")}
     log("generation timing done")
     res["sim"] = {s: sim_throughput(s) for s in (40, 20)}
@@ -511,27 +532,41 @@ def format_markdown(r) -> str:
               "| design | double | float |", "|---|---|---|"]
     for d in DESIGNS:
         lines.append(f"| step_{d} | {c['double'][d]['instructions']:.0f} | {c['float'][d]['instructions']:.0f} |")
-    fl = r["floor"]
+    cp_ = r["c_poles"]
+    lines.append(f"| step_{HEADLINE} of the thesis's pole placement (`--synthesis poles`) | "
+                 f"{cp_['double']['instructions']:.0f} | {cp_['float']['instructions']:.0f} |")
+    fl, fp = r["floor"], r["floor_poles"]
     lines += ["", "## Distance to the arithmetic floor", "",
-              f"When only τ changes (α cached in the controller), one time-varying step needs "
-              f"{fl['flops']} arithmetic operations after CSE ({fl['gain_and_delay_flops']} for the "
-              f"τ-dependent part of Γd0, Γd1 and of the gain kernel, {fl['update_flops']} for the law, "
-              f"the integral action and the observer update) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
+              f"When only τ changes (α cached in the controller), the thesis's time-varying step "
+              f"(`--synthesis poles`) needs {fp['flops']} arithmetic operations after CSE "
+              f"({fp['gain_and_delay_flops']} for the τ-dependent part of Γd0, Γd1 and of the gain "
+              f"kernel, {fp['update_flops']} for the law, the integral action and the observer "
+              f"update) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
               f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
-              f"about {fl['instructions']:.0f} instructions. The generated step_tv executes "
-              f"{tv['instructions']:.0f}: {tv['instructions'] / fl['instructions']:.2f}× the floor. "
+              f"about {fp['instructions']:.0f} instructions. Its generated step executes "
+              f"{cp_['double']['instructions']:.0f}: "
+              f"{cp_['double']['instructions'] / fp['instructions']:.2f}× the floor. "
               "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < 0.01, "
               "11 terms in double), the argument checks, the saturation and the final check that "
               "nothing non-finite leaves the step, and the gain kernel's loads and stores (about "
-              "1.7 instructions per arithmetic operation at -O2). Everything that depends on α only (linearisation, √q, "
-              "e^(−λT), Φ, Γ, the digital/NDC gains, the time-varying observer gain and the "
-              "α-only part of its state-feedback kernel) is computed once per operating point and "
-              "cached in the controller struct.", "",
+              "1.7 instructions per arithmetic operation at -O2). Everything that depends on α only "
+              "(linearisation, √q, e^(−λT), Φ, Γ, the digital/NDC gains, the time-varying observer "
+              "gain, the α-only part of the state-feedback kernel or the α-row of the gain tables) "
+              "is computed once per operating point and cached in the controller struct. The "
+              f"shipped (certified) step_tv picks its gains from a table: {fl['flops']} operations "
+              f"({fl['gain_and_delay_flops']} for Γd0, Γd1), a floor of about "
+              f"{fl['instructions']:.0f} instructions; it executes {tv['instructions']:.0f} "
+              f"({tv['instructions'] / fl['instructions']:.2f}× its floor: the fixed costs above "
+              "weigh more on less arithmetic).", "",
               "## Targets", "", "| target | measured | met |", "|---|---|---|"]
     tgt = [("generated step_tv ≤ 300 ns (x86-64, -O2, double)", f"{tv['ns']:.0f} ns", tv["ns"] <= 300),
            ("generated step_tv ≤ 2000 instructions", f"{tv['instructions']:.0f}", tv["instructions"] <= 2000),
-           ("within 2× of the arithmetic floor", f"{tv['instructions'] / fl['instructions']:.2f}×",
-            tv["instructions"] <= 2 * fl["instructions"]),
+           ("certified step_tv no dearer than the thesis's",
+            f"{tv['instructions']:.0f} vs {cp_['double']['instructions']:.0f}",
+            tv["instructions"] <= cp_["double"]["instructions"]),
+           ("the closed-form kernel (thesis step_tv) within 2× of its arithmetic floor",
+            f"{cp_['double']['instructions'] / fp['instructions']:.2f}×",
+            cp_["double"]["instructions"] <= 2 * fp["instructions"]),
            ("≥ 1000× faster than (d), per step", f"{r['naive_tv_ns'] / tv['ns']:.0f}×",
             r["naive_tv_ns"] >= 1000 * tv["ns"]),
            ("simulation cost dominated by the plant, not the controller call",
@@ -545,11 +580,13 @@ def format_markdown(r) -> str:
             max(v["wall_s"] for v in r["certify"].values()) < 60)]
     lines += [f"| {a} | {b} | {'yes' if ok else 'NO'} |" for a, b, ok in tgt]
     g = r["generation"]
-    lines += ["", "## Derive, verify, generate from scratch (fresh interpreter)", "",
-              "| plant | import + model | derive | verify | generate | total |", "|---|---|---|---|---|---|"]
+    lines += ["", "## Derive, verify, synthesise, generate from scratch (fresh interpreter, "
+              "empty cache)", "",
+              "| plant | import + model | derive | verify | switched synthesis (SDPs) | generate | "
+              "total |", "|---|---|---|---|---|---|---|"]
     for p, v in g.items():
         lines.append(f"| {p} | {v['import+model']:.1f} s | {v['derive']:.1f} s | {v['verify']:.1f} s | "
-                     f"{v['generate']:.1f} s | {v['total']:.1f} s |")
+                     f"{v['synthesis']:.1f} s | {v['generate']:.1f} s | {v['total']:.1f} s |")
     lines += ["", "## Certificates (`ncsgs certify`, 21 α and their 20 midpoints, "
               f"{m['cores']} cores)", "",
               "| design | delays [s] | wall time | certified | max ρ upper | max ρ lower |",

@@ -239,7 +239,7 @@ def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     if rho_lower >= 1.0:
         return AlphaResult(a, rho_frozen, rho_lower, None, worst)
     n_cells = 1 if loop.time_invariant or hi == lo else opts.cells
-    cells = loop.cells(a, np.linspace(lo, hi, n_cells + 1), opts.max_split)
+    cells = loop.cells(a, loop.cell_edges(lo, hi, n_cells), opts.max_split)
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
         return AlphaResult(a, rho_frozen, rho_lower, None, worst)
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
@@ -338,7 +338,8 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
                 results.append(r)
                 if progress:
                     progress(1)
-    return Certificate(design.name, "poles", (lo, hi), results[:len(alphas)], results[len(alphas):])
+    return Certificate(design.name, design.synthesis(model.spec).name, (lo, hi),
+                       results[:len(alphas)], results[len(alphas):])
 
 
 __all__ = ["certify", "certify_alpha", "Certificate", "AlphaResult", "Options", "loop_for"]
@@ -361,11 +362,15 @@ class DesignVerdict:
         return not self.certificate.certified and self.certificate.counterexample is not None
 
 
-def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress=None) -> list:
-    """Certify every design with a sampled loop on its documented range (``Design.delays``)."""
+def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress=None,
+                   designs=None) -> list:
+    """Certify every design with a sampled loop on its documented range (``Design.delays``).
+
+    ``designs`` restricts the check (default: the whole registry).
+    """
     from .known import KNOWN_FAILURES
     rows = []
-    for d in registry.REGISTRY:
+    for d in designs or registry.REGISTRY:
         if d.delays is None or not d.has_step:
             continue
         tau = (d.delays[0] * model.spec.T, d.delays[1] * model.spec.T)
@@ -390,7 +395,9 @@ def format_verdicts(rows) -> str:
                 "FAIL: the recorded failure no longer fails; update certify/known.py"
         else:
             res = "certified" if r.ok else "FAIL: not certified"
-        body.append((r.design, f"[{r.tau[0]:g}, {r.tau[1]:g}]", up, f"{low:.4f}", res))
+        name = r.design if len(registry.get(r.design).syntheses) < 2 else \
+            f"{r.design} ({c.synthesis})"
+        body.append((name, f"[{r.tau[0]:g}, {r.tau[1]:g}]", up, f"{low:.4f}", res))
     w = [max(len(h), *(len(b[i]) for b in body)) for i, h in enumerate(head)]
     out = ["Switching stability of the generated C on each design's documented delay range "
            "(every delay sequence; ncsgs certify):",

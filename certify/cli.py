@@ -28,8 +28,6 @@ def register(sub, add_design_args, make_model, out_dir):
                                        "that breaks the loop")
     p.add_argument("--controller", required=True, choices=registry.names(step_only=True),
                    help="the design whose generated C is certified")
-    p.add_argument("--synthesis", default="poles", choices=("poles",),
-                   help="how its gains were made (poles: the thesis's frozen-delay pole placement)")
     p.add_argument("--tau", required=True, metavar="MIN:MAX",
                    help="delay range of the network, seconds or in T (e.g. 0:0.9T)")
     add_design_args(p)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .sdp import SDP
+from .sdp import SDP, T, bmat
 
 #: condition-number bound of every Lyapunov matrix: I <= P_i <= KAPPA I
 KAPPA = 1e8
@@ -58,7 +58,7 @@ def feasible(cells, rho, lyapunov="switched"):
                 def F(x, Pi=P[i], Pj=P[j], M=M):
                     Pjx = Pj(x)
                     PM = Pjx @ M
-                    return np.block([[r2 * Pi(x), PM.T], [PM, Pjx]])
+                    return bmat([[r2 * Pi(x), T(PM)], [PM, Pjx]])
                 sdp.lmi(F, [P[i]] if P[i] is P[j] else [P[i], P[j]])
     x = sdp.solve()
     if x is None:

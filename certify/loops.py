@@ -34,9 +34,14 @@ from ncsgs.symbolic.designs import Design, Split
 from .enclosure import Dual, centred, delay_parallelogram, delay_slope_box
 
 N_STATE = 7
-#: relative error of the C's design functions (tests/test_runtime.py: 1e-12 double;
-#: float measured 2.3e-6 normwise over random (alpha, tau), bound 1e-5)
-C_ROUNDING = {"double": 1e-12, "float": 1e-5}
+#: error bounds of the C's design functions, relative (Phi, H, closed-form gains) or relative
+#: to |Gamma| (Gd0, Gd1): tests/test_runtime.py holds double to 1e-12; the float build measured
+#: 4e-7 (Phi), 1.2e-6 (Gd0, Gd1 / |Gamma|), 3.6e-7 (the observer gain), 2.3e-6 (the thesis's
+#: tv gains) over 2000 random (alpha, tau); the float bounds here are 2.5x those.
+C_ROUNDING = {"double": {"phi": 1e-12, "gamma": 1e-12, "h": 1e-12, "gains": 1e-12},
+              "float": {"phi": 1e-6, "gamma": 3e-6, "h": 1e-6, "gains": 6e-6}}
+#: unit roundoff of the step's own arithmetic, times the longest sum of products (8 terms)
+ARITHMETIC = {"double": 8 * 2.0 ** -53, "float": 8 * 2.0 ** -24}
 #: relative error of the plant's closed forms in float64 (symbolic.verify: < 1e-13)
 PLANT_ROUNDING = 1e-13
 
@@ -104,7 +109,21 @@ class PredictionLoop:
         self.model, self.backend, self.design = model, backend, design
         self.T = model.spec.T
         self.eps = C_ROUNDING[real]
+        self.arith = ARITHMETIC[real]
         self._sym = None
+        # gains from tables: constant on each cell of tau; the C picks the cell by
+        # (int)(tau CELLS / T), which rounding can move across an edge by a few ulps
+        self.tabulated = design.tabulated(model.spec)
+        self.table_edges = design.synthesis(model.spec).edges(self.T) if self.tabulated else None
+        self.edge_slack = 8 * np.finfo(np.float32 if real == "float" else np.float64).eps * self.T
+
+    def cell_edges(self, lo, hi, n_cells):
+        """Edges of the certificate's cells over [lo, hi]: the tables' cells where the gains
+        are tabulated (they are constant there), else ``n_cells`` equal ones."""
+        if not self.tabulated:
+            return np.linspace(lo, hi, n_cells + 1)
+        inner = [e for e in self.table_edges if lo < e < hi]
+        return np.array([lo, *inner, hi])
 
     # -- the plant and the controller at a point ------------------------------
     def _plant(self, a):
@@ -163,6 +182,9 @@ class PredictionLoop:
                 parts = [(self.model.delay_input(a, self.T)[0], D0c, D1c, L0)]
             else:
                 gains = self._gain_vertices(a, lo, hi)
+                elo, ehi = lo, hi
+                if self.tabulated:           # the delays the C may give this cell's gains
+                    elo, ehi = max(0.0, lo - self.edge_slack), min(self.T, hi + self.edge_slack)
                 if any(g is not None and not np.all(np.isfinite(g)) for g in gains):
                     if depth < max_split:
                         todo[:0] = [(lo, mid, depth + 1), (mid, hi, depth + 1)]
@@ -171,25 +193,44 @@ class PredictionLoop:
                     continue
                 parts = []
                 for Lv in gains:
-                    for G0 in delay_parallelogram(a1, a2, b2, self.T, lo, hi):
+                    for G0 in delay_parallelogram(a1, a2, b2, self.T, elo, ehi):
                         D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
                         parts.append((G0, *D, L0 if Lv is None else Lv))
             verts = [loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam) for G0, D0, D1, L in parts]
-            E = np.max([self._rounding(loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam,
-                                                    absolute=True)) for G0, D0, D1, L in parts], axis=0)
+            E = np.max([self._rounding(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam)
+                        for G0, D0, D1, L in parts], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
 
-    def _rounding(self, M_abs):
-        """Entrywise bound on what rounding moves: the plant's rows by PLANT_ROUNDING, the
-        controller's by the C's precision (3 eps per sum of products: product + sum)."""
-        R = 3.0 * self.eps * M_abs
-        R[0:2] = 3.0 * PLANT_ROUNDING * M_abs[0:2]
+    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam):
+        """Entrywise bound on what rounding moves in the loop matrix.
+
+        The plant's rows by PLANT_ROUNDING; every entry by the step's arithmetic;
+        the controller's model quantities (Phi^, Gd0, Gd1, H, closed-form gains) by
+        the C's error bounds (``C_ROUNDING``).  Tabulated gains are exact data.
+        """
+        eps = self.eps
+        M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True)
+        R = self.arith * M_abs
+        R[0:2] += 3.0 * PLANT_ROUNDING * M_abs[0:2]
+        k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
+        e = np.abs(np.r_[c1, 0.0, 0.0, c1, 0.0, 0.0, 0.0])
+        g = np.abs(Gam)
+        R[3:5, 3:5] += eps["phi"] * np.abs(Phi_c)
+        R[3:5, 5] += eps["gamma"] * g                     # Gd1 = Gamma - Gd0
+        R[3:5] += eps["gamma"] * np.outer(g, k)           # Gd0 u
+        R[3:5] += eps["h"] * np.outer(np.abs(H[:2]), e)
+        R[5] += eps["h"] * abs(H[2]) * e
+        if not self.tabulated:                            # closed-form gains carry an error
+            eg = eps["gains"] * k
+            R[2] += eg
+            R[5] += eg
+            R[3:5] += np.outer(np.abs(D0), eg)
         return R
 
     def _gain_vertices(self, a, lo, hi):
-        """Corners of a box that contains L(tau) over the cell (None: L does not depend on tau)."""
-        if not self.design.needs_tau:
+        """Corners of a box that contains L(tau) over the cell (None: L is constant on it)."""
+        if not self.design.needs_tau or self.tabulated:
             return [None]
         lo_b, hi_b = self._gain_box(a, lo, hi)
         ks = self.design.slots()[0]
@@ -250,5 +291,5 @@ class PredictionLoop:
             else:
                 ranged.append(Dual(iv.mpf(c), 0))
         L_lo, L_hi = centred(f, centre, ranged, h)
-        pad = self.eps * np.maximum(np.abs(L_lo), np.abs(L_hi))
+        pad = self.eps["gains"] * np.maximum(np.abs(L_lo), np.abs(L_hi))
         return L_lo - pad, L_hi + pad

@@ -2,15 +2,17 @@
 
     sdp = SDP()
     P = sdp.symmetric(4)                     # a symmetric matrix variable
-    sdp.lmi(lambda x: P(x) - np.eye(4), [P])  # P >= I
+    sdp.lmi(lambda x: P(x) - np.eye(4), [P])  # P >= I (x is a batch: P(x) is (k, 4, 4))
     x = sdp.solve()                          # the variables, or None if infeasible
     P(x)                                     # the matrix
 
 An LMI is any function of the variable vector that is affine and returns a
-symmetric matrix; its coefficients are found by evaluating it at zero and at
-the unit vectors of the variables it names.  Building a few hundred LMIs this
-way takes a fraction of a second where a modelling layer spends seconds
-compiling, which is what the certificates of many alphas and cells need.
+symmetric matrix; its coefficients are found by evaluating it, in one batch,
+at zero and at the unit vectors of the variables it names: the function
+receives an array of shape (k, n) and returns (k, m, m), so it must be
+written with batch-aware operations (``@``, ``bmat``, ``T``).  Building a
+few hundred LMIs this way takes a fraction of a second where a modelling
+layer spends seconds compiling.
 Clarabel's PSD cone takes the upper triangle by columns with sqrt(2) on the
 off-diagonal entries (``svec``).
 """
@@ -36,14 +38,26 @@ def svec_index(n):
     return np.array(rows), np.array(cols), np.array(w)
 
 
+def T(M):
+    """The transpose of the last two axes (a batch of matrices)."""
+    return np.swapaxes(M, -1, -2)
+
+
+def bmat(rows):
+    """A block matrix of batches: ``rows`` of arrays (..., m_i, n_j), broadcast on the batch."""
+    rows = [np.broadcast_arrays(*r) if len(r) > 1 else r for r in rows]
+    return np.concatenate([np.concatenate(r, axis=-1) for r in rows], axis=-2)
+
+
 class Variable:
-    """A block of the variable vector: ``idx`` its entries; calling it builds the value."""
+    """A block of the variable vector: ``idx`` its entries; calling it builds the value
+    (of a batch of vectors: the leading axes are kept)."""
 
     def __init__(self, idx, build):
         self.idx, self._build = idx, build
 
     def __call__(self, x):
-        return self._build(np.asarray(x)[self.idx])
+        return self._build(np.asarray(x)[..., self.idx])
 
 
 class SDP:
@@ -67,39 +81,41 @@ class SDP:
         idx = self._new(len(r))
 
         def build(v):
-            M = np.zeros((n, n))
-            M[r, c] = v
-            M[c, r] = v
+            M = np.zeros(v.shape[:-1] + (n, n))
+            M[..., r, c] = v
+            M[..., c, r] = v
             return M
         return Variable(idx, build)
 
     def matrix(self, m, n) -> Variable:
         """An m x n matrix (m n unknowns)."""
         idx = self._new(m * n)
-        return Variable(idx, lambda v: v.reshape(m, n))
+        return Variable(idx, lambda v: v.reshape(v.shape[:-1] + (m, n)))
 
     def scalar(self) -> Variable:
+        """One unknown, as a (..., 1, 1) matrix."""
         idx = self._new(1)
-        return Variable(idx, lambda v: float(v[0]))
+        return Variable(idx, lambda v: v[..., None])
 
     # -- constraints -------------------------------------------------------------
     def lmi(self, F, uses):
-        """F(x) >= 0 for an affine, symmetric-valued F of the variables in ``uses``."""
-        idx = np.concatenate([v.idx for v in uses])
-        x = np.zeros(self.n)
-        F0 = np.asarray(F(x), float)
+        """F(x) >= 0 for an affine, symmetric-valued F of the variables in ``uses``.
+
+        F is evaluated once on a batch: zero and the unit vector of every variable used.
+        """
+        idx = np.unique(np.concatenate([v.idx for v in uses]))
+        X = np.zeros((len(idx) + 1, self.n))
+        X[np.arange(1, len(idx) + 1), idx] = 1.0
+        Fs = np.asarray(F(X), float)
+        F0 = Fs[0]
         k = F0.shape[0]
         r, c, w = svec_index(k)
         self._b.append(F0[r, c] * w)
-        for i in idx:
-            x[i] = 1.0
-            Fi = np.asarray(F(x), float) - F0
-            x[i] = 0.0
-            col = Fi[r, c] * w
-            nz = np.nonzero(col)[0]
-            self._rows.append(self._m + nz)
-            self._cols.append(np.full(len(nz), i))
-            self._vals.append(-col[nz])                  # A x + s = b, s in the cone
+        cols = (Fs[1:, r, c] - F0[r, c]) * w             # (variables, svec entries)
+        vi, ei = np.nonzero(cols)
+        self._rows.append(self._m + ei)
+        self._cols.append(idx[vi])
+        self._vals.append(-cols[vi, ei])                 # A x + s = b, s in the cone
         self._cones.append(k)
         self._m += len(r)
 
@@ -127,6 +143,7 @@ class SDP:
                                         np.concatenate(self._b),
                                         [clarabel.PSDTriangleConeT(k) for k in self._cones], st)
         res = solver.solve()
-        if str(res.status) not in ("Solved", "AlmostSolved"):
+        self.status = str(res.status)
+        if self.status not in ("Solved", "AlmostSolved"):
             return None
         return np.array(res.x)

@@ -105,6 +105,7 @@ STATE_FIELDS = (
     ("g0", 2, "Gd0 of the last step (no-delay designs: Gamma; buffered: 0)"),
     ("u_last", 1, "the last command sent"),
     ("u_held", 1, "the command in force before it"),
+    ("la", 1, "La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha"),
 )
 
 
@@ -119,7 +120,7 @@ def op_layout(n_tau_cache: int) -> list:
              ("R", 1, "sqrt(|q|)"), ("ET", 1, "e^(-lambda T)"), ("PHI", 4, "Phi(T)"),
              ("GAM", 2, "Gamma(T)"), ("K", 4, "gains of the alpha-only designs: L1, L2, Ld, La"),
              ("H", 3, "observer gain of every design: H1, H2, Hd"),
-             ("A", n_tau_cache, "alpha-only parts of the tau-scheduled gain kernels"))
+             ("A", n_tau_cache, "alpha-only parts of the tau-scheduled gains (kernels, tables)"))
     out, off = [], 0
     for name, size, comment in parts:
         out.append((name, off, size, comment))

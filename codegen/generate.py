@@ -152,6 +152,9 @@ def context(model: Model, real: str) -> dict:
             (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
         tau_kernels=[k for k in step if k.design.needs_tau],
+        la_moves_test="(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in step
+                                        if k.design.needs_tau) + ")"
+                      if any(k.design.needs_tau for k in step) else "0",
         no_delay_test="(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in no_delay)
                       + ")" if no_delay else "0",
         functions=fns)
@@ -191,14 +194,17 @@ def model_card(model: Model, ctx: dict) -> str:
         "alpha_range": ctx["alpha_range"],
         "u_range": ctx["u_range"],
         "design": spec.as_dict(),
-        "designs": {d.name: {"nk": d.nk, "nh": d.nh, "gain_args": list(d.gain_args),
-                             "step": d.has_step, "knows": list(d.knows),
-                             "split": d.split.value if d.split else "analog",
-                             "delay_state": d.delay_state,
-                             "slots": [list(s) for s in d.slots()],
-                             "poles": {"feedback": poles(d.feedback_poles(spec)),
-                                       "observer": poles(d.observer_poles(spec))}}
-                    for d in registry.REGISTRY},
+        "designs": {k.design.name: {
+            "nk": k.nk, "nh": k.nh, "gain_args": list(k.design.gain_args),
+            "step": k.design.has_step, "knows": list(k.knows),
+            "split": k.design.split.value if k.design.split else "analog",
+            "delay_state": k.design.delay_state,
+            "slots": [list(s) for s in k.design.slots()],
+            "synthesis": k.design.synthesis(spec).name,
+            "table": getattr(k, "data", None) or None,
+            "poles": {"feedback": poles(k.design.feedback_poles(spec)),
+                      "observer": poles(k.design.observer_poles(spec))}}
+            for k in ctx["kernels"]},
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),

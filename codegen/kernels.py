@@ -176,8 +176,69 @@ class Kernel:
         return [hs.index(s) if s in hs else None for s in range(3)]
 
 
+@dataclass
+class TableKernel(Kernel):
+    """Gains from the tables of a switched synthesis (``certify.synthesis``); the observer's
+    closed form is the ``prep`` function (alpha only)."""
+
+    nodes: int = 0
+    cells: int = 0
+    table: str = ""
+    rho: list = field(default_factory=list)
+    alpha_range: tuple = (0.0, 1.0)
+    T: float = 0.0
+    data: dict = field(default_factory=dict)      # the tables themselves (model card)
+
+    @property
+    def node_scale(self) -> str:
+        lo, hi = self.alpha_range
+        return repr((self.nodes - 1) / (hi - lo))
+
+    @property
+    def cell_scale(self) -> str:
+        return repr(self.cells / self.T)
+
+    @property
+    def rho_text(self) -> str:
+        return f"{min(self.rho):.3f} .. {max(self.rho):.3f}"
+
+
+def _table_text(L) -> str:
+    """The C initialiser of the tables (nodes x cells x 4), one cell per line."""
+    def lit(v):
+        txt = repr(float(v))
+        return f"NCSGS_LIT({txt if ('e' in txt or '.' in txt) else txt + '.0'})"
+    nodes = []
+    for node in L:
+        cells = ",\n".join("        {" + ", ".join(lit(v) for v in cell) + "}" for cell in node)
+        nodes.append("    {\n" + cells + "\n    }")
+    return ",\n".join(nodes)
+
+
+def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> TableKernel:
+    """The gains of ``design`` from its switched synthesis' tables, the observer in closed form."""
+    from ncsgs.certify.synthesis import tables
+    synthesis = design.synthesis(model.spec)
+    tab = tables(model, synthesis)
+    obs = [(t, e) for t, e in gain_assignments(model, design) if t.startswith("H")]
+    body = cse_block(obs)
+    groups = list(ALPHA_ONLY)
+    return TableKernel(design, "kernels/table_tau.c.j2", prefix, "", "", [], groups, count_ops(obs),
+                       cache_size=4 * synthesis.cells,
+                       prep_params=_params(groups, [f"ncsgs_real H[{design.nh}]"]), prep_body=body,
+                       prep_unused=_unused(groups, body), cache_offset=cache_offset,
+                       nodes=synthesis.alpha_nodes, cells=synthesis.cells,
+                       table=_table_text(tab["L"]), rho=tab["rho"],
+                       alpha_range=tuple(float(v) for v in model.plant.alpha_range), T=model.spec.T,
+                       data={"alpha": tab["alpha"], "edges": tab["edges"], "L": tab["L"],
+                             "rho": tab["rho"]})
+
+
 def kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> Kernel:
-    """The gain kernel of ``design`` for ``model`` (closed forms through Tc and To)."""
+    """The gain kernel of ``design`` for ``model``: tables of its switched synthesis, or
+    closed forms through Tc and To."""
+    if design.tabulated(model.spec):
+        return table_kernel(model, design, prefix, cache_offset)
     assign = gain_assignments(model, design)
     groups = _groups(design.structure.entries)
     outs = [f"ncsgs_real K[{design.nk}]", f"ncsgs_real H[{design.nh}]"]

@@ -64,7 +64,7 @@ typedef NCSGS_REAL ncsgs_real;
 
 /* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
    alpha-only cache; terms of the ZOH-integral series in this precision. */
-#define NCSGS_CE152_NOP 30
+#define NCSGS_CE152_NOP 55
 #if NCSGS_SINGLE
 #define NCSGS_CE152_SERIES_TERMS 10
 #define NCSGS_CE152_SERIES_THRESHOLD NCSGS_LIT(0.25)
@@ -90,7 +90,8 @@ typedef NCSGS_REAL ncsgs_real;
  *   gains_digital:    u = -L [x1, x2, xa],  observer on (Phi, Gamma, C)
  *   gains_ndc:        u = -L [x1, x2, u(k-1), xa], observer on [x1, x2, u(k-1)], tau = T
  *   gains_tv:         the same at (alpha, tau); the observer's delay pole is at z = 0, so
- *                     H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2)
+ *                     H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched
+ *                     synthesis L is constant on each cell of tau, from tables over alpha
  * Returns NCSGS_E_NULL, NCSGS_E_NONFINITE, NCSGS_E_ALPHA (alpha outside
  * [ALPHA_MIN, ALPHA_MAX]) or NCSGS_E_TAU (tau outside [0, TS]).
  */
@@ -114,7 +115,9 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
  *             through the integral action only)
  *   law      u* = us - L1 (x1^ - x1s) - L2 x2^ - Ld (u^(k-1) - us) + w
  *            u = clamp(u*, U_MIN, U_MAX)
- *   integral w += -La (y - alpha), skipped while saturated in that direction
+ *   integral w += -La (y - alpha), skipped while saturated in that direction;
+ *            step_tv, when La changed with tau at a fixed alpha, first
+ *            rescales w *= La / La_prev (x_a = -w / La carries over)
  *   observer e = y - alpha - c1 (x1^ - x1s), deviations dx = x^ - x_ss:
  *     digital: x^+ = x_ss + Phi dx + Gamma (u - us) + H e
  *     ndc/tv:  x^+ = x_ss + Phi dx + Gd1 (u^(k-1) - us) + Gd0 (u - us) + H[0..1] e,
@@ -143,6 +146,7 @@ struct ncsgs_ce152_ctrl {
     ncsgs_real g0[2];     /* Gd0 of the last step (no-delay designs: Gamma; buffered: 0) */
     ncsgs_real u_last;    /* the last command sent */
     ncsgs_real u_held;    /* the command in force before it */
+    ncsgs_real la;        /* La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha */
     /* internal cache of everything that depends on alpha only (valid for `alpha`) */
     ncsgs_real op[NCSGS_CE152_NOP];
     int32_t op_design;

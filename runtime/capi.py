@@ -62,12 +62,19 @@ class DesignInfo:
     delay_state: bool
     slots: tuple
     poles: dict
+    synthesis: str = "poles"
+    table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
 
     @classmethod
     def from_card(cls, name, d):
         poles = {k: np.array([complex(a, b) for a, b in v]) for k, v in d["poles"].items()}
+        table = d.get("table")
+        if table:
+            table = {"alpha": np.array(table["alpha"]), "edges": np.array(table["edges"]),
+                     "L": np.array(table["L"])}
         return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
-                   d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles)
+                   d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles,
+                   d.get("synthesis", "poles"), table)
 
 
 class _Backend:

@@ -30,7 +30,9 @@ class ReferenceLibrary(_Backend):
     def lin(self, a):
         """dict a1, a2, b2, c1, x1ss, uss at alpha ``a``."""
         env = {"numpy": np, "alpha": float(a)}
-        return {k: float(eval(code, env)) for k, code in self._lin_code.items()}  # noqa: S307
+        out = {k: float(eval(code, env)) for k, code in self._lin_code.items()}  # noqa: S307
+        out["alpha"] = float(a)
+        return out
 
     def _check_alpha(self, what, a, **extra):
         args = {"alpha": a, **extra}
@@ -82,19 +84,39 @@ class ReferenceLibrary(_Backend):
             K = acker(A, [0, b2, 0], fb)
             return K, acker(A[:2, :2].T, [c1, 0], ob)
         Phi, g0, g1 = self._split(info, m, tau)
+        if info.table is not None:     # switched synthesis: the cell's row, linear in alpha
+            return self._table_row(info, m["alpha"], tau), self._delay_observer(info, Phi, c1)
         if not info.delay_state:
             A = np.zeros((3, 3)); A[:2, :2] = Phi; A[2, 0] = c1; A[2, 2] = 1
             return acker(A, np.r_[g0, 0], fb), acker(Phi.T, [c1, 0], ob)
         A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = g1; A[3, 0] = c1; A[3, 3] = 1
         K = acker(A, np.r_[g0, 1, 0], fb)
-        if np.any(ob == 0):   # delay pole at the origin: the 2-state observer, Hd = 0
-            return K, np.r_[acker(Phi.T, [c1, 0], ob[ob != 0]), 0.0]
-        return K, acker(A[:3, :3].T, [c1, 0, 0], ob)
+        return K, self._delay_observer(info, Phi, c1, A[:3, :3])
+
+    @staticmethod
+    def _delay_observer(info, Phi, c1, At=None):
+        """The delay-state observer's gain; with its delay pole at 0, the 2-state one, Hd = 0."""
+        ob = info.poles["observer"]
+        if np.any(ob == 0):
+            return np.r_[acker(Phi.T, [c1, 0], ob[ob != 0]), 0.0]
+        return acker(At.T, [c1, 0, 0], ob)
+
+    def _table_row(self, info, a, tau):
+        """L of the cell of ``tau`` at alpha ``a``, as the C computes it (same formulas)."""
+        tab = info.table
+        nodes, cells = tab["L"].shape[:2]
+        lo, hi = self.alpha_range
+        s = (a - lo) * ((nodes - 1) / (hi - lo))
+        i = min(max(int(s), 0), nodes - 2)
+        th = s - i
+        j = min(int(tau * (cells / self.T)), cells - 1)
+        low = tab["L"][i, j]
+        return low + th * (tab["L"][i + 1, j] - low)
 
     # -- controller hooks (same equations as the generated C) -----------------
     def _new_state(self):
         return {"xhat": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
-                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0}
+                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -104,7 +126,7 @@ class ReferenceLibrary(_Backend):
         m = self.lin(a)
         s.update(xhat=np.array([m["x1ss"] + (y0 - a) / m["c1"], 0.0, m["uss"]]), w=0.0,
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
-                 u_held=m["uss"])
+                 u_held=m["uss"], la=0.0)
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, info):
@@ -137,7 +159,12 @@ class ReferenceLibrary(_Backend):
         L[list(info.slots[0])] = K
         Hs[list(info.slots[1])] = H
         L1, L2, Ld, La = L
-        w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
+        if a != s["alpha"]:          # bumpless: the reference acts through w only
+            w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
+        elif La != s["la"] and s["la"] != 0.0:   # a new cell's La: x_a = -w / La carries over
+            w = s["w"] * (La / s["la"])
+        else:
+            w = s["w"]
         xh = s["xhat"]
         dx1, dx2, dup = xh[0] - m["x1ss"], xh[1], xh[2] - m["uss"]
         u_raw = m["uss"] - L1 * dx1 - L2 * dx2 - Ld * dup + w
@@ -153,13 +180,13 @@ class ReferenceLibrary(_Backend):
         du = u - m["uss"]
         x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + Hs[0] * e
         x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + Hs[1] * e
-        s.update(xhat=np.array([x1n, x2n, u + Hs[2] * e]), w=w, alpha=a, x1ss=m["x1ss"],
+        s.update(xhat=np.array([x1n, x2n, u + Hs[2] * e]), w=w, la=La, alpha=a, x1ss=m["x1ss"],
                  uss=m["uss"], g0=np.array(D0, float), u_held=s["u_last"], u_last=u)
         return status, u
 
     def _state_values(self, s):
         return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
-                     s["u_held"]]
+                     s["u_held"], s["la"]]
 
     def _state_bytes(self, s):
         return self._state_values(s).tobytes()

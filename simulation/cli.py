@@ -89,13 +89,17 @@ def register(sub, out_dir):
         from ncsgs.certify.certificate import certify
         from ncsgs.progress import progress_bar
 
+        from .closed_loop import Variants
         from .robustness import (TRACKING_TOLERANCE, format_schedules, format_table,
                                  schedule_study, study)
         t0 = time.perf_counter()
         model, lib = Model(ce152()), Library("ce152")
         bar = progress_bar(None, desc="ncsgs robustness", unit="run")
         table = format_table(study(model, lib, progress=bar))
-        cert = certify(model, registry.TV, (0.0, 0.9 * model.spec.T), [0.9], dense=False)
+        # the schedules include the counterexample that breaks the thesis's tv
+        poles_model, poles_lib = Variants(model, lib)("poles")
+        cert = certify(poles_model, registry.TV, (0.0, 0.9 * model.spec.T), [0.9], dense=False,
+                       source_dir=poles_lib.source_dir)
         cx = cert.counterexample["taus"] if cert.counterexample else None
         sched = format_schedules(schedule_study(model, lib, cx, progress=bar))
         bar.close()

@@ -44,6 +44,28 @@ class Result:
                    header="t_s,r,y,u,tau_s,on_stop", comments="")
 
 
+class Variants:
+    """The (model, library) of ``model``'s plant and spec with another synthesis of the gains.
+
+    ``variants("poles")`` is the thesis's pole-placement time-varying design next to the
+    shipped one; its generated C comes from the content-keyed cache (built once).
+    ``variants(None)`` is ``(model, lib)`` itself.
+    """
+
+    def __init__(self, model, lib):
+        self._made = {model.spec.synthesis: (model, lib)}
+        self._model = model
+
+    def __call__(self, synthesis=None):
+        key = synthesis or self._model.spec.synthesis
+        if key not in self._made:
+            from ncsgs.codegen.cache import generated_for
+            from ncsgs.runtime import Library
+            other = Model(self._model.plant, self._model.spec.replace(synthesis=key))
+            self._made[key] = (other, Library(other.plant.name, source_dir=generated_for(other)))
+        return self._made[key]
+
+
 class LinearisationCache:
     """(a1, a2, b2, c1, x1ss, uss) at alpha, memoised (the simulator asks often)."""
 

@@ -28,7 +28,8 @@ def plot(results, title, path, units=None, labels=None):
     for i, res in enumerate(results):
         lab = (labels[i] if labels else f"output y ({res.design})")
         ax1.plot(res.t, res.y, lw=1.1, label=lab)
-        ax2.step(res.t, res.u, where="post", lw=0.9, label=f"u ({res.design})")
+        ax2.step(res.t, res.u, where="post", lw=0.9,
+                 label=f"u ({labels[i] if labels else res.design})")
     ax1.set_ylabel(f"position y [{yu}]")
     ax1.set_title(title, fontsize=10)
     ax1.grid(alpha=0.3)

@@ -11,12 +11,13 @@ reports the largest tolerated level of its grid (levels are increasing).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from ncsgs.symbolic.designs import DIGITAL, NDC, TV, Split
+from ncsgs.symbolic.designs import DIGITAL, NDC, TV, Design, Split
 
-from .closed_loop import simulate
+from .closed_loop import Variants, simulate
 from .faults import Faults
 from .network import CyclicSchedule, NDCBuffer, NoDelay, RandomDelay
 from .plant import NonlinearPlant
@@ -25,11 +26,24 @@ from .scenarios import staircase, summary
 #: mean |y - r| allowed over the end of every hold, MU (10 % of the 0.1 steps)
 TRACKING_TOLERANCE = 0.01
 
-CONTROLLERS = {
-    "digital (no delay)": (DIGITAL, lambda T, s: NoDelay()),
-    "NDC (random delay <= T)": (NDC, lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
-    "time-varying (known delay <= 0.9T)": (TV, lambda T, s: RandomDelay(0.0, 0.9 * T, s)),
-}
+@dataclass(frozen=True)
+class Contender:
+    """A controller of the study: a design, the network it meets, and how its gains are made."""
+
+    name: str
+    design: Design
+    network: Callable            # (T, seed) -> network
+    synthesis: str | None = None  # a DesignSpec.synthesis; None: the model's own
+
+
+CONTROLLERS = (
+    Contender("digital (no delay)", DIGITAL, lambda T, s: NoDelay()),
+    Contender("NDC (random delay <= T)", NDC, lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
+    Contender("time-varying, certified (known delay <= 0.9T)", TV,
+              lambda T, s: RandomDelay(0.0, 0.9 * T, s), "switched"),
+    Contender("time-varying, thesis (known delay <= 0.9T)", TV,
+              lambda T, s: RandomDelay(0.0, 0.9 * T, s), "poles"),
+)
 
 
 def tolerated(res) -> bool:
@@ -116,20 +130,21 @@ def _largest(levels, ok):
 
 def study(model, lib, seeds=(1, 2, 3), progress=None):
     """{sweep name: {controller: largest tolerated level}}."""
+    loops = Variants(model, lib)
     out = {}
     for sw in sweeps(model.spec.T):
         row = {}
-        for cname, (design, net) in CONTROLLERS.items():
-            if sw.only and design not in sw.only:
-                row[cname] = "n/a"
+        for c in CONTROLLERS:
+            if sw.only and c.design not in sw.only:
+                row[c.name] = "n/a"
                 continue
-            row[cname] = run_sweep(model, lib, sw, design, net, seeds, progress)
+            row[c.name] = run_sweep(*loops(c.synthesis), sw, c.design, c.network, seeds, progress)
         out[sw.name] = (sw.unit, sw.levels, row)
     return out
 
 
 def format_table(result) -> str:
-    names = list(CONTROLLERS)
+    names = [c.name for c in CONTROLLERS]
     lines = ["| fault (largest tolerated level of the grid) | grid | " + " | ".join(names) + " |",
              "|---|---|" + "---|" * len(names)]
     for name, (unit, levels, row) in result.items():
@@ -178,17 +193,20 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
     """{schedule: {controller: (tolerated, worst overshoot %) or 'n/a'}} on the staircase."""
     T = model.spec.T
     ref = staircase()
+    loops = Variants(model, lib)
     out = {}
     for name, make in schedules(T, counterexample):
         row = {}
-        for cname, (design, _) in CONTROLLERS.items():
+        for c in CONTROLLERS:
+            cname, design = c.name, c.design
             if network_for(design, make(0)) is None:
                 row[cname] = "n/a"
                 continue
             ok, worst = True, 0.0
+            m, library = loops(c.synthesis)
             for s in seeds:
-                res = simulate(model, design, ref, ref.duration, network_for(design, make(s)),
-                               library=lib)
+                res = simulate(m, design, ref, ref.duration, network_for(design, make(s)),
+                               library=library)
                 if progress:
                     progress(1)
                 ok = ok and tolerated(res)
@@ -199,7 +217,7 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
 
 
 def format_schedules(result) -> str:
-    names = list(CONTROLLERS)
+    names = [c.name for c in CONTROLLERS]
     lines = ["| delay schedule | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for name, row in result.items():
         def cell(v):

@@ -14,7 +14,7 @@ import numpy as np
 from ncsgs.certify.certificate import CERTIFIED, OPEN, REFUTED, format_verdicts, region, verify_designs
 from ncsgs.symbolic import designs as registry
 
-from .closed_loop import simulate
+from .closed_loop import Variants, simulate
 from .figures import new_figure, plot
 from .network import CyclicSchedule
 from .scenarios import staircase, summary
@@ -49,24 +49,57 @@ def _edges(centres):
     return np.r_[c[0] - (mid[0] - c[0]), mid, c[-1] + (c[-1] - mid[-1])]
 
 
+def _decay_table(verdicts):
+    """Per alpha, every design's certified decay (or the growth of its counterexample)."""
+    certs = [(v.design if len(registry.get(v.design).syntheses) < 2 else
+              f"{v.design} ({v.certificate.synthesis})", v.certificate) for v in verdicts]
+    alphas = certs[0][1].alpha
+    if any(c.alpha != alphas for _, c in certs):
+        return []
+    out = ["Decay per sample for every delay sequence of each design's range: the certified "
+           "upper bound, or **the growth of a periodic sequence that breaks the loop** "
+           "(frozen-delay spectral radius in brackets):", "",
+           "| α | " + " | ".join(n for n, _ in certs) + " |", "|---|" + "---|" * len(certs)]
+    for i, a in enumerate(alphas):
+        cells = []
+        for _, c in certs:
+            r = c.results[i]
+            cells.append(f"{r.rho_upper:.3f} ({r.rho_frozen:.3f})" if r.rho_upper is not None
+                         else f"**{r.rho_lower:.3f}** ({r.rho_frozen:.3f})")
+        out.append(f"| {a:.1f} | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
 def section(model, library, out, source_dir=None, progress=None):
-    """(Markdown lines, [(title, png)]) of the switching-stability section."""
-    T = model.spec.T
-    verdicts = verify_designs(model, source_dir, alpha_grid=11, progress=progress)
-    regions = {}
-    for d in registry.REGISTRY:
-        if d.has_step:
-            regions[d.name] = (REGION_ALPHAS, REGION_FRACTIONS,
-                               region(model, d, REGION_ALPHAS, REGION_FRACTIONS, source_dir,
-                                      progress=progress))
-    figs = [("Certified regions of the shipped designs",
+    """(Markdown lines, [(title, png)]) of the switching-stability section.
+
+    The shipped designs, and next to them the thesis's pole-placement time-varying
+    design (when the shipped one is another synthesis), with its counterexample run on
+    the nonlinear plant by both.
+    """
+    variants = Variants(model, library)
+    loops = [(model, source_dir, [d for d in registry.REGISTRY if d.has_step])]
+    if model.spec.synthesis != "poles" and len(registry.TV.syntheses) > 1:
+        thesis_model, thesis_lib = variants("poles")
+        loops.append((thesis_model, thesis_lib.source_dir, [registry.TV]))
+    verdicts, regions = [], {}
+    for m, src, designs in loops:
+        verdicts += verify_designs(m, src, alpha_grid=11, progress=progress, designs=designs)
+        for d in designs:
+            name = d.name if len(d.syntheses) < 2 else f"{d.name} ({d.synthesis(m.spec).name})"
+            regions[name] = (REGION_ALPHAS, REGION_FRACTIONS,
+                             region(m, d, REGION_ALPHAS, REGION_FRACTIONS, src, progress=progress))
+    figs = [("Certified regions of the designs",
              region_figure(regions, out / "certified_region.png").name)]
     lines = ["## Switching stability: every delay sequence, not each frozen delay", "",
              "Pole placement for each frozen delay says nothing about a loop whose delay changes "
              "every sample. `ncsgs certify` proves a decay rate for every delay sequence in a "
              "range (a switched quadratic Lyapunov function over rigorous enclosures of the "
              "delay-dependent matrices, re-checked in 34-digit arithmetic) or finds a periodic "
-             "sequence that makes the loop grow.", "", "```text", format_verdicts(verdicts), "```", ""]
+             "sequence that makes the loop grow. The shipped time-varying design is synthesised "
+             "for that (`--synthesis switched`); the thesis's (`--synthesis poles`) is shown "
+             "next to it.", "", "```text", format_verdicts(verdicts), "```", ""]
+    lines += _decay_table(verdicts)
     lines += ["Certified regions (α on 6 points, delays [0, τ_max]):", "",
               "| design | " + " | ".join(f"τ_max = {f:g} T" for f in REGION_FRACTIONS) + " |",
               "|---|" + "---|" * len(REGION_FRACTIONS)]
@@ -86,17 +119,27 @@ def section(model, library, out, source_dir=None, progress=None):
             continue
         taus = tuple(cx["taus"])
         ref = staircase()
-        res = simulate(model, v.design, ref, ref.duration, CyclicSchedule(taus), library=library)
-        s = summary(res)
+        m, lib = variants(v.certificate.synthesis)
+        runs = [simulate(m, v.design, ref, ref.duration, CyclicSchedule(taus), library=lib)]
+        labels = [f"{v.design} ({v.certificate.synthesis})"]
+        if m is not model:
+            runs.append(simulate(model, v.design, ref, ref.duration, CyclicSchedule(taus),
+                                 library=library))
+            labels.append(f"{v.design} ({model.spec.synthesis}, shipped)")
         png = out / f"counterexample_{v.design}.png"
         schedule = ", ".join(f"{t * 1e3:.3g}" for t in taus)
-        plot([res], f"{v.design}: the counterexample of ncsgs certify, delays [{schedule}] ms "
-                    f"repeated (growth {cx['growth']:.3f} per sample at alpha = {cx['alpha']:g})",
-             png, model.plant.units)
-        figs.append((f"{v.design} under its counterexample schedule", png.name))
-        lines += [f"The counterexample of `{v.design}` — the delays [{schedule}] ms in turn, "
+        plot(runs, f"{labels[0]}: the counterexample of ncsgs certify, delays [{schedule}] ms "
+                   f"repeated\n(growth {cx['growth']:.3f} per sample at alpha = {cx['alpha']:g})",
+             png, model.plant.units, labels=labels)
+        figs.append((f"{labels[0]} under its counterexample schedule", png.name))
+        said = []
+        for lab, res in zip(labels, runs):
+            s = summary(res)
+            said.append(f"{lab} " + (("diverges (" + ("hits a stop" if s["hit_stop"] else
+                                                       "loses track") + ")") if s["diverged"] else
+                                      f"tracks it (overshoot {s['overshoot']:.1f} %, settling "
+                                      f"{s['settling']:.2f} s)"))
+        lines += [f"The counterexample of `{labels[0]}` — the delays [{schedule}] ms in turn, "
                   f"{cx['growth']:.3f} growth per sample of the linearised loop at α = "
-                  f"{cx['alpha']:g} — on the nonlinear plant: "
-                  + ("it diverges (" + ("hits a stop" if s["hit_stop"] else "loses track") + ")."
-                     if s["diverged"] else f"overshoot {s['overshoot']:.1f} %."), ""]
+                  f"{cx['alpha']:g} — on the nonlinear plant: " + "; ".join(said) + ".", ""]
     return lines, figs

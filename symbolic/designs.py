@@ -38,6 +38,33 @@ from .canonical import (D01, D02, D11, D12, G1, G2, P11, P12, P21, P22, Observer
                         StateFeedback, d1, d2, d3, d4, p1, p2, p3)
 
 
+@dataclass(frozen=True)
+class Synthesis:
+    """How a design's gains are made.
+
+    ``POLES``: the thesis's pole placement (closed forms, for each frozen alpha
+    and tau).  ``SWITCHED``: one state-feedback gain per cell of tau from a
+    switched Lyapunov function (``certify.synthesis``), stable for every delay
+    sequence; the gains are tables over ``alpha_nodes`` operating points,
+    interpolated linearly in alpha.
+    """
+
+    name: str
+    title: str
+    cells: int = 0
+    alpha_nodes: int = 0
+
+    def edges(self, T) -> np.ndarray:
+        """The cells of tau over [0, T] (table designs)."""
+        return np.linspace(0.0, T, self.cells + 1)
+
+
+POLES = Synthesis("poles", "pole placement for each frozen delay (the thesis)")
+SWITCHED = Synthesis("switched", "a gain per cell of tau, switched Lyapunov function (certified)",
+                     cells=8, alpha_nodes=21)
+SYNTHESES = {s.name: s for s in (SWITCHED, POLES)}
+
+
 class Split(enum.Enum):
     """How the command u(k) acts over [kT, (k+1)T) in a design's model."""
 
@@ -85,6 +112,8 @@ class Design:
     delays : (float, float) or None
         The documented range of network delays, in sampling periods, on which
         ``ncsgs verify`` certifies the design (None: no sampled loop).
+    syntheses : tuple of Synthesis
+        The ways its gains can be made; the first is the default.
     equations : dict
         Thesis equation numbers: model, Tc, To, K, H, poly, obs_poly.
     observer_delay_pole_at_zero : bool
@@ -97,6 +126,7 @@ class Design:
     knows: tuple = ()
     law: str = ""
     delays: tuple | None = None
+    syntheses: tuple = (POLES,)
     equations: dict = field(default_factory=dict)
     observer_delay_pole_at_zero: bool = False
 
@@ -141,6 +171,15 @@ class Design:
         if self.delay_state:
             return (0, 1, 2, 3), (0, 1, 2)
         return (0, 1, 3), (0, 1)
+
+    def synthesis(self, spec) -> Synthesis:
+        """The synthesis ``spec`` asks for, if this design offers it, else its default."""
+        chosen = SYNTHESES[spec.synthesis]
+        return chosen if chosen in self.syntheses else self.syntheses[0]
+
+    def tabulated(self, spec) -> bool:
+        """The gains are tables (a switched synthesis), not closed forms."""
+        return self.synthesis(spec).cells > 0
 
     # -- desired poles ------------------------------------------------------
     def feedback_poles(self, spec) -> np.ndarray:
@@ -272,10 +311,11 @@ NDC = Design(
                    K="(4.50)-(4.51)", H="(4.57)-(4.61)", poly="(4.35)", obs_poly="(4.38)"))
 TV = Design(
     "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
-    delays=(0.0, 0.9),
+    delays=(0.0, 0.9), syntheses=(SWITCHED, POLES),
     observer_delay_pole_at_zero=True,
     law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
-        "on [0, T] and H[2] = 0 (ERRATA 4.8.2)",
+        "on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched synthesis L is constant on "
+        "each cell of tau, from tables over alpha",
     equations=dict(model="(4.16), (4.62)-(4.63)", Tc="(4.64)-(4.65), Tc(alpha, tau) of 4.8.1",
                    To="(4.68)-(4.69)", K="(4.66)", H="(4.69); delay pole at 0 (ERRATA)",
                    poly="(4.35)", obs_poly="(4.38) with beta4 -> inf"))

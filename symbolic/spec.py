@@ -43,6 +43,10 @@ class DesignSpec:
         Observer pair factor of the NDC and time-varying designs (4.36).
     beta4 : float
         Observer delay-state pole factor of the NDC design (4.37).
+    synthesis : str
+        How the time-varying design's gains are made: 'switched' (default: a
+        gain per cell of tau, stable for every delay sequence) or 'poles' (the
+        thesis's pole placement for each frozen delay).
     """
 
     overshoot: float = 0.05
@@ -53,9 +57,13 @@ class DesignSpec:
     beta2: float = 10.0
     beta3: float = 10.0
     beta4: float = 40.0
+    synthesis: str = "switched"
 
     def __post_init__(self):
+        from .designs import SYNTHESES
         E = DesignSpecError
+        if self.synthesis not in SYNTHESES:
+            raise E(f"synthesis must be one of {', '.join(SYNTHESES)}, got {self.synthesis!r}")
         object.__setattr__(self, "overshoot", check_finite_range(
             "overshoot", self.overshoot, 0.0, 1.0, lo_open=True, hi_open=True, error=E))
         object.__setattr__(self, "settling_time", check_finite_range(

@@ -21,3 +21,18 @@ def ce152_model():
 @pytest.fixture(scope="session")
 def pendulum_model():
     return Model(pendulum())
+
+
+@pytest.fixture(scope="session")
+def poles_model():
+    """CE152 with the thesis's pole-placement time-varying design (ncsgs generate --synthesis poles)."""
+    from ncsgs.symbolic.spec import DesignSpec
+    return Model(ce152(), DesignSpec(synthesis="poles"))
+
+
+@pytest.fixture(scope="session")
+def poles_lib(poles_model):
+    """The generated C of ``poles_model`` (built in the content-keyed cache)."""
+    from ncsgs.codegen.cache import generated_for
+    from ncsgs.runtime import Library
+    return Library("ce152", source_dir=generated_for(poles_model))

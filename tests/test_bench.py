@@ -29,15 +29,16 @@ def test_instructions_per_step_not_above_the_recorded_benchmark(loops, design, r
     assert 50 < n <= MARGIN * MEASURED[real][design]["instructions"], n
 
 
-def test_floor_counts_the_closed_form(ce152_model):
-    fl = suite.floor_ops(ce152_model)
+def test_floor_counts_the_closed_form(ce152_model, poles_model):
+    fl = suite.floor_ops(poles_model)             # Gd0, Gd1, the gain kernel, the update
     assert 200 < fl["flops"] < 600 and sum(fl["transcendental"].values()) == 3
+    tab = suite.floor_ops(ce152_model)            # tabulated gains: Gd0, Gd1 and the update
+    assert 50 < tab["flops"] < fl["flops"] - 150
 
 
-def test_casadi_function_is_the_same_closed_form(ce152_model):
-    from ncsgs.runtime import Library
-    lib = Library("ce152")
-    f = suite.casadi_tv_function(ce152_model)
+def test_casadi_function_is_the_same_closed_form(poles_model, poles_lib):
+    lib = poles_lib
+    f = suite.casadi_tv_function(poles_model)
     for a, tau in ((0.1, 0.001), (0.6, 0.009)):
         L, H = (np.array(v).ravel() for v in f(a, tau))
         Lc, Hc = lib.gains(suite.HEADLINE, a, tau)

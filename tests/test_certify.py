@@ -24,6 +24,12 @@ def lib():
     return Library("ce152")
 
 
+@pytest.fixture(scope="module")
+def poles_dir(poles_model):
+    from ncsgs.codegen.cache import generated_for
+    return generated_for(poles_model)
+
+
 def test_enclosure_contains_the_delay_curve(ce152_model, pendulum_model):
     """Every Gd0(tau) of a cell is a convex combination of the parallelogram's vertices."""
     rng = np.random.default_rng(4)
@@ -41,13 +47,19 @@ def test_enclosure_contains_the_delay_curve(ce152_model, pendulum_model):
             assert c.min() >= 0 and c.max() <= 1, (a, ta, tb)
 
 
-def test_known_answers_both_ways(ce152_model, lib):
-    """ndc certified on [0, T]; the thesis's tv not on [0, 0.9T]; uncompensated digital not
-    on [0.2T, 0.9T] (alpha 0.1, 0.5, 0.9)."""
+def test_known_answers_both_ways(ce152_model, poles_model, poles_dir):
+    """ndc certified on [0, T]; the thesis's tv (pole placement) not on [0, 0.9T], the
+    shipped switched tv is; uncompensated digital not on [0.2T, 0.9T] (alpha 0.1, 0.5, 0.9)."""
     alphas = [0.1, 0.5, 0.9]
     ndc = certify(ce152_model, NDC, (0, T), alphas, dense=False, workers=1)
     assert ndc.certified and max(r.rho_upper for r in ndc.results) < 0.69
-    tv = certify(ce152_model, TV, (0, 0.9 * T), alphas, dense=False, workers=1)
+    switched = certify(ce152_model, TV, (0, 0.9 * T), alphas, dense=False, workers=1)
+    assert switched.certified and switched.synthesis == "switched"
+    assert max(r.rho_upper for r in switched.results) < 0.85
+    assert all(r.rho_upper - r.rho_lower < 0.03 for r in switched.results)   # tight
+    tv = certify(poles_model, TV, (0, 0.9 * T), alphas, dense=False, workers=1,
+                 source_dir=poles_dir)
+    assert tv.synthesis == "poles"
     assert not tv.certified and tv.counterexample["growth"] > 1.4
     assert all(r.rho_upper is None and r.rho_lower > 1.34 for r in tv.results)
     assert sorted(tv.counterexample["taus"]) == pytest.approx([0.0, 0.9 * T])
@@ -56,15 +68,22 @@ def test_known_answers_both_ways(ce152_model, lib):
 
 
 @pytest.mark.slow
-def test_tv_counterexample_breaks_the_nonlinear_plant_too(ce152_model, lib):
+def test_tv_counterexample_breaks_the_nonlinear_plant_too(poles_model, poles_lib, poles_dir, lib,
+                                                         ce152_model):
+    """The thesis's tv diverges on the nonlinear plant under its counterexample; the switched
+    tv tracks the same schedule."""
     from ncsgs.simulation.closed_loop import simulate
     from ncsgs.simulation.network import CyclicSchedule
     from ncsgs.simulation.scenarios import staircase, summary
-    cert = certify(ce152_model, TV, (0, 0.9 * T), [0.9], dense=False, workers=1)
+    cert = certify(poles_model, TV, (0, 0.9 * T), [0.9], dense=False, workers=1,
+                   source_dir=poles_dir)
     taus = tuple(cert.counterexample["taus"])
     ref = staircase()
-    res = simulate(ce152_model, TV, ref, ref.duration, CyclicSchedule(taus), library=lib)
+    res = simulate(poles_model, TV, ref, ref.duration, CyclicSchedule(taus), library=poles_lib)
     assert summary(res)["diverged"]
+    res = simulate(ce152_model, TV, ref, ref.duration, CyclicSchedule(taus), library=lib)
+    s = summary(res)
+    assert not s["diverged"] and s["overshoot"] < 0.05 and s["settling"] < 0.25
 
 
 @pytest.mark.parametrize("design,tau", [(NDC, (0, T)), (DIGITAL, (0, 0.05 * T)),
@@ -81,10 +100,10 @@ def test_certificate_never_contradicts_brute_force(ce152_model, lib, design, tau
     assert r.rho_lower <= r.rho_upper
 
 
-def test_planted_lyapunov_matrices_are_rejected(ce152_model, lib):
+def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
     """The a-posteriori check does not trust a P: the identity, a non-definite matrix, or a
     solver answer nudged off the LMIs prove nothing (or less)."""
-    loop = loop_for(ce152_model, lib, TV)
+    loop = loop_for(ce152_model, poles_lib, TV)
     cells = loop.cells(0.5, np.linspace(0.45 * T, 0.47 * T, 3))
     verts, E = [c.vertices for c in cells], [c.rounding for c in cells]
     eye = np.eye(7)
@@ -102,11 +121,18 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, lib):
     assert good < 1.0 and check.proved(planted, verts, E, W) > good
 
 
-def test_verify_records_the_thesis_tv_as_a_known_failure(ce152_model):
-    """verify certifies digital and ndc, and the recorded failure of tv still fails as
-    recorded: if tv ever certifies, or its counterexample stops growing, this fails until
-    certify/known.py changes."""
+def test_verify_certifies_every_shipped_design(ce152_model):
     rows = {r.design: r for r in verify_designs(ce152_model, alpha_grid=5, workers=1)}
+    assert set(rows) == {"digital", "ndc", "tv"}
+    for r in rows.values():
+        assert r.ok and r.known_failure is None and r.certificate.certified, r.design
+
+
+def test_verify_records_the_thesis_tv_as_a_known_failure(poles_model, poles_dir):
+    """With the thesis's synthesis the recorded failure of tv still fails as recorded: if it
+    ever certifies, or its counterexample stops growing, this fails until certify/known.py
+    changes."""
+    rows = {r.design: r for r in verify_designs(poles_model, poles_dir, alpha_grid=5, workers=1)}
     assert rows["digital"].ok and rows["ndc"].ok and rows["digital"].known_failure is None
     tv = rows["tv"]
     assert tv.known_failure is KNOWN_FAILURES["tv"] and tv.ok
@@ -125,8 +151,9 @@ def test_cli_exit_codes_and_json(tmp_path):
                          "certified", "counterexample"}
     assert data["certified"] is True and data["counterexample"] is None and data["tau"] == [0, T]
     assert all(0.67 < v < 0.69 for v in data["rho_upper"])
-    r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--tau", "0:0.9T", "--alpha-grid",
-                        "2", "--json", str(out)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--synthesis", "poles", "--tau",
+                        "0:0.9T", "--alpha-grid", "2", "--json", str(out)],
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 1 and "NOT stable" in r.stdout
     data = json.loads(out.read_text())
     assert data["certified"] is False and data["counterexample"]["growth"] > 1.3
@@ -142,12 +169,14 @@ def test_cli_exit_codes_and_json(tmp_path):
 @pytest.mark.slow
 def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
     """i.i.d. delays are tracked by the thesis's tv; the periodic schedules of a cyclic-service
-    network are not; the NDC buffer tracks them all."""
+    network are not; the certified tv and the NDC buffer track them all."""
     from ncsgs.simulation.robustness import schedule_study
     rows = schedule_study(ce152_model, lib, (0.0, 0.9 * T), seeds=(1,))
-    tv, ndc = "time-varying (known delay <= 0.9T)", "NDC (random delay <= T)"
-    assert rows["i.i.d. uniform in [0, 0.9T]"][tv][0]
+    thesis, certified = ("time-varying, thesis (known delay <= 0.9T)",
+                         "time-varying, certified (known delay <= 0.9T)")
+    assert rows["i.i.d. uniform in [0, 0.9T]"][thesis][0]
     for name, row in rows.items():
-        assert row[ndc][0], name
+        assert row["NDC (random delay <= T)"][0] and row[certified][0], name
+        assert row[certified][1] < 3.0, name                  # worst overshoot, %
         if not name.startswith("i.i.d."):
-            assert not row[tv][0], name
+            assert not row[thesis][0], name

@@ -222,9 +222,10 @@ def test_notifying_lost_commands_helps(ce152_model):
 @pytest.mark.slow
 #: The main figures of the robustness table (README), pinned at their grid level and the next.
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.05, 0.1),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.1, 0.2),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau prediction error |tau^ - tau| (uniform)", 1, 2),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 3, 4),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 4, 6),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.0005, 0.001),
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
     ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "sensor noise (std)", 0.0002, 0.0005),

@@ -52,7 +52,9 @@ def test_embedded_cost(report):
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
     assert 0 < report["stack"]["float"]["step_tv_bytes"] < 512
-    assert 500 < report["instructions_step_tv"]["float"] < 5000
+    assert s["float -Os"]["text"] <= 8192                      # 8 KiB of flash, tables included
+    # the certified tv's table look-up is no dearer than the thesis's closed-form kernel (1075)
+    assert 500 < report["instructions_step_tv"]["float"] <= 1075
     assert report["instructions_step_tv"]["double"] > 10 * report["instructions_step_tv"]["float"]
 
 

@@ -49,7 +49,10 @@ def _rel(x, y, scale=None):
     return float(np.max(np.abs(x - y) / den))
 
 
-def test_c_matches_symbolic_and_reference(lib, ref, ce152_model):
+def test_c_matches_symbolic_and_reference(poles_lib, ce152_model):
+    """Every design function of the pole-placement C against the symbolic closed forms and the
+    NumPy backend (expm + Ackermann)."""
+    lib, ref = poles_lib, ReferenceLibrary("ce152", source_dir=poles_lib.source_dir)
     rng = np.random.default_rng(2026)
     T = lib.T
     alphas = np.r_[0.0, 1.0, rng.uniform(0, 1, 150)]
@@ -83,7 +86,36 @@ def test_float_build_within_stated_bound(lib, flib):
     assert worst <= FLOAT_BOUND, worst
 
 
-def test_placed_eigenvalues_from_c_gains(lib, ref):
+def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
+    """The shipped tv: its C gains are the certified tables (to 1e-12 at the nodes, cell by cell)
+    and agree with the NumPy backend's interpolation everywhere; the observer is the thesis's."""
+    from ncsgs.certify.synthesis import tables
+    from ncsgs.symbolic.designs import TV
+    tab = tables(ce152_model, TV.synthesis(ce152_model.spec))
+    L = np.array(tab["L"])
+    edges = np.array(tab["edges"])
+    for i, a in enumerate(tab["alpha"]):
+        for j in range(len(edges) - 1):
+            Lc, Hc = lib.gains("tv", a, 0.5 * (edges[j] + edges[j + 1]))
+            np.testing.assert_allclose(Lc, L[i, j], rtol=1e-12)
+            np.testing.assert_allclose(Hc, ce152_model.gains(TV, a, 0.3 * lib.T)[1], rtol=1e-12)
+    rng = np.random.default_rng(8)
+    for a, tau in zip(rng.uniform(0, 1, 200), rng.uniform(0, lib.T, 200)):
+        np.testing.assert_allclose(lib.gains("tv", a, tau)[0], ref.gains("tv", a, tau)[0], rtol=1e-12)
+    # every frozen loop of a cell's gains is stable with the rate the synthesis asked for
+    i = 7
+    for j in range(len(edges) - 1):
+        tau = 0.5 * (edges[j] + edges[j + 1])
+        Phi, _ = lib.zoh(tab["alpha"][i])
+        Gd0, Gd1 = lib.delay_input(tab["alpha"][i], tau)
+        c1 = ref.lin(tab["alpha"][i])["c1"]
+        A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = Gd1; A[3, 0] = c1; A[3, 3] = 1
+        M = A - np.outer(np.r_[Gd0, 1.0, 0.0], L[i, j])
+        assert np.max(np.abs(np.linalg.eigvals(M))) <= tab["rho"][i]
+
+
+def test_placed_eigenvalues_from_c_gains(poles_lib, ref):
+    lib = poles_lib
     for a in (0.0, 0.37, 1.0):
         for tau in (0.0, 0.3 * lib.T, lib.T):
             Phi, Gam = lib.zoh(a)
@@ -92,7 +124,7 @@ def test_placed_eigenvalues_from_c_gains(lib, ref):
             A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = Gd1; A[3, 0] = c1; A[3, 3] = 1
             B = np.r_[Gd0, 1.0, 0.0]
             L, H = lib.gains("tv", a, tau)
-            want = np.real(np.poly(ref.design("tv").poles["feedback"]))[1:]
+            want = np.real(np.poly(ref.design("tv").poles["feedback"]))[1:]  # same poles as poles_lib
             np.testing.assert_allclose(charpoly(A - np.outer(B, L)), want, atol=1e-12)
             Ao = A[:3, :3]
             wo = np.real(np.poly(ref.design("tv").poles["observer"]))[1:]
@@ -161,20 +193,25 @@ def _linear_plant_run(lib, ref, design, r_seq, taus):
     return np.array(ys)
 
 
-@pytest.mark.parametrize("design", ["digital", "ndc", "tv"])
-def test_controllers_converge_on_the_linearised_loop(lib, ref, design):
+@pytest.mark.parametrize("design,synthesis,overshoot_range,max_settle", [
+    ("digital", "poles", (0.02, 0.08), 0.14), ("ndc", "poles", (0.02, 0.08), 0.14),
+    ("tv", "poles", (0.02, 0.08), 0.14),          # designed: 5 % (zeta = 0.69), 0.1 s
+    ("tv", "switched", (0.0, 0.01), 0.16)])       # certified: no overshoot, a little slower
+def test_controllers_converge_on_the_linearised_loop(lib, poles_lib, ref, design, synthesis,
+                                                     overshoot_range, max_settle):
+    c_lib = poles_lib if synthesis == "poles" else lib
     n = 150
     rng = np.random.default_rng(11)
     taus = rng.uniform(0, lib.T, n) if design == "tv" else np.zeros(n)
     r = np.full(n, 0.5)
     r[10:] = 0.502
-    ys = _linear_plant_run(lib, ref, design, r, taus)
+    ys = _linear_plant_run(c_lib, ref, design, r, taus)
     assert abs(ys[-1] - 0.502) < 1e-7
     step = ys[10:]
     overshoot = (step.max() - 0.502) / 0.002
-    assert 0.02 < overshoot < 0.08                   # designed: 5 % (zeta = 0.69)
+    assert overshoot_range[0] <= overshoot < overshoot_range[1]
     settle = np.max(np.nonzero(np.abs(step - 0.502) > 0.02 * 0.002)) + 1
-    assert settle * lib.T <= 0.14
+    assert settle * lib.T <= max_settle
 
 
 def test_compile_errors_keep_stderr(tmp_path, monkeypatch):

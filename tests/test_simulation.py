@@ -74,32 +74,45 @@ def test_network_models():
     assert isinstance(parse_network("cyclic:0.001,0.002:0.0001", T), CyclicSchedule)
 
 
-#: Measured (seed 1, staircase 0.1 -> 0.9 in steps of 0.1), see report/index.md:
-#: digital no delay 12.7 % / 0.12 s, NDC 21.2 % / 0.19 s, time-varying 15.8 % / 0.20 s.
-@pytest.mark.parametrize("design,net,max_os,max_ts", [
-    ("digital", NoDelay(), 14.0, 0.13),
-    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), 23.0, 0.21),
-    ("tv", RandomDelay(0.0, 0.9 * T, 1), 17.5, 0.22),
-    ("continuous", NoDelay(), 5.5, 0.12),
+#: Measured (seed 1, staircase 0.1 -> 0.9 in steps of 0.1), see report/index.md: digital no
+#: delay 12.7 % / 0.12 s, NDC 21.2 % / 0.19 s, the certified time-varying 1.6 % / 0.14 s (the
+#: thesis's pole-placement one: 15.8 % / 0.20 s).
+@pytest.mark.parametrize("design,net,os_range,max_ts", [
+    ("digital", NoDelay(), (5.0, 14.0), 0.13),
+    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), (5.0, 23.0), 0.21),
+    ("tv", RandomDelay(0.0, 0.9 * T, 1), (0.0, 2.0), 0.15),
+    ("continuous", NoDelay(), (0.1, 5.5), 0.12),
 ])
-def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, max_os, max_ts):
+def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, os_range, max_ts):
     res = run(ce152_model, lib, design, staircase(), net)
     steps = step_metrics(res)
     assert len(steps) == 8
     for s in steps:
-        assert 0 < s["overshoot"] <= max_os, s
+        assert os_range[0] <= s["overshoot"] <= os_range[1], s
         assert s["settling"] <= max_ts, s
         assert s["ss_error"] < 1e-6, s
     assert not summary(res)["hit_stop"]
 
 
+#: The schedules that break the thesis's tv (``ncsgs certify`` finds alternating 0 / 0.9T).
+#: Measured worst step: 0 % / 0.15 s, 1.4 % / 0.20 s, 2.3 % / 0.15 s.
+@pytest.mark.parametrize("slots", [(0.0, 0.9 * T), (0.1 * T, 0.9 * T), (0.1 * T, 0.5 * T, 0.9 * T)])
+def test_certified_tv_tracks_the_schedules_that_break_the_thesis_design(ce152_model, lib, slots):
+    """No worse than the thesis's design under i.i.d. delays (15.8 %, 0.20 s)."""
+    res = run(ce152_model, lib, "tv", staircase(), CyclicSchedule(slots))
+    for s in step_metrics(res):
+        assert s["overshoot"] <= 3.0 and s["settling"] <= 0.205 and s["ss_error"] < 1e-5, s
+    assert not summary(res)["hit_stop"]
+
+
 def test_compensated_close_to_no_delay_digital(ce152_model, lib):
+    """The delay costs at most 10 points of overshoot and 0.09 s of settling per step."""
     ref = staircase()
     base = step_metrics(run(ce152_model, lib, "digital", ref))
     for design, net in (("ndc", NDCBuffer(RandomDelay(0.0, T, 2))), ("tv", RandomDelay(0.0, 0.9 * T, 2))):
         comp = step_metrics(run(ce152_model, lib, design, ref, net))
         for b, c in zip(base, comp):
-            assert abs(c["overshoot"] - b["overshoot"]) < 10.0
+            assert c["overshoot"] - b["overshoot"] < 10.0
             assert c["settling"] - b["settling"] <= 0.09
 
 
@@ -110,15 +123,18 @@ def test_uncompensated_digital_with_delay_fails(ce152_model, lib, net):
     assert s["diverged"] and s["hit_stop"]
 
 
-@pytest.mark.parametrize("design,net", [("digital", NoDelay()), ("continuous", NoDelay()),
-                                        ("ndc", NDCBuffer(RandomDelay(0, T, 1))),
-                                        ("tv", RandomDelay(0, 0.9 * T, 1)),
-                                        ("tv", CyclicSchedule((0.002, 0.006, 0.009), 0.0002, 3))])
-def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net):
+#: Measured lag: 0.0049 (digital, NDC); 0.0099 for the certified tv, whose integral gain is
+#: smaller (La 0.04-0.09 against the pole placement's 0.13).
+@pytest.mark.parametrize("design,net,max_lag", [
+    ("digital", NoDelay(), 0.006), ("continuous", NoDelay(), 0.006),
+    ("ndc", NDCBuffer(RandomDelay(0, T, 1)), 0.006),
+    ("tv", RandomDelay(0, 0.9 * T, 1), 0.011),
+    ("tv", CyclicSchedule((0.002, 0.006, 0.009), 0.0002, 3), 0.011)])
+def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net, max_lag):
     res = run(ce152_model, lib, design, ramp(), net)
     T_ = res.t[1] - res.t[0]
     moving = (res.t > 1.0) & (res.t < 10.4)
-    assert np.max(np.abs(res.y - res.r)[moving]) < 0.006      # measured lag <= 0.0049
+    assert np.max(np.abs(res.y - res.r)[moving]) < max_lag
     assert np.max(np.abs(res.y - res.r)[-20:]) < 1e-4
     assert summary(res)["contact_time"] <= 0.03 + T_     # a brief touch of the coil at 1.0 at most
 
@@ -139,7 +155,8 @@ def test_cli_simulate_and_report(tmp_path):
         assert f"### Fig. {fig}" in index
     assert "Table 6.1" in index and "0.11 s" in index and "0.09 s" in index
     pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
-    assert len(pngs) == 15 and {"certified_region.png", "counterexample_tv.png"} <= pngs
+    assert len(pngs) == 17 and {"certified_region.png", "counterexample_tv.png",
+                                "fig6_12_tv_thesis_vs_certified.png"} <= pngs
     assert "Switching stability" in index and "known failure" in index
     r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
                        capture_output=True, text=True)

@@ -27,7 +27,7 @@ def _spec(args):
     from ncsgs.symbolic.spec import DesignSpec
     spec = DesignSpec.from_toml(args.design) if getattr(args, "design", None) else DesignSpec()
     changes = {k: getattr(args, k) for k in ("overshoot", "settling_time", "T", "beta0", "beta1",
-                                             "beta2", "beta3", "beta4")
+                                             "beta2", "beta3", "beta4", "synthesis")
                if getattr(args, k, None) is not None}
     return spec.replace(**changes) if changes else spec
 
@@ -97,6 +97,11 @@ def _add_design_args(p):
                         ("beta0", None), ("beta1", None), ("beta2", None), ("beta3", None),
                         ("beta4", None)):
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=help_)
+    from ncsgs.symbolic.designs import SYNTHESES
+    p.add_argument("--synthesis", choices=tuple(SYNTHESES),
+                   help="how the time-varying design's gains are made: switched (default; "
+                        "certified for every delay sequence) or poles (the thesis's frozen-delay "
+                        "pole placement)")
 
 
 class _Parser(argparse.ArgumentParser):
