@@ -184,11 +184,29 @@ def _key(model, synthesis) -> str:
     return h.hexdigest()[:20]
 
 
-def tables(model, synthesis, workers=None, progress=None) -> dict:
-    """The switched synthesis at every alpha node: {'alpha', 'edges', 'L' (NA, N, 4), 'rho'}.
+def _shipped(model, key):
+    """The tables of the installed ``ncsgs.generated`` if they were made with ``key``."""
+    from ncsgs.errors import MissingGeneratedError
+    from ncsgs.runtime.capi import load_card
+    try:
+        card = load_card(None, model.plant.name)
+    except MissingGeneratedError:
+        return None
+    for d in card.get("designs", {}).values():
+        table = d.get("table") or {}
+        if table.get("key") == key:
+            return table
+    return None
 
-    Computed in worker processes and kept in ``$NCSGS_CACHE/synthesis`` (the
-    SDPs are deterministic, so a cached table is the one a fresh run gives).
+
+def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
+    """The switched synthesis at every alpha node: {'alpha', 'edges', 'L' (NA, N, 4), 'rho', 'key'}.
+
+    Computed in worker processes and kept in ``$NCSGS_CACHE/synthesis``.  The
+    tables of the shipped C are used when their key (plant, spec, method) is this
+    one: an interior-point solver's last digits may differ between machines, so
+    the committed tables, not a re-run, are what ``generated/`` is regenerated
+    from byte for byte (``fresh=True`` re-solves; tests compare the two to 1e-6).
 
     Raises
     ------
@@ -202,9 +220,14 @@ def tables(model, synthesis, workers=None, progress=None) -> dict:
 
     from ncsgs.errors import CertifyError
     from ncsgs.runtime.build import cache_dir
-    path = cache_dir() / "synthesis" / f"{model.plant.name}-{_key(model, synthesis)}.json"
-    if path.exists():
-        return json.loads(path.read_text())
+    key = _key(model, synthesis)
+    path = cache_dir() / "synthesis" / f"{model.plant.name}-{key}.json"
+    if not fresh:
+        if path.exists():
+            return {**json.loads(path.read_text()), "key": key}
+        shipped = _shipped(model, key)
+        if shipped is not None:
+            return shipped
     lo, hi = (float(v) for v in model.plant.alpha_range)
     alphas = np.linspace(lo, hi, synthesis.alpha_nodes)
     edges = synthesis.edges(model.spec.T)
@@ -223,9 +246,11 @@ def tables(model, synthesis, workers=None, progress=None) -> dict:
     if bad:
         raise CertifyError(f"no gains of the switched synthesis are certified at alpha = "
                            f"{', '.join(f'{a:g}' for a in bad)} for delays in [0, T]")
-    out = {"method": METHOD, "alpha": alphas.tolist(), "edges": edges.tolist(),
+    out = {"method": METHOD, "key": key, "alpha": alphas.tolist(), "edges": edges.tolist(),
            "L": [r["L"] for r in rows], "rho": [r["rho"] for r in rows],
            "rho_best": [r["rho_best"] for r in rows]}
+    if fresh:
+        return out
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(out))

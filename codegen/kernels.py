@@ -230,8 +230,9 @@ def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> T
                        nodes=synthesis.alpha_nodes, cells=synthesis.cells,
                        table=_table_text(tab["L"]), rho=tab["rho"],
                        alpha_range=tuple(float(v) for v in model.plant.alpha_range), T=model.spec.T,
-                       data={"alpha": tab["alpha"], "edges": tab["edges"], "L": tab["L"],
-                             "rho": tab["rho"]})
+                       data={"key": tab["key"], "method": tab["method"], "alpha": tab["alpha"],
+                             "edges": tab["edges"], "L": tab["L"], "rho": tab["rho"],
+                             "rho_best": tab["rho_best"]})
 
 
 def kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> Kernel:

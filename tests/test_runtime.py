@@ -114,6 +114,20 @@ def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
         assert np.max(np.abs(np.linalg.eigvals(M))) <= tab["rho"][i]
 
 
+@pytest.mark.slow
+def test_synthesis_reproduces_the_shipped_tables(ce152_model, lib):
+    """Re-solving every SDP from scratch gives the committed tables (to solver accuracy: the
+    last digits of an interior-point solution may differ between machines, so generated/ is
+    regenerated from the committed tables, ``synthesis.tables``)."""
+    from ncsgs.certify.synthesis import tables
+    from ncsgs.symbolic.designs import TV
+    shipped = lib.card["designs"]["tv"]["table"]
+    fresh = tables(ce152_model, TV.synthesis(ce152_model.spec), fresh=True)
+    assert fresh["key"] == shipped["key"] and fresh["alpha"] == shipped["alpha"]
+    np.testing.assert_allclose(fresh["L"], shipped["L"], rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(fresh["rho"], shipped["rho"], atol=1e-6)
+
+
 def test_placed_eigenvalues_from_c_gains(poles_lib, ref):
     lib = poles_lib
     for a in (0.0, 0.37, 1.0):
