@@ -1,5 +1,5 @@
 /* Tight loop over one per-sample controller of the generated C, for timing and callgrind.
- *   step_loop DESIGN N      DESIGN in digital|ndc|tv|none; prints ns/step (CLOCK_MONOTONIC).
+ *   step_loop DESIGN N      DESIGN in digital|ndc|tv|robust|none; prints ns/step (CLOCK_MONOTONIC).
  * "none" runs the same loop without the controller call: the harness's own cost, which
  * bench/suite.py subtracts from the instruction counts.
  * The reference moves every 50 samples and tau changes every sample, as on a real network;
@@ -17,7 +17,7 @@ int main(int argc, char **argv)
     const char *design = argc > 1 ? argv[1] : "tv";
     const long n = argc > 2 ? atol(argv[2]) : 1000000;
     const int d = strcmp(design, "digital") == 0 ? 0 : strcmp(design, "ndc") == 0 ? 1
-                : strcmp(design, "none") == 0 ? 3 : 2;
+                : strcmp(design, "none") == 0 ? 3 : strcmp(design, "robust") == 0 ? 4 : 2;
     ncsgs_ce152_ctrl c;
     ncsgs_real y = (ncsgs_real)0.3, u = (ncsgs_real)0, acc = (ncsgs_real)0;
     struct timespec t0, t1;
@@ -33,6 +33,7 @@ int main(int argc, char **argv)
         if (d == 0) ncsgs_ce152_step_digital(&c, y, r, &u);
         else if (d == 1) ncsgs_ce152_step_ndc(&c, y, r, &u);
         else if (d == 2) ncsgs_ce152_step_tv(&c, y, r, tau, &u);
+        else if (d == 4) ncsgs_ce152_step_robust(&c, y, r, tau, &u);   /* tau as tau_prev */
         else u = r + tau;                                      /* harness only */
         y += (ncsgs_real)0.2 * (r - y);
         acc += u;

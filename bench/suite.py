@@ -296,7 +296,7 @@ def casadi_step_ns(model, n=5000):
 
 def generation_seconds(plant: str) -> dict:
     """derive + verify + synthesis + generate from scratch: a fresh interpreter and an empty
-    cache (the switched synthesis' SDPs run, on every core)."""
+    cache; every synthesis' SDPs are re-solved on every core (not read from the committed card)."""
     code = (f"import time; t0 = time.perf_counter()\n"
             f"from ncsgs.symbolic.model import Model\nfrom ncsgs.symbolic.plants import get_plant\n"
             f"from ncsgs.symbolic import verify\nfrom ncsgs.symbolic.derive import derivation\n"
@@ -306,7 +306,7 @@ def generation_seconds(plant: str) -> dict:
             f"m = Model(get_plant('{plant}')); t1 = time.perf_counter()\n"
             f"derivation(m); t2 = time.perf_counter()\n"
             f"assert all(r.ok for r in verify.run(m)); t3 = time.perf_counter()\n"
-            f"[tables(m, d.synthesis(m.spec)) for d in REGISTRY if d.tabulated(m.spec)]\n"
+            f"[tables(m, d.synthesis(m.spec), fresh=True) for d in REGISTRY if d.tabulated(m.spec)]\n"
             f"t4 = time.perf_counter()\n"
             f"generate(m); t5 = time.perf_counter()\n"
             f"print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)")
@@ -582,7 +582,7 @@ def format_markdown(r) -> str:
     g = r["generation"]
     lines += ["", "## Derive, verify, synthesise, generate from scratch (fresh interpreter, "
               "empty cache)", "",
-              "| plant | import + model | derive | verify | switched synthesis (SDPs) | generate | "
+              "| plant | import + model | derive | verify | syntheses (tv, robust SDPs) | generate | "
               "total |", "|---|---|---|---|---|---|---|"]
     for p, v in g.items():
         lines.append(f"| {p} | {v['import+model']:.1f} s | {v['derive']:.1f} s | {v['verify']:.1f} s | "

@@ -118,7 +118,7 @@ class Options:
     """Knobs of the search; the defaults are what ``ncsgs certify`` uses."""
 
     cells: int = 8                 # cells of tau for the Lyapunov function (and the gains' tables)
-    lyapunov: str = "auto"         # "switched", "common", or auto: switched where gains move with tau
+    lyapunov: str = "auto"         # "switched", "common", or auto: switched where the loop moves with tau
     search_grid: int = 9           # tau grid of the counterexample search
     exhaustive_period: int = 4
     bnb_depth: int = 10
@@ -245,8 +245,8 @@ def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
     solves = 0
     lyapunov = opts.lyapunov
-    if lyapunov == "auto":
-        lyapunov = "switched" if loop.design.needs_tau else "common"
+    if lyapunov == "auto":          # switched where the loop moves with the delay it is told
+        lyapunov = "switched" if loop.design.split is registry.Split.SCHEDULED else "common"
     for sol, W in _lyapunov(cells, scale, lyapunov, rho_lower):
         solves = sol.solves
         rho = check.proved(sol.P, vertices, rounding, W)

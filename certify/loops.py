@@ -21,6 +21,14 @@ and saturation inactive):
 (0, Gamma) with the NDC buffer, (Gd0(tau), Gd1(tau)) for the time-varying
 design, which is told tau.  With the buffer the plant sees tau = T whatever
 the network does: that loop is time-invariant.
+
+A current estimator (the robust design) keeps x^ = x^(k|k) and knows u(k-1):
+told tau_k one sample late, it completes the prediction and corrects it with
+the next sample, so that
+
+    x^+   = (I - H C) (Phi^ x^ + D1 u^p + D0 u) + H C x+,     u^p+ = u
+
+with (D0, D1) = (Gd0(tau_k), Gd1(tau_k)) as the C computes them; u^p = u_h.
 """
 
 from __future__ import annotations
@@ -46,7 +54,7 @@ ARITHMETIC = {"double": 8 * 2.0 ** -53, "float": 8 * 2.0 ** -24}
 PLANT_ROUNDING = 1e-13
 
 
-def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False):
+def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=False):
     """The 7 x 7 loop matrix of one sample (see the module docstring).
 
     With ``absolute=True`` every term enters by its absolute value: the sums of
@@ -61,6 +69,8 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False):
     L : (4,)  [L1, L2, Ld, La]
     H : (3,)  [H1, H2, Hd]
     Gam : (2,)  Gamma(T) of the plant
+    current : bool
+        A current estimator (the robust design), see the module docstring.
     """
     f = np.abs if absolute else (lambda v: v)
     M = np.zeros((N_STATE, N_STATE))
@@ -74,8 +84,16 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False):
     M[2] = f(k)
     M[3:5, 3:5] = f(Phi_c)
     M[3:5, 5] = f(D1)
-    M[3:5] += f(np.outer(D0, k)) + f(np.outer(H[:2], e))
-    M[5] = f(k) + f(H[2] * e)
+    M[3:5] += f(np.outer(D0, k))
+    if current:
+        # x^+ = J pred + H c1 x1+, J = I - H [c1, 0]; absolute: |J| |pred| + |H c1| |x1+ row|
+        J = np.eye(2) - np.outer(H[:2], [c1, 0.0])
+        pred = M[3:5].copy()
+        M[3:5] = f(J) @ pred + f(np.outer(H[:2] * c1, M[0]))
+        M[5] = f(k)
+    else:
+        M[3:5] += f(np.outer(H[:2], e))
+        M[5] = f(k) + f(H[2] * e)
     M[6, 6] = 1.0
     M[6, 0] = f(c1)
     return M
@@ -114,13 +132,14 @@ class PredictionLoop:
         # gains from tables: constant on each cell of tau; the C picks the cell by
         # (int)(tau CELLS / T), which rounding can move across an edge by a few ulps
         self.tabulated = design.tabulated(model.spec)
-        self.table_edges = design.synthesis(model.spec).edges(self.T) if self.tabulated else None
+        self.per_cell = self.tabulated and design.needs_tau      # a gain per cell of tau
+        self.table_edges = design.synthesis(model.spec).edges(self.T) if self.per_cell else None
         self.edge_slack = 8 * np.finfo(np.float32 if real == "float" else np.float64).eps * self.T
 
     def cell_edges(self, lo, hi, n_cells):
         """Edges of the certificate's cells over [lo, hi]: the tables' cells where the gains
         are tabulated (they are constant there), else ``n_cells`` equal ones."""
-        if not self.tabulated:
+        if not self.per_cell:
             return np.linspace(lo, hi, n_cells + 1)
         inner = [e for e in self.table_edges if lo < e < hi]
         return np.array([lo, *inner, hi])
@@ -136,7 +155,8 @@ class PredictionLoop:
         return self.T if self.design.split is Split.BUFFERED else tau
 
     def _controller(self, a, tau):
-        """(Phi^, D0, D1, L (4,), H (3,)) as the C computes them for a command of delay ``tau``."""
+        """(Phi^, D0, D1, L (4,), H (3,)) as the C computes them for a command of delay ``tau``
+        (a current estimator is told it one sample late)."""
         b = self.backend
         Phi_c, Gam_c = b.zoh(a)
         d = self.design
@@ -156,7 +176,8 @@ class PredictionLoop:
         """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
-        return loop_matrix(Phi, G0p, c1, *self._controller(a, tau), Gam)
+        return loop_matrix(Phi, G0p, c1, *self._controller(a, tau), Gam,
+                           current=self.design.current)
 
     @property
     def time_invariant(self) -> bool:
@@ -183,7 +204,7 @@ class PredictionLoop:
             else:
                 gains = self._gain_vertices(a, lo, hi)
                 elo, ehi = lo, hi
-                if self.tabulated:           # the delays the C may give this cell's gains
+                if self.per_cell:            # the delays the C may give this cell's gains
                     elo, ehi = max(0.0, lo - self.edge_slack), min(self.T, hi + self.edge_slack)
                 if any(g is not None and not np.all(np.isfinite(g)) for g in gains):
                     if depth < max_split:
@@ -196,7 +217,9 @@ class PredictionLoop:
                     for G0 in delay_parallelogram(a1, a2, b2, self.T, elo, ehi):
                         D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
                         parts.append((G0, *D, L0 if Lv is None else Lv))
-            verts = [loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam) for G0, D0, D1, L in parts]
+            cur = self.design.current
+            verts = [loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, current=cur)
+                     for G0, D0, D1, L in parts]
             E = np.max([self._rounding(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam)
                         for G0, D0, D1, L in parts], axis=0)
             out.append(Cell(lo, hi, verts, E))
@@ -210,9 +233,21 @@ class PredictionLoop:
         the C's error bounds (``C_ROUNDING``).  Tabulated gains are exact data.
         """
         eps = self.eps
-        M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True)
+        M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True,
+                            current=self.design.current)
         R = self.arith * M_abs
         R[0:2] += 3.0 * PLANT_ROUNDING * M_abs[0:2]
+        if self.design.current:
+            # every controller row is a sum of products of at most three quantities of the
+            # C (H, Phi^ or Gd0/Gd1 or Gamma, the gains' data): their relative errors add;
+            # Gd0, Gd1 err relative to |Gamma|, which may exceed |Gd0|
+            J = np.abs(np.eye(2) - np.outer(H[:2], [c1, 0.0]))
+            k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
+            g = np.abs(Gam)
+            R[3:5] += (eps["phi"] + eps["h"] + eps["gamma"]) * M_abs[3:5]
+            R[3:5, 5] += eps["gamma"] * (J @ g)
+            R[3:5] += eps["gamma"] * np.outer(J @ g, k)
+            return R
         k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
         e = np.abs(np.r_[c1, 0.0, 0.0, c1, 0.0, 0.0, 0.0])
         g = np.abs(Gam)

@@ -65,13 +65,20 @@ def augmented_vertices(model, a, edges, W):
     return cells
 
 
-def _problem(cells, rho):
-    """The gains L_i of a feasible point of the LMIs at ``rho``, or None."""
+def _problem(cells, rho, common=False):
+    """The gains L_i of a feasible point of the LMIs at ``rho``, or None.
+
+    ``common``: one gain for every cell (G_i = G, Y_i = Y; the Lyapunov matrices Q_i
+    still switch with the cell), for a controller that is not told the delay.
+    """
     n, N = 4, len(cells)
     sdp = SDP()
     Q = [sdp.symmetric(n) for _ in range(N)]
-    G = [sdp.matrix(n, n) for _ in range(N)]
-    Y = [sdp.matrix(1, n) for _ in range(N)]
+    if common:
+        G, Y = [sdp.matrix(n, n)] * N, [sdp.matrix(1, n)] * N
+    else:
+        G = [sdp.matrix(n, n) for _ in range(N)]
+        Y = [sdp.matrix(1, n) for _ in range(N)]
     eye = np.eye(n)
     r2 = rho * rho
     for i in range(N):
@@ -87,46 +94,53 @@ def _problem(cells, rho):
     x = sdp.solve()
     if x is None:
         return None
-    return [np.linalg.solve(G[i](x).T, Y[i](x).ravel()) for i in range(N)]   # L_i = Y_i G_i^-1
+    return [np.linalg.solve(G[i](x).T, Y[i](x).ravel())                     # L_i = Y_i G_i^-1
+            for i in range(1 if common else N)]
 
 
-def switched_gains(model, a, edges, W, rho_max=0.999, tol=5e-3, guess=None) -> CellGains | None:
+def switched_gains(model, a, edges, W, rho_max=0.999, tol=5e-3, guess=None,
+                   common=False) -> CellGains | None:
     """Gains per cell of ``edges`` at alpha ``a`` for the fastest certifiable decay (+ margin).
 
     ``W`` (4, 4) is the coordinate change the LMIs are posed in (``coordinates``);
     the gains returned act on the plain state.  No faster than the design spec
     asks: the bisection starts at the decay of its dominant pair, e^(-zeta omega_n T),
     and looks up to 0.92 first, up to ``rho_max`` when that is infeasible;
-    ``guess`` (a neighbouring operating point's rate) narrows it first.
+    ``guess`` (a neighbouring operating point's rate) narrows it first.  ``common``:
+    one gain for all cells (``L`` then has one row).
     """
     cells = augmented_vertices(model, a, edges, W)
+
+    def solve(rho):
+        return _problem(cells, rho, common)
+
     floor = float(np.exp(-model.spec.sigma * model.spec.T))
     lo, hi = floor, min(max(0.92, floor + 0.05), rho_max)
     lo_known = hi_known = False            # lo known infeasible, hi known feasible
     if guess is not None and floor < guess - 0.02 and guess + 0.02 < hi:
-        if _problem(cells, guess + 0.02) is not None:
+        if solve(guess + 0.02) is not None:
             hi, hi_known = guess + 0.02, True
-            if _problem(cells, guess - 0.02) is None:
+            if solve(guess - 0.02) is None:
                 lo, lo_known = guess - 0.02, True
             else:
                 hi = guess - 0.02
     if not lo_known:
-        if _problem(cells, lo) is not None:       # as fast as the spec asks
+        if solve(lo) is not None:       # as fast as the spec asks
             hi = lo
-        elif not hi_known and _problem(cells, hi) is None:
+        elif not hi_known and solve(hi) is None:
             lo, hi = hi, rho_max
-            if _problem(cells, hi) is None:
+            if solve(hi) is None:
                 return None
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        if _problem(cells, mid) is None:
+        if solve(mid) is None:
             lo = mid
         else:
             hi = mid
     rho = min(hi + RHO_MARGIN, rho_max)
-    L = _problem(cells, rho)
+    L = solve(rho)
     if L is None:
-        L, rho = _problem(cells, hi), hi
+        L, rho = solve(hi), hi
     return CellGains(np.asarray(edges, float), np.array(L) @ np.asarray(W, float), rho, hi)
 
 
@@ -159,12 +173,13 @@ def coordinates(model, a):
 
 def _nodes(args):
     """A contiguous run of alpha nodes, each bisection narrowed by its neighbour's rate."""
-    plant, spec, alphas, edges = args
+    plant, spec, alphas, edges, common = args
     from ncsgs.symbolic.model import Model
     model = Model(plant, spec)
     out, guess = [], None
     for a in alphas:
-        g = switched_gains(model, a, np.asarray(edges), coordinates(model, a), guess=guess)
+        g = switched_gains(model, a, np.asarray(edges), coordinates(model, a), guess=guess,
+                           common=common)
         out.append(None if g is None else {"L": g.L.tolist(), "rho": g.rho,
                                            "rho_best": g.rho_best})
         guess = None if g is None else g.rho_best
@@ -178,9 +193,13 @@ def _key(model, synthesis) -> str:
     h = hashlib.sha256(json.dumps({
         "method": METHOD, "plant": plant.name, "f": str(plant.f), "h": str(plant.h),
         "parameters": sorted((p.name, p.value) for p in plant.parameters),
-        "alpha_range": [float(v) for v in plant.alpha_range], "spec": model.spec.as_dict(),
+        "alpha_range": [float(v) for v in plant.alpha_range],
+        # which synthesis the spec picks for the time-varying design does not change this one
+        "spec": {k: v for k, v in model.spec.as_dict().items() if k != "synthesis"},
         "cells": synthesis.cells, "nodes": synthesis.alpha_nodes, "margin": RHO_MARGIN,
-        "kappa": KAPPA}, sort_keys=True).encode())
+        "kappa": KAPPA, **({"delays": list(synthesis.delays), "common": True}
+                           if synthesis.common_gain or synthesis.delays != (0.0, 1.0) else {})},
+        sort_keys=True).encode())
     return h.hexdigest()[:20]
 
 
@@ -235,7 +254,7 @@ def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
     # depend on the number of cores
     runs = [list(map(float, chunk)) for chunk in np.array_split(alphas, RUNS) if len(chunk)]
     workers = min(workers or os.cpu_count() or 1, len(runs))
-    jobs = [(model.plant, model.spec, run, edges.tolist()) for run in runs]
+    jobs = [(model.plant, model.spec, run, edges.tolist(), synthesis.common_gain) for run in runs]
     with ProcessPoolExecutor(workers) as ex:
         rows = []
         for r in ex.map(_nodes, jobs):
@@ -244,8 +263,10 @@ def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
                 progress(len(r))
     bad = [float(a) for a, r in zip(alphas, rows) if r is None]
     if bad:
-        raise CertifyError(f"no gains of the switched synthesis are certified at alpha = "
-                           f"{', '.join(f'{a:g}' for a in bad)} for delays in [0, T]")
+        lo_t, hi_t = synthesis.delays
+        raise CertifyError(f"no gains of the {synthesis.name} synthesis are certified at alpha = "
+                           f"{', '.join(f'{a:g}' for a in bad)} for delays in "
+                           f"[{lo_t:g} T, {hi_t:g} T]")
     out = {"method": METHOD, "key": key, "alpha": alphas.tolist(), "edges": edges.tolist(),
            "L": [r["L"] for r in rows], "rho": [r["rho"] for r in rows],
            "rho_best": [r["rho_best"] for r in rows]}

@@ -89,7 +89,9 @@ def api(designs) -> list:
     for d in step:
         fns.append(Function(f"step_{d.name}_ex", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows),
                                                  Arg("unsigned", "flags"), Arg("real*", "u")),
-                            "int", f"step_{d.name} with fault flags (NCSGS_NO_MEASUREMENT)."))
+                            "int", f"step_{d.name} with fault flags (NCSGS_NO_MEASUREMENT, "
+                                   "NCSGS_COMMAND_LOST" + (", NCSGS_NO_ACK" if d.current else "")
+                                   + ")."))
     fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
                         "The last command never reached the actuator: correct the observer."))
     return fns
@@ -97,7 +99,7 @@ def api(designs) -> list:
 
 #: The controller struct's state, in order (all ncsgs_real): (name, count, comment).
 STATE_FIELDS = (
-    ("xhat", 3, "observer: x1^, x2^ (absolute), u^(k-1)"),
+    ("xhat", 3, "observer: x1^, x2^ (absolute; robust: the prediction before tau_prev), u^(k-1)"),
     ("w", 1, "integral action [{u}]"),
     ("alpha", 1, "operating point of the last call"),
     ("x1ss", 1, "x1_ss(alpha)"),

@@ -152,12 +152,27 @@ def context(model: Model, real: str) -> dict:
             (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
         tau_kernels=[k for k in step if k.design.needs_tau],
-        la_moves_test="(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in step
-                                        if k.design.needs_tau) + ")"
-                      if any(k.design.needs_tau for k in step) else "0",
-        no_delay_test="(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in no_delay)
-                      + ")" if no_delay else "0",
+        la_moves_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
+        no_delay_test=_any_of(prefix, no_delay),
+        current_test=_any_of(prefix, [k for k in step if k.design.current]),
+        tau_guess=_tau_guess(prefix, [k for k in step if k.design.current]),
         functions=fns)
+
+
+def _any_of(prefix, kernels) -> str:
+    """C test: the step core runs one of ``kernels``' designs."""
+    if not kernels:
+        return "0"
+    return "(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in kernels) + ")"
+
+
+def _tau_guess(prefix, kernels) -> str:
+    """C expression: the delay a current estimator assumes when the previous command's
+    acknowledgement is missing (the middle of its design range)."""
+    out = "NCSGS_LIT(0.0)"
+    for k in reversed(kernels):
+        out = f"(design == {prefix.upper()}_{k.NAME} ? {prefix.upper()}_{k.NAME}_TAU_GUESS : {out})"
+    return out
 
 
 def generate(model: Model, real: str = "double") -> dict:
@@ -202,7 +217,9 @@ def model_card(model: Model, ctx: dict) -> str:
             "slots": [list(s) for s in k.design.slots()],
             "synthesis": k.design.synthesis(spec).name,
             "table": getattr(k, "data", None) or None,
-            "poles": {"feedback": poles(k.design.feedback_poles(spec)),
+            "estimator": k.design.estimator.value,
+            "tau_guess": (0.5 * sum(k.design.delays) * spec.T if k.design.current else 0.0),
+            "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},
         "api": [f.card() for f in ctx["functions"]],

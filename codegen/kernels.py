@@ -41,6 +41,10 @@ def gain_assignments(model, design: Design):
     """
     st = design.structure
     cm = {k: sp.Float(v, 17) for k, v in model.coefficients[design.name].items()}
+    ren = {s: sp.Symbol(c) for s, c in ENTRY_C.items()}
+    H = [(f"H[{i}]", h.subs(ren)) for i, h in enumerate(st.H.subs(cm))]
+    if st.feedback is None:                    # a table design: only the observer is closed form
+        return H
     Tc = st.feedback.Tc
     tsym = sp.Matrix(Tc.rows, Tc.cols,
                      lambda i, j: Tc[i, j] if Tc[i, j].is_number else sp.Symbol(f"Tc{i}{j}"))
@@ -52,10 +56,7 @@ def gain_assignments(model, design: Design):
             if not Tc[i, j].is_number}
     K = [(sum(Kx[k] * adj[k, j] for k in range(Tc.rows)) / det).subs(back)
          for j in range(Tc.cols)]
-    H = list(st.H.subs(cm))
-    ren = {s: sp.Symbol(c) for s, c in ENTRY_C.items()}
-    out = [(f"K[{i}]", k.subs(ren)) for i, k in enumerate(K)]
-    out += [(f"H[{i}]", h.subs(ren)) for i, h in enumerate(H)]
+    out = [(f"K[{i}]", k.subs(ren)) for i, k in enumerate(K)] + H
     return out
 
 
@@ -155,9 +156,11 @@ class Kernel:
 
     @property
     def tau_arg(self) -> str:
-        """The delay the common step core models for this design."""
-        return {Split.NO_DELAY: "NCSGS_LIT(0.0)", Split.BUFFERED: f"{self.P}_TS",
-                Split.SCHEDULED: "tau"}[self.design.split]
+        """The delay the common step core is given: the one its step function is told
+        (tau, or tau_prev for a current estimator), else the one its design models."""
+        if self.design.knows:
+            return self.design.knows[0]
+        return {Split.NO_DELAY: "NCSGS_LIT(0.0)", Split.BUFFERED: f"{self.P}_TS"}[self.design.split]
 
     # -- where K and H go in the step law -------------------------------------
     @property
@@ -203,32 +206,40 @@ class TableKernel(Kernel):
         return f"{min(self.rho):.3f} .. {max(self.rho):.3f}"
 
 
-def _table_text(L) -> str:
-    """The C initialiser of the tables (nodes x cells x 4), one cell per line."""
+def _table_text(L, per_cell=True) -> str:
+    """The C initialiser of the tables (nodes x cells x 4, or nodes x 4), one row per line."""
     def lit(v):
         txt = repr(float(v))
         return f"NCSGS_LIT({txt if ('e' in txt or '.' in txt) else txt + '.0'})"
-    nodes = []
-    for node in L:
-        cells = ",\n".join("        {" + ", ".join(lit(v) for v in cell) + "}" for cell in node)
-        nodes.append("    {\n" + cells + "\n    }")
-    return ",\n".join(nodes)
+
+    def row(r, indent):
+        return indent + "{" + ", ".join(lit(v) for v in r) + "}"
+    if not per_cell:
+        return ",\n".join(row(node[0], "    ") for node in L)
+    return ",\n".join("    {\n" + ",\n".join(row(cell, "        ") for cell in node) + "\n    }"
+                      for node in L)
 
 
 def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> TableKernel:
-    """The gains of ``design`` from its switched synthesis' tables, the observer in closed form."""
+    """The gains of ``design`` from its synthesis' tables, the observer in closed form.
+
+    A gain per cell of tau (the controller is told tau: ``table_tau``), or one per
+    operating point for every delay (``table_alpha``, cached like closed-form gains).
+    """
     from ncsgs.certify.synthesis import tables
     synthesis = design.synthesis(model.spec)
     tab = tables(model, synthesis)
     obs = [(t, e) for t, e in gain_assignments(model, design) if t.startswith("H")]
     body = cse_block(obs)
     groups = list(ALPHA_ONLY)
-    return TableKernel(design, "kernels/table_tau.c.j2", prefix, "", "", [], groups, count_ops(obs),
-                       cache_size=4 * synthesis.cells,
+    per_cell = design.needs_tau
+    return TableKernel(design, f"kernels/table_{'tau' if per_cell else 'alpha'}.c.j2", prefix,
+                       "", "", [], groups, count_ops(obs),
+                       cache_size=4 * synthesis.gain_cells if per_cell else 0,
                        prep_params=_params(groups, [f"ncsgs_real H[{design.nh}]"]), prep_body=body,
                        prep_unused=_unused(groups, body), cache_offset=cache_offset,
-                       nodes=synthesis.alpha_nodes, cells=synthesis.cells,
-                       table=_table_text(tab["L"]), rho=tab["rho"],
+                       nodes=synthesis.alpha_nodes, cells=synthesis.gain_cells,
+                       table=_table_text(tab["L"], per_cell), rho=tab["rho"],
                        alpha_range=tuple(float(v) for v in model.plant.alpha_range), T=model.spec.T,
                        data={"key": tab["key"], "method": tab["method"], "alpha": tab["alpha"],
                              "edges": tab["edges"], "L": tab["L"], "rho": tab["rho"],

@@ -191,7 +191,7 @@ static void ncsgs_ce152_delay(const ncsgs_real op[], ncsgs_real tau, ncsgs_real 
 
 /* Gain kernels from the entries of Phi, Gamma, Gd0, Gd1 (K = Kx adj(Tc)/det(Tc), H = To Hx);
    tau-scheduled kernels compute once per operating point what does not depend on tau.
-   Operations after CSE: continuous 16, digital 75, ndc 147, tv 12. */
+   Operations after CSE: continuous 16, digital 75, ndc 147, tv 12, robust 25. */
 static void ncsgs_ce152_k_continuous(ncsgs_real a1, ncsgs_real a2, ncsgs_real b2, ncsgs_real c1, ncsgs_real K[3], ncsgs_real H[2])
 {
     const ncsgs_real t0 = (NCSGS_LIT(1.0)/(b2));
@@ -529,6 +529,58 @@ static int ncsgs_ce152_tv_cell(ncsgs_real tau)
     return j < NCSGS_CE152_TV_CELLS ? j : NCSGS_CE152_TV_CELLS - 1;
 }
 
+/* robust: one gain [L1, L2, Ld, La] for every delay of the design's range at NODES
+   alphas equally spaced over [ALPHA_MIN, ALPHA_MAX]; certified decay per sample of the
+   state feedback at each node: 0.762 .. 0.926. */
+#define NCSGS_CE152_ROBUST_NODES 21
+static const ncsgs_real ncsgs_ce152_robust_table[NCSGS_CE152_ROBUST_NODES][4] = {
+    {NCSGS_LIT(120.88630240244368), NCSGS_LIT(1.877960558155578), NCSGS_LIT(0.2613281165738067), NCSGS_LIT(0.06762565507325155)},
+    {NCSGS_LIT(117.66883632444409), NCSGS_LIT(1.8112363472469566), NCSGS_LIT(0.26138873263494977), NCSGS_LIT(0.06446499237897965)},
+    {NCSGS_LIT(114.46687825207945), NCSGS_LIT(1.745111748971864), NCSGS_LIT(0.2617723966131074), NCSGS_LIT(0.06131308569757657)},
+    {NCSGS_LIT(111.30771069599956), NCSGS_LIT(1.6792540328656447), NCSGS_LIT(0.2621771937906873), NCSGS_LIT(0.05818916109450123)},
+    {NCSGS_LIT(108.489168494634), NCSGS_LIT(1.614703773256998), NCSGS_LIT(0.262879976475273), NCSGS_LIT(0.05590607564306774)},
+    {NCSGS_LIT(105.17524788269569), NCSGS_LIT(1.5482847657528658), NCSGS_LIT(0.2634250083003659), NCSGS_LIT(0.05244150953769283)},
+    {NCSGS_LIT(102.14845389486698), NCSGS_LIT(1.4823129426542443), NCSGS_LIT(0.26388724112694284), NCSGS_LIT(0.049770106369731726)},
+    {NCSGS_LIT(98.95407880270047), NCSGS_LIT(1.4156510082001281), NCSGS_LIT(0.26405677595628724), NCSGS_LIT(0.046773257591387216)},
+    {NCSGS_LIT(95.59078034822406), NCSGS_LIT(1.3498006557084223), NCSGS_LIT(0.2650609783293573), NCSGS_LIT(0.04303396407704593)},
+    {NCSGS_LIT(92.42749923251462), NCSGS_LIT(1.2836629008825287), NCSGS_LIT(0.2657534447674247), NCSGS_LIT(0.03991480909268799)},
+    {NCSGS_LIT(89.41878711110932), NCSGS_LIT(1.218268196617724), NCSGS_LIT(0.26656984569983155), NCSGS_LIT(0.037245073144142216)},
+    {NCSGS_LIT(86.33262800179354), NCSGS_LIT(1.1529677210608493), NCSGS_LIT(0.26788752852496034), NCSGS_LIT(0.034243077367019314)},
+    {NCSGS_LIT(82.89753693712947), NCSGS_LIT(1.0860186231257765), NCSGS_LIT(0.2692226209865254), NCSGS_LIT(0.030523894502465315)},
+    {NCSGS_LIT(79.61028263616785), NCSGS_LIT(1.0194233148642686), NCSGS_LIT(0.2705683266381626), NCSGS_LIT(0.027186195278485425)},
+    {NCSGS_LIT(76.44731457579526), NCSGS_LIT(0.9534231001531315), NCSGS_LIT(0.2722754736675357), NCSGS_LIT(0.024142141435235936)},
+    {NCSGS_LIT(73.02765803079193), NCSGS_LIT(0.8856996340040241), NCSGS_LIT(0.2734699339836306), NCSGS_LIT(0.020674089950099422)},
+    {NCSGS_LIT(69.53865665497955), NCSGS_LIT(0.8177441118059481), NCSGS_LIT(0.27531655589865106), NCSGS_LIT(0.01707779247747579)},
+    {NCSGS_LIT(66.17833919664605), NCSGS_LIT(0.7501651828034763), NCSGS_LIT(0.27736268201762165), NCSGS_LIT(0.013852701562236502)},
+    {NCSGS_LIT(62.62645711580514), NCSGS_LIT(0.6813242204801743), NCSGS_LIT(0.27943964891476764), NCSGS_LIT(0.010363843187796151)},
+    {NCSGS_LIT(59.16750924722977), NCSGS_LIT(0.6127394517171924), NCSGS_LIT(0.28245297212032755), NCSGS_LIT(0.007190757409865384)},
+    {NCSGS_LIT(55.60526402037664), NCSGS_LIT(0.5428801043227293), NCSGS_LIT(0.2852539363718079), NCSGS_LIT(0.004188416394828864)}
+};
+
+static void ncsgs_ce152_k_robust_obs(const ncsgs_real P[4], ncsgs_real c1, ncsgs_real H[2])
+{
+    const ncsgs_real t0 = P[1]*P[2];
+    const ncsgs_real t1 = P[0]*P[3];
+    const ncsgs_real t2 = c1*t1;
+    H[0] = (P[0]*P[3] - t0 + NCSGS_LIT(-0.00033546262790251174))/(-c1*t0 + t2);
+    H[1] = (P[0]*P[3]*P[3] + NCSGS_LIT(0.00033546262790251174)*P[0] - P[3]*t0 - NCSGS_LIT(0.018126007688426645)*t0 + NCSGS_LIT(0.018126007688426645)*t1)/(-P[1]*P[1]*P[2]*c1 + P[1]*t2);
+}
+
+/* The gain at alpha a, interpolated between the two nodes around it. */
+static void ncsgs_ce152_robust_row(ncsgs_real a, ncsgs_real L[4])
+{
+    const ncsgs_real s = (a - NCSGS_CE152_ALPHA_MIN) * NCSGS_LIT(20.0);
+    int i = (int)s, m;
+    ncsgs_real th;
+    if (i < 0) i = 0;
+    if (i > NCSGS_CE152_ROBUST_NODES - 2) i = NCSGS_CE152_ROBUST_NODES - 2;
+    th = s - (ncsgs_real)i;
+    for (m = 0; m < 4; ++m) {
+        const ncsgs_real lo = ncsgs_ce152_robust_table[i][m];
+        L[m] = lo + th * (ncsgs_ce152_robust_table[i + 1][m] - lo);
+    }
+}
+
 static int ncsgs_ce152_alpha_ok(ncsgs_real a)
 {
     return a >= NCSGS_CE152_ALPHA_MIN && a <= NCSGS_CE152_ALPHA_MAX;
@@ -628,6 +680,21 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
     return NCSGS_OK;
 }
 
+int ncsgs_ce152_gains_robust(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[2])
+{
+    ncsgs_real op[NCSGS_CE152_NOP], l[4], h[2];
+    int m;
+    if (!L || !H) return NCSGS_E_NULL;
+    if (!isfinite(alpha)) return NCSGS_E_NONFINITE;
+    if (!ncsgs_ce152_alpha_ok(alpha)) return NCSGS_E_ALPHA;
+    ncsgs_ce152_op_point(alpha, op);
+    ncsgs_ce152_k_robust_obs(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], h);
+    ncsgs_ce152_robust_row(alpha, l);
+    for (m = 0; m < 4; ++m) L[m] = l[m];
+    for (m = 0; m < 2; ++m) H[m] = h[m];
+    return NCSGS_OK;
+}
+
 /* ---------------------------------------------------------------- controllers */
 
 size_t ncsgs_ce152_ctrl_size(void)
@@ -660,7 +727,7 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0)
     return a != r0 ? NCSGS_CLAMPED : NCSGS_OK;
 }
 
-enum { NCSGS_CE152_DIGITAL, NCSGS_CE152_NDC, NCSGS_CE152_TV };
+enum { NCSGS_CE152_DIGITAL, NCSGS_CE152_NDC, NCSGS_CE152_TV, NCSGS_CE152_ROBUST };
 
 /* Gains of the designs at the operating point, into op[K..], op[H..] (and op[A..]). */
 static void ncsgs_ce152_op_gains(ncsgs_real op[], ncsgs_real a, int design)
@@ -677,9 +744,13 @@ static void ncsgs_ce152_op_gains(ncsgs_real op[], ncsgs_real a, int design)
         op[NCSGS_CE152_OP_H + 2] = NCSGS_LIT(0.0);
     } else if (design == NCSGS_CE152_NDC) {
         ncsgs_ce152_k_ndc(op + NCSGS_CE152_OP_PHI, op + NCSGS_CE152_OP_GAM, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_K, op + NCSGS_CE152_OP_H);
-    } else {    /* NCSGS_CE152_TV */
+    } else if (design == NCSGS_CE152_TV) {
         ncsgs_ce152_k_tv_obs(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_H);
         ncsgs_ce152_tv_rows(a, op + NCSGS_CE152_OP_A);
+    } else {    /* NCSGS_CE152_ROBUST */
+        ncsgs_ce152_k_robust_obs(op + NCSGS_CE152_OP_PHI, op[NCSGS_CE152_OP_C1], op + NCSGS_CE152_OP_H);
+        op[NCSGS_CE152_OP_H + 2] = NCSGS_LIT(0.0);
+        ncsgs_ce152_robust_row(a, op + NCSGS_CE152_OP_K);
     }
 }
 
@@ -690,15 +761,34 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     const ncsgs_real *op, *L, *H, *D0, *D1;
     ncsgs_real D0tv[2], D1tv[2];
     static const ncsgs_real zero2[2] = {NCSGS_LIT(0.0), NCSGS_LIT(0.0)};
-    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn;
+    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn, xh0, xh1, xh2, ul;
     const int measured = !(flags & NCSGS_NO_MEASUREMENT);
+    /* a current estimator is told tau_prev, the delay u(k-1) saw, or not (NCSGS_NO_ACK) */
+    const int current = (design == NCSGS_CE152_ROBUST);
+    const int told = !(flags & NCSGS_NO_ACK);
     int status = measured ? NCSGS_OK : NCSGS_PREDICTED, cached;
     if (!c || !u) return NCSGS_E_NULL;
-    if (flags & ~NCSGS_NO_MEASUREMENT) return NCSGS_E_FLAGS;
-    if ((measured && !isfinite(y)) || !isfinite(r) || !isfinite(tau)) return NCSGS_E_NONFINITE;
-    if (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS) return NCSGS_E_TAU;
+    if (flags & ~(NCSGS_NO_MEASUREMENT | NCSGS_COMMAND_LOST | (current ? NCSGS_NO_ACK : 0u))) {
+        return NCSGS_E_FLAGS;
+    }
+    if ((measured && !isfinite(y)) || !isfinite(r) || (told && !isfinite(tau))) return NCSGS_E_NONFINITE;
+    if (told && (tau < NCSGS_LIT(0.0) || tau > NCSGS_CE152_TS)) return NCSGS_E_TAU;
     a = ncsgs_ce152_clamp(r, NCSGS_CE152_ALPHA_MIN, NCSGS_CE152_ALPHA_MAX);
     if (a != r) status |= NCSGS_CLAMPED;
+
+    /* the observer's state, corrected first if the last command never arrived (as
+       command_lost: the actuator kept the one before) */
+    xh0 = c->xhat[0];
+    xh1 = c->xhat[1];
+    xh2 = c->xhat[2];
+    ul = c->u_last;
+    if (flags & NCSGS_COMMAND_LOST) {
+        const ncsgs_real d = c->u_held - c->u_last;
+        xh0 += c->g0[0] * d;
+        xh1 += c->g0[1] * d;
+        xh2 += d;
+        ul = c->u_held;
+    }
 
     /* alpha-only data from the cache when alpha (and the design) did not change */
     cached = a == c->alpha && c->op_design == design;
@@ -732,9 +822,22 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
         w = c->w;
     }
 
-    dx1 = c->xhat[0] - op[NCSGS_CE152_OP_X1SS];
-    dx2 = c->xhat[1];
-    dup = c->xhat[2] - op[NCSGS_CE152_OP_USS];
+    e = NCSGS_LIT(0.0);
+    if (current) {
+        /* complete the prediction of x(k) with the delay u(k-1) saw (told one sample late;
+           unknown: the design's guess), then correct it with y(k) */
+        ncsgs_real g0p[2], g1p[2];
+        ncsgs_ce152_delay(op, told ? tau : (design == NCSGS_CE152_ROBUST ? NCSGS_CE152_ROBUST_TAU_GUESS : NCSGS_LIT(0.0)), g0p, g1p);
+        xh0 += g0p[0] * (ul - c->u_held);
+        xh1 += g0p[1] * (ul - c->u_held);
+        if (measured) e = y - a - op[NCSGS_CE152_OP_C1] * (xh0 - op[NCSGS_CE152_OP_X1SS]);
+        xh0 += H[0] * e;
+        xh1 += H[1] * e;
+        xh2 = ul;                   /* u(k-1) is known, not estimated */
+    }
+    dx1 = xh0 - op[NCSGS_CE152_OP_X1SS];
+    dx2 = xh1;
+    dup = xh2 - op[NCSGS_CE152_OP_USS];
     u_raw = op[NCSGS_CE152_OP_USS] - L[0] * dx1 - L[1] * dx2 - L[2] * dup + w;
     u_cmd = ncsgs_ce152_clamp(u_raw, NCSGS_CE152_U_MIN, NCSGS_CE152_U_MAX);
     if (u_cmd != u_raw) status |= NCSGS_CLAMPED;
@@ -746,13 +849,24 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     }
     w += inc;
 
-    /* observer (prediction form), deviations about the current operating point */
-    e = measured ? y - a - op[NCSGS_CE152_OP_C1] * dx1 : NCSGS_LIT(0.0);
     du = u_cmd - op[NCSGS_CE152_OP_USS];
-    x1n = op[NCSGS_CE152_OP_X1SS] + op[NCSGS_CE152_OP_PHI] * dx1 + op[NCSGS_CE152_OP_PHI + 1] * dx2 + D1[0] * dup
-        + D0[0] * du + H[0] * e;
-    x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + D1[1] * dup + D0[1] * du + H[1] * e;
-    upn = u_cmd + H[2] * e;
+    if (current) {
+        /* the prediction of x(k+1) as far as it is known now: the part of Gamma u(k) that
+           depends on tau_k waits for its acknowledgement (next step) */
+        D0 = zero2;
+        x1n = op[NCSGS_CE152_OP_X1SS] + op[NCSGS_CE152_OP_PHI] * dx1 + op[NCSGS_CE152_OP_PHI + 1] * dx2
+            + op[NCSGS_CE152_OP_GAM] * dup;
+        x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + op[NCSGS_CE152_OP_GAM + 1] * dup;
+        upn = u_cmd;
+    } else {
+        /* observer (prediction form), deviations about the current operating point */
+        if (measured) e = y - a - op[NCSGS_CE152_OP_C1] * dx1;
+        x1n = op[NCSGS_CE152_OP_X1SS] + op[NCSGS_CE152_OP_PHI] * dx1 + op[NCSGS_CE152_OP_PHI + 1] * dx2
+            + D1[0] * dup + D0[0] * du + H[0] * e;
+        x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + D1[1] * dup
+            + D0[1] * du + H[1] * e;
+        upn = u_cmd + H[2] * e;
+    }
     /* One test for all five: NaN and Inf survive the sum (a finite sum beyond the range of
        ncsgs_real, which only astronomically large states give, is refused as well). */
     if (!isfinite(u_cmd + x1n + x2n + upn + w)) {
@@ -768,7 +882,7 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     c->uss = op[NCSGS_CE152_OP_USS];
     c->g0[0] = D0[0];
     c->g0[1] = D0[1];
-    c->u_held = c->u_last;
+    c->u_held = ul;
     c->u_last = u_cmd;
     if (!cached) {
         int i;
@@ -794,6 +908,12 @@ int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_r
     return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, 0u, u);
 }
 
+int ncsgs_ce152_step_robust(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau_prev,
+                            ncsgs_real *u)
+{
+    return ncsgs_ce152_step(c, y, r, tau_prev, NCSGS_CE152_ROBUST, 0u, u);
+}
+
 int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags,
                                 ncsgs_real *u)
 {
@@ -809,6 +929,12 @@ int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsg
                            ncsgs_real *u)
 {
     return ncsgs_ce152_step(c, y, r, tau, NCSGS_CE152_TV, flags, u);
+}
+
+int ncsgs_ce152_step_robust_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau_prev,
+                               unsigned flags, ncsgs_real *u)
+{
+    return ncsgs_ce152_step(c, y, r, tau_prev, NCSGS_CE152_ROBUST, flags, u);
 }
 
 int ncsgs_ce152_command_lost(ncsgs_ce152_ctrl *c)

@@ -52,6 +52,9 @@ typedef NCSGS_REAL ncsgs_real;
 
 /* flags of the step_*_ex functions */
 #define NCSGS_NO_MEASUREMENT 0x1u  /* no sample this period (lost, or sensor fault): y is ignored */
+#define NCSGS_NO_ACK         0x2u  /* step_robust: no acknowledgement of the last command, its
+                                      delay is unknown (tau_prev is ignored, may be NaN) */
+#define NCSGS_COMMAND_LOST   0x4u  /* the last command never reached the actuator (as command_lost) */
 #endif /* NCSGS_COMMON_DEFINED */
 
 /* Sampling period [s], design range of alpha = y_ss [MU],
@@ -80,6 +83,13 @@ typedef NCSGS_REAL ncsgs_real;
 #define NCSGS_CE152_NH_NDC        3
 #define NCSGS_CE152_NK_TV         4
 #define NCSGS_CE152_NH_TV         3
+#define NCSGS_CE152_NK_ROBUST     4
+#define NCSGS_CE152_NH_ROBUST     2
+
+/* step_robust: the delays it is certified for, [0, ROBUST_TAU_MAX]; the delay it assumes
+   when an acknowledgement is missing (NCSGS_NO_ACK). */
+#define NCSGS_CE152_ROBUST_TAU_MAX   NCSGS_LIT(0.005)
+#define NCSGS_CE152_ROBUST_TAU_GUESS NCSGS_LIT(0.0025)
 
 /*
  * Design functions (pure; outputs written only on success).  Linearisation
@@ -92,6 +102,10 @@ typedef NCSGS_REAL ncsgs_real;
  *   gains_tv:         the same at (alpha, tau); the observer's delay pole is at z = 0, so
  *                     H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched
  *                     synthesis L is constant on each cell of tau, from tables over alpha
+ *   gains_robust:     u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in
+ *                     [0, T/2] (tables over alpha, certified for every delay sequence); x^
+ *                     = x(k) from y(k), the prediction completed with the delay tau_prev
+ *                     of u(k-1), acknowledged by the actuator
  * Returns NCSGS_E_NULL, NCSGS_E_NONFINITE, NCSGS_E_ALPHA (alpha outside
  * [ALPHA_MIN, ALPHA_MAX]) or NCSGS_E_TAU (tau outside [0, TS]).
  */
@@ -101,12 +115,15 @@ int ncsgs_ce152_gains_continuous(ncsgs_real alpha, ncsgs_real K[3], ncsgs_real H
 int ncsgs_ce152_gains_digital(ncsgs_real alpha, ncsgs_real L[3], ncsgs_real H[2]);
 int ncsgs_ce152_gains_ndc(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[3]);
 int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsgs_real H[3]);
+int ncsgs_ce152_gains_robust(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[2]);
 
 /*
  * Per-sample controllers.  All state lives in the caller's struct; call
  * ncsgs_ce152_init once, then one step function every TS seconds with the sample
  * y(kT), the reference r and (step_tv) the delay tau in [0, TS] that this
- * command will see on its way to the actuator.
+ * command will see on its way to the actuator, or (step_robust) the delay
+ * tau_prev in [0, TS] that the previous command saw, as the actuator
+ * acknowledged it.
  *
  * Each step, with alpha = clamp(r) and (x1s, us) = (x1_ss(alpha), u_ss(alpha)):
  *   gains    L = [L1, L2, (Ld,) La], H at (alpha) or (alpha, tau)
@@ -122,6 +139,9 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
  *     digital: x^+ = x_ss + Phi dx + Gamma (u - us) + H e
  *     ndc/tv:  x^+ = x_ss + Phi dx + Gd1 (u^(k-1) - us) + Gd0 (u - us) + H[0..1] e,
  *              u^(k-1)+ = u + H[2] e      (ndc: Gd0 = 0, Gd1 = Gamma)
+ *     robust (a current estimator, before the law): x^ += Gd0(tau_prev) (u(k-1) - u(k-2)),
+ *              x^ += H e (e from this y), u^(k-1) = u(k-1) exactly; after the law
+ *              x^+ = x_ss + Phi dx + Gamma (u(k-1) - us), completed at the next step
  * w is the integral action in units of u: at every equilibrium w = 0
  * whatever the gains, so gains that change with tau_k do not move it.
  * Returns NCSGS_OK, a warning (NCSGS_CLAMPED: r outside the design range or
@@ -130,7 +150,10 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
  * Faults (extensions of the API):
  *   step_*_ex(..., flags, u): flags = NCSGS_NO_MEASUREMENT when no sample
  *     arrived (y is then ignored and may be NaN): the observer predicts with
- *     e = 0, the integral action holds, and NCSGS_PREDICTED is set in the status.
+ *     e = 0, the integral action holds, and NCSGS_PREDICTED is set in the status;
+ *     | NCSGS_COMMAND_LOST when the last command never arrived (command_lost, then
+ *     the step); step_robust_ex: | NCSGS_NO_ACK when its acknowledgement did not
+ *     come (the delay is taken as <NAME>_TAU_GUESS, the middle of the design range).
  *   command_lost(c): the last command never reached the actuator, which held
  *     the one before; the observer is corrected as if that had been sent
  *     (x^ += Gd0 (u_held - u_last), u^(k-1) = u_held).  Idempotent; call it
@@ -138,7 +161,7 @@ int ncsgs_ce152_gains_tv(ncsgs_real alpha, ncsgs_real tau, ncsgs_real L[4], ncsg
  *     it does not: the measurements then correct the estimate).
  */
 struct ncsgs_ce152_ctrl {
-    ncsgs_real xhat[3];   /* observer: x1^, x2^ (absolute), u^(k-1) */
+    ncsgs_real xhat[3];   /* observer: x1^, x2^ (absolute; robust: the prediction before tau_prev), u^(k-1) */
     ncsgs_real w;         /* integral action [MU] */
     ncsgs_real alpha;     /* operating point of the last call */
     ncsgs_real x1ss;      /* x1_ss(alpha) */
@@ -158,11 +181,15 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0);
 int ncsgs_ce152_step_digital(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_ndc(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real *u);
 int ncsgs_ce152_step_tv(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, ncsgs_real *u);
+int ncsgs_ce152_step_robust(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau_prev,
+                            ncsgs_real *u);
 int ncsgs_ce152_step_digital_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags,
                                 ncsgs_real *u);
 int ncsgs_ce152_step_ndc_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, unsigned flags, ncsgs_real *u);
 int ncsgs_ce152_step_tv_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau, unsigned flags,
                            ncsgs_real *u);
+int ncsgs_ce152_step_robust_ex(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau_prev,
+                               unsigned flags, ncsgs_real *u);
 int ncsgs_ce152_command_lost(ncsgs_ce152_ctrl *c);
 
 #ifdef __cplusplus

@@ -30,7 +30,7 @@ from .build import build_shared
 from .status import check, warn_clamped
 
 #: flags of the step_*_ex functions
-NO_MEASUREMENT = 1
+NO_MEASUREMENT, NO_ACK, COMMAND_LOST = 0x1, 0x2, 0x4
 
 
 def generated_dir() -> Path:
@@ -64,6 +64,8 @@ class DesignInfo:
     poles: dict
     synthesis: str = "poles"
     table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
+    estimator: str = "prediction"    # or "current" (told tau_prev, acknowledged)
+    tau_guess: float = 0.0           # current estimator: the delay assumed without an acknowledgement
 
     @classmethod
     def from_card(cls, name, d):
@@ -74,7 +76,12 @@ class DesignInfo:
                      "L": np.array(table["L"])}
         return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
                    d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles,
-                   d.get("synthesis", "poles"), table)
+                   d.get("synthesis", "poles"), table, d.get("estimator", "prediction"),
+                   d.get("tau_guess", 0.0))
+
+    @property
+    def current(self) -> bool:
+        return self.estimator == "current"
 
 
 class _Backend:
@@ -256,21 +263,40 @@ class Controller:
         check(st, f"{backend.prefix}_init", {"y0": y0, "r0": r0}, backend.limits)
         self.status = st
 
-    def step(self, y, r, tau=None, measured=True):
+    def step(self, y, r, tau=None, measured=True, *, tau_prev=None, lost=False):
         """One sample: the command u for measurement ``y`` and reference ``r``.
 
-        ``tau`` is the delay this command will see, for designs that need it
-        (``design.knows``); others ignore it.  ``measured=False`` when no
-        sample arrived (``y`` is ignored, the observer predicts; ``status``
-        then has the NCSGS_PREDICTED bit).
+        Parameters
+        ----------
+        y, r : float
+        tau : float, optional
+            The delay this command will see (``step_tv``); others ignore it.
+        measured : bool
+            False when no sample arrived (``y`` is ignored, the observer
+            predicts; ``status`` then has the NCSGS_PREDICTED bit).
+        tau_prev : float, optional
+            The delay the previous command saw, as the actuator acknowledged it
+            (``step_robust``); None when no acknowledgement came (NCSGS_NO_ACK).
+        lost : bool
+            The previous command never reached the actuator (NCSGS_COMMAND_LOST).
+
+        Returns
+        -------
+        float
         """
+        told = {"tau": tau, "tau_prev": tau_prev}
+        flags = (0 if measured else NO_MEASUREMENT) | (COMMAND_LOST if lost else 0)
         extra = ()
-        if self.design.knows:
-            if tau is None:
-                raise NcsgsValueError(f"step_{self.design.name} needs tau, the forward "
-                                      "delay of this command")
-            extra = (tau,)
-        st, u = self._step(self._state, y, r, extra, 0 if measured else NO_MEASUREMENT)
+        for name in self.design.knows:
+            v = told[name]
+            if v is None:
+                if name != "tau_prev":
+                    raise NcsgsValueError(f"step_{self.design.name} needs tau, the forward "
+                                          "delay of this command")
+                flags |= NO_ACK
+                v = float("nan")
+            extra += (v,)
+        st, u = self._step(self._state, y, r, extra, flags)
         if st < 0:
             args = {"y": y, "r": r, **dict(zip(self.design.knows, extra))}
             check(st, self._what, args, self.backend.limits)

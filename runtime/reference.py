@@ -83,6 +83,10 @@ class ReferenceLibrary(_Backend):
             A = np.array([[0, 1, 0], [-a2, -a1, 0], [c1, 0, 0]])
             K = acker(A, [0, b2, 0], fb)
             return K, acker(A[:2, :2].T, [c1, 0], ob)
+        Phi, Gam = self._block(m, self.T)
+        if info.current:               # observer of x alone, with the output c1 x1 one step on
+            H = acker(Phi.T, c1 * Phi[0], info.poles["observer"])
+            return self._table_row(info, m["alpha"], tau), H
         Phi, g0, g1 = self._split(info, m, tau)
         if info.table is not None:     # switched synthesis: the cell's row, linear in alpha
             return self._table_row(info, m["alpha"], tau), self._delay_observer(info, Phi, c1)
@@ -109,7 +113,7 @@ class ReferenceLibrary(_Backend):
         s = (a - lo) * ((nodes - 1) / (hi - lo))
         i = min(max(int(s), 0), nodes - 2)
         th = s - i
-        j = min(int(tau * (cells / self.T)), cells - 1)
+        j = 0 if cells == 1 else min(int(tau * (cells / self.T)), cells - 1)
         low = tab["L"][i, j]
         return low + th * (tab["L"][i + 1, j] - low)
 
@@ -135,6 +139,9 @@ class ReferenceLibrary(_Backend):
             return self._step(s, info, y, r, tau, flags)
         return step
 
+    #: flags of the step_*_ex functions
+    NO_MEASUREMENT, NO_ACK, COMMAND_LOST = 0x1, 0x2, 0x4
+
     def _command_lost(self, s):
         d = s["u_held"] - s["u_last"]
         s["xhat"] = s["xhat"] + np.r_[s["g0"] * d, d]
@@ -142,19 +149,30 @@ class ReferenceLibrary(_Backend):
         return OK
 
     def _step(self, s, info, y, r, tau, flags=0):
-        measured = not flags & 1
-        if flags & ~1:
+        measured = not flags & self.NO_MEASUREMENT
+        told = not flags & self.NO_ACK
+        allowed = self.NO_MEASUREMENT | self.COMMAND_LOST | (self.NO_ACK if info.current else 0)
+        if flags & ~allowed:
             return E_FLAGS, 0.0
-        if not ((np.isfinite(y) or not measured) and np.isfinite(r) and np.isfinite(tau)):
+        if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
             return E_NONFINITE, 0.0
-        if not 0.0 <= tau <= self.T:
+        if told and not 0.0 <= tau <= self.T:
             return E_TAU, 0.0
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
         status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
+        xh, ul = s["xhat"].copy(), s["u_last"]
+        if flags & self.COMMAND_LOST:      # as command_lost: the actuator kept the one before
+            d = s["u_held"] - s["u_last"]
+            xh += np.r_[s["g0"] * d, d]
+            ul = s["u_held"]
         m = self.lin(a)
-        Phi, D0, D1 = self._split(info, m, tau)
-        K, H = self._gains(info, m, tau)
+        if info.current:
+            Phi, Gam = self._block(m, self.T)
+            D0 = D1 = np.zeros(2)
+        else:
+            Phi, D0, D1 = self._split(info, m, tau)
+        K, H = self._gains(info, m, None if info.current else tau)
         L, Hs = np.zeros(4), np.zeros(3)
         L[list(info.slots[0])] = K
         Hs[list(info.slots[1])] = H
@@ -165,7 +183,14 @@ class ReferenceLibrary(_Backend):
             w = s["w"] * (La / s["la"])
         else:
             w = s["w"]
-        xh = s["xhat"]
+        e = 0.0
+        if info.current:       # complete x(k) with the delay u(k-1) saw, correct with y(k)
+            g0p = self._delay(m, tau if told else info.tau_guess)[0]
+            xh[:2] += g0p * (ul - s["u_held"])
+            if measured:
+                e = y - a - m["c1"] * (xh[0] - m["x1ss"])
+            xh[:2] += Hs[:2] * e
+            xh[2] = ul
         dx1, dx2, dup = xh[0] - m["x1ss"], xh[1], xh[2] - m["uss"]
         u_raw = m["uss"] - L1 * dx1 - L2 * dx2 - Ld * dup + w
         ulo, uhi = self.u_range
@@ -176,12 +201,18 @@ class ReferenceLibrary(_Backend):
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
         w += inc
-        e = y - a - m["c1"] * dx1 if measured else 0.0
         du = u - m["uss"]
-        x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + Hs[0] * e
-        x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + Hs[1] * e
-        s.update(xhat=np.array([x1n, x2n, u + Hs[2] * e]), w=w, la=La, alpha=a, x1ss=m["x1ss"],
-                 uss=m["uss"], g0=np.array(D0, float), u_held=s["u_last"], u_last=u)
+        if info.current:       # the prediction as far as it is known before tau_k is
+            x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + Gam[0] * dup
+            x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + Gam[1] * dup
+            upn = u
+        else:
+            e = y - a - m["c1"] * dx1 if measured else 0.0
+            x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + Hs[0] * e
+            x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + Hs[1] * e
+            upn = u + Hs[2] * e
+        s.update(xhat=np.array([x1n, x2n, upn]), w=w, la=La, alpha=a, x1ss=m["x1ss"],
+                 uss=m["uss"], g0=np.array(D0, float), u_held=ul, u_last=u)
         return status, u
 
     def _state_values(self, s):

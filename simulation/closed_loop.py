@@ -139,19 +139,23 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     actual, known = network.delays(n, T)
     if faults is not None:
         f = faults.draw(n, T, actual, known, buffered=isinstance(network, NDCBuffer))
-        delay, told, sensor_lost, noise, failed = (f["delay"], f["told"], f["sensor_lost"],
-                                                   f["noise"], f["failed"])
+        delay, told, sensor_lost, noise, failed, ack_lost = (
+            f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"])
     else:
         delay, told = actual, known
         sensor_lost = np.zeros(n, bool)
         noise = np.zeros(n)
         failed = np.zeros(n, bool)
+        ack_lost = np.zeros(n, bool)
+    # the actuator acknowledges a command it applied within the sample, with its delay
+    acked = np.isfinite(delay) & (delay <= T) & ~ack_lost
     y = np.empty(n)
     u = np.empty(n)
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0])
-    told_now = bool(design.knows)       # the controller is told the delay of this command
+    told_now = "tau" in design.knows          # told the delay of this command (a schedule)
+    told_after = "tau_prev" in design.knows   # told the previous one's (an acknowledgement)
     applied = lin(a0)[5]          # the command the actuator holds
     newest = -1                   # sequence number of that command
     pending = []                  # (arrival time, seq, value) still in flight
@@ -160,11 +164,14 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     for k in range(n):
         t0 = k * T
         y[k] = plant.output(x) + noise[k]
-        if notify and k > 0 and failed[k - 1]:
-            ctrl.command_lost()
+        lost = notify and k > 0 and bool(failed[k - 1])
         measured = not sensor_lost[k]
         yk = y[k] if measured else float("nan")
-        u[k] = ctrl.step(yk, r[k], told[k] if told_now else None, measured)
+        tau_prev = None
+        if told_after:
+            tau_prev = 0.0 if k == 0 else (float(told[k - 1]) if acked[k - 1] else None)
+        u[k] = ctrl.step(yk, r[k], told[k] if told_now else None, measured, tau_prev=tau_prev,
+                         lost=lost)
         status[k] = ctrl.status
         if np.isfinite(delay[k]):
             pending.append((t0 + delay[k], k, u[k]))

@@ -11,10 +11,14 @@ happens to each command and sample:
 * sample k is lost with the events of ``sensor_loss`` / ``sensor_burst``;
 * y gets additive Gaussian noise of standard deviation ``noise``;
 * the time-varying controller is told tau_k + ``tau_bias`` + U(-tau_error, tau_error),
-  clipped to [0, T].
+  clipped to [0, T] (the robust controller: the measured delay of the previous
+  command, with the same error);
+* the acknowledgement of command k (the robust controller's tau_prev) is lost with
+  probability ``ack_loss``; a command that never arrives, or arrives after the next
+  sample, is never acknowledged.
 
 ``notify``: the controller learns of a lost or dropped command before its next
-step (``command_lost``); otherwise it is never told.
+step (``NCSGS_COMMAND_LOST``); otherwise it is never told.
 """
 
 from __future__ import annotations
@@ -38,10 +42,11 @@ class Faults:
     tau_error: float = 0.0
     tau_bias: float = 0.0
     notify: bool = True
+    ack_loss: float = 0.0
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("loss", "late", "sensor_loss"):
+        for name in ("loss", "late", "sensor_loss", "ack_loss"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise FaultError(f"{name} must be a probability in [0, 1], got {v!r}")
@@ -81,8 +86,10 @@ class Faults:
                        * (self.tau_error > 0), 0.0, T)
         sensor_lost = self._events(rng, n, self.sensor_loss, self.sensor_burst)
         noise = rng.normal(0.0, self.noise, n) if self.noise > 0 else np.zeros(n)
+        # drawn last: the other faults of a seed stay what they were without this one
+        ack_lost = rng.random(n) < self.ack_loss if self.ack_loss > 0 else np.zeros(n, bool)
         return {"delay": delay, "told": told, "sensor_lost": sensor_lost, "noise": noise,
-                "failed": lost | dropped}
+                "failed": lost | dropped, "ack_lost": ack_lost}
 
     def describe(self):
         parts = []
@@ -97,6 +104,8 @@ class Faults:
             parts.append(f"noise {self.noise:g}")
         if self.tau_error or self.tau_bias:
             parts.append(f"tau error ±{self.tau_error * 1e3:g} ms, bias {self.tau_bias * 1e3:g} ms")
+        if self.ack_loss:
+            parts.append(f"acknowledgement loss {self.ack_loss:g}")
         if parts and not self.notify:
             parts.append("not notified")
         return ", ".join(parts) or "no faults"

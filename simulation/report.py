@@ -11,7 +11,9 @@ import math
 import time
 from pathlib import Path
 
-from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, TV
+import numpy as np
+
+from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, ROBUST, TV
 from ncsgs.symbolic.model import Model
 
 from ncsgs.progress import progress_bar
@@ -59,12 +61,14 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     thesis_model, thesis_lib = variants("poles")
     thesis_cases = [c for c in cases if c.design is TV] if thesis_model is not model else []
     total += sum(int(round(c.reference.duration / T)) for c in thesis_cases)
+    total += 3 * int(round(staircase().duration / T))
     bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
     results = {}
     for c in cases:
         results[c.key] = run_case(model, c, lib, bar)
     thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar) for c in thesis_cases}
+    latency = latency_runs(model, lib, T, seed, bar)
     # comparisons with the no-delay digital system (fig 6.14, 6.15)
     from .scenarios import Case
     ref_steps = run_case(model, Case("d", "", DIGITAL, staircase(), NoDelay(), ""), lib, bar)
@@ -100,6 +104,12 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
              labels=["tv, thesis (--synthesis poles)", "tv, certified (--synthesis switched)"])
         figs.append(("6.12" if "12" in key else "6.13",
                      "Time-varying: the thesis's design and the certified one", png))
+    plot([r for r, _ in latency.values()],
+         "One random delay trace in [0, T/2]: what each design must be told, and the latency "
+         "it pays", out / "latency.png", units,
+         labels=[f"{name}: latency {lat}" for name, (_, lat) in latency.items()])
+    figs.append(("—", "The same delay trace for the NDC, the time-varying and the robust design",
+                 "latency.png"))
     figs += [("6.14", "Comparison of steps with the no-delay digital system", "fig6_14.png"),
              ("6.15", "Comparison of ramps with the no-delay digital system", "fig6_15.png"),
              ("—", "The top step 0.9 → 1.0 touches the coil", "top_step.png")]
@@ -139,6 +149,8 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     if "fig6_12_tv" in thesis:
         compared.append(("ncsgs time-varying, the thesis's pole placement (same delays)",
                          thesis["fig6_12_tv"]))
+    compared.append(("ncsgs robust (random delay ≤ T/2 unknown when sent, acknowledged)",
+                     results["robust_steps"]))
     for name, res in compared:
         s = summary(res)
         lines.append(f"| {name} | yes | {_fmt(s['overshoot'], ' %')} | {_fmt(s['settling'], ' s')} |")
@@ -156,13 +168,34 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
               "the thesis's 0 % is not reproduced by the method it describes. The certified "
               "time-varying design decays a little slower (0.73–0.84 per sample against the pole "
               "placement's 0.67, next section) and does not overshoot on these steps; its "
-              "integral action is weaker, so the ramp lags more.", ""]
+              "integral action is weaker, so the ramp lags more. The robust design is told "
+              "only the previous command's delay (an acknowledgement) and is certified for "
+              "delays up to T/2; `latency.png` runs it with the NDC and the time-varying "
+              "design on one delay trace.", ""]
     lines += stab_lines + ["## Figures", ""]
     for fig, title, png in figs:
         lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]
     index = out / "index.md"
     index.write_text("\n".join(lines) + "\n")
     return index
+
+
+def latency_runs(model, lib, T, seed, progress=None):
+    """{label: (Result, latency text)}: the staircase over one random delay trace in [0, T/2]
+    for the NDC (buffered to T), the time-varying (told tau_k before sending) and the robust
+    design (told tau_{k-1} by the acknowledgement)."""
+    from .network import NDCBuffer, RandomDelay
+    ref = staircase()
+    trace = RandomDelay(0.0, 0.5 * T, seed)
+    mean = float(np.mean(trace.delays(int(round(ref.duration / T)), T)[0]))
+    out = {}
+    for label, design, net, lat in (
+            ("NDC (buffered)", NDC, NDCBuffer(trace), f"T = {T * 1e3:g} ms"),
+            ("tv (told tau_k)", TV, trace, f"tau_k, mean {mean * 1e3:.2g} ms"),
+            ("robust (told tau_k-1)", ROBUST, trace, f"tau_k, mean {mean * 1e3:.2g} ms")):
+        out[label] = (simulate(model, design, ref, ref.duration, net, library=lib,
+                               progress=progress), lat)
+    return out
 
 
 def _contact(s):

@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from ncsgs.symbolic.designs import DIGITAL, NDC, TV, Design, Split
+from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV, Design, Split
 
 from .closed_loop import Variants, simulate
 from .faults import Faults
@@ -43,6 +43,8 @@ CONTROLLERS = (
               lambda T, s: RandomDelay(0.0, 0.9 * T, s), "switched"),
     Contender("time-varying, thesis (known delay <= 0.9T)", TV,
               lambda T, s: RandomDelay(0.0, 0.9 * T, s), "poles"),
+    Contender("robust (unknown delay <= T/2, acknowledged)", ROBUST,
+              lambda T, s: RandomDelay(0.0, 0.5 * T, s)),
 )
 
 
@@ -77,11 +79,15 @@ def sweeps(T):
         Sweep("late commands > T, dropped (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
               lambda v, s: {"faults": Faults(late=v, seed=s)}),
         Sweep("late commands > T, applied late (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2),
-              lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)}, (DIGITAL, TV)),
+              lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)},
+              (DIGITAL, TV, ROBUST)),
         Sweep("sensor sample loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
               lambda v, s: {"faults": Faults(sensor_loss=v, seed=s)}),
-        Sweep("tau prediction error |tau^ - tau| (uniform)", "ms", (0.25, 0.5, 1, 2, 3, 4, 6, 9),
-              lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, (TV,)),
+        Sweep("tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", "ms",
+              (0.25, 0.5, 1, 2, 3, 4, 6, 9),
+              lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, (TV, ROBUST)),
+        Sweep("acknowledgements lost (probability)", "", (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0),
+              lambda v, s: {"faults": Faults(ack_loss=v, seed=s)}, (ROBUST,)),
         Sweep("sensor noise (std)", "MU", (0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
               lambda v, s: {"faults": Faults(noise=v, seed=s)}),
         Sweep("ball mass m_k error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),
@@ -173,7 +179,10 @@ def schedules(T, counterexample=None):
     out = [("i.i.d. uniform in [0, 0.9T]", lambda s: RandomDelay(0.0, 0.9 * T, s)),
            ("alternating 0 / 0.9T", lambda s: CyclicSchedule((0.0, 0.9 * T))),
            ("cyclic 0.1T / 0.9T", lambda s: CyclicSchedule((0.1 * T, 0.9 * T))),
-           ("cyclic 0.1T / 0.5T / 0.9T", lambda s: CyclicSchedule((0.1 * T, 0.5 * T, 0.9 * T)))]
+           ("cyclic 0.1T / 0.5T / 0.9T", lambda s: CyclicSchedule((0.1 * T, 0.5 * T, 0.9 * T))),
+           ("i.i.d. uniform in [0, T/2]", lambda s: RandomDelay(0.0, 0.5 * T, s)),
+           ("alternating 0 / T/2", lambda s: CyclicSchedule((0.0, 0.5 * T))),
+           ("cyclic 0.1T / 0.3T / 0.5T", lambda s: CyclicSchedule((0.1 * T, 0.3 * T, 0.5 * T)))]
     if counterexample:
         taus = tuple(counterexample)
         out.append(("the counterexample of ncsgs certify ("
@@ -190,17 +199,22 @@ def network_for(design, inner):
 
 
 def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=None):
-    """{schedule: {controller: (tolerated, worst overshoot %) or 'n/a'}} on the staircase."""
+    """{schedule: {controller: (tolerated, worst overshoot %), 'n/a' or 'beyond its range'}}
+    on the staircase."""
     T = model.spec.T
     ref = staircase()
     loops = Variants(model, lib)
     out = {}
     for name, make in schedules(T, counterexample):
         row = {}
+        longest = float(np.max(make(0).delays(64, T)[0]))
         for c in CONTROLLERS:
             cname, design = c.name, c.design
             if network_for(design, make(0)) is None:
                 row[cname] = "n/a"
+                continue
+            if design.delays and longest > design.delays[1] * T * (1 + 1e-9):
+                row[cname] = "beyond its range"
                 continue
             ok, worst = True, 0.0
             m, library = loops(c.synthesis)
@@ -221,8 +235,8 @@ def format_schedules(result) -> str:
     lines = ["| delay schedule | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for name, row in result.items():
         def cell(v):
-            if v == "n/a":
-                return "n/a"
+            if isinstance(v, str):
+                return v
             ok, os_ = v
             return f"tracks (overshoot {os_:.1f} %)" if ok else "**fails**"
         lines.append(f"| {name} | " + " | ".join(cell(row[c]) for c in names) + " |")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, TV, Design
+from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, ROBUST, TV, Design
 
 from .network import NDCBuffer, Network, NoDelay, RandomDelay
 
@@ -139,4 +139,7 @@ def chapter6_cases(T, seed=1):
              tv_net, "6.12"),
         Case("fig6_13_ndc", "NDC (time-invariant): slow ramp", NDC, rmp, ndc_net, "6.13"),
         Case("fig6_13_tv", "Time-varying: slow ramp", TV, rmp, tv_net, "6.13"),
+        Case("robust_steps", "Robust, random delay in [0, T/2] unknown when sent (acknowledged "
+             "after): steps", ROBUST, stair, RandomDelay(0.0, 0.5 * T, seed), "—"),
+        Case("robust_ramp", "Robust: slow ramp", ROBUST, rmp, RandomDelay(0.0, 0.5 * T, seed), "—"),
     ]

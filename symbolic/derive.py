@@ -60,8 +60,8 @@ def derivation(model: Model) -> str:
               f"omega_d = {spec.omega_d:.10g} rad/s", ""]
     for d in designs.REGISTRY:
         var = dz.s if d.continuous else dz.z
-        for what, poles, eq in (("state feedback", d.feedback_poles(spec), d.equations["poly"]),
-                                ("observer", d.observer_poles(spec), d.equations["obs_poly"])):
+        placed = [("state feedback", d.feedback_poles(spec), d.equations["poly"])] if d.placed else []
+        for what, poles, eq in placed + [("observer", d.observer_poles(spec), d.equations["obs_poly"])]:
             coeffs = np.real(np.poly(poles))[1:]
             n = len(coeffs)
             poly = var**n + sum(sp.Float(c, 10) * var ** (n - 1 - i) for i, c in enumerate(coeffs))
@@ -84,6 +84,14 @@ def derivation(model: Model) -> str:
         lines += [f"## {d.title}", ""]
         lines += _item(eq["model"], "augmented model A", st.A)
         lines += _item(eq["model"], "augmented model B", st.B)
+        if st.feedback is None:
+            syn = d.syntheses[0]
+            lines += [f"### {eq['K']} state feedback gain", "",
+                      f"No closed form: {syn.title}. The gains are tables over alpha from a "
+                      "semidefinite program (`ncsgs.certify.synthesis`), certified by "
+                      "`ncsgs certify`.", ""]
+            lines += _observer_items(st, eq)
+            continue
         lines += _item(eq["Tc"], "open-loop characteristic coefficients abar", sp.Matrix([st.feedback.abar]))
         lines += _item(eq["Tc"], "Tc = Cm Cmx^-1", st.feedback.Tc)
         lines += _item(eq["Tc"], "det Tc", st.feedback.Tc_det)
@@ -102,12 +110,20 @@ def derivation(model: Model) -> str:
                       f"K = Kx adj(Tc) / det(Tc); written out it has "
                       f"{sum(e.count_ops() for e in st.K)} operations before CSE, so it is "
                       "given through Tc above; the generated C evaluates it after CSE.", ""]
-        lines += _item(eq["To"], "To = Om^-1 Omx", st.observer.To)
-        lines += _item(eq["To"], "To^-1 = Omx^-1 Om", st.observer.To_inv)
-        lines += _item(eq["H"], "Hx = p - abar (OCF gains)", st.observer.Hx)
-        lines += _item(eq["H"], "observer gain H = To Hx", st.H.applyfunc(sp.factor))
+        lines += _observer_items(st, eq)
         if not d.continuous:
             cm = model.coefficients[d.name]
             lines += ["Desired coefficients for this design: "
                       + ", ".join(f"{k} = {v:.10g}" for k, v in cm.items()), ""]
     return "\n".join(lines)
+
+
+def _observer_items(st, eq):
+    out = []
+    if st.observer.C != st.C[:, :st.observer.A.rows]:
+        out += _item(eq["H"], "observer output (current estimator: C Phi)", st.observer.C)
+    out += _item(eq["To"], "To = Om^-1 Omx", st.observer.To)
+    out += _item(eq["To"], "To^-1 = Omx^-1 Om", st.observer.To_inv)
+    out += _item(eq["H"], "Hx = p - abar (OCF gains)", st.observer.Hx)
+    out += _item(eq["H"], "observer gain H = To Hx", st.H.applyfunc(sp.factor))
+    return out

@@ -46,23 +46,41 @@ class Synthesis:
     and tau).  ``SWITCHED``: one state-feedback gain per cell of tau from a
     switched Lyapunov function (``certify.synthesis``), stable for every delay
     sequence; the gains are tables over ``alpha_nodes`` operating points,
-    interpolated linearly in alpha.
+    interpolated linearly in alpha.  ``COMMON``: the same LMIs with one gain for
+    every cell (a controller that is not told the delay).
     """
 
     name: str
     title: str
     cells: int = 0
     alpha_nodes: int = 0
+    delays: tuple = (0.0, 1.0)   # the delays it is made for, in sampling periods
+    common_gain: bool = False    # one gain for every cell (the controller is not told tau)
 
     def edges(self, T) -> np.ndarray:
-        """The cells of tau over [0, T] (table designs)."""
-        return np.linspace(0.0, T, self.cells + 1)
+        """The cells of tau (of the Lyapunov function, and of the gains unless common)."""
+        return np.linspace(self.delays[0] * T, self.delays[1] * T, self.cells + 1)
+
+    @property
+    def gain_cells(self) -> int:
+        """Rows of the gain table per alpha node."""
+        return 1 if self.common_gain else self.cells
 
 
 POLES = Synthesis("poles", "pole placement for each frozen delay (the thesis)")
 SWITCHED = Synthesis("switched", "a gain per cell of tau, switched Lyapunov function (certified)",
                      cells=8, alpha_nodes=21)
-SYNTHESES = {s.name: s for s in (SWITCHED, POLES)}
+COMMON = Synthesis("common", "one gain for every delay of [0, T/2] (the controller is not told "
+                             "tau), switched Lyapunov function (certified)", cells=8,
+                   alpha_nodes=21, delays=(0.0, 0.5), common_gain=True)
+SYNTHESES = {s.name: s for s in (SWITCHED, POLES, COMMON)}
+
+
+class Estimator(enum.Enum):
+    """When the observer takes the measurement y(k)."""
+
+    PREDICTION = "prediction"    # x^(k+1) from y(k) and u(k) (the thesis's observers)
+    CURRENT = "current"          # x^(k) from y(k), completing the prediction with tau_{k-1}
 
 
 class Split(enum.Enum):
@@ -80,13 +98,14 @@ class Structure:
     A: sp.Matrix
     B: sp.Matrix
     C: sp.Matrix
-    feedback: StateFeedback
+    feedback: StateFeedback | None      # None: no pole-placement synthesis (tables only)
     observer: Observer
     entries: tuple            # symbols the gains depend on, in the pinned order of codegen
 
     @property
     def K(self):
-        return self.feedback.K
+        """The pole-placement gain (an empty matrix where the gains are only tables)."""
+        return self.feedback.K if self.feedback is not None else sp.zeros(0, 1)
 
     @property
     def H(self):
@@ -118,6 +137,9 @@ class Design:
         Thesis equation numbers: model, Tc, To, K, H, poly, obs_poly.
     observer_delay_pole_at_zero : bool
         The delay-state observer pole sits at z = 0 (ERRATA [4.8.2]).
+    estimator : Estimator
+        Prediction observer (the thesis) or current estimator (the robust design: its
+        observer is told the delay of the previous command, acknowledged by the actuator).
     """
 
     name: str
@@ -129,6 +151,7 @@ class Design:
     syntheses: tuple = (POLES,)
     equations: dict = field(default_factory=dict)
     observer_delay_pole_at_zero: bool = False
+    estimator: Estimator = Estimator.PREDICTION
 
     # -- what the layers ask ----------------------------------------------
     @property
@@ -142,8 +165,14 @@ class Design:
 
     @property
     def needs_tau(self) -> bool:
-        """The gains depend on the delay tau of this command."""
-        return self.split is Split.SCHEDULED
+        """The gains depend on the delay tau of this command (the controller is told it)."""
+        return self.split is Split.SCHEDULED and "tau" in self.knows
+
+    @property
+    def current(self) -> bool:
+        """A current estimator: the observer state is x^(k) (from y(k)) and the command
+        u(k-1) is known exactly, not estimated."""
+        return self.estimator is Estimator.CURRENT
 
     @property
     def has_step(self) -> bool:
@@ -156,7 +185,7 @@ class Design:
 
     @property
     def nh(self) -> int:
-        return 3 if self.delay_state else 2
+        return 3 if self.delay_state and not self.current else 2
 
     @property
     def gain_args(self) -> tuple:
@@ -169,7 +198,7 @@ class Design:
         Returns ``(k_slots, h_slots)``: ``k_slots[i]`` is the slot of K[i].
         """
         if self.delay_state:
-            return (0, 1, 2, 3), (0, 1, 2)
+            return (0, 1, 2, 3), (0, 1, 2)[:self.nh]
         return (0, 1, 3), (0, 1)
 
     def synthesis(self, spec) -> Synthesis:
@@ -181,6 +210,11 @@ class Design:
         """The gains are tables (a switched synthesis), not closed forms."""
         return self.synthesis(spec).cells > 0
 
+    @property
+    def placed(self) -> bool:
+        """Its state feedback can be made by pole placement (closed forms exist)."""
+        return POLES in self.syntheses
+
     # -- desired poles ------------------------------------------------------
     def feedback_poles(self, spec) -> np.ndarray:
         """Desired closed-loop poles of the state feedback (s-plane if continuous, else z)."""
@@ -191,6 +225,8 @@ class Design:
 
     def observer_poles(self, spec) -> np.ndarray:
         """Desired observer poles (s-plane if continuous, else z)."""
+        if self.current:                 # the error of x alone: e+ = (I - H C) Phi e
+            return spec.to_z(spec.beta3 * spec.pair)
         if not self.delay_state:
             s = spec.beta0 * spec.pair
             return s if self.continuous else spec.to_z(s)
@@ -199,7 +235,8 @@ class Design:
 
     def coefficient_map(self, spec) -> dict:
         """{d_i, p_i: coefficient} of the desired polynomials (monic, highest power first)."""
-        ds = [float(c) for c in np.real(np.poly(self.feedback_poles(spec)))[1:]]
+        ds = [float(c) for c in np.real(np.poly(self.feedback_poles(spec)))[1:]] \
+            if self.placed else []
         ps = [float(c) for c in np.real(np.poly(self.observer_poles(spec)))[1:]]
         m = dict(zip((d1, d2, d3, d4), ds))
         m.update(zip((p1, p2, p3), ps))
@@ -235,6 +272,11 @@ class Design:
         Ct = sp.Matrix([[dz.c1, 0, 0]])
         Aa = sp.Matrix(sp.BlockMatrix([[Phit, sp.zeros(3, 1)], [Ct, sp.ones(1, 1)]]))  # (4.16)/(4.23)
         Ba = g0.col_join(sp.ones(1, 1)).col_join(sp.zeros(1, 1))
+        if self.current:
+            # u(k-1) is known exactly: the observer estimates x alone, from y(k); its error
+            # e+ = (I - H C) Phi e does not depend on the delay (told one sample late)
+            ob = Observer.place(Phi, Cx * Phi, [p1, p2])
+            return Structure(Aa, Ba, Ct.row_join(sp.zeros(1, 1)), None, ob, entries)
         fb = StateFeedback.place(Aa, Ba, [d1, d2, d3, d4])
         ob = Observer.place(Phit, Ct, [p1, p2, p3])
         if self.observer_delay_pole_at_zero:
@@ -289,6 +331,8 @@ class Design:
         g0, g1 = (np.zeros(2), Gam) if self.split is Split.BUFFERED else delay(tau)
         At = np.zeros((3, 3)); At[:2, :2] = Phi; At[:2, 2] = g1
         Aa = np.zeros((4, 4)); Aa[:3, :3] = At; Aa[3, 0] = c1; Aa[3, 3] = 1
+        if self.current:             # observer of x alone with the output c1 x1 one step on
+            return Aa, np.r_[g0, 1.0, 0.0], Phi, c1 * Phi[0]
         return Aa, np.r_[g0, 1.0, 0.0], At, np.array([c1, 0.0, 0.0])
 
 
@@ -320,8 +364,19 @@ TV = Design(
                    To="(4.68)-(4.69)", K="(4.66)", H="(4.69); delay pole at 0 (ERRATA)",
                    poly="(4.35)", obs_poly="(4.38) with beta4 -> inf"))
 
+ROBUST = Design(
+    "robust", "Robust design for random-access networks: tau_k unknown, tau_{k-1} acknowledged",
+    Split.SCHEDULED, knows=("tau_prev",), delays=COMMON.delays, syntheses=(COMMON,),
+    estimator=Estimator.CURRENT,
+    law="u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in [0, T/2] (tables "
+        "over alpha, certified for every delay sequence); x^ = x(k) from y(k), the prediction "
+        "completed with the delay tau_prev of u(k-1), acknowledged by the actuator",
+    equations=dict(model="(4.16)", Tc="—", To="(3.44)-(3.48) on (Phi, C Phi)", K="robust SDP",
+                   H="current estimator, (3.54) on (Phi, C Phi)", poly="—",
+                   obs_poly="beta3 pair (4.36)"))
+
 #: Every design, in the pinned order of the generated C.
-REGISTRY = (CONTINUOUS, DIGITAL, NDC, TV)
+REGISTRY = (CONTINUOUS, DIGITAL, NDC, TV, ROBUST)
 _BY_NAME = {d.name: d for d in REGISTRY}
 
 

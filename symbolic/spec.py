@@ -60,10 +60,11 @@ class DesignSpec:
     synthesis: str = "switched"
 
     def __post_init__(self):
-        from .designs import SYNTHESES
+        from .designs import TV
         E = DesignSpecError
-        if self.synthesis not in SYNTHESES:
-            raise E(f"synthesis must be one of {', '.join(SYNTHESES)}, got {self.synthesis!r}")
+        choices = [s.name for s in TV.syntheses]
+        if self.synthesis not in choices:
+            raise E(f"synthesis must be one of {', '.join(choices)}, got {self.synthesis!r}")
         object.__setattr__(self, "overshoot", check_finite_range(
             "overshoot", self.overshoot, 0.0, 1.0, lo_open=True, hi_open=True, error=E))
         object.__setattr__(self, "settling_time", check_finite_range(

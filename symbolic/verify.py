@@ -164,16 +164,19 @@ def run(model: Model) -> list:
     # -- augmented models, canonical forms and gains -----------------------------
     for d in designs.REGISTRY:
         st = d.structure
-        taus = t_grid if d.needs_tau else [None]
-        grid = grid_at if d.needs_tau else grid_a
+        scheduled = d.split is designs.Split.SCHEDULED      # the model depends on tau
+        taus = t_grid if scheduled else [None]
+        grid = grid_at if scheduled else grid_a
         e_aug = e_tc = e_to = e_k = e_h = e_cl = e_ol = cond_tc = 0.0
         A_fun = _lambdify_matrix(st.A, st.entries)
         B_fun = _lambdify_matrix(st.B, st.entries)
-        Tc_fun = _lambdify_matrix(st.feedback.Tc, st.entries)
-        Tci_fun = _lambdify_matrix(st.feedback.Tc_inv, st.entries)
+        placed = st.feedback is not None          # else the gains are a synthesis' tables
+        if placed:
+            Tc_fun = _lambdify_matrix(st.feedback.Tc, st.entries)
+            Tci_fun = _lambdify_matrix(st.feedback.Tc_inv, st.entries)
         To_fun = _lambdify_matrix(st.observer.To, st.entries)
         Toi_fun = _lambdify_matrix(st.observer.To_inv, st.entries)
-        fb_poles = d.feedback_poles(spec)
+        fb_poles = d.feedback_poles(spec) if placed else None
         ob_poles = d.observer_poles(spec)
         for a in A_grid:
             for t in taus:
@@ -183,13 +186,15 @@ def run(model: Model) -> list:
                 e_aug = max(e_aug, relerr(Aa, Aa_r, 1e-300), relerr(Ba, Ba_r, 1e-300))
                 n = Aa.shape[0]
                 # canonical forms
-                Tc = Tc_fun(vals)
-                cond_tc = max(cond_tc, np.linalg.cond(Tc))
-                Abar = np.linalg.solve(Tc, Aa @ Tc)
-                Bbar = np.linalg.solve(Tc, Ba)
-                ccf = np.zeros((n, n)); ccf[0] = -charpoly(Aa); ccf[np.arange(1, n), np.arange(n - 1)] = 1
-                e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]),
-                           _abs_rel(Tci_fun(vals) @ Tc, np.eye(n)))
+                if placed:
+                    Tc = Tc_fun(vals)
+                    cond_tc = max(cond_tc, np.linalg.cond(Tc))
+                    Abar = np.linalg.solve(Tc, Aa @ Tc)
+                    Bbar = np.linalg.solve(Tc, Ba)
+                    ccf = np.zeros((n, n)); ccf[0] = -charpoly(Aa)
+                    ccf[np.arange(1, n), np.arange(n - 1)] = 1
+                    e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]),
+                               _abs_rel(Tci_fun(vals) @ Tc, np.eye(n)))
                 m = Ao_r.shape[0]
                 if d.needs_tau and t < 1e-2 * spec.T:
                     # To(alpha, tau) does not exist where u(k-1) is unobservable
@@ -206,26 +211,30 @@ def run(model: Model) -> list:
                                _abs_rel(Toi_fun(vals) @ To, np.eye(m)))
                 # gains
                 K, H = model.gains(d, a, t)
-                e_k = max(e_k, relerr(K, acker(Aa_r, Ba_r, fb_poles)))
+                if placed:
+                    e_k = max(e_k, relerr(K, acker(Aa_r, Ba_r, fb_poles)))
+                    want_fb = np.real(np.poly(fb_poles))[1:]
+                    e_cl = max(e_cl, _abs_rel(charpoly(Aa_r - np.outer(Ba_r, K)), want_fb))
                 if d.observer_delay_pole_at_zero:   # Ackermann is singular at tau = 0
                     H_ref = np.r_[acker(Ao_r[:2, :2].T, Co_r[:2], ob_poles[:2]), 0.0]
                 else:
                     H_ref = acker(Ao_r.T, Co_r, ob_poles)
                 e_h = max(e_h, relerr(H, H_ref))
-                want_fb = np.real(np.poly(fb_poles))[1:]
                 want_ob = np.real(np.poly(ob_poles))[1:]
-                e_cl = max(e_cl, _abs_rel(charpoly(Aa_r - np.outer(Ba_r, K)), want_fb))
                 e_ol = max(e_ol, _abs_rel(charpoly(Ao_r - np.outer(H, Co_r)), want_ob))
         eq, name = d.equations, d.name
         rows.append(Check(f"{name}: augmented model vs expm construction", eq["model"], grid, e_aug))
-        rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid, e_tc, 1e-9,
-                          f"max cond(Tc) = {cond_tc:.1e}"))
+        if placed:
+            rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid,
+                              e_tc, 1e-9, f"max cond(Tc) = {cond_tc:.1e}"))
         rows.append(Check(f"{name}: To^-1 A To = OCF, C To = e1, To^-1 To = I", eq["To"], grid, e_to, 1e-9,
                           "tau >= T/100: To does not exist at tau = 0" if d.needs_tau else ""))
-        rows.append(Check(f"{name}: state feedback gain vs Ackermann", eq["K"], grid, e_k, 1e-9))
+        if placed:
+            rows.append(Check(f"{name}: state feedback gain vs Ackermann", eq["K"], grid, e_k, 1e-9))
         rows.append(Check(f"{name}: observer gain vs Ackermann", eq["H"], grid, e_h, 1e-9))
-        rows.append(Check(f"{name}: closed-loop char. polynomial = desired", eq["poly"], grid,
-                          e_cl, 1e-9))
+        if placed:
+            rows.append(Check(f"{name}: closed-loop char. polynomial = desired", eq["poly"], grid,
+                              e_cl, 1e-9))
         rows.append(Check(f"{name}: observer char. polynomial = desired", eq["obs_poly"], grid,
                           e_ol, 1e-9))
     return rows

@@ -123,7 +123,7 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
 
 def test_verify_certifies_every_shipped_design(ce152_model):
     rows = {r.design: r for r in verify_designs(ce152_model, alpha_grid=5, workers=1)}
-    assert set(rows) == {"digital", "ndc", "tv"}
+    assert set(rows) == {"digital", "ndc", "tv", "robust"}
     for r in rows.values():
         assert r.ok and r.known_failure is None and r.certificate.certified, r.design
 

@@ -24,8 +24,8 @@ def test_verify_passes_every_family(which, request):
     for name in ("Phi", "Gamma", "Gd0", "Gd1", "transfer function", "augmented", "Tc", "To",
                  "state feedback", "observer gain"):
         assert name in families
-    for d in designs.REGISTRY:
-        assert sum(r.family.startswith(d.name + ":") for r in rows) == 7
+    for d in designs.REGISTRY:          # a table design has no pole-placement rows
+        assert sum(r.family.startswith(d.name + ":") for r in rows) == (7 if d.placed else 4)
 
 
 def _expm_zoh(model, a, t):
@@ -172,8 +172,8 @@ def test_other_design_is_placed_too():
 
 def test_registry_lookup_and_sizes():
     assert designs.get("tv") is TV and designs.get(TV) is TV
-    assert designs.names(step_only=True) == ("digital", "ndc", "tv")
-    assert [(d.nk, d.nh) for d in designs.REGISTRY] == [(3, 2), (3, 2), (4, 3), (4, 3)]
+    assert designs.names(step_only=True) == ("digital", "ndc", "tv", "robust")
+    assert [(d.nk, d.nh) for d in designs.REGISTRY] == [(3, 2), (3, 2), (4, 3), (4, 3), (4, 2)]
     with pytest.raises(UnknownDesignError, match="design must be one of continuous, digital"):
         designs.get("pid")
 

@@ -47,6 +47,7 @@ DESIGN_FUNCS = {   # name: (real arguments, output sizes)
     "zoh": (("alpha",), (4, 2)), "delay_input": (("alpha", "tau"), (2, 2)),
     "gains_continuous": (("alpha",), (3, 2)), "gains_digital": (("alpha",), (3, 2)),
     "gains_ndc": (("alpha",), (4, 3)), "gains_tv": (("alpha", "tau"), (4, 3)),
+    "gains_robust": (("alpha",), (4, 2)),
 }
 VALID = {"alpha": 0.5, "tau": 0.004}
 OUT_OF_RANGE = {"alpha": (-1e-6, 1.0 + 1e-6, 1.3174044156, 1e30, -1e30),
@@ -84,12 +85,15 @@ def test_design_functions_contract(lib, name):
 
 def _ctrl(lib, design="tv"):
     c = lib.controller(design, 0.4, 0.4)
-    c.step(0.4, 0.5, 0.003)
-    c.step(0.41, 0.5, 0.005)
+    c.step(0.4, 0.5, 0.003, tau_prev=0.002)
+    c.step(0.41, 0.5, 0.005, tau_prev=0.003)
     return c
 
 
-STEPS = {"digital": ("y", "r"), "ndc": ("y", "r"), "tv": ("y", "r", "tau")}
+STEPS = {"digital": ("y", "r"), "ndc": ("y", "r"), "tv": ("y", "r", "tau"),
+         "robust": ("y", "r", "tau_prev")}
+#: flags each step_*_ex accepts (NO_MEASUREMENT | COMMAND_LOST, robust also NO_ACK)
+ALLOWED_FLAGS = {"digital": 0x5, "ndc": 0x5, "tv": 0x5, "robust": 0x7}
 
 
 @pytest.mark.parametrize("design", list(STEPS))
@@ -98,12 +102,12 @@ def test_step_functions_contract(lib, design):
     fn = lib.functions[f"step_{design}"]
     fx = lib.functions[f"step_{design}_ex"]
     names = STEPS[design]
-    valid = {"y": 0.42, "r": 0.5, "tau": 0.004}
+    valid = {"y": 0.42, "r": 0.5, "tau": 0.004, "tau_prev": 0.003}
     u = _real(lib)(-7777.0)
     before = c.state_bytes()
     for i, arg in enumerate(names):
         bads = [(b, E_NONFINITE) for b in BAD_REALS]
-        if arg == "tau":
+        if arg.startswith("tau"):
             bads += [(v, E_TAU) for v in OUT_OF_RANGE["tau"]]
         for bad, code in bads:
             vals = [valid[a] for a in names]
@@ -113,12 +117,14 @@ def test_step_functions_contract(lib, design):
     vals = [valid[a] for a in names]
     assert fn(None, *vals, ctypes.byref(u)) == E_NULL
     assert fn(c._state, *vals, None) == E_NULL
-    assert fx(c._state, *vals, 4, ctypes.byref(u)) == E_FLAGS
+    for bad in (0x8, 0x10, 0x2 if design != "robust" else 0x20):
+        assert fx(c._state, *vals, bad, ctypes.byref(u)) == E_FLAGS
     assert c.state_bytes() == before and u.value == -7777.0
     # the next valid call behaves exactly as if the bad calls never happened
     twin = _ctrl(lib, design)
     assert twin.state_bytes() == before
-    assert c.step(*vals[:2], *(vals[2:] or [None])) == twin.step(*vals[:2], *(vals[2:] or [None]))
+    told = dict(zip(names[2:], vals[2:]))
+    assert c.step(*vals[:2], **told) == twin.step(*vals[:2], **told)
     assert c.state_bytes() == twin.state_bytes()
 
 
@@ -312,12 +318,12 @@ def test_status_contract_for_any_inputs(dlib, calls):
     lo, hi = dlib.u_range
     for design, y, r, tau, flags in calls:
         fx = dlib.functions[f"step_{design}_ex"]
-        extra = (tau,) if design == "tv" else ()
+        extra = (tau,) if len(STEPS[design]) == 3 else ()
         u = ctypes.c_double(-7777.0)
         before = c.state_bytes()
         st_ = fx(c._state, y, r, *extra, flags, ctypes.byref(u))
         if st_ < 0:
             assert c.state_bytes() == before and u.value == -7777.0, (design, y, r, tau, flags)
         else:
-            assert flags & ~1 == 0 and math.isfinite(u.value) and lo <= u.value <= hi
+            assert flags & ~ALLOWED_FLAGS[design] == 0 and math.isfinite(u.value) and lo <= u.value <= hi
             assert np.all(np.isfinite(np.frombuffer(c.state_bytes(), np.float64)[:11]))

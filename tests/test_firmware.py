@@ -27,7 +27,7 @@ def report(tmp_path_factory):
 @pytest.mark.slow
 def test_target_matches_host(report):
     a = report["agreement"]
-    assert len(a["double target vs host (relative)"]) == 6
+    assert len(a["double target vs host (relative)"]) == 8          # replay + loop, 4 designs
     assert max(a["double target vs host (relative)"].values()) <= 1e-12
     assert max(a["float target vs float host (relative)"].values()) <= 1e-6
     loops = [v for k, v in a["float target vs double host (abs, MU)"].items() if k.startswith("loop")]
@@ -52,7 +52,10 @@ def test_embedded_cost(report):
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
     assert 0 < report["stack"]["float"]["step_tv_bytes"] < 512
-    assert s["float -Os"]["text"] <= 8192                      # 8 KiB of flash, tables included
+    # 8 KiB of flash for the certified tv in a firmware that calls it (gain tables included)
+    fp = report["footprint_one_design"]
+    assert fp["float"]["tv"] <= 8192 and fp["float"]["tv"] < s["float -Os"]["text"]
+    assert all(0 < v < fp["double"][d] for d, v in fp["float"].items())
     # the certified tv's table look-up is no dearer than the thesis's closed-form kernel (1075)
     assert 500 < report["instructions_step_tv"]["float"] <= 1075
     assert report["instructions_step_tv"]["double"] > 10 * report["instructions_step_tv"]["float"]

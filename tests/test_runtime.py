@@ -301,8 +301,9 @@ def test_runtime_reads_the_model_card(lib, tmp_path):
     """Constants, designs and the ctypes declarations come from the card, not the header."""
     assert lib.T == lib.card["T"] == 0.01 and lib.alpha_range == (0.0, 1.0)
     assert set(lib.functions) == {f["name"] for f in lib.card["api"]}
-    assert {n for n, d in lib.designs.items() if d.step} == {"digital", "ndc", "tv"}
+    assert {n for n, d in lib.designs.items() if d.step} == {"digital", "ndc", "tv", "robust"}
     assert lib.designs["tv"].knows == ("tau",) and lib.designs["ndc"].knows == ()
+    assert lib.designs["robust"].knows == ("tau_prev",) and lib.designs["robust"].current
     with pytest.raises(MissingGeneratedError, match="no generated C for plant 'x'"):
         Library("x", source_dir=tmp_path)
     with pytest.raises(ValueError, match="has no per-sample controller"):

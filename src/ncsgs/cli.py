@@ -97,8 +97,8 @@ def _add_design_args(p):
                         ("beta0", None), ("beta1", None), ("beta2", None), ("beta3", None),
                         ("beta4", None)):
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=help_)
-    from ncsgs.symbolic.designs import SYNTHESES
-    p.add_argument("--synthesis", choices=tuple(SYNTHESES),
+    from ncsgs.symbolic.designs import TV
+    p.add_argument("--synthesis", choices=tuple(s.name for s in TV.syntheses),
                    help="how the time-varying design's gains are made: switched (default; "
                         "certified for every delay sequence) or poles (the thesis's frozen-delay "
                         "pole placement)")

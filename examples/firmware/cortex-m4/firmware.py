@@ -37,7 +37,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 GENERATED = ROOT / "generated"
 TARGET_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
-TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm", "qemu-system-arm")
+TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-ld", "arm-none-eabi-size", "arm-none-eabi-nm",
+         "qemu-system-arm")
 #: float32 target vs double host, |u_f - u_d| in MU (u in [0, 0.5]); see bound_float().
 QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic",
         "-monitor", "none", "-serial", "none", "-semihosting-config", "enable=on,target=native"]
@@ -58,11 +59,16 @@ def _run(cmd, **kw):
     return r
 
 
+#: the designs main.c runs, in its order
+DESIGNS = ("digital", "ndc", "tv", "robust")
+
+
 def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 0.35,
                   seed: int = 4):
     """Write ``sequence.h`` (see main.c): a replay window recorded from closed-loop runs
     on the nonlinear CE152 (digital: no delay, ndc: buffered random delay, tv: known
-    random delay), and the linearised plant at ``alpha0`` with Gd0, Gd1 per step."""
+    random delay, robust: random delay in [0, T/2] told one sample late), and the
+    linearised plant at ``alpha0`` with Gd0, Gd1 per step."""
     from ncsgs.simulation.closed_loop import simulate
     from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
     from ncsgs.simulation.scenarios import staircase
@@ -72,35 +78,44 @@ def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 
     model = Model(ce152())
     T = model.spec.T
     ref = staircase(0.3, 0.4, 0.1, 5 * T)              # a step of 0.1 after 5 samples
-    tau = RandomDelay(0.0, 0.9 * T, seed).delays(n, T)[0]
     nets = {"digital": NoDelay(), "ndc": NDCBuffer(RandomDelay(0.0, T, seed)),
-            "tv": RandomDelay(0.0, 0.9 * T, seed)}
+            "tv": RandomDelay(0.0, 0.9 * T, seed), "robust": RandomDelay(0.0, 0.5 * T, seed)}
     runs = {d: simulate(model, d, ref, n_replay * T, net) for d, net in nets.items()}
     r_loop = alpha0 + 0.01 * (np.arange(n) >= 20) - 0.02 * (np.arange(n) >= 150)
+    # the delay of each step in the linear loop, as the plant sees it
+    taus = {"digital": np.zeros(n), "ndc": np.full(n, T),
+            "tv": RandomDelay(0.0, 0.9 * T, seed).delays(n, T)[0],
+            "robust": RandomDelay(0.0, 0.5 * T, seed).delays(n, T)[0]}
 
     def lits(v, wrap="NCSGS_LIT"):
         return ",\n".join(f"    {wrap}({float(x).hex()})" if wrap else f"    {float(x).hex()}"
                            for x in np.ravel(v))
     Phi, _ = model.zoh(alpha0)
     gd = []
-    for d, taus in (("digital", np.zeros(n)), ("ndc", np.full(n, T)), ("tv", tau)):
-        g0, g1 = model.delay_input(alpha0, taus)
+    for d in DESIGNS:
+        g0, g1 = model.delay_input(alpha0, taus[d])
         gd.append(np.hstack([g0, g1]))
-    a1, a2, b2, c1 = (float(v) for v in model.linearisation(alpha0))
     x1s, us = (float(v) for v in model.equilibrium(alpha0))
-    ys = ",\n".join("  {\n" + lits(runs[d].y) + "\n  }" for d in ("digital", "ndc", "tv"))
+    c1 = float(model.linearisation(alpha0)[3])
+    nd = len(DESIGNS)
+
+    def rows(arrays):
+        return ",\n".join("  {\n" + lits(a) + "\n  }" for a in arrays)
     text = ("/* Written by firmware.py; see main.c. */\n"
-            f"#define REPLAY_N {n_replay}L\n"
-            f"static const ncsgs_real rep_y[3][{n_replay}] = {{\n{ys}\n}};\n"
+            f"#define N_DESIGNS {nd}\n#define REPLAY_N {n_replay}L\n"
+            f"static const ncsgs_real rep_y[{nd}][{n_replay}] = {{\n"
+            f"{rows(runs[d].y for d in DESIGNS)}\n}};\n"
             f"static const ncsgs_real rep_r[{n_replay}] = {{\n{lits(runs['tv'].r)}\n}};\n"
-            f"static const ncsgs_real rep_tau[{n_replay}] = {{\n{lits(runs['tv'].tau)}\n}};\n"
+            f"static const ncsgs_real rep_tau[{nd}][{n_replay}] = {{\n"
+            f"{rows(runs[d].tau for d in DESIGNS)}\n}};\n"
             f"#define SEQ_N {n}L\n"
             f"static const ncsgs_real seq_r[{n}] = {{\n{lits(r_loop)}\n}};\n"
-            f"static const ncsgs_real seq_tau[{n}] = {{\n{lits(tau)}\n}};\n"
+            f"static const ncsgs_real seq_tau[{nd}][{n}] = {{\n"
+            f"{rows(taus[d] for d in DESIGNS)}\n}};\n"
             f"#define PLANT_C1 ({c1.hex()})\n#define PLANT_X1SS ({x1s.hex()})\n"
             f"#define PLANT_USS ({us.hex()})\n"
             f"static const double plant_phi[4] = {{\n{lits(Phi, '')}\n}};\n"
-            f"static const double plant_gd[3][{n}][4] = {{\n{lits(np.array(gd), '')}\n}};\n")
+            f"static const double plant_gd[{nd}][{n}][4] = {{\n{lits(np.array(gd), '')}\n}};\n")
     path.write_text(text)
     return runs
 
@@ -135,11 +150,11 @@ def parse(output: str, real: str) -> dict:
     """{'replay digital': array of u, ..., 'loop tv': ...} decoded from the bit patterns."""
     fmt, width = (">f", 8) if real == "float" else (">d", 16)
     out = {}
-    for m in re.finditer(rf"^(replay|loop) (digital|ndc|tv) (\d+) ([0-9a-f]{{{width}}})$",
+    for m in re.finditer(rf"^(replay|loop) ({'|'.join(DESIGNS)}) (\d+) ([0-9a-f]{{{width}}})$",
                          output, re.M):
         out.setdefault(f"{m.group(1)} {m.group(2)}", []).append(
             struct.unpack(fmt, bytes.fromhex(m.group(4)))[0])
-    if "done" not in output or len(out) != 6:
+    if "done" not in output or len(out) != 2 * len(DESIGNS):
         raise FirmwareError(f"unexpected firmware output:\n{output[-1000:]}")
     return {k: np.array(v) for k, v in out.items()}
 
@@ -176,6 +191,26 @@ def sizes(out: Path) -> dict:
                   f"-I{GENERATED}", "-c", GENERATED / "ncsgs_ce152.c", "-o", obj])
             line = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[1].split()
             res[f"{real} {opt}"] = {"text": int(line[0]), "data": int(line[1]), "bss": int(line[2])}
+    return res
+
+
+def footprints(out: Path) -> dict:
+    """Flash of the controller in a firmware that calls one design (init, step, step_ex,
+    command_lost): the -Os object with -ffunction-sections, garbage-collected by a
+    relocatable link that keeps those symbols ({real: {design: text bytes}})."""
+    res = {}
+    for real in ("float", "double"):
+        obj = out / f"ctrl-{real}-sections.o"
+        _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", "-Os", f"-DNCSGS_REAL={real}",
+              "-ffunction-sections", "-fdata-sections", f"-I{GENERATED}", "-c",
+              GENERATED / "ncsgs_ce152.c", "-o", obj])
+        res[real] = {}
+        for d in DESIGNS:
+            kept = out / f"ctrl-{real}-{d}.o"
+            keep = [a for f in ("init", f"step_{d}", f"step_{d}_ex", "command_lost")
+                    for a in ("-u", f"ncsgs_ce152_{f}")]
+            _run(["arm-none-eabi-ld", "-r", "--gc-sections", *keep, obj, "-o", kept])
+            res[real][d] = int(_run(["arm-none-eabi-size", kept]).stdout.splitlines()[1].split()[0])
     return res
 
 
@@ -250,6 +285,7 @@ def run_all(out: Path, log=print) -> dict:
                                                                         outputs["double"][1])
     report["float_bound_MU"] = bound_float()
     report["sizes"] = sizes(out)
+    report["footprint_one_design"] = footprints(out)
     report["stack"] = {real: stack(out, real) for real in ("float", "double")}
     report["instructions_step_tv"] = {real: count_instructions(out, real) for real in ("float", "double")}
     # The count-only firmware links the controller with nothing but integer printf: its map

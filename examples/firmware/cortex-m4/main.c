@@ -2,7 +2,7 @@
  * same source, so that the two outputs can be compared bit for bit.
  *
  * replay: a recorded (y, r, tau) window from closed-loop runs on the nonlinear CE152 is fed
- *         to step_digital / step_ndc / step_tv.  The controllers are open-loop unstable
+ *         to step_digital / step_ndc / step_tv / step_robust (told the previous delay).  The controllers are open-loop unstable
  *         (|eig| 1.16 digital, 1.6 tv per step), so a replay amplifies last-bit libm
  *         differences; it is kept short (REPLAY_N).
  * loop:   SEQ_N steps closed through the linearised plant at alpha0, exactly discretised
@@ -14,14 +14,15 @@
 #include <string.h>
 
 #include "ncsgs_ce152.h"
-#include "sequence.h"   /* REPLAY_N, rep_y[3][], rep_r[], rep_tau[]; SEQ_N, seq_r[], seq_tau[],
-                           plant_phi[4], plant_gd[3][SEQ_N][4], PLANT_C1, PLANT_X1SS, PLANT_USS */
+#include "sequence.h"   /* N_DESIGNS, REPLAY_N, rep_y[N_DESIGNS][], rep_r[], rep_tau[N_DESIGNS][];
+                           SEQ_N, seq_r[], seq_tau[N_DESIGNS][], plant_phi[4],
+                           plant_gd[N_DESIGNS][SEQ_N][4], PLANT_C1, PLANT_X1SS, PLANT_USS */
 
 /* Markers around one step_tv call: the instruction count is taken between them. */
 __attribute__((noinline)) void ncsgs_bench_begin(void) { __asm volatile("" ::: "memory"); }
 __attribute__((noinline)) void ncsgs_bench_end(void) { __asm volatile("" ::: "memory"); }
 
-static const char *const names[3] = {"digital", "ndc", "tv"};
+static const char *const names[N_DESIGNS] = {"digital", "ndc", "tv", "robust"};
 
 static void print_u(const char *mode, int d, long k, ncsgs_real u)
 {
@@ -37,12 +38,14 @@ static void print_u(const char *mode, int d, long k, ncsgs_real u)
 #endif
 }
 
+/* tau: the delay of this command (tv); tau_prev: of the previous one (robust) */
 static int step(int d, ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau,
-                ncsgs_real *u)
+                ncsgs_real tau_prev, ncsgs_real *u)
 {
     if (d == 0) return ncsgs_ce152_step_digital(c, y, r, u);
     if (d == 1) return ncsgs_ce152_step_ndc(c, y, r, u);
-    return ncsgs_ce152_step_tv(c, y, r, tau, u);
+    if (d == 2) return ncsgs_ce152_step_tv(c, y, r, tau, u);
+    return ncsgs_ce152_step_robust(c, y, r, tau_prev, u);
 }
 
 int main(void)
@@ -54,20 +57,24 @@ int main(void)
     printf("sizeof_ctrl %u real %u\n", (unsigned)sizeof(ncsgs_ce152_ctrl),
            (unsigned)sizeof(ncsgs_real));
 #ifndef COUNT_ONLY
-    for (d = 0; d < 3; ++d) {                       /* replay */
+    for (d = 0; d < N_DESIGNS; ++d) {               /* replay */
         if (ncsgs_ce152_init(&c, rep_y[d][0], rep_r[0]) < 0) return 2;
         for (k = 0; k < REPLAY_N; ++k) {
-            if (step(d, &c, rep_y[d][k], rep_r[k], rep_tau[k], &u) < 0) return 3;
+            const ncsgs_real tp = k ? rep_tau[d][k - 1] : (ncsgs_real)0;
+            if (step(d, &c, rep_y[d][k], rep_r[k], rep_tau[d][k], tp, &u) < 0) return 3;
             print_u("replay", d, k, u);
         }
     }
-    for (d = 0; d < 3; ++d) {                       /* closed loop through the linear plant */
+    for (d = 0; d < N_DESIGNS; ++d) {               /* closed loop through the linear plant */
         double x1 = PLANT_X1SS, x2 = 0.0, u_prev = PLANT_USS;
         if (ncsgs_ce152_init(&c, (ncsgs_real)(PLANT_C1 * x1), seq_r[0]) < 0) return 2;
         for (k = 0; k < SEQ_N; ++k) {
             const double *g = plant_gd[d][k];       /* Gd0[2], Gd1[2] of this step */
             double dx1 = x1 - PLANT_X1SS, du, dup;
-            if (step(d, &c, (ncsgs_real)(PLANT_C1 * x1), seq_r[k], seq_tau[k], &u) < 0) return 4;
+            const ncsgs_real tp = k ? seq_tau[d][k - 1] : (ncsgs_real)0;
+            if (step(d, &c, (ncsgs_real)(PLANT_C1 * x1), seq_r[k], seq_tau[d][k], tp, &u) < 0) {
+                return 4;
+            }
             print_u("loop", d, k, u);
             du = (double)u - PLANT_USS;
             dup = u_prev - PLANT_USS;
@@ -79,10 +86,10 @@ int main(void)
 #else
     (void)print_u;
     if (ncsgs_ce152_init(&c, rep_y[2][0], rep_r[0]) < 0) return 2;
-    (void)step(2, &c, rep_y[2][0], rep_r[0], rep_tau[0], &u);
+    (void)step(2, &c, rep_y[2][0], rep_r[0], rep_tau[2][0], (ncsgs_real)0, &u);
 #endif
     ncsgs_bench_begin();                            /* one step_tv for instruction counting */
-    (void)ncsgs_ce152_step_tv(&c, rep_y[2][1], rep_r[1], rep_tau[1], &u);
+    (void)ncsgs_ce152_step_tv(&c, rep_y[2][1], rep_r[1], rep_tau[2][1], &u);
     ncsgs_bench_end();
     printf("done\n");
     return 0;
