@@ -139,18 +139,23 @@ def floor_ops(model) -> dict:
         else:
             tau_ops += sp.count_ops(e)
     flops = int(tau_ops + sum(sp.count_ops(e) for e in red))
-    # the step's own update (templates.py, step): bumpless shift, law, integral action,
-    # observer prediction; L, H, Gd0, Gd1 as symbols
+    # the step's own update (source.c.j2, step): bumpless shift, law, integral action,
+    # observer prediction, acceptance of y; L, H, Gd0, Gd1 as symbols
     L1, L2, Ld, La, H1, H2, H3 = sp.symbols("L1 L2 Ld La H1 H2 H3")
     w0, us0, xs0, us, xs, y, a, x1, x2, up, u, c1 = sp.symbols("w0 us0 xs0 us xs y a x1 x2 up u c1")
     P = sp.symbols("P0:4")
     g0, g1, h0, h1 = sp.symbols("g0 g1 h0 h1")
     dx1, dup = x1 - xs, up - us
     w = w0 + (us0 - us) * (1 + Ld) + L1 * (xs0 - xs)
-    update = [us - L1 * dx1 - L2 * x2 - Ld * dup + w, w - La * (y - a),
-              xs + P[0] * dx1 + P[1] * x2 + h0 * dup + g0 * (u - us) + H1 * (y - a - c1 * dx1),
-              P[2] * dx1 + P[3] * x2 + h1 * dup + g1 * (u - us) + H2 * (y - a - c1 * dx1),
-              u + H3 * (y - a - c1 * dx1)]
+    # the acceptance of y (symbolic.supervision): the gate against the decayed envelope,
+    # the new envelope, the bound of w
+    G, Wg, Dg, env, Wm, y_lo, y_hi = sp.symbols("G Wg Dg env Wm y_lo y_hi")
+    e = y - a - c1 * dx1
+    update = [us - L1 * dx1 - L2 * x2 - Ld * dup + w, sp.Min(sp.Max(w - La * (y - a), -Wm), Wm),
+              xs + P[0] * dx1 + P[1] * x2 + h0 * dup + g0 * (u - us) + H1 * e,
+              P[2] * dx1 + P[3] * x2 + h1 * dup + g1 * (u - us) + H2 * e,
+              u + H3 * e, sp.Abs(e) - sp.Max(G, Wg * Dg * env), sp.Max(Dg * env, sp.Abs(e)),
+              y - y_lo, y_hi - y]
     reps, red = sp.cse(update, order="canonical")
     update_ops = int(sum(sp.count_ops(e) for _, e in reps) + sum(sp.count_ops(e) for e in red))
     return {"flops": flops + update_ops, "gain_and_delay_flops": flops, "update_flops": update_ops,
@@ -540,8 +545,8 @@ def format_markdown(r) -> str:
               f"When only τ changes (α cached in the controller), the thesis's time-varying step "
               f"(`--synthesis poles`) needs {fp['flops']} arithmetic operations after CSE "
               f"({fp['gain_and_delay_flops']} for the τ-dependent part of Γd0, Γd1 and of the gain "
-              f"kernel, {fp['update_flops']} for the law, the integral action and the observer "
-              f"update) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
+              f"kernel, {fp['update_flops']} for the law, the integral action, the observer "
+              f"update and the acceptance of y) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
               f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
               f"about {fp['instructions']:.0f} instructions. Its generated step executes "
               f"{cp_['double']['instructions']:.0f}: "

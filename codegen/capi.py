@@ -108,6 +108,8 @@ STATE_FIELDS = (
     ("u_last", 1, "the last command sent"),
     ("u_held", 1, "the command in force before it"),
     ("la", 1, "La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha"),
+    ("rejects", 1, "samples in a row without an accepted one: rejected by the gate or missing (a count)"),
+    ("envelope", 1, "envelope of the accepted innovations |e| (decays by GATE_DECAY a step)"),
 )
 
 

@@ -38,7 +38,9 @@ from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic.plant import alpha
+from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 
+from . import checks
 from .capi import STATE_FIELDS, api, op_layout
 from .cprinter import cse_block
 from .kernels import kernel
@@ -66,7 +68,8 @@ def source_key(model: Model) -> str:
         "alpha_range": [float(v) for v in plant.alpha_range],
         "u_range": [float(v) for v in plant.u_range],
         "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
-        "spec": spec.as_dict()}, sort_keys=True).encode())
+        "spec": spec.as_dict(), "supervision": supervision(plant).as_dict()},
+        sort_keys=True).encode())
     for path in sorted(TEMPLATES.rglob("*.j2")):
         h.update(path.name.encode())
         h.update(path.read_bytes())
@@ -156,7 +159,7 @@ def context(model: Model, real: str) -> dict:
         no_delay_test=_any_of(prefix, no_delay),
         current_test=_any_of(prefix, [k for k in step if k.design.current]),
         tau_guess=_tau_guess(prefix, [k for k in step if k.design.current]),
-        functions=fns)
+        functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN)
 
 
 def _any_of(prefix, kernels) -> str:
@@ -175,11 +178,27 @@ def _tau_guess(prefix, kernels) -> str:
     return out
 
 
-def generate(model: Model, real: str = "double") -> dict:
-    """Return ``{filename: text}`` of the C library for ``model`` (see module doc)."""
+def generate(model: Model, real: str = "double", check: bool = True) -> dict:
+    """Return ``{filename: text}`` of the C library for ``model`` (see module doc).
+
+    With ``check`` (the default) the design is verified first and the text checked
+    after (``checks``): a design that fails raises ``GenerateError`` and nothing is made.
+    """
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
+    if check:
+        checks.check_model(model)
     ctx = context(model, real)
+    if check:
+        checks.check_constants({"T": model.spec.T, **{f"supervision {k}": v for k, v in
+                                                      ctx["sup"].as_dict().items()}})
+    files = _render(model, ctx)
+    if check:
+        checks.check_literals(files)
+    return files
+
+
+def _render(model, ctx) -> dict:
     env = _environment()
     prefix = ctx["prefix"]
     return {
@@ -222,6 +241,7 @@ def model_card(model: Model, ctx: dict) -> str:
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},
+        "supervision": ctx["sup"].as_dict(),
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),

@@ -715,6 +715,10 @@ int ncsgs_ce152_init(ncsgs_ce152_ctrl *c, ncsgs_real y0, ncsgs_real r0)
     c->xhat[2] = op[NCSGS_CE152_OP_USS];
     c->w = NCSGS_LIT(0.0);
     c->la = NCSGS_LIT(0.0);       /* no La yet: the first step does not rescale w */
+    c->rejects = NCSGS_LIT(0.0);
+    /* the observer is consistent with y0 only: the gate starts at GATE_WIDEN * GATE and
+       closes to GATE as the innovations stay small (log(1 / GATE_WIDEN) / log(GATE_DECAY) steps) */
+    c->envelope = NCSGS_CE152_GATE;
     c->alpha = a;
     c->x1ss = op[NCSGS_CE152_OP_X1SS];
     c->uss = op[NCSGS_CE152_OP_USS];
@@ -761,8 +765,8 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     const ncsgs_real *op, *L, *H, *D0, *D1;
     ncsgs_real D0tv[2], D1tv[2];
     static const ncsgs_real zero2[2] = {NCSGS_LIT(0.0), NCSGS_LIT(0.0)};
-    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn, xh0, xh1, xh2, ul;
-    const int measured = !(flags & NCSGS_NO_MEASUREMENT);
+    ncsgs_real a, w, u_raw, u_cmd, inc, e, dx1, dx2, du, dup, x1n, x2n, upn, xh0, xh1, xh2, ul, rejects, envelope;
+    int measured = !(flags & NCSGS_NO_MEASUREMENT);
     /* a current estimator is told tau_prev, the delay u(k-1) saw, or not (NCSGS_NO_ACK) */
     const int current = (design == NCSGS_CE152_ROBUST);
     const int told = !(flags & NCSGS_NO_ACK);
@@ -822,18 +826,46 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
         w = c->w;
     }
 
-    e = NCSGS_LIT(0.0);
     if (current) {
         /* complete the prediction of x(k) with the delay u(k-1) saw (told one sample late;
-           unknown: the design's guess), then correct it with y(k) */
+           unknown: the design's guess); it is corrected with y(k) below */
         ncsgs_real g0p[2], g1p[2];
         ncsgs_ce152_delay(op, told ? tau : (design == NCSGS_CE152_ROBUST ? NCSGS_CE152_ROBUST_TAU_GUESS : NCSGS_LIT(0.0)), g0p, g1p);
         xh0 += g0p[0] * (ul - c->u_held);
         xh1 += g0p[1] * (ul - c->u_held);
-        if (measured) e = y - a - op[NCSGS_CE152_OP_C1] * (xh0 - op[NCSGS_CE152_OP_X1SS]);
+        xh2 = ul;                   /* u(k-1) is known, not estimated */
+    }
+
+    /* the innovation; a sample the sensor cannot give, or one further from the prediction
+       than the gate, counts as none.  The gate widens with the envelope of recent
+       innovations (after a real disturbance they are large for a while, and rejecting
+       them would make it worse); after REACQUIRE samples in a row without one (rejected
+       or missing) the next is accepted: a real jump, or a prediction that drifted. */
+    e = NCSGS_LIT(0.0);
+    rejects = c->rejects;
+    envelope = NCSGS_CE152_GATE_DECAY * c->envelope;
+    if (measured) {
+        e = y - a - op[NCSGS_CE152_OP_C1] * (xh0 - op[NCSGS_CE152_OP_X1SS]);
+        if (y < NCSGS_CE152_Y_MIN || y > NCSGS_CE152_Y_MAX) {
+            measured = 0;
+        } else if (NCSGS_FABS(e) > NCSGS_CE152_GATE && NCSGS_FABS(e) > NCSGS_CE152_GATE_WIDEN * envelope
+                   && rejects < NCSGS_CE152_REACQUIRE) {
+            measured = 0;
+            rejects += NCSGS_LIT(1.0);  /* out-of-range samples do not count: never a real jump */
+        } else {
+            rejects = NCSGS_LIT(0.0);
+            if (NCSGS_FABS(e) > envelope) envelope = NCSGS_FABS(e);
+        }
+        if (!measured) {
+            e = NCSGS_LIT(0.0);
+            status |= NCSGS_REJECTED | NCSGS_PREDICTED;
+        }
+    } else if (rejects < NCSGS_CE152_REACQUIRE) {
+        rejects += NCSGS_LIT(1.0);  /* a missing sample: the prediction drifts as well */
+    }
+    if (current) {
         xh0 += H[0] * e;
         xh1 += H[1] * e;
-        xh2 = ul;                   /* u(k-1) is known, not estimated */
     }
     dx1 = xh0 - op[NCSGS_CE152_OP_X1SS];
     dx2 = xh1;
@@ -847,7 +879,7 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     if ((u_raw > NCSGS_CE152_U_MAX && inc > NCSGS_LIT(0.0)) || (u_raw < NCSGS_CE152_U_MIN && inc < NCSGS_LIT(0.0))) {
         inc = NCSGS_LIT(0.0);
     }
-    w += inc;
+    w = ncsgs_ce152_clamp(w + inc, -NCSGS_CE152_W_MAX, NCSGS_CE152_W_MAX);
 
     du = u_cmd - op[NCSGS_CE152_OP_USS];
     if (current) {
@@ -860,7 +892,6 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
         upn = u_cmd;
     } else {
         /* observer (prediction form), deviations about the current operating point */
-        if (measured) e = y - a - op[NCSGS_CE152_OP_C1] * dx1;
         x1n = op[NCSGS_CE152_OP_X1SS] + op[NCSGS_CE152_OP_PHI] * dx1 + op[NCSGS_CE152_OP_PHI + 1] * dx2
             + D1[0] * dup + D0[0] * du + H[0] * e;
         x2n = op[NCSGS_CE152_OP_PHI + 2] * dx1 + op[NCSGS_CE152_OP_PHI + 3] * dx2 + D1[1] * dup
@@ -877,6 +908,8 @@ static int ncsgs_ce152_step(ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncs
     c->xhat[2] = upn;
     c->w = w;
     c->la = L[3];
+    c->rejects = rejects;
+    c->envelope = envelope;
     c->alpha = a;
     c->x1ss = op[NCSGS_CE152_OP_X1SS];
     c->uss = op[NCSGS_CE152_OP_USS];

@@ -40,10 +40,12 @@ typedef NCSGS_REAL ncsgs_real;
 #endif
 
 /* status: 0 ok; > 0 ok with warnings (bits, OR-ed: alpha clamped or u saturated,
-   no measurement); < 0 error: nothing was written and no state changed */
+   no measurement, sample rejected); < 0 error: nothing was written and no state changed */
 #define NCSGS_OK           0
 #define NCSGS_CLAMPED      1       /* warning bit: r clamped into the design range or u saturated */
 #define NCSGS_PREDICTED    2       /* warning bit: no measurement, the observer predicted */
+#define NCSGS_REJECTED     4       /* warning bit: y outside the sensor's range or failed the
+                                      innovation gate; treated as no measurement */
 #define NCSGS_E_NONFINITE (-1)
 #define NCSGS_E_TAU       (-2)     /* tau outside [0, T] */
 #define NCSGS_E_ALPHA     (-3)     /* alpha outside the design range */
@@ -64,6 +66,19 @@ typedef NCSGS_REAL ncsgs_real;
 #define NCSGS_CE152_ALPHA_MAX NCSGS_LIT(1.0)
 #define NCSGS_CE152_U_MIN     NCSGS_LIT(0.0)
 #define NCSGS_CE152_U_MAX     NCSGS_LIT(0.5)
+
+/* What a step function believes (NCSGS_REJECTED otherwise): samples in [Y_MIN, Y_MAX]
+   (the sensor's range, widened by 5.0 % of its span) whose innovation |y - y^| is
+   at most max(GATE, GATE_WIDEN * envelope) (envelope: of the accepted innovations,
+   decaying by GATE_DECAY a sample), or that follow REACQUIRE samples in a row without
+   one (rejected by the gate or missing: a real jump, or a prediction that drifted); the integral action stays in [-W_MAX, W_MAX] [MU]. */
+#define NCSGS_CE152_Y_MIN      NCSGS_LIT(-0.051)
+#define NCSGS_CE152_Y_MAX      NCSGS_LIT(1.056)
+#define NCSGS_CE152_GATE       NCSGS_LIT(0.015)
+#define NCSGS_CE152_GATE_WIDEN NCSGS_LIT(10.0)
+#define NCSGS_CE152_GATE_DECAY NCSGS_LIT(0.95)
+#define NCSGS_CE152_REACQUIRE  2
+#define NCSGS_CE152_W_MAX      NCSGS_LIT(4.0)
 
 /* Sizes: state-feedback gain K/L and observer gain H of each design; the controller's
    alpha-only cache; terms of the ZOH-integral series in this precision. */
@@ -132,7 +147,13 @@ int ncsgs_ce152_gains_robust(ncsgs_real alpha, ncsgs_real L[4], ncsgs_real H[2])
  *             through the integral action only)
  *   law      u* = us - L1 (x1^ - x1s) - L2 x2^ - Ld (u^(k-1) - us) + w
  *            u = clamp(u*, U_MIN, U_MAX)
+ *   accept   y is rejected (as if not measured, NCSGS_REJECTED | NCSGS_PREDICTED)
+ *            when outside [Y_MIN, Y_MAX], or when |e| > max(GATE, GATE_WIDEN env)
+ *            unless the last REACQUIRE samples were all refused or missing (e as below);
+ *            env = max(GATE_DECAY env, |e| of an accepted sample); init sets
+ *            env = GATE: the gate closes to GATE as the observer converges
  *   integral w += -La (y - alpha), skipped while saturated in that direction;
+ *            then clamped to [-W_MAX, W_MAX];
  *            step_tv, when La changed with tau at a fixed alpha, first
  *            rescales w *= La / La_prev (x_a = -w / La carries over)
  *   observer e = y - alpha - c1 (x1^ - x1s), deviations dx = x^ - x_ss:
@@ -170,6 +191,8 @@ struct ncsgs_ce152_ctrl {
     ncsgs_real u_last;    /* the last command sent */
     ncsgs_real u_held;    /* the command in force before it */
     ncsgs_real la;        /* La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha */
+    ncsgs_real rejects;   /* samples in a row without an accepted one: rejected by the gate or missing (a count) */
+    ncsgs_real envelope;  /* envelope of the accepted innovations |e| (decays by GATE_DECAY a step) */
     /* internal cache of everything that depends on alpha only (valid for `alpha`) */
     ncsgs_real op[NCSGS_CE152_NOP];
     int32_t op_design;

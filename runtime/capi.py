@@ -95,6 +95,8 @@ class _Backend:
         self.u_range = tuple(card["u_range"])
         self.designs = {n: DesignInfo.from_card(n, d) for n, d in card["designs"].items()}
         self.state_fields = [(n, c) for n, c in card["state_fields"]]
+        #: the step functions' acceptance limits: y_min, y_max, gate, reacquire, w_max
+        self.supervision = dict(card["supervision"])
 
     @property
     def limits(self):

@@ -15,7 +15,7 @@ import numpy as np
 from ncsgs.linalg import acker, zoh_block
 
 from .capi import _Backend, load_card
-from .status import CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_TAU, OK, PREDICTED, check
+from .status import CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_TAU, OK, PREDICTED, REJECTED, check
 
 
 class ReferenceLibrary(_Backend):
@@ -120,7 +120,8 @@ class ReferenceLibrary(_Backend):
     # -- controller hooks (same equations as the generated C) -----------------
     def _new_state(self):
         return {"xhat": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
-                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0}
+                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0, "rejects": 0.0,
+                "envelope": 0.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -130,7 +131,8 @@ class ReferenceLibrary(_Backend):
         m = self.lin(a)
         s.update(xhat=np.array([m["x1ss"] + (y0 - a) / m["c1"], 0.0, m["uss"]]), w=0.0,
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
-                 u_held=m["uss"], la=0.0)
+                 u_held=m["uss"], la=0.0, rejects=0.0,
+                 envelope=self.supervision["gate"])
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, info):
@@ -183,14 +185,27 @@ class ReferenceLibrary(_Backend):
             w = s["w"] * (La / s["la"])
         else:
             w = s["w"]
-        e = 0.0
-        if info.current:       # complete x(k) with the delay u(k-1) saw, correct with y(k)
+        if info.current:       # complete x(k) with the delay u(k-1) saw
             g0p = self._delay(m, tau if told else info.tau_guess)[0]
             xh[:2] += g0p * (ul - s["u_held"])
-            if measured:
-                e = y - a - m["c1"] * (xh[0] - m["x1ss"])
-            xh[:2] += Hs[:2] * e
             xh[2] = ul
+        sup = self.supervision
+        e, rejects, envelope = 0.0, s["rejects"], sup["decay"] * s["envelope"]
+        if measured:           # the sensor's range, the widening gate, REACQUIRE: a real jump
+            e = y - a - m["c1"] * (xh[0] - m["x1ss"])
+            if not sup["y_min"] <= y <= sup["y_max"]:
+                measured = False
+            elif (abs(e) > sup["gate"] and abs(e) > sup["widen"] * envelope
+                  and rejects < sup["reacquire"]):
+                measured, rejects = False, rejects + 1.0
+            else:
+                rejects, envelope = 0.0, max(envelope, abs(e))
+            if not measured:
+                e, status = 0.0, status | REJECTED | PREDICTED
+        elif rejects < sup["reacquire"]:   # a missing sample: the prediction drifts as well
+            rejects += 1.0
+        if info.current:       # correct with y(k)
+            xh[:2] += Hs[:2] * e
         dx1, dx2, dup = xh[0] - m["x1ss"], xh[1], xh[2] - m["uss"]
         u_raw = m["uss"] - L1 * dx1 - L2 * dx2 - Ld * dup + w
         ulo, uhi = self.u_range
@@ -200,24 +215,25 @@ class ReferenceLibrary(_Backend):
         inc = -La * (y - a) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
-        w += inc
+        w = min(max(w + inc, -sup["w_max"]), sup["w_max"])
         du = u - m["uss"]
         if info.current:       # the prediction as far as it is known before tau_k is
             x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + Gam[0] * dup
             x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + Gam[1] * dup
             upn = u
         else:
-            e = y - a - m["c1"] * dx1 if measured else 0.0
             x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + Hs[0] * e
             x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + Hs[1] * e
             upn = u + Hs[2] * e
         s.update(xhat=np.array([x1n, x2n, upn]), w=w, la=La, alpha=a, x1ss=m["x1ss"],
-                 uss=m["uss"], g0=np.array(D0, float), u_held=ul, u_last=u)
+                 uss=m["uss"], g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
+                 envelope=envelope)
         return status, u
 
     def _state_values(self, s):
         return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
-                     s["u_held"], s["la"]]
+                     s["u_held"], s["la"], s["rejects"],
+                     s["envelope"]]
 
     def _state_bytes(self, s):
         return self._state_values(s).tobytes()

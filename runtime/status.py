@@ -7,7 +7,7 @@ import warnings
 from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, NcsgsStatusError,
                           NonFiniteError, NullPointerError, TauRangeError)
 
-OK, CLAMPED, PREDICTED = 0, 1, 2
+OK, CLAMPED, PREDICTED, REJECTED = 0, 1, 2, 4
 E_NONFINITE, E_TAU, E_ALPHA, E_NULL, E_FLAGS = -1, -2, -3, -4, -5
 
 _ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,

@@ -107,7 +107,7 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     x0 : (2,), optional
         Initial plant state (default: the equilibrium of r(0)).
     faults : simulation.faults.Faults, optional
-        Losses, late commands, lost samples, noise, tau errors (discrete designs).
+        Losses, late commands, lost samples, noise, tau errors, glitches (discrete designs).
 
     Returns
     -------
@@ -139,14 +139,16 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     actual, known = network.delays(n, T)
     if faults is not None:
         f = faults.draw(n, T, actual, known, buffered=isinstance(network, NDCBuffer))
-        delay, told, sensor_lost, noise, failed, ack_lost = (
-            f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"])
+        delay, told, sensor_lost, noise, failed, ack_lost, glitch = (
+            f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"],
+            f["glitch"])
     else:
         delay, told = actual, known
         sensor_lost = np.zeros(n, bool)
         noise = np.zeros(n)
         failed = np.zeros(n, bool)
         ack_lost = np.zeros(n, bool)
+        glitch = np.zeros(n)
     # the actuator acknowledges a command it applied within the sample, with its delay
     acked = np.isfinite(delay) & (delay <= T) & ~ack_lost
     y = np.empty(n)
@@ -166,7 +168,7 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         y[k] = plant.output(x) + noise[k]
         lost = notify and k > 0 and bool(failed[k - 1])
         measured = not sensor_lost[k]
-        yk = y[k] if measured else float("nan")
+        yk = y[k] + glitch[k] if measured else float("nan")
         tau_prev = None
         if told_after:
             tau_prev = 0.0 if k == 0 else (float(told[k - 1]) if acked[k - 1] else None)

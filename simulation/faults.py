@@ -15,7 +15,10 @@ happens to each command and sample:
   command, with the same error);
 * the acknowledgement of command k (the robust controller's tau_prev) is lost with
   probability ``ack_loss``; a command that never arrives, or arrives after the next
-  sample, is never acknowledged.
+  sample, is never acknowledged;
+* sample k is a glitch with probability ``glitch`` (and at the indices ``glitch_at``):
+  the controller receives y + ``glitch_size`` with a random sign (``glitch_at``: as given),
+  a finite outlier (EMI, a bit error); ``Result.y`` keeps the true reading.
 
 ``notify``: the controller learns of a lost or dropped command before its next
 step (``NCSGS_COMMAND_LOST``); otherwise it is never told.
@@ -43,10 +46,13 @@ class Faults:
     tau_bias: float = 0.0
     notify: bool = True
     ack_loss: float = 0.0
+    glitch: float = 0.0
+    glitch_size: float = 0.5
+    glitch_at: tuple = ()
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("loss", "late", "sensor_loss", "ack_loss"):
+        for name in ("loss", "late", "sensor_loss", "ack_loss", "glitch"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise FaultError(f"{name} must be a probability in [0, 1], got {v!r}")
@@ -54,12 +60,15 @@ class Faults:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise FaultError(f"{name} must be an integer >= 1, got {v!r}")
+        if any(int(k) != k or k < 0 for k in self.glitch_at):
+            raise FaultError(f"glitch_at must hold sample indices >= 0, got {self.glitch_at!r}")
         for name in ("noise", "tau_error"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise FaultError(f"{name} must be >= 0, got {v!r}")
-        if not np.isfinite(self.tau_bias):
-            raise FaultError(f"tau_bias must be finite, got {self.tau_bias!r}")
+        for name in ("tau_bias", "glitch_size"):
+            if not np.isfinite(getattr(self, name)):
+                raise FaultError(f"{name} must be finite, got {getattr(self, name)!r}")
         if self.late_policy not in ("drop", "apply"):
             raise FaultError(f"late_policy must be 'drop' or 'apply', got {self.late_policy!r}")
 
@@ -88,8 +97,14 @@ class Faults:
         noise = rng.normal(0.0, self.noise, n) if self.noise > 0 else np.zeros(n)
         # drawn last: the other faults of a seed stay what they were without this one
         ack_lost = rng.random(n) < self.ack_loss if self.ack_loss > 0 else np.zeros(n, bool)
+        glitch = np.zeros(n)
+        if self.glitch > 0:
+            hit = rng.random(n) < self.glitch
+            glitch[hit] = self.glitch_size * rng.choice((-1.0, 1.0), int(hit.sum()))
+        at = [int(k) for k in self.glitch_at if k < n]
+        glitch[at] = self.glitch_size
         return {"delay": delay, "told": told, "sensor_lost": sensor_lost, "noise": noise,
-                "failed": lost | dropped, "ack_lost": ack_lost}
+                "failed": lost | dropped, "ack_lost": ack_lost, "glitch": glitch}
 
     def describe(self):
         parts = []
@@ -106,6 +121,9 @@ class Faults:
             parts.append(f"tau error ±{self.tau_error * 1e3:g} ms, bias {self.tau_bias * 1e3:g} ms")
         if self.ack_loss:
             parts.append(f"acknowledgement loss {self.ack_loss:g}")
+        if self.glitch or self.glitch_at:
+            where = f"{self.glitch:g}" if self.glitch else f"at {len(self.glitch_at)} samples"
+            parts.append(f"glitches {where} of ±{self.glitch_size:g}")
         if parts and not self.notify:
             parts.append("not notified")
         return ", ".join(parts) or "no faults"

@@ -1,4 +1,5 @@
-"""How much the controllers tolerate: losses, bursts, late packets, tau errors, noise, plant errors.
+"""How much the controllers tolerate: losses, bursts, late packets, tau errors, noise, glitches,
+plant errors.
 
 A run is *tolerated* when, on the staircase 0.1 -> 0.9, the ball never
 touches a stop it was not sent to and, on every step, the mean |y - r| over
@@ -90,6 +91,10 @@ def sweeps(T):
               lambda v, s: {"faults": Faults(ack_loss=v, seed=s)}, (ROBUST,)),
         Sweep("sensor noise (std)", "MU", (0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
               lambda v, s: {"faults": Faults(noise=v, seed=s)}),
+        Sweep("sensor glitches of ±0.5 MU (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
+              lambda v, s: {"faults": Faults(glitch=v, glitch_size=0.5, seed=s)}),
+        Sweep("sensor glitch size (±, 2 % of samples)", "MU", (0.002, 0.005, 0.01, 0.02, 0.05, 0.2, 1.0),
+              lambda v, s: {"faults": Faults(glitch=0.02, glitch_size=v, seed=s)}),
         Sweep("ball mass m_k error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),
               lambda v, s: {"scale": {"m_k": 1 + v / 100}}),
         Sweep("coil constant k_f error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),

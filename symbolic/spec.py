@@ -134,16 +134,35 @@ class DesignSpec:
     def from_toml(cls, path) -> "DesignSpec":
         """Read a design from a TOML file with keys named as the fields.
 
-        A ``[design]`` table is used if present, otherwise the top level.
+        The keys are either all at the top level or all in a ``[design]`` table; values
+        are numbers (``synthesis`` a string).  Anything else is refused with one line.
         """
+        E = DesignSpecError
         try:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
         except OSError as exc:
-            raise DesignSpecError(f"cannot read design file {path}: {exc.strerror}") from None
+            raise E(f"cannot read design file {path}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise E(f"design file {path} is not UTF-8 text (byte {exc.start})") from None
         except tomllib.TOMLDecodeError as exc:
-            raise DesignSpecError(f"design file {path} is not valid TOML: {exc}") from None
-        data = data.get("design", data)
-        return cls().replace(**data)
+            raise E(f"design file {path} is not valid TOML: {str(exc).splitlines()[0]}") from None
+        if "design" in data:
+            table, rest = data["design"], sorted(k for k in data if k != "design")
+            if not isinstance(table, dict):
+                raise E(f"design file {path}: design must be a table, got {table!r}")
+            if rest:
+                both = sorted(set(rest) & set(table))
+                what = f"{', '.join(both)} given twice" if both else f"{', '.join(rest)} outside it"
+                raise E(f"design file {path}: keys both at the top level and in [design] "
+                        f"({what}); put them in one place")
+            data = table
+        for k, v in data.items():
+            if isinstance(v, dict):
+                raise E(f"design file {path}: {k} must be a value, got a table")
+        try:
+            return cls().replace(**data)
+        except E as exc:
+            raise E(f"design file {path}: {exc}") from None
 
 

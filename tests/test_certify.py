@@ -169,7 +169,7 @@ def test_cli_exit_codes_and_json(tmp_path):
 @pytest.mark.slow
 def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
     """i.i.d. delays are tracked by the thesis's tv; the periodic schedules of a cyclic-service
-    network are not; the certified tv and the NDC buffer track them all."""
+    network that reach 0.9T are not; the certified tv and the NDC buffer track them all."""
     from ncsgs.simulation.robustness import schedule_study
     rows = schedule_study(ce152_model, lib, (0.0, 0.9 * T), seeds=(1,))
     thesis, certified = ("time-varying, thesis (known delay <= 0.9T)",
@@ -178,5 +178,5 @@ def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
     for name, row in rows.items():
         assert row["NDC (random delay <= T)"][0] and row[certified][0], name
         assert row[certified][1] < 3.0, name                  # worst overshoot, %
-        if not name.startswith("i.i.d."):
+        if "0.9T" in name and not name.startswith("i.i.d."):
             assert not row[thesis][0], name

@@ -33,6 +33,26 @@ def test_bad_arguments_one_line_nonzero():
         assert "Traceback" not in r.stderr
 
 
+def test_design_files_are_strict(tmp_path):
+    """Numbers only, one place for each key, UTF-8: anything else is one line and exit 2."""
+    cases = {"T = \"0.01\"\n": "T must be a real number, got '0.01'",
+             "T = true\n": "T must be a real number, got True",
+             "T = 0.01\n[design]\nT = 0.02\n": "T given twice",
+             "[design]\nT = 0.01\n[other]\nx = 1\n": "other outside it",
+             "beta9 = 3\n": "unknown design parameter(s): beta9",
+             "T = { value = 1 }\n": "T must be a value"}
+    for i, (text, msg) in enumerate(cases.items()):
+        path = tmp_path / f"d{i}.toml"
+        path.write_text(text)
+        r = run("derive", "--design", str(path), "--out", str(tmp_path / "o"))
+        assert r.returncode == 2 and msg in r.stderr, (text, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and str(path) in r.stderr, r.stderr
+    path = tmp_path / "latin1.toml"
+    path.write_bytes("T = 0.01 # \xe9t\xe9\n".encode("latin-1"))
+    r = run("derive", "--design", str(path))
+    assert r.returncode == 2 and "is not UTF-8 text" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_derive_writes_markdown(tmp_path, capsys):
     assert main(["derive", "--plant", "pendulum", "--out", str(tmp_path)]) == 0
     text = (tmp_path / "derivation_pendulum.md").read_text()

@@ -127,6 +127,30 @@ def test_generate_cli_errors(tmp_path):
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+def test_generate_refuses_designs_that_fail_verification(tmp_path):
+    """Degenerate designs: nothing is written, one line says what failed and why, exit 2."""
+    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
+    out = tmp_path / "o"
+    for args, msg in ((["--T", "1e-5"], "sampling this fast cancels"),
+                      (["--T", "1e-9"], "sampling this fast cancels"),
+                      (["--T", "1e-300"], "refusing to generate"),
+                      (["--T", "0.5", "--settling-time", "20"], "T is too long for this plant"),
+                      (["--T", "1", "--settling-time", "20"], "the sampling period is too long")):
+        r = subprocess.run([ncsgs, "generate", "--out", str(out), *args], capture_output=True,
+                           text=True)
+        assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and not out.exists(), (args, r.stderr)
+
+
+def test_literals_must_be_normal_floats():
+    from ncsgs.codegen.checks import check_literals
+    from ncsgs.errors import GenerateError
+    check_literals({"a.c": "x = NCSGS_LIT(1.5e-30) + NCSGS_LIT(0.0) + NCSGS_LIT(-3e38);"})
+    for lit in ("3.257488532207522e-70", "-1e-39", "4e38"):
+        with pytest.raises(GenerateError, match=f"the literal {re.escape(lit)} \\(a.c:2\\)"):
+            check_literals({"a.c": f"int x;\ny = NCSGS_LIT({lit});", "b.md": "NCSGS_LIT(1e-99)"})
+
+
 def test_one_api_table_drives_header_source_card_and_reference():
     """Each prototype is written once: the table renders the header, the definitions,
     the model card (the runtime's ctypes) and the API reference."""

@@ -15,7 +15,7 @@ from helpers import GENERATED, ROOT, cc, require
 from ncsgs.runtime import Library, ReferenceLibrary
 from ncsgs.errors import FaultError
 from ncsgs.runtime.status import (CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_NULL, E_TAU, OK,
-                                  PREDICTED)
+                                  PREDICTED, REJECTED)
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.faults import Faults
 from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
@@ -229,7 +229,7 @@ def test_notifying_lost_commands_helps(ce152_model):
 #: The main figures of the robustness table (README), pinned at their grid level and the next.
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.1, 0.2),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau prediction error |tau^ - tau| (uniform)", 1, 2),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 1, 2),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 4, 6),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.0005, 0.001),
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
@@ -326,4 +326,105 @@ def test_status_contract_for_any_inputs(dlib, calls):
             assert c.state_bytes() == before and u.value == -7777.0, (design, y, r, tau, flags)
         else:
             assert flags & ~ALLOWED_FLAGS[design] == 0 and math.isfinite(u.value) and lo <= u.value <= hi
-            assert np.all(np.isfinite(np.frombuffer(c.state_bytes(), np.float64)[:11]))
+            assert st_ & ~(CLAMPED | PREDICTED | REJECTED) == 0
+            assert not st_ & REJECTED or st_ & PREDICTED
+            sup, state = dlib.supervision, c.state
+            if not flags & 0x1 and not sup["y_min"] <= y <= sup["y_max"]:
+                assert st_ & REJECTED, (design, y)
+            assert all(np.all(np.isfinite(v)) for v in state.values())
+            assert abs(state["w"]) <= sup["w_max"] and 0 <= state["rejects"] <= sup["reacquire"]
+
+
+# -- impossible samples: the sensor's range, the innovation gate, the bounded integral ----------
+
+#: each design on the network it is made for
+NETWORKS = {"digital": lambda s: NoDelay(), "ndc": lambda s: NDCBuffer(RandomDelay(0, T, s)),
+            "tv": lambda s: RandomDelay(0, 0.9 * T, s), "robust": lambda s: RandomDelay(0, 0.5 * T, s)}
+
+
+def _glitch_run(model, lib, design, level, size):
+    """Hold ``level``; one glitch of ``size`` at t = 1 s.  (largest |y - r| after it, a second later)."""
+    res = simulate(model, design, lambda t: np.full_like(t, level), 2.2, NETWORKS[design](1),
+                   library=lib, faults=Faults(glitch_at=(100,), glitch_size=size))
+    err = np.abs(res.y - res.r)
+    return err[100:].max(), err[200:].max(), res.status[100]
+
+
+@pytest.mark.parametrize("design", list(NETWORKS))
+def test_a_single_glitch_outside_the_gate_changes_nothing(ce152_model, design):
+    """Beyond the gate (and outside the sensor's range) a glitch is rejected: within 0.05 MU
+    of the reference after it and within 0.005 MU a second later, in every design."""
+    lib = Library("ce152")
+    sup = lib.supervision
+    for level in (0.1, 0.5, 0.9):
+        for size in (1.1 * sup["gate"], 0.1, -0.3, 2.0, -0.5, 1000.0, 1e308):
+            peak, later, status = _glitch_run(ce152_model, lib, design, level, size)
+            assert status & REJECTED, (design, level, size)
+            assert peak < 0.05 and later < 0.005, (design, level, size, peak, later)
+
+
+def test_robust_design_rides_out_any_single_glitch(ce152_model):
+    """Inside the gate the glitch is believed; the robust design's loop is gentle enough that
+    even then it stays within 0.05 MU (measured max 0.043 at 0.9 MU)."""
+    lib = Library("ce152")
+    gate = lib.supervision["gate"]
+    for level in (0.1, 0.5, 0.9):
+        for size in (0.2 * gate, 0.6 * gate, 0.99 * gate, -0.99 * gate):
+            peak, later, status = _glitch_run(ce152_model, lib, "robust", level, size)
+            assert not status & REJECTED
+            assert peak < 0.05 and later < 0.005, (level, size, peak, later)
+
+
+#: the designs whose loops ride out a 0.1 MU step of the measurement (the thesis's NDC and tv
+#: lose the ball after a 0.01 MU glitch at some operating points: README, "Impossible samples")
+GENTLE = ("digital", "robust")
+
+
+def test_a_real_jump_is_reacquired(ce152_model):
+    """A lasting sensor offset of 0.1 MU from t = 1 s (a re-calibration): rejected REACQUIRE
+    times, then believed.  The gentle loops settle on the new reading, nothing else rejected."""
+    lib = Library("ce152")
+    n = lib.supervision["reacquire"]
+    for design in NETWORKS:
+        res = simulate(ce152_model, design, lambda t: np.full_like(t, 0.5), 4.0, NETWORKS[design](1),
+                       library=lib, faults=Faults(glitch_at=tuple(range(100, 400)), glitch_size=0.1))
+        rejected = np.flatnonzero(res.status & REJECTED).tolist()
+        assert rejected[:n + 1] == list(range(100, 100 + n)) + rejected[n:n + 1], design
+        assert len(rejected) == n or rejected[n] > 100 + n, (design, rejected)
+        if design in GENTLE:
+            assert len(rejected) == n, (design, rejected)
+            assert abs(res.y[-1] + 0.1 - 0.5) < 0.005, design     # the reading, not the ball, at r
+
+
+def test_integral_action_is_bounded(lib):
+    """Conditional integration and the bumpless shifts keep w small for any samples; the bound
+    W_MAX is what holds beyond them: a state at the bound (written into the struct) is not
+    pushed past it, by the integral or by a move of the operating point."""
+    sup = lib.supervision
+    at = dict(zip([n for n, _ in lib.state_fields], np.cumsum([0] + [k for _, k in lib.state_fields])))
+    for design in STEPS:
+        for sign in (1.0, -1.0):
+            final = []
+            for r in (0.25, 0.75):          # one of the two moves pushes w outwards
+                c = lib.controller(design, 0.5, 0.5)
+                mid = c.state
+                view = np.frombuffer(c._state, dtype=lib._dtype)
+                for _ in range(50):
+                    for name in ("alpha", "x1ss", "uss"):   # every step moves the operating point
+                        view[at[name]] = mid[name]
+                    view[at["w"]] = sign * (sup["w_max"] - 1e-3)
+                    u = c.step(r, r, 0.004, tau_prev=0.003)
+                    assert abs(c.state["w"]) <= sup["w_max"] and math.isfinite(u), design
+                final.append(abs(c.state["w"]))
+            assert max(final) == pytest.approx(sup["w_max"], rel=1e-6), (design, sign, final)
+
+
+def test_out_of_range_sample_holds_the_integral(lib):
+    """y = 1000 or 1e30 (finite, impossible): rejected, the integral action held, status 6."""
+    for design in STEPS:
+        c = _ctrl(lib, design)
+        w = c.state["w"]
+        for y in (1000.0, 1e30, -0.5, 2.0):
+            c.step(y, 0.5, 0.005, tau_prev=0.003)        # the delays of _ctrl: La does not move
+            assert c.status & (REJECTED | PREDICTED) == REJECTED | PREDICTED
+            assert c.state["w"] == w

@@ -170,18 +170,33 @@ def test_errors_name_the_argument_and_change_nothing(lib):
 
 
 def test_same_steps_as_reference_backend(lib, ref):
+    """C and NumPy step for step on the nonlinear plant, through reference steps, a glitch
+    inside the sensor's range, one outside it and a real jump (re-acquired)."""
+    from ncsgs.simulation.plant import NonlinearPlant
+    from ncsgs.symbolic.plants import ce152
+    plant = NonlinearPlant(ce152(), lib.T)
     rng = np.random.default_rng(3)
-    for design in ("digital", "ndc", "tv"):
+    offsets = {100: 0.3, 150: 2.0, **{k: -0.4 for k in range(230, 300)}}
+    for design in ("digital", "ndc", "tv", "robust"):
         c, r = lib.controller(design, 0.2, 0.2), ref.controller(design, 0.2, 0.2)
-        y = 0.2
+        x, seen = np.array([0.2 / (0.2 * 797.4603), 0.0]), set()      # y = k_AD k_x x1
         for k in range(300):
             rr = 0.2 + 0.1 * (k >= 50) + 0.3 * (k >= 200)
-            tau = rng.uniform(0, lib.T)
-            uc, ur = c.step(y, rr, tau), r.step(y, rr, tau)
+            tau = rng.uniform(0, lib.T / 2)
+            y = plant.output(x) + 1e-3 * rng.standard_normal() + offsets.get(k, 0.0)
+            uc, ur = c.step(y, rr, tau, tau_prev=tau), r.step(y, rr, tau, tau_prev=tau)
             assert uc == pytest.approx(ur, rel=1e-10, abs=1e-12), (design, k)
-            assert c.status == r.status
-            y = y + 0.5 * (rr - y) + 1e-3 * rng.standard_normal()
-        np.testing.assert_allclose(c.state["xhat"], r.state["xhat"], rtol=1e-9, atol=1e-12)
+            assert c.status == r.status, (design, k)
+            cs, rs = c.state, r.state
+            for name in cs:
+                np.testing.assert_allclose(cs[name], rs[name], rtol=1e-10, atol=1e-13,
+                                           err_msg=f"{design} {k} {name}")
+            # the controller alone may be unstable (the plant is): resynchronise, so that
+            # each step is compared from the same state
+            r._state.update({n: np.array(v) if np.ndim(v) else float(v) for n, v in cs.items()})
+            seen.add(c.status & 4)
+            x = plant.advance(x, uc, lib.T)
+        assert seen == {0, 4}, design
 
 
 def _linear_plant_run(lib, ref, design, r_seq, taus):

@@ -2,8 +2,9 @@
  * The input is a program: each 25-byte record selects a call and gives three reals (raw bits:
  * every NaN, Inf, subnormal and huge value is reachable) and a flags byte.  Checked invariants:
  * an error leaves the outputs and the controller state byte-for-byte unchanged; a success from
- * finite inputs gives finite outputs, and every command u lies in [U_MIN, U_MAX].  A violation
- * aborts, which libFuzzer reports as a crash. */
+ * finite inputs gives finite outputs, and every command u lies in [U_MIN, U_MAX]; a step's
+ * status has only the warning bits, rejects every sample outside [Y_MIN, Y_MAX], and the
+ * integral action stays within W_MAX.  A violation aborts, which libFuzzer reports as a crash. */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -42,11 +43,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     for (i = 0; i < 8; ++i) sentinel[i] = (ncsgs_real)-7777.0;
     if (ncsgs_ce152_init(&c, (ncsgs_real)0.4, (ncsgs_real)0.4) != NCSGS_OK) abort();
     for (off = 0; off + 25 <= size; off += 25) {
-        const uint8_t op = data[off] % 12;
+        const uint8_t op = data[off] % 13;
         const ncsgs_real a = real_at(data + off + 1), b = real_at(data + off + 9),
                          t = real_at(data + off + 17);
         const unsigned flags = (unsigned)(data[off] >> 4) & 0x3u;
         const int fin = isfinite(a) && (op != 1 && op != 5 ? 1 : isfinite(t));
+        const int step = op >= 6 && op != 9 && op != 10;
         memcpy(out, sentinel, sizeof out);
         memcpy(&before, &c, sizeof c);
         u = (ncsgs_real)-7777.0;
@@ -62,6 +64,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         case 8: st = ncsgs_ce152_step_tv_ex(&c, a, b, t, flags, &u); break;
         case 9: st = ncsgs_ce152_command_lost(&c); break;
         case 10: st = ncsgs_ce152_init(&c, a, b); break;
+        case 11: st = ncsgs_ce152_step_robust_ex(&c, a, b, t, flags, &u); break;
         default: st = ncsgs_ce152_step_tv(&c, a, b, t, &u); break;
         }
         if (op <= 5) {
@@ -73,17 +76,24 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             } else {
                 require(fin && all_finite(out, nk[op]) && all_finite(out + off2, nh[op]));
             }
-        } else if (op >= 6 && op != 9 && op != 10) {
+        } else if (step) {
             if (st < 0) {
                 require(memcmp(&before, &c, sizeof c) == 0);
                 require(u == (ncsgs_real)-7777.0);
             } else {
+                const int measured = op == 12 || !(flags & NCSGS_NO_MEASUREMENT);
                 require(isfinite(u) && u >= NCSGS_CE152_U_MIN && u <= NCSGS_CE152_U_MAX);
+                require((st & ~(NCSGS_CLAMPED | NCSGS_PREDICTED | NCSGS_REJECTED)) == 0);
+                require(!(st & NCSGS_REJECTED) || (st & NCSGS_PREDICTED));
+                if (measured && (a < NCSGS_CE152_Y_MIN || a > NCSGS_CE152_Y_MAX))
+                    require(st & NCSGS_REJECTED);
             }
         } else if (op == 10 && st < 0) {
             require(memcmp(&before, &c, sizeof c) == 0);
         }
         require(all_finite(c.xhat, 3) && isfinite(c.w) && isfinite(c.alpha));
+        require(fabs(c.w) <= NCSGS_CE152_W_MAX);
+        require(c.rejects >= 0 && c.rejects <= NCSGS_CE152_REACQUIRE);
         require(c.alpha >= NCSGS_CE152_ALPHA_MIN && c.alpha <= NCSGS_CE152_ALPHA_MAX);
     }
     return 0;
