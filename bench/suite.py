@@ -311,7 +311,7 @@ def generation_seconds(plant: str) -> dict:
             f"m = Model(get_plant('{plant}')); t1 = time.perf_counter()\n"
             f"derivation(m); t2 = time.perf_counter()\n"
             f"assert all(r.ok for r in verify.run(m)); t3 = time.perf_counter()\n"
-            f"[tables(m, d.synthesis(m.spec), fresh=True) for d in REGISTRY if d.tabulated(m.spec)]\n"
+            f"[tables(m, d.synthesis(m.spec), shipped=False) for d in REGISTRY if d.tabulated(m.spec)]\n"
             f"t4 = time.perf_counter()\n"
             f"generate(m); t5 = time.perf_counter()\n"
             f"print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)")

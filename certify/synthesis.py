@@ -218,14 +218,15 @@ def _shipped(model, key):
     return None
 
 
-def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
+def tables(model, synthesis, workers=None, progress=None, fresh=False, shipped=True) -> dict:
     """The switched synthesis at every alpha node: {'alpha', 'edges', 'L' (NA, N, 4), 'rho', 'key'}.
 
     Computed in worker processes and kept in ``$NCSGS_CACHE/synthesis``.  The
     tables of the shipped C are used when their key (plant, spec, method) is this
     one: an interior-point solver's last digits may differ between machines, so
     the committed tables, not a re-run, are what ``generated/`` is regenerated
-    from byte for byte (``fresh=True`` re-solves; tests compare the two to 1e-6).
+    from byte for byte (``fresh=True`` re-solves and returns without caching, for tests
+    that compare the two; ``shipped=False`` ignores the shipped tables, solves and caches).
 
     Raises
     ------
@@ -244,9 +245,9 @@ def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
     if not fresh:
         if path.exists():
             return {**json.loads(path.read_text()), "key": key}
-        shipped = _shipped(model, key)
-        if shipped is not None:
-            return shipped
+        made = _shipped(model, key) if shipped else None
+        if made is not None:
+            return made
     lo, hi = (float(v) for v in model.plant.alpha_range)
     alphas = np.linspace(lo, hi, synthesis.alpha_nodes)
     edges = synthesis.edges(model.spec.T)

@@ -65,6 +65,56 @@ def register(sub, out_dir):
 
     p.set_defaults(func=run)
 
+    p = sub.add_parser("udp-loop", help="plant, network and controller as processes over "
+                                        "UDP, in real time, with an offline replay")
+    p.add_argument("--controller", choices=registry.names(step_only=True), required=True)
+    p.add_argument("--network", default="none",
+                   help="none | random:MIN:MAX | cyclic:S1,S2,.. | constant:TAU (seconds; "
+                        "tv needs a cyclic schedule, NDC gets its buffer; default none)")
+    p.add_argument("--loss", type=float, default=0.0,
+                   help="probability that a sample or a command is dropped (default 0)")
+    p.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
+    p.add_argument("--scenario", choices=("steps", "ramp"), default="steps")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--plant", default="ce152")
+    p.add_argument("--out", default="build/udp-loop", help="output folder")
+
+    def run_udp(args):
+        from ncsgs.symbolic.model import Model
+        from ncsgs.symbolic.plants import get_plant
+
+        from .closed_loop import simulate
+        from .faults import Faults
+        from .network import NDCBuffer, parse_network
+        from .scenarios import ramp, staircase
+        from .udp_loop import replay, run_loop, write_outputs
+
+        model = Model(get_plant(args.plant))
+        design = registry.get(args.controller)
+        net = parse_network(args.network, model.spec.T, args.seed)
+        if isinstance(net, NDCBuffer):
+            net = net.inner
+        if design.split is registry.Split.BUFFERED:
+            net = NDCBuffer(net)
+        ref = staircase() if args.scenario == "steps" else ramp()
+        duration = args.duration or ref.duration
+        if not duration > 0:
+            raise UsageError(f"duration must be > 0, got {duration!r}")
+        out = out_dir(args.out)
+        print(f"{design.name} over UDP on {net.describe()}: {duration:g} s in real time ...")
+        run = run_loop(model, design, ref, duration, net, args.loss, args.seed)
+        ideal = simulate(model, design, ref, duration, net,
+                         faults=Faults(loss=args.loss, seed=args.seed) if args.loss else None)
+        m = write_outputs(run, replay(model, run, ref), out, model.plant.units, ideal)
+        for k in ("tracked", "end_error", "overshoot", "settling", "samples_lost", "commands_lost",
+                  "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
+                  "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference"):
+            print(f"  {k:22s} {m[k]}")
+        print(f"wrote {out}/udp_loop.csv, udp_loop_metrics.json, udp_loop.png, udp_loop_replay.csv")
+        return 0 if m["tracked"] else 1
+
+    p.set_defaults(func=run_udp)
+
     p = sub.add_parser("report", help="run all of chapter 6 and write report/index.md")
     p.add_argument("--out", default="report", help="output folder (default: report)")
     p.add_argument("--seed", type=int, default=1)

@@ -74,6 +74,10 @@ class CompilerNotFoundError(CompileError):
     """No C compiler: set CC or install gcc/clang."""
 
 
+class LoopError(NcsgsError, RuntimeError):
+    """A process of ``ncsgs udp-loop`` failed, or the run did not end in time."""
+
+
 class SolverError(NcsgsError, RuntimeError):
     """A semidefinite program could not be solved (no solver, or the solver failed)."""
 

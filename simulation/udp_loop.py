@@ -1,0 +1,278 @@
+"""``ncsgs udp-loop``: plant, network and controller as three processes over UDP, in real time.
+
+``run_loop`` starts the processes of ``udp_nodes`` on localhost sockets bound to
+ports the system picks (two runs never collide), waits for them, and merges their
+logs into one ``Result``: y at the nominal sampling instants, the commands, the
+delay each command really saw by the plant's clock (NaN: never applied), the flags
+the controller stepped with.  ``replay`` runs the offline simulation on the same
+delay trace, lost samples and lost commands; the difference between the two is
+what the real-time effects cost.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import socket
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ncsgs.errors import LoopError, NetworkError
+from ncsgs.symbolic import designs as registry
+
+from .closed_loop import LinearisationCache, Result, simulate
+from .network import ConstantDelay, CyclicSchedule, NDCBuffer, NoDelay
+from .plant import NonlinearPlant
+from .udp_nodes import controller_node, plant_node, relay_node
+
+#: the processes start this long after they are spawned (the C is loaded before)
+START_DELAY = 0.5
+#: extra time the parent waits for the processes beyond the run itself
+GRACE = 10.0
+
+
+@dataclass
+class LoopRun:
+    """A real-time run and what was measured of it."""
+
+    result: Result
+    tau_configured: np.ndarray      # (n,) the delay the relay aimed each command at
+    sample_jitter: np.ndarray       # (n,) when each sample left the plant, minus its instant
+    sensor_lost: np.ndarray         # (n,) bool: the controller stepped without it
+    command_lost: np.ndarray        # (n,) bool: never applied
+    flags: np.ndarray               # (n,) the flags of each step
+    told: np.ndarray                # (n,) the delay the controller was told at step k (tv: tau_k,
+                                    # robust: tau_(k-1) acknowledged; NaN: none)
+    dropped: tuple = (0, 0)         # samples and commands the relay dropped (--loss)
+
+
+def _socket():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    return s
+
+
+def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
+             library=None) -> LoopRun:
+    """Run ``design`` against the plant of ``model`` over real UDP for ``duration`` s.
+
+    Parameters
+    ----------
+    model : Model
+    design : Design or str
+        A discrete design of the registry.
+    reference : callable
+        r(t) for an array of times.
+    duration : float
+        Seconds of real time (rounded to whole samples).
+    network : Network, optional
+        The forward channel's delays (default: none); NDC meets it through its buffer.
+    loss : float
+        Probability that the relay drops a sample or a command.
+    seed : int
+        Seed of the relay's losses (the network's delays have their own).
+    library : Library, optional
+        The generated C the controller runs (default: the plant's installed one); loaded
+        here, so that the forked controller starts at once.
+
+    Returns
+    -------
+    LoopRun
+    """
+    design = registry.get(design)
+    if design.continuous:
+        raise NetworkError(f"udp-loop runs the discrete designs: {', '.join(registry.names(step_only=True))}")
+    if not 0.0 <= loss < 1.0:
+        raise NetworkError(f"loss must be a probability in [0, 1), got {loss!r}")
+    T = model.spec.T
+    n = int(round(duration / T))
+    if n < 2:
+        raise NetworkError(f"duration must be at least 2 T = {2 * T:g} s, got {duration!r}")
+    network = network or NoDelay()
+    inner = network.inner if isinstance(network, NDCBuffer) else network
+    buffered = design.split is registry.Split.BUFFERED
+    tau, _ = inner.delays(n, T)
+    if "tau" in design.knows and not isinstance(inner, CyclicSchedule | ConstantDelay | NoDelay):
+        raise NetworkError(f"{design.name} is told each delay before it sends: give it a "
+                           "cyclic schedule (--network cyclic:...), whose slots are known")
+    t = np.arange(n) * T
+    r = np.asarray(reference(t), float)
+    lin = LinearisationCache(model)
+    lo, hi = model.plant.alpha_range
+    a0 = min(max(r[0], lo), hi)
+    x0 = [float(lin(a0)[4]), 0.0]
+    y0 = NonlinearPlant(model.plant, T).output(x0)
+    if library is None:
+        from ncsgs.runtime import Library
+        library = Library(model.plant.name)
+    with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
+        return _run(model, design, network, loss, seed, library, Path(tmp), n, T, tau, r, buffered,
+                    x0, float(lin(a0)[5]), y0, getattr(reference, "kind", "steps"))
+
+
+def _run(model, design, network, loss, seed, library, work, n, T, tau, r, buffered, x0, u0, y0,
+         kind):
+    t = np.arange(n) * T
+    ctx = mp.get_context("fork")      # the children inherit the loaded C and the bound sockets
+    stop = ctx.Event()
+    socks = {role: _socket() for role in ("plant", "relay", "controller")}
+    addr = {role: s.getsockname() for role, s in socks.items()}
+    cfg = {"T": T, "n": n, "plant": model.plant.name, "buffered": buffered, "tau": tau.tolist(),
+           "x0": x0, "u0": u0, "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
+           "design": design.name, "library": library, "t0": time.monotonic() + START_DELAY}
+    procs = [ctx.Process(target=plant_node, name="plant", daemon=True,
+                         args=(cfg, socks["plant"], addr["relay"], stop, work / "plant.npz")),
+             ctx.Process(target=relay_node, name="relay", daemon=True,
+                         args=(cfg, socks["relay"], addr["plant"], addr["controller"], stop,
+                               work / "relay.npz")),
+             ctx.Process(target=controller_node, name="controller", daemon=True,
+                         args=(cfg, socks["controller"], addr["relay"], stop,
+                               work / "controller.npz"))]
+    try:
+        for p in procs:
+            p.start()
+        deadline = cfg["t0"] + n * T + GRACE
+        while any(p.is_alive() for p in procs):
+            failed = [p for p in procs if p.exitcode not in (None, 0)]
+            if failed or time.monotonic() > deadline:
+                stop.set()
+                what = (f"the {failed[0].name} process failed (exit {failed[0].exitcode})"
+                        if failed else "the run did not end in time")
+                raise LoopError(f"udp-loop: {what}")
+            time.sleep(0.05)
+        failed = [p for p in procs if p.exitcode != 0]
+        if failed:
+            raise LoopError(f"udp-loop: the {failed[0].name} process failed "
+                             f"(exit {failed[0].exitcode})")
+    finally:
+        stop.set()
+        for p in procs:
+            p.join(1.0)
+            if p.is_alive():
+                p.terminate()
+                p.join(1.0)
+        for s in socks.values():
+            s.close()
+    plant, relay, ctrl = (np.load(work / f"{role}.npz") for role in ("plant", "relay", "controller"))
+    applied = plant["applied_at"]
+    measured = applied - t                       # the delay each command saw, by the plant's clock
+    res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
+                 f"UDP, {network.describe()}" + (f", loss {loss:g}" if loss else ""),
+                 ctrl["status"], _on_stop(model, plant["y"]), kind)
+    return LoopRun(res, tau if not buffered else np.full(n, T), plant["sent_at"] - t,
+                   ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
+                   (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())))
+
+
+def _on_stop(model, y):
+    if not model.plant.x1_range:
+        return np.zeros(len(y), bool)
+    from .plant import NonlinearPlant
+    p = NonlinearPlant(model.plant, model.spec.T)
+    stops = [p.output([v, 0.0]) for v in model.plant.x1_range]
+    return np.isin(y, stops)
+
+
+class _TraceFaults:
+    """``Faults`` of a recorded run: its delays, lost samples and commands, acknowledgements."""
+
+    notify = True
+
+    def __init__(self, run: LoopRun):
+        self.run = run
+
+    def draw(self, n, T, actual, known, buffered=False):
+        from ncsgs.runtime.capi import COMMAND_LOST
+        run = self.run
+        told = np.nan_to_num(run.told)
+        ack_lost = np.ones(n, bool)
+        if "tau_prev" in registry.get(run.result.design).knows:
+            # the acknowledgement of command k is what step k + 1 was told
+            told = np.r_[told[1:], 0.0]
+            ack_lost = np.r_[~np.isfinite(run.told[1:]), True]
+        return {"delay": np.where(run.command_lost, np.inf, run.result.tau), "told": told,
+                "sensor_lost": run.sensor_lost.copy(), "noise": np.zeros(n),
+                # simulate notifies the step after a failed command: as the controller was
+                "failed": np.r_[(run.flags[1:] & COMMAND_LOST) > 0, False],
+                "ack_lost": ack_lost, "glitch": np.zeros(n)}
+
+    def describe(self):
+        return "the recorded UDP trace"
+
+
+def replay(model, run: LoopRun, reference, library=None) -> Result:
+    """The offline simulation of ``run``'s delay trace, lost samples and commands."""
+    design = registry.get(run.result.design)
+    T = model.spec.T
+    net = NDCBuffer(NoDelay()) if design.split is registry.Split.BUFFERED else NoDelay()
+    return simulate(model, design, reference, len(run.result.t) * T, net, library=library,
+                    faults=_TraceFaults(run))
+
+
+def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict:
+    """What a run measured: tracking, delays against the configuration, jitter, the replay
+    of the measured trace and (``ideal``) the simulation of the configured network."""
+    from .scenarios import summary
+    res = run.result
+    T = res.t[1] - res.t[0]
+    s = summary(res)
+    tail = slice(-int(0.2 / T), None)
+    ok = np.isfinite(res.tau)
+    err = res.tau[ok] - run.tau_configured[ok]
+    jitter = run.sample_jitter[np.isfinite(run.sample_jitter)]
+    both = np.isfinite(replayed.y) & np.isfinite(res.y)
+    end_error = float(np.max(np.abs(res.y[tail] - res.r[tail])))
+    return {
+        **{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in s.items()},
+        "end_error": end_error, "tracked": bool(not s["diverged"] and end_error < 0.01),
+        "samples": len(res.t), "samples_lost": int(run.sensor_lost.sum()),
+        "commands_lost": int(run.command_lost.sum()),
+        "dropped_by_relay": {"samples": run.dropped[0], "commands": run.dropped[1]},
+        "tau_measured_mean_s": float(np.mean(res.tau[ok])) if ok.any() else None,
+        "tau_configured_mean_s": float(np.mean(run.tau_configured[ok])) if ok.any() else None,
+        "tau_error_mean_s": float(np.mean(err)) if ok.any() else None,
+        "tau_error_max_s": float(np.max(np.abs(err))) if ok.any() else None,
+        "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
+        "sample_jitter_std_s": float(np.std(jitter)),
+        "replay_max_difference": float(np.max(np.abs(replayed.y[both] - res.y[both]))),
+        **({} if ideal is None else {"ideal_max_difference": float(np.nanmax(np.abs(ideal.y - res.y)))}),
+    }
+
+
+def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=None) -> dict:
+    """udp_loop.csv, udp_loop_metrics.json, udp_loop.png (and the replay's CSV) in ``out``."""
+    import json
+
+    from .figures import new_figure
+    res = run.result
+    data = np.column_stack([res.t, res.r, res.y, res.u, res.tau, run.flags, res.status])
+    np.savetxt(out / "udp_loop.csv", data, delimiter=",", fmt="%.10g",
+               header="t_s,r,y,u,tau_measured_s,flags,status", comments="")
+    replayed.to_csv(out / "udp_loop_replay.csv")
+    m = metrics(run, replayed, ideal)
+    (out / "udp_loop_metrics.json").write_text(json.dumps(m, indent=2) + "\n")
+    units = units or {}
+    fig = new_figure(figsize=(8, 6.4))
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1, 1]})
+    ax1.step(res.t, res.r, where="post", color="k", lw=1.2, ls="--", label="reference r")
+    ax1.plot(res.t, res.y, lw=1.1, label=f"y, real time over UDP ({res.design})")
+    ax1.plot(replayed.t, replayed.y, lw=0.9, ls=":", label="y, offline replay of the trace")
+    ax1.set_ylabel(f"position y [{units.get('y', '')}]")
+    ax1.set_title(f"{res.design} on {res.network}: replay within "
+                  f"{m['replay_max_difference']:.2g} {units.get('y', '')}", fontsize=10)
+    ax1.legend(fontsize=8, loc="best")
+    ax2.step(res.t, res.u, where="post", lw=0.9)
+    ax2.set_ylabel(f"u [{units.get('u', '')}]")
+    ax3.plot(res.t, 1e3 * res.tau, ".", ms=2, label="measured at the plant")
+    ax3.plot(res.t, 1e3 * run.tau_configured, ".", ms=1, alpha=0.5, label="configured")
+    ax3.set_ylabel("τ_k [ms]")
+    ax3.set_xlabel("time t [s]")
+    ax3.legend(fontsize=7, loc="best")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "udp_loop.png", dpi=110)
+    return m
