@@ -14,7 +14,7 @@ SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime si
 DEB_PKGS := gcc clang cppcheck clang-tidy valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 DEB_CMDS := gcc clang cppcheck clang-tidy valgrind arm-none-eabi-gcc qemu-system-arm
 
-.PHONY: all demo test test-fast dev system-deps venv clean firmware bench
+.PHONY: all demo test test-fast dev system-deps demo-deps venv clean firmware bench
 
 all: test
 
@@ -33,16 +33,26 @@ dev: | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test]"
 	rm -f $(STAMP)
 
-system-deps:
-	@missing=""; for c in $(DEB_CMDS); do command -v $$c >/dev/null 2>&1 || missing="$$missing $$c"; done; \
+# $(call deb,COMMANDS,PACKAGES): install PACKAGES with apt-get when one of COMMANDS is missing
+define deb
+	@missing=""; for c in $(1); do command -v $$c >/dev/null 2>&1 || missing="$$missing $$c"; done; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    echo "installing Debian packages for:$$missing"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(DEB_PKGS) >/dev/null; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(2) >/dev/null; \
 	  else \
-	    echo "warning: missing$$missing (apt-get install $(DEB_PKGS)); the tests that need them will fail"; \
+	    echo "warning: missing$$missing (apt-get install $(2)); what needs them will fail"; \
 	  fi; \
 	fi
+endef
+
+system-deps:
+	$(call deb,$(DEB_CMDS),$(DEB_PKGS))
+
+# make demo needs a C compiler and Python only (valgrind, the analysers, QEMU and the ARM
+# toolchain stay with make test, make firmware and make bench)
+demo-deps:
+	$(call deb,gcc,gcc)
 
 test: system-deps $(STAMP)
 	$(BIN)/pytest -q
@@ -51,7 +61,7 @@ test: system-deps $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/pytest -q -m "not slow"
 
-demo: system-deps $(STAMP)
+demo: demo-deps $(STAMP)
 	$(BIN)/ncsgs derive --out build/derivation
 	$(BIN)/ncsgs verify --thesis
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation

@@ -43,3 +43,9 @@ def generated_for(model) -> Path:
         except OSError:
             pass                               # another process won the race: same content
     return out
+
+
+def library_for(model, real: str = "double"):
+    """The runtime ``Library`` of the C generated for ``model`` (``generated_for``)."""
+    from ncsgs.runtime import Library
+    return Library(model.plant.name, source_dir=generated_for(model), real=real)

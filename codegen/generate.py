@@ -87,6 +87,30 @@ def lin_assignments(model: Model):
                          ("c1", lin["c1"]), ("x1ss", x1s), ("uss", us))]
 
 
+def regenerate_command(model: Model) -> str:
+    """The ``ncsgs generate`` command line that makes this text again: the plant (built-in
+    name or plant file), its parameter overrides and every design value off its default."""
+    from dataclasses import fields
+
+    from ncsgs.symbolic.plants import PLANTS
+    from ncsgs.symbolic.spec import DesignSpec
+    plant, spec = model.plant, model.spec
+    parts = ["ncsgs generate"]
+    if plant.name in PLANTS:
+        parts.append(f"--plant {plant.name}")
+        built = {p.name: p.value for p in PLANTS[plant.name]().parameters}
+        parts += [f"--param {p.name}={p.value}" for p in plant.parameters
+                  if built.get(p.name) != p.value and p.formula is None]
+    else:
+        parts.append(f"--plant {plant.source or plant.name + '.toml'}")
+    default = DesignSpec()
+    for f in fields(spec):
+        v = getattr(spec, f.name)
+        if v != getattr(default, f.name):
+            parts.append(f"--{f.name.replace('_', '-')} {v}")
+    return " ".join(parts)
+
+
 def series_terms(model: Model, eps: float, threshold: float = SERIES_THRESHOLD) -> int:
     """Terms of the ZOH-integral series (numeric.zoh_integral) enough for ``eps``.
 
@@ -159,7 +183,9 @@ def context(model: Model, real: str) -> dict:
         no_delay_test=_any_of(prefix, no_delay),
         current_test=_any_of(prefix, [k for k in step if k.design.current]),
         tau_guess=_tau_guess(prefix, [k for k in step if k.design.current]),
-        functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN)
+        functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
+        regenerate=regenerate_command(model), source_key=source_key(model),
+        parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
 
 
 def _any_of(prefix, kernels) -> str:
@@ -223,7 +249,11 @@ def model_card(model: Model, ctx: dict) -> str:
         "generator": f"ncsgs {__version__}",
         "plant": plant.name,
         "prefix": ctx["prefix"],
-        "source_key": source_key(model),
+        "source_key": ctx["source_key"],
+        "regenerate": ctx["regenerate"],
+        "f": str(plant.f), "h": str(plant.h),
+        "parameters": [{"name": p.name, "value": p.value, "unit": p.unit,
+                        "description": p.description} for p in plant.parameters],
         "T": spec.T,
         "alpha_range": ctx["alpha_range"],
         "u_range": ctx["u_range"],

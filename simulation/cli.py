@@ -11,7 +11,10 @@ from ncsgs.symbolic import designs as registry
 SCENARIOS = ("steps", "ramp", "square", "top-step")
 
 
-def register(sub, out_dir):
+def register(sub, add_design_args, make_model, out_dir):
+    """``simulate``, ``udp-loop``, ``report``, ``robustness``: each takes the design options of
+    ``generate`` (``--plant`` name or file, ``--param``, ``--design``, the flags) and runs the C
+    generated for exactly that model (``codegen.cache``)."""
     p = sub.add_parser("simulate", help="simulate one case on the nonlinear plant over a network")
     p.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)} or a chapter-6 case "
                                     "(fig6_2 ... fig6_13_tv)")
@@ -21,26 +24,22 @@ def register(sub, out_dir):
                                      "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
     p.add_argument("--seed", type=int, default=1, help="seed of random delays (default 1)")
     p.add_argument("--out", default="build/simulate", help="output folder")
-    p.add_argument("--plant", default="ce152")
+    add_design_args(p)
 
     def run(args):
-        from ncsgs.symbolic.model import Model
-        from ncsgs.symbolic.plants import get_plant
-
         from .closed_loop import simulate
         from .figures import plot
         from .network import parse_network
-        from .scenarios import chapter6_cases, ramp, square, staircase, summary, top_step
+        from .scenarios import chapter6_cases, scenario, summary
 
-        model = Model(get_plant(args.plant))
+        model = make_model(args)
         T = model.spec.T
         cases = {c.key: c for c in chapter6_cases(T, args.seed)}
         if args.scenario in cases:
             case = cases[args.scenario]
             ref, design, net, title = case.reference, case.design, case.network, case.title
         elif args.scenario in SCENARIOS:
-            ref = {"steps": staircase, "ramp": ramp, "square": square,
-                   "top-step": top_step}[args.scenario]()
+            ref = scenario(args.scenario, model.plant.alpha_range)
             design, net, title = registry.TV, None, args.scenario
         else:
             raise UsageError(f"unknown scenario {args.scenario!r}; choose one of "
@@ -48,6 +47,7 @@ def register(sub, out_dir):
         design = registry.get(args.controller) if args.controller else design
         if args.network:
             net = parse_network(args.network, T, args.seed)
+        _warn_fit(design, net)
         t0 = time.perf_counter()
         res = simulate(model, design, ref, ref.duration, net)
         wall = time.perf_counter() - t0
@@ -58,10 +58,11 @@ def register(sub, out_dir):
         s = summary(res)
         (out / f"{stem}_metrics.json").write_text(json.dumps(s, indent=2) + "\n")
         print(f"{design.name} on {res.network}: {len(res.t)} samples in {wall:.2f} s")
+        yu = model.plant.units.get("y", "")
         for k, v in s.items():
-            print(f"  {k:13s} {v}")
+            print(f"  {k:13s} {_with_unit(k, v, yu)}")
         print(f"wrote {out / stem}.csv, .png, _metrics.json")
-        return 0
+        return 1 if s["diverged"] else 0
 
     p.set_defaults(func=run)
 
@@ -76,27 +77,24 @@ def register(sub, out_dir):
     p.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
     p.add_argument("--scenario", choices=("steps", "ramp"), default="steps")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--plant", default="ce152")
     p.add_argument("--out", default="build/udp-loop", help="output folder")
+    add_design_args(p)
 
     def run_udp(args):
-        from ncsgs.symbolic.model import Model
-        from ncsgs.symbolic.plants import get_plant
-
         from .closed_loop import simulate
         from .faults import Faults
         from .network import NDCBuffer, parse_network
-        from .scenarios import ramp, staircase
+        from .scenarios import scenario
         from .udp_loop import replay, run_loop, write_outputs
 
-        model = Model(get_plant(args.plant))
+        model = make_model(args)
         design = registry.get(args.controller)
         net = parse_network(args.network, model.spec.T, args.seed)
         if isinstance(net, NDCBuffer):
             net = net.inner
         if design.split is registry.Split.BUFFERED:
             net = NDCBuffer(net)
-        ref = staircase() if args.scenario == "steps" else ramp()
+        ref = scenario(args.scenario, model.plant.alpha_range)
         duration = args.duration or ref.duration
         if not duration > 0:
             raise UsageError(f"duration must be > 0, got {duration!r}")
@@ -119,10 +117,12 @@ def register(sub, out_dir):
     p.add_argument("--out", default="report", help="output folder (default: report)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
+    add_design_args(p)
 
     def run_report(args):
         from .report import build
-        path = build(out_dir(args.out), seed=args.seed, show_progress=not args.no_progress)
+        path = build(out_dir(args.out), make_model(args), seed=args.seed,
+                     show_progress=not args.no_progress)
         print(f"wrote {path}")
         return 0
 
@@ -130,11 +130,10 @@ def register(sub, out_dir):
 
     p = sub.add_parser("robustness", help="measure the tolerated faults and plant errors")
     p.add_argument("--out", default="report", help="output folder (default: report)")
+    add_design_args(p)
 
     def run_robustness(args):
-        from ncsgs.runtime import Library
-        from ncsgs.symbolic.model import Model
-        from ncsgs.symbolic.plants import ce152
+        from ncsgs.codegen.cache import library_for
 
         from ncsgs.certify.certificate import certify
         from ncsgs.progress import progress_bar
@@ -143,7 +142,8 @@ def register(sub, out_dir):
         from .robustness import (TRACKING_TOLERANCE, format_schedules, format_table,
                                  schedule_study, study)
         t0 = time.perf_counter()
-        model, lib = Model(ce152()), Library("ce152")
+        model = make_model(args)
+        lib = library_for(model)
         bar = progress_bar(None, desc="ncsgs robustness", unit="run")
         table = format_table(study(model, lib, progress=bar))
         # the schedules include the counterexample that breaks the thesis's tv
@@ -155,7 +155,7 @@ def register(sub, out_dir):
         bar.close()
         out = out_dir(args.out) / "robustness.md"
         out.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
-                       "Staircase 0.1 -> 0.9 on the nonlinear CE152, seeds 1, 2, 3. A level is "
+                       f"Staircase 0.1 -> 0.9 on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
                        "tolerated when no run touches a stop and on every step the mean |y - r| "
                        f"over the last 40 % of the hold stays below {TRACKING_TOLERANCE} MU. "
                        "Grids are swept upwards and stop at the first failure.\n\n"
@@ -170,3 +170,35 @@ def register(sub, out_dir):
         return 0
 
     p.set_defaults(func=run_robustness)
+
+
+def _with_unit(key, value, y_unit):
+    """A metric as a user reads it: overshoot in %, times in s, errors in the output's unit."""
+    import math
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "did not settle" if key == "settling" else "n/a"
+    if key == "overshoot":
+        return f"{100 * value:.2f} %"
+    if key in ("settling", "contact_time"):
+        return f"{value:.3f} s"
+    if key == "iae":
+        return f"{value:.4g} {y_unit} s"
+    return f"{value:.4g} {y_unit}"
+
+
+def _warn_fit(design, net):
+    """One line on stderr for options that do not fit together (the run still goes)."""
+    import sys
+
+    from .network import NDCBuffer, NoDelay
+    msg = None
+    if design.split is registry.Split.BUFFERED and not isinstance(net, NDCBuffer):
+        msg = f"{design.name} assumes the actuator buffers every command to T (--network ndc:...)"
+    elif design.continuous and net is not None and not isinstance(net, NoDelay):
+        msg = "the continuous controller is simulated without a network; --network is ignored"
+    elif design.split is registry.Split.NO_DELAY and net is not None and not isinstance(net, NoDelay):
+        msg = f"{design.name} compensates no delay; expect the loss of performance of fig. 6.9"
+    if msg:
+        print(f"ncsgs: warning: {msg}", file=sys.stderr)

@@ -59,10 +59,9 @@ class Variants:
     def __call__(self, synthesis=None):
         key = synthesis or self._model.spec.synthesis
         if key not in self._made:
-            from ncsgs.codegen.cache import generated_for
-            from ncsgs.runtime import Library
+            from ncsgs.codegen.cache import library_for
             other = Model(self._model.plant, self._model.spec.replace(synthesis=key))
-            self._made[key] = (other, Library(other.plant.name, source_dir=generated_for(other)))
+            self._made[key] = (other, library_for(other))
         return self._made[key]
 
 
@@ -101,7 +100,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     network : Network
         Forward channel (default: no delay).
     library : runtime backend, optional
-        ``ncsgs.runtime.Library`` (default: the generated C of the plant).
+        ``ncsgs.runtime.Library`` (default: the C generated for ``model``, from the
+        content-keyed cache unless it is the shipped one).
     plant : NonlinearPlant, optional
         Plant simulator (default: RK4, 40 steps per sample).
     x0 : (2,), optional
@@ -128,9 +128,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     lo, hi = model.plant.alpha_range
     a0 = min(max(r[0], lo), hi)
     x = np.array([lin(a0)[4], 0.0]) if x0 is None else np.asarray(x0, float)
-    if library is None:
-        from ncsgs.runtime import Library
-        library = Library(model.plant.name)
+    if library is None:                      # the C generated for exactly this model
+        from ncsgs.codegen.cache import library_for
+        library = library_for(model)
     if design.continuous:
         if faults is not None:
             raise FaultError("faults apply to the discrete designs: "

@@ -44,13 +44,13 @@ def run_case(model, case, library=None, progress=None):
 
 def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True) -> Path:
     """Run all cases and write the report; return the path of index.md."""
-    from ncsgs.runtime import Library
+    from ncsgs.codegen.cache import library_for
     from ncsgs.symbolic.plants import ce152
 
     model = model or Model(ce152())
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lib = Library(model.plant.name)
+    lib = library_for(model)
     T = model.spec.T
     cases = chapter6_cases(T, seed)
     total = sum(int(round(c.reference.duration / T)) for c in cases)

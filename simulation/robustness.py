@@ -145,6 +145,9 @@ def study(model, lib, seeds=(1, 2, 3), progress=None):
     out = {}
     for sw in sweeps(model.spec.T):
         row = {}
+        names = {p.name for p in model.plant.parameters}
+        if any(k not in names for k in (sw.make(sw.levels[0], 1).get("scale") or {})):
+            continue                     # a plant error of a parameter this plant does not have
         for c in CONTROLLERS:
             if sw.only and c.design not in sw.only:
                 row[c.name] = "n/a"

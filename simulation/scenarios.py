@@ -58,6 +58,22 @@ def square(low=0.3, high=0.6, period=1.0, cycles=3):
     return r
 
 
+def scenario(name, alpha_range=(0.0, 1.0)):
+    """The reference ``name`` (steps, ramp, square, top-step) of the chapter-6 shape, scaled
+    from CE152's design range [0, 1] to ``alpha_range``."""
+    lo, hi = (float(v) for v in alpha_range)
+    span = hi - lo
+    if name == "steps":
+        return staircase(lo + 0.1 * span, lo + 0.9 * span, 0.1 * span)
+    if name == "top-step":
+        return staircase(lo + 0.9 * span, hi, 0.1 * span)
+    if name == "ramp":
+        return ramp(0.1 * span, lo, hi)
+    if name == "square":
+        return square(lo + 0.3 * span, lo + 0.6 * span)
+    raise ValueError(f"unknown scenario {name!r}")
+
+
 def step_metrics(res, min_step=1e-9):
     """List of per-step dicts (t, delta, overshoot %, settling s, ss error) and IAE."""
     T = res.t[1] - res.t[0]

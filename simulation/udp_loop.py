@@ -75,8 +75,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     seed : int
         Seed of the relay's losses (the network's delays have their own).
     library : Library, optional
-        The generated C the controller runs (default: the plant's installed one); loaded
-        here, so that the forked controller starts at once.
+        The generated C the controller runs (default: the C generated for ``model``);
+        loaded here, so that the forked controller starts at once.
 
     Returns
     -------
@@ -106,8 +106,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     x0 = [float(lin(a0)[4]), 0.0]
     y0 = NonlinearPlant(model.plant, T).output(x0)
     if library is None:
-        from ncsgs.runtime import Library
-        library = Library(model.plant.name)
+        from ncsgs.codegen.cache import library_for
+        library = library_for(model)
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
         return _run(model, design, network, loss, seed, library, Path(tmp), n, T, tau, r, buffered,
                     x0, float(lin(a0)[5]), y0, getattr(reference, "kind", "steps"))
@@ -120,7 +120,7 @@ def _run(model, design, network, loss, seed, library, work, n, T, tau, r, buffer
     stop = ctx.Event()
     socks = {role: _socket() for role in ("plant", "relay", "controller")}
     addr = {role: s.getsockname() for role, s in socks.items()}
-    cfg = {"T": T, "n": n, "plant": model.plant.name, "buffered": buffered, "tau": tau.tolist(),
+    cfg = {"T": T, "n": n, "plant": model.plant, "buffered": buffered, "tau": tau.tolist(),
            "x0": x0, "u0": u0, "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
            "design": design.name, "library": library, "t0": time.monotonic() + START_DELAY}
     procs = [ctx.Process(target=plant_node, name="plant", daemon=True,

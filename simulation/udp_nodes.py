@@ -51,10 +51,9 @@ def child_setup():
 def plant_node(cfg, sock, relay_addr, stop, out):
     """Advance the plant in real time, sample every T, apply commands as they arrive."""
     from ncsgs.simulation.plant import NonlinearPlant
-    from ncsgs.symbolic.plants import get_plant
     child_setup()
     T, n, t0, buffered = cfg["T"], cfg["n"], cfg["t0"], cfg["buffered"]
-    plant = NonlinearPlant(get_plant(cfg["plant"]), T, param_scale=cfg.get("scale"))
+    plant = NonlinearPlant(cfg["plant"], T, param_scale=cfg.get("scale"))
     x = np.array(cfg["x0"], float)
     u, newest, now = cfg["u0"], -1, 0.0           # now: plant time (s after t0)
     ack_seq, ack_delay = -1, 0.0

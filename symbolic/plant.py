@@ -33,9 +33,20 @@ class Parameter:
 
     name: str
     value: str
-    unit: str
-    description: str
+    unit: str = ""
+    description: str = ""
     formula: sp.Expr | None = None
+
+    def __post_init__(self):
+        if isinstance(self.value, bool) or not isinstance(self.value, (str, int, float)):
+            raise PlantError(f"parameter {self.name}: value must be a number, got {self.value!r}")
+        if not isinstance(self.value, str):             # a number: its shortest exact decimal
+            object.__setattr__(self, "value", repr(self.value))
+        try:
+            sp.Rational(self.value)
+        except (TypeError, ValueError, SyntaxError):
+            raise PlantError(f"parameter {self.name}: value must be a number, "
+                             f"got {self.value!r}") from None
 
     @property
     def symbol(self) -> sp.Symbol:

@@ -107,10 +107,17 @@ def pendulum() -> Plant:
 PLANTS = {"ce152": ce152, "pendulum": pendulum}
 
 
-def get_plant(name: str) -> Plant:
-    """Return the registered plant ``name`` (see ``PLANTS``)."""
-    try:
-        return PLANTS[name]()
-    except KeyError:
-        raise UnknownPlantError(
-            f"unknown plant {name!r}; known plants: {', '.join(sorted(PLANTS))}") from None
+def get_plant(name: str, overrides: dict | None = None) -> Plant:
+    """The registered plant ``name`` (see ``PLANTS``) or the plant file ``name`` (a path
+    ending in .toml, ``plant_file``), with parameter ``overrides`` ({name: value})."""
+    from .plant_file import load_plant, with_parameters
+    if str(name).endswith(".toml"):
+        plant = load_plant(name)
+    else:
+        try:
+            plant = PLANTS[name]()
+        except (KeyError, TypeError):
+            raise UnknownPlantError(
+                f"unknown plant {name!r}; known plants: {', '.join(sorted(PLANTS))}, "
+                "or a plant file FILE.toml") from None
+    return with_parameters(plant, overrides or {})

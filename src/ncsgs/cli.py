@@ -19,8 +19,9 @@ from ncsgs.errors import NcsgsError, UsageError
 
 def _model(args):
     from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plant_file import parse_overrides
     from ncsgs.symbolic.plants import get_plant
-    return Model(get_plant(args.plant), _spec(args))
+    return Model(get_plant(args.plant, parse_overrides(getattr(args, "param", None))), _spec(args))
 
 
 def _spec(args):
@@ -89,13 +90,21 @@ def cmd_verify(args):
 
 
 def _add_design_args(p):
-    p.add_argument("--plant", default="ce152", help="plant name (default: ce152)")
+    p.add_argument("--plant", default="ce152",
+                   help="a built-in plant (ce152, pendulum; default ce152) or a plant file "
+                        "FILE.toml (docs/plant-files.md)")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   help="override a plant parameter (repeatable); the plant keeps its name")
     p.add_argument("--design", metavar="FILE.toml", help="design parameters in TOML")
     for name, help_ in (("overshoot", "max overshoot as a fraction (0.05)"),
                         ("settling_time", "2%% settling time in s (0.1)"),
                         ("T", "sampling period in s (0.01)"),
-                        ("beta0", None), ("beta1", None), ("beta2", None), ("beta3", None),
-                        ("beta4", None)):
+                        ("beta0", "observer speed of the continuous and digital designs (10)"),
+                        ("beta1", "third pole of continuous/digital, first extra pole of "
+                                  "NDC/tv (10)"),
+                        ("beta2", "second extra pole of NDC/tv (10)"),
+                        ("beta3", "observer pair of NDC/tv/robust (10)"),
+                        ("beta4", "observer delay-state pole of NDC (40)")):
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=help_)
     from ncsgs.symbolic.designs import TV
     p.add_argument("--synthesis", choices=tuple(s.name for s in TV.syntheses),
@@ -131,7 +140,7 @@ def build_parser():
     p.set_defaults(func=cmd_verify)
     register_codegen(sub, _add_design_args, _model, _out_dir)
     register_certify(sub, _add_design_args, _model, _out_dir)
-    register_simulation(sub, _out_dir)
+    register_simulation(sub, _add_design_args, _model, _out_dir)
     register_bench(sub, _out_dir)
     return parser
 

@@ -1,0 +1,95 @@
+"""python-control models of a plant and its designs (``pip install ncsgs[control]``).
+
+Every function returns a ``control.StateSpace``, so that step responses, Bode plots
+and margins come from python-control:
+
+* ``plant(model, alpha)``: the continuous linearisation (2.35) at alpha, y = c1 x1;
+* ``discrete(model, alpha, tau=None)``: (Phi, Gamma) with dt = T, or, with ``tau``,
+  the delayed-input model of [x, u(k-1)] with Gd0(alpha, tau), Gd1(alpha, tau) (4.13);
+* ``closed_loop(model, design, alpha, tau=None)``: the loop the generated C runs at a
+  frozen alpha (and a frozen delay), the 7 states of ``certify.loops``
+  [x1, x2, u_h, x1^, x2^, u^p, x_a], input a step of the reference about alpha (it
+  enters the integral of the error), output y - alpha, dt = T.  Its poles are the
+  designed ones (feedback and observer) for the pole-placement designs.
+
+All are deviations about the operating point of alpha.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ncsgs.errors import NcsgsValueError
+
+
+def _control():
+    try:
+        import control
+    except ImportError:
+        raise NcsgsValueError("ncsgs.interop needs python-control: pip install ncsgs[control]") \
+            from None
+    return control
+
+
+def plant(model, alpha):
+    """The continuous linearisation at ``alpha``: A (2, 2), B (2, 1), C (1, 2)."""
+    ct = _control()
+    a1, a2, b2, c1 = (float(v) for v in model.linearisation(alpha))
+    return ct.ss([[0.0, 1.0], [-a2, -a1]], [[0.0], [b2]], [[c1, 0.0]], [[0.0]])
+
+
+def discrete(model, alpha, tau=None):
+    """The ZOH model at ``alpha`` (2 states), or with ``tau`` the delayed-input model of
+    [x, u(k-1)] (3 states): x+ = Phi x + Gd1 u(k-1) + Gd0 u(k); dt = T."""
+    ct = _control()
+    T = model.spec.T
+    c1 = float(model.linearisation(alpha)[3])
+    Phi, Gam = model.zoh(alpha)
+    if tau is None:
+        return ct.ss(Phi, np.reshape(Gam, (2, 1)), [[c1, 0.0]], [[0.0]], T)
+    G0, G1 = model.delay_input(alpha, tau)
+    A = np.zeros((3, 3))
+    A[:2, :2], A[:2, 2] = Phi, G1
+    B = np.r_[G0, 1.0].reshape(3, 1)
+    return ct.ss(A, B, [[c1, 0.0, 0.0]], [[0.0]], T)
+
+
+def closed_loop(model, design, alpha, tau=None, library=None):
+    """The closed loop of ``design`` as its generated C runs it at ``alpha`` (and ``tau``).
+
+    Parameters
+    ----------
+    model : Model
+    design : Design or str
+    alpha : float
+    tau : float, optional
+        The delay of every command (required by the designs told it; NDC: any, buffered).
+    library : Library, optional
+        The generated C whose gains close the loop (default: the C generated for ``model``).
+
+    Returns
+    -------
+    control.StateSpace
+        7 states, input the reference step about alpha, output y - alpha, dt = T.
+    """
+    from ncsgs.certify.loops import N_STATE, PredictionLoop
+    from ncsgs.symbolic import designs as registry
+    ct = _control()
+    design = registry.get(design)
+    if design.continuous:
+        raise NcsgsValueError("closed_loop is the sampled loop: choose a discrete design")
+    if tau is None:
+        if design.knows:
+            raise NcsgsValueError(f"closed_loop({design.name!r}): tau is required")
+        tau = 0.0
+    if library is None:
+        from ncsgs.codegen.cache import library_for
+        library = library_for(model)
+    loop = PredictionLoop(model, library, design)
+    A = loop.matrix(alpha, tau)
+    c1 = float(model.linearisation(alpha)[3])
+    B = np.zeros((N_STATE, 1))
+    B[6, 0] = -1.0                       # x_a+ = x_a + c1 x1 - (r - alpha)
+    C = np.zeros((1, N_STATE))
+    C[0, 0] = c1
+    return ct.ss(A, B, C, [[0.0]], model.spec.T)

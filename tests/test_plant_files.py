@@ -1,0 +1,163 @@
+"""Your plant, your rig: plant files, --param overrides, traceability, python-control."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import ROOT, STRICT, cc
+
+from ncsgs.codegen.cache import generated_for
+from ncsgs.codegen.generate import generate
+from ncsgs.errors import PlantError
+from ncsgs.runtime import Library, ReferenceLibrary
+from ncsgs.runtime.capi import generated_dir
+from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic import verify
+from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plant import Parameter
+from ncsgs.symbolic.plants import ce152, get_plant
+from ncsgs.symbolic.spec import DesignSpec
+
+PLANTS = ROOT / "examples" / "plants"
+NCSGS = str(Path(sys.executable).with_name("ncsgs"))
+
+
+def test_ce152_file_is_the_built_in_plant(ce152_model):
+    """The example file gives exactly the built-in gains, and so the shipped C itself."""
+    m = Model(get_plant(str(PLANTS / "ce152.toml")))
+    for d in registry.REGISTRY:
+        for a in (0.0, 0.35, 1.0):
+            tau = 0.004 if d.split is registry.Split.SCHEDULED else None
+            for x, y in zip(m.gains(d, a, tau), ce152_model.gains(d, a, tau)):
+                np.testing.assert_array_equal(x, y)
+    assert generated_for(m) == generated_dir()
+
+
+def test_dc_motor_arm_verifies():
+    m = Model(get_plant(str(PLANTS / "dc_motor_arm.toml")))
+    rows = verify.run(m)
+    assert len(rows) > 30 and all(r.ok for r in rows), [r.family for r in rows if not r.ok]
+
+
+@pytest.mark.slow
+def test_dc_motor_arm_generates_compiles_and_simulates(tmp_path):
+    """generate (with its syntheses), compile strictly in double and float, the C equal to the
+    NumPy reference backend, and the staircase simulated on the arm."""
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import RandomDelay
+    from ncsgs.simulation.scenarios import scenario, summary
+    m = Model(get_plant(str(PLANTS / "dc_motor_arm.toml")))
+    src = generated_for(m)
+    for real in ("double", "float"):
+        cc(*STRICT, f"-DNCSGS_REAL={real}", "-c", str(src / "ncsgs_dc_motor_arm.c"), "-o",
+           str(tmp_path / f"arm_{real}.o"))
+    lib, ref = Library("dc_motor_arm", source_dir=src), ReferenceLibrary("dc_motor_arm", src)
+    for d in ("digital", "ndc"):
+        for a in (0.1, 0.5, 0.9):
+            for x, y in zip(lib.gains(d, a), ref.gains(d, a)):
+                np.testing.assert_allclose(x, y, rtol=1e-9)
+    res = simulate(m, "tv", scenario("steps", m.plant.alpha_range), 4.5,
+                   RandomDelay(0.0, 0.9 * m.spec.T, 1), library=lib)
+    s = summary(res)
+    assert not s["diverged"] and s["ss_error"] < 0.005, s
+
+
+@pytest.mark.slow
+def test_param_override_gives_the_reference_backends_gains():
+    """--param m_k=0.0086: a new plant, the same name and prefix; the C's gains are the
+    NumPy reference backend's, and differ from the shipped ones."""
+    m = Model(get_plant("ce152", {"m_k": "0.0086", "k_f": "0.62e-6"}))
+    src = generated_for(m)
+    assert src != generated_dir() and (src / "ncsgs_ce152.h").exists()
+    lib, ref, shipped = Library("ce152", source_dir=src), ReferenceLibrary("ce152", src), Library("ce152")
+    for a in (0.2, 0.8):
+        K, _ = lib.gains("digital", a)
+        np.testing.assert_allclose(K, ref.gains("digital", a)[0], rtol=1e-9)
+        assert not np.allclose(K, shipped.gains("digital", a)[0], rtol=1e-4)
+
+
+def test_overrides_and_parameters():
+    p = get_plant("ce152", {"k_f": "0.62e-6"})
+    by = {q.name: q for q in p.parameters}
+    assert p.name == "ce152" and by["k_f"].value == "0.62e-6"
+    assert float(by["k_c"].exact) == pytest.approx(0.62e-6 / 0.2967 ** 2, rel=1e-12)   # recomputed
+    assert by["k_i"].value == "0.2967"                     # untouched: not derived from k_f
+    for over, msg in (({"nope": "1"}, "has no parameter 'nope'"), ({"k_c": "1"}, "k_c is derived"),
+                      ({"m_k": "heavy"}, "must be a number")):
+        with pytest.raises(PlantError, match=msg):
+            get_plant("ce152", over)
+    assert Parameter("k", 2.0).value == "2.0" and Parameter("k", 3).exact == 3
+    with pytest.raises(PlantError, match="value must be a number"):
+        Parameter("k", True)
+
+
+BAD_FILES = {
+    'name = "my-arm"': "must be a C identifier",
+    'f = "u - q*x1"': "unknown symbols ['q']",
+    'f = "-x1 - x2"': "must depend on u",
+    'h = "x1**2"': "admissible solutions",
+    'f = "u*x1 - x1"\nalpha_range = [0.0, 1.0]': "loses controllability",
+    'h = "x2"': "must depend on x1 only",
+}
+
+
+def _write(tmp_path, change, i):
+    base = {"name": '"arm"', "f": '"u - x1 - x2"', "h": '"x1"', "alpha_range": "[0.1, 1.0]",
+            "u_range": "[-5.0, 5.0]"}
+    for line in change.splitlines():
+        k, v = line.split(" = ", 1)
+        base[k] = v
+    path = tmp_path / f"p{i}.toml"
+    path.write_text("[plant]\n" + "".join(f"{k} = {v}\n" for k, v in base.items()))
+    return path
+
+
+def test_bad_plant_files_one_line_exit_2(tmp_path):
+    for i, (change, msg) in enumerate(BAD_FILES.items()):
+        path = _write(tmp_path, change, i)
+        r = subprocess.run([NCSGS, "verify", "--no-certify", "--plant", str(path)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and msg in r.stderr, (change, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    missing = tmp_path / "missing.toml"
+    missing.write_text('[plant]\nname = "a"\nf = "u"\n')
+    r = subprocess.run([NCSGS, "verify", "--plant", str(missing)], capture_output=True, text=True)
+    assert r.returncode == 2 and "missing key plant.h" in r.stderr
+    r = subprocess.run([NCSGS, "verify", "--param", "m_k"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--param must be NAME=VALUE" in r.stderr
+
+
+def test_header_and_card_record_the_plant_and_the_command():
+    import json
+    m = Model(get_plant("ce152", {"m_k": "0.0086"}), DesignSpec(T=0.005))
+    from ncsgs.codegen.generate import context, regenerate_command
+    assert regenerate_command(m) == "ncsgs generate --plant ce152 --param m_k=0.0086 --T 0.005"
+    files = generate(Model(ce152()))
+    h = files["ncsgs_ce152.h"]
+    assert "Regenerate with:  ncsgs generate --plant ce152\n" in h
+    assert "m_k = 0.0084 kg" in h and "Content key:" in h
+    card = json.loads(files["ncsgs_ce152_model.json"])
+    assert card["regenerate"] == "ncsgs generate --plant ce152"
+    assert {"name": "m_k", "value": "0.0084", "unit": "kg", "description": "ball mass"} in card["parameters"]
+
+
+def test_python_control_closed_loop_has_the_designed_poles():
+    control = pytest.importorskip("control")
+    from ncsgs import interop
+    m = Model(ce152(), DesignSpec(synthesis="poles"))
+    lib = Library("ce152", source_dir=generated_for(m))
+    for d, tau in ((registry.DIGITAL, None), (registry.NDC, None), (registry.TV, 0.004)):
+        for a in (0.2, 0.7):
+            sys_ = interop.closed_loop(m, d, a, tau, library=lib)
+            want = np.r_[d.feedback_poles(m.spec), d.observer_poles(m.spec)]
+            want = np.r_[want, np.zeros(sys_.nstates - len(want))]
+            # characteristic polynomials: repeated poles make the roots themselves ill-conditioned
+            np.testing.assert_allclose(np.poly(sys_.A), np.real(np.poly(want)), atol=1e-9)
+            assert control.dcgain(sys_) == pytest.approx(1.0, rel=1e-9)    # integral action
+    p = interop.plant(m, 0.5)
+    assert p.nstates == 2 and p.dt == 0
+    dsys = interop.discrete(m, 0.5, 0.004)
+    assert dsys.dt == m.spec.T and dsys.nstates == 3
