@@ -35,12 +35,8 @@ import sympy as sp
 
 from ncsgs.errors import PlantError
 
+from . import tomlfile
 from .plant import Parameter, Plant, alpha, u, x1, x2
-
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
 
 C_IDENTIFIER = re.compile(r"[a-z_][a-z0-9_]*\Z")
 
@@ -85,14 +81,7 @@ def _expr(where, text, names):
 def load_plant(path) -> Plant:
     """The plant described by the TOML file ``path`` (see the module doc)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise PlantError(f"cannot read plant file {path}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise PlantError(f"plant file {path} is not UTF-8 text (byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PlantError(f"plant file {path} is not valid TOML: {str(exc).splitlines()[0]}") from None
+    data = tomlfile.read(path, "plant", PlantError)
     try:
         return _plant(data, path.name)
     except PlantError as exc:

@@ -14,10 +14,7 @@ import numpy as np
 
 from ncsgs.errors import DesignSpecError, check_finite_range
 
-try:  # Python 3.11+
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
+from . import tomlfile
 
 
 @dataclass(frozen=True)
@@ -138,15 +135,7 @@ class DesignSpec:
         are numbers (``synthesis`` a string).  Anything else is refused with one line.
         """
         E = DesignSpecError
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise E(f"cannot read design file {path}: {exc.strerror}") from None
-        except UnicodeDecodeError as exc:
-            raise E(f"design file {path} is not UTF-8 text (byte {exc.start})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise E(f"design file {path} is not valid TOML: {str(exc).splitlines()[0]}") from None
+        data = tomlfile.read(path, "design", E)
         if "design" in data:
             table, rest = data["design"], sorted(k for k in data if k != "design")
             if not isinstance(table, dict):
