@@ -22,14 +22,27 @@ def register(sub, add_design_args, make_model, out_dir):
                    help=f"controller (default: the case's, or {registry.TV.name})")
     p.add_argument("--network", help="none | constant:TAU | random:MIN:MAX | "
                                      "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
-    p.add_argument("--seed", type=int, default=1, help="seed of random delays (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="seed of random delays and faults (default 1)")
     p.add_argument("--out", default="build/simulate", help="output folder")
+    faults = p.add_argument_group("faults and plant errors (as in ncsgs robustness)")
+    faults.add_argument("--loss", type=float, default=0.0, help="command loss probability")
+    faults.add_argument("--sensor-loss", type=float, default=0.0, help="sample loss probability")
+    faults.add_argument("--noise", type=float, default=0.0, help="sensor noise std [y units]")
+    faults.add_argument("--tau-error", type=float, default=0.0,
+                        help="error of the delay the controller is told, uniform +- [s]")
+    faults.add_argument("--glitch", type=float, default=0.0,
+                        help="probability of a sensor glitch of +-0.5 (y units)")
+    faults.add_argument("--scale", action="append", metavar="NAME=FACTOR",
+                        help="the simulated plant's parameter NAME times FACTOR (repeatable): "
+                             "the controller is designed for the nominal one")
     add_design_args(p)
 
     def run(args):
         from .closed_loop import simulate
+        from .faults import Faults
         from .figures import plot
         from .network import parse_network
+        from .plant import NonlinearPlant
         from .scenarios import chapter6_cases, scenario, summary
 
         model = make_model(args)
@@ -48,8 +61,12 @@ def register(sub, add_design_args, make_model, out_dir):
         if args.network:
             net = parse_network(args.network, T, args.seed)
         _warn_fit(design, net)
+        fault_args = {k: getattr(args, k) for k in ("loss", "sensor_loss", "noise", "tau_error",
+                                                     "glitch")}
+        faults = Faults(**fault_args, seed=args.seed) if any(fault_args.values()) else None
+        plant = NonlinearPlant(model.plant, T, param_scale=_scales(args.scale, model.plant))
         t0 = time.perf_counter()
-        res = simulate(model, design, ref, ref.duration, net)
+        res = simulate(model, design, ref, ref.duration, net, plant=plant, faults=faults)
         wall = time.perf_counter() - t0
         out = out_dir(args.out)
         stem = f"{args.scenario}_{design.name}"
@@ -180,7 +197,7 @@ def _with_unit(key, value, y_unit):
     if isinstance(value, float) and not math.isfinite(value):
         return "did not settle" if key == "settling" else "n/a"
     if key == "overshoot":
-        return f"{100 * value:.2f} %"
+        return f"{value:.2f} %"           # summary gives it in per cent
     if key in ("settling", "contact_time"):
         return f"{value:.3f} s"
     if key == "iae":
@@ -202,3 +219,19 @@ def _warn_fit(design, net):
         msg = f"{design.name} compensates no delay; expect the loss of performance of fig. 6.9"
     if msg:
         print(f"ncsgs: warning: {msg}", file=sys.stderr)
+
+
+def _scales(items, plant) -> dict | None:
+    """``--scale NAME=FACTOR`` items as {name: factor}; one line on a bad item."""
+    from ncsgs.symbolic.plant_file import parse_overrides
+    out = {}
+    for name, value in parse_overrides(items).items():
+        plant.parameter(name)                     # names the plant's parameters if unknown
+        try:
+            f = float(value)
+        except ValueError:
+            f = float("nan")
+        if not (f > 0 and f < float("inf")):
+            raise UsageError(f"--scale {name}: the factor must be a positive number, got {value!r}")
+        out[name] = f
+    return out or None

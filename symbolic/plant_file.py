@@ -187,11 +187,11 @@ def with_parameters(plant: Plant, overrides: dict) -> Plant:
 
 
 def parse_overrides(items) -> dict:
-    """``["m_k=0.0086", ...]`` (``--param``) as a dict; one line on a malformed item."""
+    """``["m_k=0.0086", ...]`` (``--param``, ``--scale``) as a dict; one line on a malformed item."""
     out = {}
     for item in items or ():
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
-            raise PlantError(f"--param must be NAME=VALUE, got {item!r}")
+            raise PlantError(f"expected NAME=VALUE, got {item!r}")
         out[name.strip()] = value.strip()
     return out

@@ -64,3 +64,21 @@ def test_unwritable_output(tmp_path, capsys):
     blocker.write_text("")
     assert main(["derive", "--out", str(blocker / "sub")]) == 2
     assert "is not writable" in capsys.readouterr().err
+
+
+def test_simulate_faults_plant_errors_and_exit_status(tmp_path):
+    """Fault and mismatch options as in the robustness study; units in the metrics; exit 1
+    when the run diverged (with a warning for options that do not fit), 2 on bad input."""
+    out = str(tmp_path / "s")
+    r = run("simulate", "steps", "--controller", "robust", "--network", "random:0:0.005",
+            "--scale", "m_k=0.9", "--noise", "0.0005", "--glitch", "0.02", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "noise 0.0005, glitches 0.02" in r.stdout and "overshoot" in r.stdout and " %\n" in r.stdout
+    r = run("simulate", "steps", "--controller", "ndc", "--network", "random:0:0.005", "--out", out)
+    assert r.returncode == 1 and "diverged      yes" in r.stdout
+    assert "ncsgs: warning: ndc assumes the actuator buffers" in r.stderr
+    for args, msg in ((["--scale", "q=2"], "has no parameter 'q'"),
+                      (["--scale", "m_k=-1"], "must be a positive number"),
+                      (["--loss", "2"], "loss must be a probability")):
+        r = run("simulate", "steps", *args, "--out", out)
+        assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)

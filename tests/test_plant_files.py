@@ -127,7 +127,7 @@ def test_bad_plant_files_one_line_exit_2(tmp_path):
     r = subprocess.run([NCSGS, "verify", "--plant", str(missing)], capture_output=True, text=True)
     assert r.returncode == 2 and "missing key plant.h" in r.stderr
     r = subprocess.run([NCSGS, "verify", "--param", "m_k"], capture_output=True, text=True)
-    assert r.returncode == 2 and "--param must be NAME=VALUE" in r.stderr
+    assert r.returncode == 2 and "expected NAME=VALUE, got 'm_k'" in r.stderr
 
 
 def test_header_and_card_record_the_plant_and_the_command():
