@@ -36,6 +36,7 @@ def register(sub, add_design_args, make_model, out_dir):
                         help="the simulated plant's parameter NAME times FACTOR (repeatable): "
                              "the controller is designed for the nominal one")
     add_design_args(p)
+    _add_generated_arg(p)
 
     def run(args):
         from .closed_loop import simulate
@@ -66,7 +67,8 @@ def register(sub, add_design_args, make_model, out_dir):
         faults = Faults(**fault_args, seed=args.seed) if any(fault_args.values()) else None
         plant = NonlinearPlant(model.plant, T, param_scale=_scales(args.scale, model.plant))
         t0 = time.perf_counter()
-        res = simulate(model, design, ref, ref.duration, net, plant=plant, faults=faults)
+        res = simulate(model, design, ref, ref.duration, net, library=_library(args, model),
+                       plant=plant, faults=faults)
         wall = time.perf_counter() - t0
         out = out_dir(args.out)
         stem = f"{args.scenario}_{design.name}"
@@ -96,6 +98,7 @@ def register(sub, add_design_args, make_model, out_dir):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", default="build/udp-loop", help="output folder")
     add_design_args(p)
+    _add_generated_arg(p)
 
     def run_udp(args):
         from .closed_loop import simulate
@@ -117,10 +120,11 @@ def register(sub, add_design_args, make_model, out_dir):
             raise UsageError(f"duration must be > 0, got {duration!r}")
         out = out_dir(args.out)
         print(f"{design.name} over UDP on {net.describe()}: {duration:g} s in real time ...")
-        run = run_loop(model, design, ref, duration, net, args.loss, args.seed)
-        ideal = simulate(model, design, ref, duration, net,
+        lib = _library(args, model)
+        run = run_loop(model, design, ref, duration, net, args.loss, args.seed, library=lib)
+        ideal = simulate(model, design, ref, duration, net, library=lib,
                          faults=Faults(loss=args.loss, seed=args.seed) if args.loss else None)
-        m = write_outputs(run, replay(model, run, ref), out, model.plant.units, ideal)
+        m = write_outputs(run, replay(model, run, ref, library=lib), out, model.plant.units, ideal)
         for k in ("tracked", "end_error", "overshoot", "settling", "samples_lost", "commands_lost",
                   "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
                   "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference"):
@@ -148,10 +152,9 @@ def register(sub, add_design_args, make_model, out_dir):
     p = sub.add_parser("robustness", help="measure the tolerated faults and plant errors")
     p.add_argument("--out", default="report", help="output folder (default: report)")
     add_design_args(p)
+    _add_generated_arg(p)
 
     def run_robustness(args):
-        from ncsgs.codegen.cache import library_for
-
         from ncsgs.certify.certificate import certify
         from ncsgs.progress import progress_bar
 
@@ -160,7 +163,7 @@ def register(sub, add_design_args, make_model, out_dir):
                                  schedule_study, study)
         t0 = time.perf_counter()
         model = make_model(args)
-        lib = library_for(model)
+        lib = _library(args, model)
         bar = progress_bar(None, desc="ncsgs robustness", unit="run")
         table = format_table(study(model, lib, progress=bar))
         # the schedules include the counterexample that breaks the thesis's tv
@@ -187,6 +190,25 @@ def register(sub, add_design_args, make_model, out_dir):
         return 0
 
     p.set_defaults(func=run_robustness)
+
+
+def _add_generated_arg(p):
+    p.add_argument("--generated", metavar="DIR",
+                   help="run the C in DIR (written by ncsgs generate) instead of building the "
+                        "C of the design options")
+
+
+def _library(args, model):
+    """The C these options run: --generated DIR, else the C generated for ``model``."""
+    from ncsgs.codegen.cache import library_for
+    if getattr(args, "generated", None):
+        from ncsgs.runtime import Library
+        lib = Library(model.plant.name, source_dir=args.generated)
+        if abs(lib.T - model.spec.T) > 1e-15 * model.spec.T:
+            raise UsageError(f"--generated {args.generated} was generated for T = {lib.T:g} s; "
+                             f"these options give T = {model.spec.T:g} s (pass the same design)")
+        return lib
+    return library_for(model)
 
 
 def _with_unit(key, value, y_unit):

@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from ncsgs.cli import main
 
 
@@ -82,3 +84,15 @@ def test_simulate_faults_plant_errors_and_exit_status(tmp_path):
                       (["--loss", "2"], "loss must be a probability")):
         r = run("simulate", "steps", *args, "--out", out)
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
+
+
+@pytest.mark.slow
+def test_simulate_runs_a_generated_folder(tmp_path):
+    gen = tmp_path / "gen"
+    assert run("generate", "--T", "0.005", "--synthesis", "poles", "--out", str(gen)).returncode == 0
+    r = run("simulate", "steps", "--controller", "digital", "--T", "0.005", "--synthesis", "poles",
+            "--generated", str(gen), "--out", str(tmp_path / "s"))
+    assert r.returncode == 0, r.stderr
+    r = run("simulate", "steps", "--controller", "digital", "--generated", str(gen),
+            "--out", str(tmp_path / "s"))
+    assert r.returncode == 2 and "was generated for T = 0.005 s" in r.stderr
