@@ -155,8 +155,10 @@ def test_cli_simulate_and_report(tmp_path):
         assert f"### Fig. {fig}" in index
     assert "Table 6.1" in index and "0.11 s" in index and "0.09 s" in index
     pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
-    assert len(pngs) == 17 and {"certified_region.png", "counterexample_tv.png",
-                                "fig6_12_tv_thesis_vs_certified.png"} <= pngs
+    # 12 chapter-6 cases (the robust design's two among them), 6.14, 6.15, the top step, the
+    # thesis vs certified tv twice, the certified region, the counterexample, latency
+    assert len(pngs) == 20 and {"certified_region.png", "counterexample_tv.png", "latency.png",
+                                "robust_steps.png", "fig6_12_tv_thesis_vs_certified.png"} <= pngs
     assert "Switching stability" in index and "known failure" in index
     r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
                        capture_output=True, text=True)

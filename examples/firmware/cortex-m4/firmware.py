@@ -314,9 +314,14 @@ def check(rep) -> bool:
 
 
 def main(argv=None):
+    global GENERATED
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "build" / "firmware"))
+    ap.add_argument("--generated", default=str(GENERATED),
+                    help="the generated C to build (default: the shipped generated/; e.g. "
+                         "ncsgs generate --synthesis poles --out DIR for the thesis's tv)")
     args = ap.parse_args(argv)
+    GENERATED = Path(args.generated).resolve()
     try:
         rep = run_all(Path(args.out).resolve())
     except FirmwareError as exc:
