@@ -108,21 +108,32 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     if library is None:
         from ncsgs.codegen.cache import library_for
         library = library_for(model)
+    # what every process needs (passed by fork: the plant, the loaded C)
+    cfg = {"T": T, "n": n, "plant": model.plant, "buffered": buffered, "tau": tau.tolist(),
+           "x0": x0, "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss,
+           "seed": seed, "design": design.name, "library": library}
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
-        return _run(model, design, network, loss, seed, library, Path(tmp), n, T, tau, r, buffered,
-                    x0, float(lin(a0)[5]), y0, getattr(reference, "kind", "steps"))
+        logs = _run_processes(cfg, Path(tmp))
+    plant, relay, ctrl = (logs[role] for role in ("plant", "relay", "controller"))
+    applied = plant["applied_at"]
+    measured = applied - t                       # the delay each command saw, by the plant's clock
+    res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
+                 f"UDP, {network.describe()}" + (f", loss {loss:g}" if loss else ""),
+                 ctrl["status"], _on_stop(model, plant["y"]), getattr(reference, "kind", "steps"))
+    return LoopRun(res, tau if not buffered else np.full(n, T), plant["sent_at"] - t,
+                   ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
+                   (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())))
 
 
-def _run(model, design, network, loss, seed, library, work, n, T, tau, r, buffered, x0, u0, y0,
-         kind):
-    t = np.arange(n) * T
+def _run_processes(cfg, work) -> dict:
+    """Start plant, relay and controller on fresh sockets, wait for them, return their logs
+    ({role: arrays}); any failure or the deadline stops all three."""
+    n, T = cfg["n"], cfg["T"]
     ctx = mp.get_context("fork")      # the children inherit the loaded C and the bound sockets
     stop = ctx.Event()
     socks = {role: _socket() for role in ("plant", "relay", "controller")}
     addr = {role: s.getsockname() for role, s in socks.items()}
-    cfg = {"T": T, "n": n, "plant": model.plant, "buffered": buffered, "tau": tau.tolist(),
-           "x0": x0, "u0": u0, "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
-           "design": design.name, "library": library, "t0": time.monotonic() + START_DELAY}
+    cfg = {**cfg, "t0": time.monotonic() + START_DELAY}
     procs = [ctx.Process(target=plant_node, name="plant", daemon=True,
                          args=(cfg, socks["plant"], addr["relay"], stop, work / "plant.npz")),
              ctx.Process(target=relay_node, name="relay", daemon=True,
@@ -156,15 +167,7 @@ def _run(model, design, network, loss, seed, library, work, n, T, tau, r, buffer
                 p.join(1.0)
         for s in socks.values():
             s.close()
-    plant, relay, ctrl = (np.load(work / f"{role}.npz") for role in ("plant", "relay", "controller"))
-    applied = plant["applied_at"]
-    measured = applied - t                       # the delay each command saw, by the plant's clock
-    res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
-                 f"UDP, {network.describe()}" + (f", loss {loss:g}" if loss else ""),
-                 ctrl["status"], _on_stop(model, plant["y"]), kind)
-    return LoopRun(res, tau if not buffered else np.full(n, T), plant["sent_at"] - t,
-                   ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
-                   (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())))
+    return {role: dict(np.load(work / f"{role}.npz")) for role in ("plant", "relay", "controller")}
 
 
 def _on_stop(model, y):
