@@ -497,6 +497,7 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
 
 
 def format_markdown(r) -> str:
+    from ncsgs.codegen.generate import C_SERIES_THRESHOLD, series_context
     c, m = r["c"], r["machine"]
     tv = c["double"][HEADLINE]
     others = [d for d in DESIGNS if d != HEADLINE]
@@ -551,8 +552,9 @@ def format_markdown(r) -> str:
               f"about {fp['instructions']:.0f} instructions. Its generated step executes "
               f"{cp_['double']['instructions']:.0f}: "
               f"{cp_['double']['instructions'] / fp['instructions']:.2f}× the floor. "
-              "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < 0.01, "
-              "11 terms in double), the argument checks, the saturation and the final check that "
+              "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < "
+              f"{C_SERIES_THRESHOLD['double']:g}, {series_context(poles_model())['terms_double']} "
+              "terms in double), the argument checks, the saturation and the final check that "
               "nothing non-finite leaves the step, and the gain kernel's loads and stores (about "
               "1.7 instructions per arithmetic operation at -O2). Everything that depends on α only "
               "(linearisation, √q, e^(−λT), Φ, Γ, the digital/NDC gains, the time-varying observer "

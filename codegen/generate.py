@@ -52,9 +52,12 @@ MATH = (("EXP", "exp"), ("EXPM1", "expm1"), ("SQRT", "sqrt"), ("SIN", "sin"), ("
         ("SINH", "sinh"), ("COSH", "cosh"), ("ASIN", "asin"), ("ACOS", "acos"),
         ("ATAN", "atan"), ("LOG", "log"), ("TAN", "tan"), ("FABS", "fabs"), ("POW", "pow"))
 #: |a2| t^2 below which the generated C sums the ZOH integral as a series. Above it
-#: the closed form (1 - Phi11)/a2 loses log10(2/threshold) digits: 2.3 of double's 16
-#: (relative error < 5e-14), 0.9 of float's 7; the series is short below it.
-C_SERIES_THRESHOLD = {"double": 0.01, "float": 0.25}
+#: the closed form (1 - Phi11)/a2 loses at most log10(2/threshold) digits: 3.3 of double's
+#: 16 (bound 5e-13 relative, inside the certificate's 1e-12; measured 5.5e-15 over 3000
+#: random (alpha, tau) against the symbolic layer), 0.9 of float's 7.  The series runs
+#: rarely (tau or T - tau within 0.3 ms for CE152) and is short: 0.001 rather than 0.01
+#: cut the thesis's step_tv from 1125 to 1084 instructions (uniform tau).
+C_SERIES_THRESHOLD = {"double": 0.001, "float": 0.25}
 
 
 def source_key(model: Model) -> str:
