@@ -73,7 +73,12 @@ def source_key(model: Model) -> str:
         "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
         "spec": spec.as_dict(), "supervision": supervision(plant).as_dict()},
         sort_keys=True).encode())
-    for path in sorted(TEMPLATES.rglob("*.j2")):
+    # the generator itself: its templates and the Python that derives and prints the C (a
+    # cached library must never outlive a change of either)
+    from ncsgs import symbolic
+    sources = [*sorted(TEMPLATES.rglob("*.j2")), *sorted(Path(__file__).resolve().parent.glob("*.py")),
+               *sorted(Path(symbolic.__file__).resolve().parent.glob("*.py"))]
+    for path in sources:
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:20]
