@@ -133,7 +133,7 @@ def test_bad_plant_files_one_line_exit_2(tmp_path):
 def test_header_and_card_record_the_plant_and_the_command():
     import json
     m = Model(get_plant("ce152", {"m_k": "0.0086"}), DesignSpec(T=0.005))
-    from ncsgs.codegen.generate import context, regenerate_command
+    from ncsgs.codegen.generate import regenerate_command
     assert regenerate_command(m) == "ncsgs generate --plant ce152 --param m_k=0.0086 --T 0.005"
     files = generate(Model(ce152()))
     h = files["ncsgs_ce152.h"]
