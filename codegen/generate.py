@@ -60,6 +60,12 @@ MATH = (("EXP", "exp"), ("EXPM1", "expm1"), ("SQRT", "sqrt"), ("SIN", "sin"), ("
 C_SERIES_THRESHOLD = {"double": 0.001, "float": 0.25}
 
 
+#: the modules whose code the generated text depends on (hashed into ``source_key``)
+GENERATOR_MODULES = tuple(f"ncsgs.codegen.{m}" for m in ("capi", "cprinter", "generate", "kernels")) \
+    + tuple(f"ncsgs.symbolic.{m}" for m in ("canonical", "designs", "discretise", "model", "numeric",
+                                            "plant", "spec", "supervision"))
+
+
 def source_key(model: Model) -> str:
     """A hash of everything the generated text depends on (plant, design, generator)."""
     plant, spec = model.plant, model.spec
@@ -73,12 +79,12 @@ def source_key(model: Model) -> str:
         "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
         "spec": spec.as_dict(), "supervision": supervision(plant).as_dict()},
         sort_keys=True).encode())
-    # the generator itself: its templates and the Python that derives and prints the C (a
-    # cached library must never outlive a change of either)
-    from ncsgs import symbolic
-    sources = [*sorted(TEMPLATES.rglob("*.j2")), *sorted(Path(__file__).resolve().parent.glob("*.py")),
-               *sorted(Path(symbolic.__file__).resolve().parent.glob("*.py"))]
-    for path in sources:
+    # the generator itself: its templates and the modules that derive and print the C (a
+    # cached library must never outlive a change of either); named, so that a stray file
+    # beside them cannot move the key
+    import importlib.util
+    modules = [Path(importlib.util.find_spec(m).origin) for m in GENERATOR_MODULES]
+    for path in [*sorted(TEMPLATES.rglob("*.j2")), *modules]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:20]
