@@ -144,10 +144,15 @@ class ReferenceLibrary(_Backend):
     #: flags of the step_*_ex functions
     NO_MEASUREMENT, NO_ACK, COMMAND_LOST = 0x1, 0x2, 0x4
 
-    def _command_lost(self, s):
+    @staticmethod
+    def _held_back(s):
+        """(x^, u_last) as if the last command had never been sent (the actuator kept the one
+        before): the C's held_back."""
         d = s["u_held"] - s["u_last"]
-        s["xhat"] = s["xhat"] + np.r_[s["g0"] * d, d]
-        s["u_last"] = s["u_held"]
+        return s["xhat"] + np.r_[s["g0"] * d, d], s["u_held"]
+
+    def _command_lost(self, s):
+        s["xhat"], s["u_last"] = self._held_back(s)
         return OK
 
     def _step(self, s, info, y, r, tau, flags=0):
@@ -163,11 +168,10 @@ class ReferenceLibrary(_Backend):
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
         status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
-        xh, ul = s["xhat"].copy(), s["u_last"]
         if flags & self.COMMAND_LOST:      # as command_lost: the actuator kept the one before
-            d = s["u_held"] - s["u_last"]
-            xh += np.r_[s["g0"] * d, d]
-            ul = s["u_held"]
+            xh, ul = self._held_back(s)
+        else:
+            xh, ul = s["xhat"].copy(), s["u_last"]
         m = self.lin(a)
         if info.current:
             Phi, Gam = self._block(m, self.T)
