@@ -99,7 +99,7 @@ def api(designs) -> list:
 
 #: The controller struct's state, in order (all ncsgs_real): (name, count, comment).
 STATE_FIELDS = (
-    ("xhat", 3, "observer: x1^, x2^ (absolute; robust: the prediction before tau_prev), u^(k-1)"),
+    ("dev", 3, "observer: x1^, x2^, u^(k-1) minus the plan's x1, x2, u_p(k-1) (robust: the prediction before tau_prev)"),
     ("w", 1, "integral action [{u}]"),
     ("alpha", 1, "operating point of the last call"),
     ("x1ss", 1, "x1_ss(alpha)"),
@@ -110,6 +110,10 @@ STATE_FIELDS = (
     ("la", 1, "La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha"),
     ("rejects", 1, "samples in a row without an accepted one: rejected by the gate or missing (a count)"),
     ("envelope", 1, "envelope of the accepted innovations |e| (decays by GATE_DECAY a step)"),
+    ("plan", 2, "the reference plan at the last sample: x1, x2"),
+    ("plan_u", 1, "the plan's last command u_p(k-1) (the feed-forward) [{u}]"),
+    ("plan_held", 1, "the plan's command before it, u_p(k-2)"),
+    ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
 )
 
 
@@ -124,6 +128,7 @@ def op_layout(n_tau_cache: int) -> list:
              ("R", 1, "sqrt(|q|)"), ("ET", 1, "e^(-lambda T)"), ("PHI", 4, "Phi(T)"),
              ("GAM", 2, "Gamma(T)"), ("K", 4, "gains of the alpha-only designs: L1, L2, Ld, La"),
              ("H", 3, "observer gain of every design: H1, H2, Hd"),
+             ("F", 2, "the reference plan's virtual gain at the hold T"),
              ("A", n_tau_cache, "alpha-only parts of the tau-scheduled gains (kernels, tables)"))
     out, off = [], 0
     for name, size, comment in parts:

@@ -65,7 +65,8 @@ class NcsgsCPrinter(C99CodePrinter):
         if e.is_Integer and 1 <= abs(int(e)) <= 4:
             b = self.parenthesize(base, sp.printing.precedence.PRECEDENCE["Mul"] + 1)
             prod = "*".join([b] * abs(int(e)))
-            return prod if e > 0 else f"({self._lit(1.0)}/({prod}))"
+            # parenthesised: the printer places a power as one factor (a/x**2 -> a/(x*x))
+            return f"({prod})" if e > 0 else f"({self._lit(1.0)}/({prod}))"
         return f"NCSGS_POW({self._print(base)}, {self._print(e)})"
 
     def _print_Function(self, expr):

@@ -37,7 +37,8 @@ from ncsgs.errors import GenerateError
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
-from ncsgs.symbolic.plant import alpha
+from ncsgs.symbolic.plant import alpha, u as U, x1 as X1, x2 as X2
+from ncsgs.symbolic import shaping
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 
 from . import checks
@@ -63,7 +64,7 @@ C_SERIES_THRESHOLD = {"double": 0.001, "float": 0.25}
 #: the modules whose code the generated text depends on (hashed into ``source_key``)
 GENERATOR_MODULES = tuple(f"ncsgs.codegen.{m}" for m in ("capi", "cprinter", "generate", "kernels")) \
     + tuple(f"ncsgs.symbolic.{m}" for m in ("canonical", "designs", "discretise", "model", "numeric",
-                                            "plant", "spec", "supervision"))
+                                            "plant", "shaping", "spec", "supervision"))
 
 
 def source_key(model: Model) -> str:
@@ -197,6 +198,10 @@ def context(model: Model, real: str) -> dict:
         no_delay_test=_any_of(prefix, no_delay),
         current_test=_any_of(prefix, [k for k in step if k.design.current]),
         tau_guess=_tau_guess(prefix, [k for k in step if k.design.current]),
+        f=cse_block([("f", plant_dynamics(model))]), plan_substeps=shaping.PLAN_SUBSTEPS,
+        plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
+        landing=_landing(prefix, step), hold_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
+        hold_mid=_hold_mid(prefix, [k for k in step if k.design.needs_tau], spec.T),
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
         regenerate=regenerate_command(model), source_key=source_key(model),
         parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
@@ -207,6 +212,36 @@ def _any_of(prefix, kernels) -> str:
     if not kernels:
         return "0"
     return "(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in kernels) + ")"
+
+
+def plant_dynamics(model: Model):
+    """f(x1, x2, u) of the plant with its parameter values, in the C printer's symbols."""
+    import sympy as sp
+    return shaping.dynamics(model.plant).subs({X1: sp.Symbol("x1"), X2: sp.Symbol("x2"),
+                                               U: sp.Symbol("u")})
+
+
+def _landing(prefix, kernels) -> str:
+    """C expression: the delay with which this step's command lands, as the plan models it
+    (no delay 0, buffered T, told tau, a current estimator's guess)."""
+    P = prefix.upper()
+    out = "NCSGS_LIT(0.0)"
+    for k in reversed(kernels):
+        d = k.design
+        if d.split is registry.Split.NO_DELAY:
+            continue
+        v = (f"{P}_TS" if d.split is registry.Split.BUFFERED else
+             "tau" if d.needs_tau else f"{P}_{k.NAME}_TAU_GUESS")
+        out = f"(design == {P}_{k.NAME} ? {v} : {out})"
+    return out
+
+
+def _hold_mid(prefix, kernels, T) -> str:
+    """C expression: the delay a told-tau design expects for its next command."""
+    out = "NCSGS_LIT(0.0)"
+    for k in reversed(kernels):
+        out = f"(design == {prefix.upper()}_{k.NAME} ? NCSGS_LIT({shaping.hold_mid(k.design, T)!r}) : {out})"
+    return out
 
 
 def _tau_guess(prefix, kernels) -> str:
@@ -282,12 +317,16 @@ def model_card(model: Model, ctx: dict) -> str:
             "table": getattr(k, "data", None) or None,
             "estimator": k.design.estimator.value,
             "tau_guess": (0.5 * sum(k.design.delays) * spec.T if k.design.current else 0.0),
+            "shaping": [float(v) for v in k.design.shaping],
+            "hold_mid": shaping.hold_mid(k.design, spec.T) if k.design.needs_tau else 0.0,
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},
         "supervision": ctx["sup"].as_dict(),
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
+        "plan": {"substeps": ctx["plan_substeps"], "snap": ctx["plan_snap"],
+                 "f": pr.doprint(plant_dynamics(model))},
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),
                                                  ("b2", lin["b2"]), ("c1", lin["c1"]),
                                                  ("x1ss", x1s), ("uss", us))},

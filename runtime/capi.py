@@ -30,7 +30,7 @@ from .build import build_shared
 from .status import check, warn_clamped
 
 #: flags of the step_*_ex functions
-NO_MEASUREMENT, NO_ACK, COMMAND_LOST = 0x1, 0x2, 0x4
+NO_MEASUREMENT, NO_ACK, COMMAND_LOST, UNSHAPED = 0x1, 0x2, 0x4, 0x8
 
 
 def generated_dir() -> Path:
@@ -66,6 +66,8 @@ class DesignInfo:
     table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
     estimator: str = "prediction"    # or "current" (told tau_prev, acknowledged)
     tau_guess: float = 0.0           # current estimator: the delay assumed without an acknowledgement
+    shaping: tuple = (70.0, 70.0)    # the reference plan's poles -s [rad/s]
+    hold_mid: float = 0.0            # told-tau designs: the delay expected for the next command
 
     @classmethod
     def from_card(cls, name, d):
@@ -77,7 +79,8 @@ class DesignInfo:
         return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
                    d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles,
                    d.get("synthesis", "poles"), table, d.get("estimator", "prediction"),
-                   d.get("tau_guess", 0.0))
+                   d.get("tau_guess", 0.0), tuple(d.get("shaping", (70.0, 70.0))),
+                   d.get("hold_mid", 0.0))
 
     @property
     def current(self) -> bool:
@@ -111,9 +114,10 @@ class _Backend:
             raise UnknownDesignError(f"design must be one of {', '.join(self.designs)}, "
                                      f"got {design!r}") from None
 
-    def controller(self, design, y0: float, r0: float, warn: bool = False):
-        """A new per-sample controller of ``design`` (one with a step function)."""
-        return Controller(self, self.design(design), y0, r0, warn)
+    def controller(self, design, y0: float, r0: float, warn: bool = False, shaped: bool = True):
+        """A new per-sample controller of ``design`` (one with a step function); with
+        ``shaped=False`` it runs without the reference plan (NCSGS_UNSHAPED: the thesis's)."""
+        return Controller(self, self.design(design), y0, r0, warn, shaped)
 
     def _gain_inputs(self, info, alpha, tau):
         ins = {"alpha": alpha}
@@ -251,13 +255,17 @@ class Controller:
         Initial measurement and reference (``init``).
     warn : bool
         Issue a ``ClampedWarning`` whenever the status has ``NCSGS_CLAMPED``.
+    shaped : bool
+        Plan every change of r (the default); False: r acts as a step, the thesis's
+        controllers (every step is called with NCSGS_UNSHAPED).
     """
 
-    def __init__(self, backend, design: DesignInfo, y0, r0, warn=False):
+    def __init__(self, backend, design: DesignInfo, y0, r0, warn=False, shaped=True):
         if not design.step:
             raise UnknownDesignError(f"design {design.name!r} has no per-sample controller; "
                                      f"choose one of {', '.join(n for n, d in backend.designs.items() if d.step)}")
         self.backend, self.design, self.warn = backend, design, warn
+        self._base_flags = 0 if shaped else UNSHAPED
         self._state = backend._new_state()
         self._step = backend._stepper(design)
         self._what = f"{backend.prefix}_step_{design.name}"
@@ -287,7 +295,8 @@ class Controller:
         float
         """
         told = {"tau": tau, "tau_prev": tau_prev}
-        flags = (0 if measured else NO_MEASUREMENT) | (COMMAND_LOST if lost else 0)
+        flags = (self._base_flags | (0 if measured else NO_MEASUREMENT)
+                 | (COMMAND_LOST if lost else 0))
         extra = ()
         for name in self.design.knows:
             v = told[name]
@@ -309,8 +318,8 @@ class Controller:
 
     def raw(self):
         """The unchecked step ``(y, r, *extra) -> (status, u)`` (benchmarks, tight loops)."""
-        step, state = self._step, self._state
-        return lambda y, r, *extra: step(state, y, r, extra)
+        step, state, flags = self._step, self._state, self._base_flags
+        return lambda y, r, *extra: step(state, y, r, extra, flags)
 
     def command_lost(self):
         """Tell the controller its last command never reached the actuator."""
@@ -323,5 +332,5 @@ class Controller:
 
     @property
     def state(self) -> dict:
-        """The state fields of the struct by name (``xhat``, ``w``, ...)."""
+        """The state fields of the struct by name (``dev``, ``w``, ``plan``, ...)."""
         return self.backend.state_view(self.backend._state_values(self._state))

@@ -119,9 +119,10 @@ class ReferenceLibrary(_Backend):
 
     # -- controller hooks (same equations as the generated C) -----------------
     def _new_state(self):
-        return {"xhat": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
+        return {"dev": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
                 "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0, "rejects": 0.0,
-                "envelope": 0.0}
+                "envelope": 0.0, "plan": np.zeros(2), "plan_u": 0.0, "plan_held": 0.0,
+                "plan_tau": 0.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -129,10 +130,11 @@ class ReferenceLibrary(_Backend):
         lo, hi = self.alpha_range
         a = min(max(r0, lo), hi)
         m = self.lin(a)
-        s.update(xhat=np.array([m["x1ss"] + (y0 - a) / m["c1"], 0.0, m["uss"]]), w=0.0,
+        s.update(dev=np.array([(y0 - a) / m["c1"], 0.0, 0.0]), w=0.0,
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
-                 u_held=m["uss"], la=0.0, rejects=0.0,
-                 envelope=self.supervision["gate"])
+                 u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
+                 plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
+                 plan_tau=0.0)
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, info):
@@ -142,23 +144,63 @@ class ReferenceLibrary(_Backend):
         return step
 
     #: flags of the step_*_ex functions
-    NO_MEASUREMENT, NO_ACK, COMMAND_LOST = 0x1, 0x2, 0x4
+    NO_MEASUREMENT, NO_ACK, COMMAND_LOST, UNSHAPED = 0x1, 0x2, 0x4, 0x8
 
     @staticmethod
     def _held_back(s):
-        """(x^, u_last) as if the last command had never been sent (the actuator kept the one
-        before): the C's held_back."""
+        """(deviation, u_last) as if the last command had never been sent (the actuator kept
+        the one before): the C's held_back."""
         d = s["u_held"] - s["u_last"]
-        return s["xhat"] + np.r_[s["g0"] * d, d], s["u_held"]
+        return s["dev"] + np.r_[s["g0"] * d, d], s["u_held"]
 
     def _command_lost(self, s):
-        s["xhat"], s["u_last"] = self._held_back(s)
+        s["dev"], s["u_last"] = self._held_back(s)
         return OK
+
+    # -- the reference plan (symbolic/shaping.py) -------------------------------
+    def _plan_advance(self, z, u, t):
+        """The plan's (x1, x2) after ``t`` with ``u`` held: RK4 as the C runs it."""
+        if t <= 0.0:
+            return z
+        plan = self.card["plan"]
+        n = max(1, int(t * (plan["substeps"] / self.T) + 0.999))
+        h = t / n
+        x1, x2 = float(z[0]), float(z[1])
+        f = self._plan_f
+        for _ in range(n):
+            k1 = f(x1, x2, u)
+            v2 = x2 + 0.5 * h * k1
+            k2 = f(x1 + 0.5 * h * x2, v2, u)
+            v3 = x2 + 0.5 * h * k2
+            k3 = f(x1 + 0.5 * h * v2, v3, u)
+            v4 = x2 + h * k3
+            k4 = f(x1 + h * v3, v4, u)
+            x1 += h / 6.0 * (x2 + 2.0 * (v2 + v3) + v4)
+            x2 += h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+        return np.array([x1, x2])
+
+    @property
+    def _plan_f(self):
+        code = compile(self.card["plan"]["f"], "<plan f>", "eval")
+
+        def f(x1, x2, u):
+            try:
+                return float(eval(code, {"numpy": np, "x1": x1, "x2": x2, "u": u}))  # noqa: S307
+            except (OverflowError, ZeroDivisionError):    # the C gets Inf or NaN there
+                return float("nan")
+        return f
+
+    def _plan_gain(self, m, h, poles):
+        """The plan's virtual gain for the hold ``h`` (Ackermann on Phi(h), Gamma(h))."""
+        Phi, Gam = self._block(m, h)
+        return acker(Phi, Gam, np.exp(-np.asarray(poles) * h))
 
     def _step(self, s, info, y, r, tau, flags=0):
         measured = not flags & self.NO_MEASUREMENT
         told = not flags & self.NO_ACK
-        allowed = self.NO_MEASUREMENT | self.COMMAND_LOST | (self.NO_ACK if info.current else 0)
+        shaped = not flags & self.UNSHAPED
+        allowed = (self.NO_MEASUREMENT | self.COMMAND_LOST | self.UNSHAPED
+                   | (self.NO_ACK if info.current else 0))
         if flags & ~allowed:
             return E_FLAGS, 0.0
         if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
@@ -169,10 +211,18 @@ class ReferenceLibrary(_Backend):
         a = min(max(r, lo), hi)
         status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
         if flags & self.COMMAND_LOST:      # as command_lost: the actuator kept the one before
-            xh, ul = self._held_back(s)
+            dv, ul = self._held_back(s)
         else:
-            xh, ul = s["xhat"].copy(), s["u_last"]
+            dv, ul = s["dev"].copy(), s["u_last"]
+        # the plan at kT, advanced with the delay its last command landed with
+        z, zu, zh = s["plan"].copy(), s["plan_u"], s["plan_held"]
+        tl = (tau if told else info.tau_guess) if info.current else s["plan_tau"]
+        resting = (a == s["alpha"] and z[0] == s["x1ss"] and z[1] == 0.0 and zu == s["uss"]
+                   and zh == s["uss"])
+        if shaped and not resting:
+            z = self._plan_advance(self._plan_advance(z, zh, tl), zu, self.T - tl)
         m = self.lin(a)
+        sup_range = (self.supervision["y_min"], self.supervision["y_max"])
         if info.current:
             Phi, Gam = self._block(m, self.T)
             D0 = D1 = np.zeros(2)
@@ -183,20 +233,28 @@ class ReferenceLibrary(_Backend):
         L[list(info.slots[0])] = K
         Hs[list(info.slots[1])] = H
         L1, L2, Ld, La = L
-        if a != s["alpha"]:          # bumpless: the reference acts through w only
+        if shaped and not resting:   # a plan out of the sensor's range is dropped (as the C)
+            y_plan = a + m["c1"] * (z[0] - m["x1ss"])
+            if not (np.isfinite(z[1]) and sup_range[0] <= y_plan <= sup_range[1]):
+                z, shaped = s["plan"].copy(), False
+        if info.current:       # complete x(k) with the delay u(k-1) saw
+            g0p = self._delay(m, tl)[0]
+            dv[:2] += g0p * ((ul - zu) - (s["u_held"] - zh))
+            dv[2] = ul - zu
+        if not shaped:         # the plan is the equilibrium of alpha: dev absorbs its move
+            dv += np.r_[z[0] - m["x1ss"], z[1], zu - m["uss"]]
+            z, zu = np.array([m["x1ss"], 0.0]), m["uss"]
+        if not shaped and a != s["alpha"]:   # bumpless: the reference acts through w only
             w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
-        elif La != s["la"] and s["la"] != 0.0:   # a new cell's La: x_a = -w / La carries over
-            w = s["w"] * (La / s["la"])
+        elif "tau" in info.knows and a == s["alpha"] and La != s["la"] and s["la"] != 0.0:
+            w = s["w"] * (La / s["la"])      # a new cell's La: x_a = -w / La carries over
         else:
             w = s["w"]
-        if info.current:       # complete x(k) with the delay u(k-1) saw
-            g0p = self._delay(m, tau if told else info.tau_guess)[0]
-            xh[:2] += g0p * (ul - s["u_held"])
-            xh[2] = ul
+        yp = a + m["c1"] * (z[0] - m["x1ss"])
         sup = self.supervision
         e, rejects, envelope = 0.0, s["rejects"], sup["decay"] * s["envelope"]
         if measured:           # the sensor's range, the widening gate, REACQUIRE: a real jump
-            e = y - a - m["c1"] * (xh[0] - m["x1ss"])
+            e = y - yp - m["c1"] * dv[0]
             if not sup["y_min"] <= y <= sup["y_max"]:
                 measured = False
             elif (abs(e) > sup["gate"] and abs(e) > sup["widen"] * envelope
@@ -209,35 +267,46 @@ class ReferenceLibrary(_Backend):
         elif rejects < sup["reacquire"]:   # a missing sample: the prediction drifts as well
             rejects += 1.0
         if info.current:       # correct with y(k)
-            xh[:2] += Hs[:2] * e
-        dx1, dx2, dup = xh[0] - m["x1ss"], xh[1], xh[2] - m["uss"]
-        u_raw = m["uss"] - L1 * dx1 - L2 * dx2 - Ld * dup + w
+            dv[:2] += Hs[:2] * e
+        # the plan's command, for the instant it lands
+        tl = {"no_delay": 0.0, "buffered": self.T}.get(
+            info.split, info.tau_guess if info.current else tau)
         ulo, uhi = self.u_range
+        u_p = m["uss"]
+        if shaped and not resting:
+            zl = self._plan_advance(z, zu, tl)
+            hold = self.T - tl + info.hold_mid if "tau" in info.knows else self.T
+            F = self._plan_gain(m, hold, info.shaping)
+            u_p = m["uss"] - F[0] * (zl[0] - m["x1ss"]) - F[1] * zl[1]
+            u_p = min(max(u_p, ulo), uhi) if np.isfinite(u_p) else m["uss"]
+        u_raw = u_p - L1 * dv[0] - L2 * dv[1] - Ld * dv[2] + w
         u = min(max(u_raw, ulo), uhi)
         if u != u_raw:
             status |= CLAMPED
-        inc = -La * (y - a) if measured else 0.0
+        inc = -La * (y - yp) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
         w = min(max(w + inc, -sup["w_max"]), sup["w_max"])
-        du = u - m["uss"]
         if info.current:       # the prediction as far as it is known before tau_k is
-            x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + Gam[0] * dup
-            x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + Gam[1] * dup
-            upn = u
+            dn = np.r_[Phi @ dv[:2] + Gam * dv[2], u - u_p]
         else:
-            x1n = m["x1ss"] + Phi[0, 0] * dx1 + Phi[0, 1] * dx2 + D1[0] * dup + D0[0] * du + Hs[0] * e
-            x2n = Phi[1, 0] * dx1 + Phi[1, 1] * dx2 + D1[1] * dup + D0[1] * du + Hs[1] * e
-            upn = u + Hs[2] * e
-        s.update(xhat=np.array([x1n, x2n, upn]), w=w, la=La, alpha=a, x1ss=m["x1ss"],
-                 uss=m["uss"], g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
-                 envelope=envelope)
+            dn = np.r_[Phi @ dv[:2] + D1 * dv[2] + D0 * (u - u_p) + Hs[:2] * e,
+                       u - u_p + Hs[2] * e]
+        snap = self.card["plan"]["snap"]
+        g = m["c1"] * self._block(m, self.T)[1][0]     # a command's effect over a sample
+        if (abs(yp - a) <= snap and abs(m["c1"] * self.T * z[1]) <= snap
+                and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap):
+            z, u_p = np.array([m["x1ss"], 0.0]), m["uss"]
+            zu = u_p
+        s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
+                 g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
+                 envelope=envelope, plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl)
         return status, u
 
     def _state_values(self, s):
-        return np.r_[s["xhat"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
-                     s["u_held"], s["la"], s["rejects"],
-                     s["envelope"]]
+        return np.r_[s["dev"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
+                     s["u_held"], s["la"], s["rejects"], s["envelope"], s["plan"],
+                     s["plan_u"], s["plan_held"], s["plan_tau"]]
 
     def _state_bytes(self, s):
         return self._state_values(s).tobytes()

@@ -24,6 +24,9 @@ def register(sub, add_design_args, make_model, out_dir):
                                      "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
     p.add_argument("--seed", type=int, default=1, help="seed of random delays and faults (default 1)")
     p.add_argument("--out", default="build/simulate", help="output folder")
+    p.add_argument("--unshaped", action="store_true",
+                   help="r acts as a step (the thesis's controllers, NCSGS_UNSHAPED); default: "
+                        "every change of r is planned")
     faults = p.add_argument_group("faults and plant errors (as in ncsgs robustness)")
     faults.add_argument("--loss", type=float, default=0.0, help="command loss probability")
     faults.add_argument("--sensor-loss", type=float, default=0.0, help="sample loss probability")
@@ -68,7 +71,7 @@ def register(sub, add_design_args, make_model, out_dir):
         plant = NonlinearPlant(model.plant, T, param_scale=_scales(args.scale, model.plant))
         t0 = time.perf_counter()
         res = simulate(model, design, ref, ref.duration, net, library=_library(args, model),
-                       plant=plant, faults=faults)
+                       plant=plant, faults=faults, shaped=not args.unshaped)
         wall = time.perf_counter() - t0
         out = out_dir(args.out)
         stem = f"{args.scenario}_{design.name}"

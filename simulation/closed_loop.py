@@ -84,7 +84,7 @@ class LinearisationCache:
 
 def simulate(model: Model, design, reference, duration: float, network: Network = None,
              library=None, plant: NonlinearPlant = None, x0=None, progress=None,
-             faults=None) -> Result:
+             faults=None, shaped: bool = True) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
 
     Parameters
@@ -108,6 +108,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         Initial plant state (default: the equilibrium of r(0)).
     faults : simulation.faults.Faults, optional
         Losses, late commands, lost samples, noise, tau errors, glitches (discrete designs).
+    shaped : bool
+        The controllers plan every change of r (default); False: r acts as a step
+        (the thesis's controllers, NCSGS_UNSHAPED).
 
     Returns
     -------
@@ -155,7 +158,7 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     u = np.empty(n)
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
-    ctrl = library.controller(design, plant.output(x), r[0])
+    ctrl = library.controller(design, plant.output(x), r[0], shaped=shaped)
     told_now = "tau" in design.knows          # told the delay of this command (a schedule)
     told_after = "tau_prev" in design.knows   # told the previous one's (an acknowledgement)
     applied = lin(a0)[5]          # the command the actuator holds

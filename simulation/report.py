@@ -21,12 +21,8 @@ from ncsgs.progress import progress_bar
 from .closed_loop import Variants, simulate
 from .figures import plot
 from .network import NoDelay
+from . import tracking
 from .scenarios import chapter6_cases, ramp, staircase, summary, top_step
-
-THESIS_TABLE_6_1 = [
-    ("Fuzzy gain scheduling controller [25]", "no", "0 %", "0.09 s"),
-    ("Output feedback gain scheduling controller (thesis)", "yes", "0 %", "0.11 s"),
-]
 
 
 def _fmt(v, unit="", digits=3):
@@ -62,6 +58,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     thesis_cases = [c for c in cases if c.design is TV] if thesis_model is not model else []
     total += sum(int(round(c.reference.duration / T)) for c in thesis_cases)
     total += 3 * int(round(staircase().duration / T))
+    total += tracking.samples(model)
     bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
     results = {}
@@ -75,6 +72,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     ref_ramp = run_case(model, Case("d", "", DIGITAL, ramp(), NoDelay(), ""), lib, bar)
     tops = [run_case(model, Case("t", "", d, top_step(), NoDelay(), ""), lib, bar)
             for d in (CONTINUOUS, DIGITAL)]
+    tracked = tracking.runs(model, lib, seed, bar)
     bar.close()
     elapsed = time.perf_counter() - t0
 
@@ -97,6 +95,12 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
          labels=["digital, no delay", "NDC", "time-varying"])
     plot(tops, "Beyond the thesis — the top step 0.9 -> 1.0: the coil stop is at y = c1 L = 1.0048",
          out / "top_step.png", units, labels=[res.design for res in tops])
+    from .plant import NonlinearPlant
+    plant = NonlinearPlant(model.plant, T)
+    stop = plant.output([plant.stops[1], 0.0]) if plant.stops else None
+    tracking.step_figure(tracked, out / "tracking_step.png", units)
+    tracking.step_figure(tracked, out / "tracking_top.png", units, which="top-step", step_index=0,
+                         stops=stop)
     for key, res in thesis.items():
         png = f"{key}_thesis_vs_certified.png"
         plot([res, results[key]], f"{key}: the thesis's time-varying design (pole placement per "
@@ -140,38 +144,27 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
                      f"{_fmt(s['settling'], ' s')} | {_fmt(s['ss_error'], '', 2)} | "
                      f"{_fmt(s['max_error'], '', 3)} | {_fmt(s['iae'], '', 3)} | "
                      f"{_contact(s)} |")
-    lines += ["", "## Side by side with Table 6.1 of the thesis", "",
-              "| controller | time delay | overshoot | settling time |", "|---|---|---|---|"]
-    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in THESIS_TABLE_6_1]
-    compared = [("ncsgs NDC (random delay ≤ T, buffered)", results["fig6_12_ndc"]),
-                ("ncsgs time-varying, certified (known random delay ≤ 0.9 T)",
-                 results["fig6_12_tv"])]
-    if "fig6_12_tv" in thesis:
-        compared.append(("ncsgs time-varying, the thesis's pole placement (same delays)",
-                         thesis["fig6_12_tv"]))
-    compared.append(("ncsgs robust (random delay ≤ T/2 unknown when sent, acknowledged)",
-                     results["robust_steps"]))
-    for name, res in compared:
-        s = summary(res)
-        lines.append(f"| {name} | yes | {_fmt(s['overshoot'], ' %')} | {_fmt(s['settling'], ' s')} |")
-    lines.append(f"| ncsgs digital, no delay | no | {_fmt(s_ref['overshoot'], ' %')} | "
-                 f"{_fmt(s_ref['settling'], ' s')} |")
-    sc = summary(results["fig6_2"])
-    lines.append(f"| ncsgs continuous | no | {_fmt(sc['overshoot'], ' %')} | {_fmt(sc['settling'], ' s')} |")
+    lines += ["", "## Tracking: Table 6.1 side by side, before and after the reference plan", "",
+              "Every step function plans each change of r on the plant's own nonlinear model "
+              "(docs/tracking.md); `r as a step` is the same C called with NCSGS_UNSHAPED, the "
+              "thesis's controllers. Staircase 0.1 → 0.9 in steps of 0.1 (worst step), the "
+              "top step 0.9 → 1.0 (the coil stop is at y = 1.0048), one step 0.1 → 0.9, and the "
+              "ramp of slope 0.1 (largest |r − y| after its first second). Random delays: seed "
+              f"{seed}.", ""]
+    lines += tracking.table(tracked, _fmt)
+    lines += ["", "![One step of 0.1 zoomed](tracking_step.png)", "",
+              "![The top step and the coil stop](tracking_top.png)", ""]
     from .stability import section
     stab_lines, stab_figs = section(model, lib, out)
     figs += [("—", title, png) for title, png in stab_figs]
-    lines += ["", "The design asks for 5 % overshoot (ζ = 0.690) and 0.1 s: on small steps every "
-              "design reaches it (4.9 %, 0.12 s, `tests/test_runtime.py`). On steps of 0.1 the "
-              "nonlinearity adds overshoot that grows towards the coil (the unstable pole grows "
-              "from 53 rad/s at α = 0.2 to 86 rad/s at α = 0.9), more with the delay compensation; "
-              "the thesis's 0 % is not reproduced by the method it describes. The certified "
-              "time-varying design decays a little slower (0.73–0.84 per sample against the pole "
-              "placement's 0.67, next section) and does not overshoot on these steps; its "
-              "integral action is weaker, so the ramp lags more. The robust design is told "
-              "only the previous command's delay (an acknowledgement) and is certified for "
-              "delays up to T/2; `latency.png` runs it with the NDC and the time-varying "
-              "design on one delay trace.", ""]
+    lines += ["With r as a step, the design's 5 % overshoot (ζ = 0.690) and 0.1 s hold on small "
+              "steps (4.9 %, 0.12 s, `tests/test_runtime.py`); on steps of 0.1 the nonlinearity "
+              "adds overshoot that grows towards the coil (the unstable pole grows from 53 rad/s "
+              "at α = 0.2 to 86 rad/s at α = 0.9), more with the delay compensation, and the top "
+              "step touches the coil: the thesis's 0 % is not reproduced by the method it "
+              "describes. The plan removes it: the feedback then corrects only what the model "
+              "does not know. The chapter-6 figures above run the shipped (planned) controllers.",
+              ""]
     lines += stab_lines + ["## Figures", ""]
     for fig, title, png in figs:
         lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]

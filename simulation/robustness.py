@@ -35,6 +35,7 @@ class Contender:
     design: Design
     network: Callable            # (T, seed) -> network
     synthesis: str | None = None  # a DesignSpec.synthesis; None: the model's own
+    shaped: bool = True           # False: r as a step (NCSGS_UNSHAPED), the thesis's controllers
 
 
 CONTROLLERS = (
@@ -43,7 +44,7 @@ CONTROLLERS = (
     Contender("time-varying, certified (known delay <= 0.9T)", TV,
               lambda T, s: RandomDelay(0.0, 0.9 * T, s), "switched"),
     Contender("time-varying, thesis (known delay <= 0.9T)", TV,
-              lambda T, s: RandomDelay(0.0, 0.9 * T, s), "poles"),
+              lambda T, s: RandomDelay(0.0, 0.9 * T, s), "poles", shaped=False),
     Contender("robust (unknown delay <= T/2, acknowledged)", ROBUST,
               lambda T, s: RandomDelay(0.0, 0.5 * T, s)),
 )
@@ -102,7 +103,8 @@ def sweeps(T):
     ]
 
 
-def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=None):
+def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=None,
+              shaped=True):
     """Largest tolerated level (in grid order, stopping at the first failure); None if none.
 
     For signed levels (plant errors) the grid is split at 0 and both sides are
@@ -116,7 +118,7 @@ def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=N
             kw = sweep.make(level, s)
             plant = NonlinearPlant(model.plant, T, param_scale=kw.get("scale"))
             res = simulate(model, design, ref, ref.duration, network_of(T, s), library=lib,
-                           plant=plant, faults=kw.get("faults"))
+                           plant=plant, faults=kw.get("faults"), shaped=shaped)
             if progress:
                 progress(1)
             if not tolerated(res):
@@ -152,7 +154,8 @@ def study(model, lib, seeds=(1, 2, 3), progress=None):
             if sw.only and c.design not in sw.only:
                 row[c.name] = "n/a"
                 continue
-            row[c.name] = run_sweep(*loops(c.synthesis), sw, c.design, c.network, seeds, progress)
+            row[c.name] = run_sweep(*loops(c.synthesis), sw, c.design, c.network, seeds, progress,
+                                    c.shaped)
         out[sw.name] = (sw.unit, sw.levels, row)
     return out
 
@@ -228,7 +231,7 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
             m, library = loops(c.synthesis)
             for s in seeds:
                 res = simulate(m, design, ref, ref.duration, network_for(design, make(s)),
-                               library=library)
+                               library=library, shaped=c.shaped)
                 if progress:
                     progress(1)
                 ok = ok and tolerated(res)

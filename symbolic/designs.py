@@ -140,6 +140,9 @@ class Design:
     estimator : Estimator
         Prediction observer (the thesis) or current estimator (the robust design: its
         observer is told the delay of the previous command, acknowledged by the actuator).
+    shaping : (float, float)
+        Poles -s (rad/s) of the reference plan's virtual feedback (``symbolic.shaping``):
+        how fast a change of r is planned.  Chosen by measurement (docs/tracking.md).
     """
 
     name: str
@@ -152,6 +155,7 @@ class Design:
     equations: dict = field(default_factory=dict)
     observer_delay_pole_at_zero: bool = False
     estimator: Estimator = Estimator.PREDICTION
+    shaping: tuple = (70.0, 70.0)
 
     # -- what the layers ask ----------------------------------------------
     @property
@@ -356,7 +360,7 @@ NDC = Design(
 TV = Design(
     "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
     delays=(0.0, 0.9), syntheses=(SWITCHED, POLES),
-    observer_delay_pole_at_zero=True,
+    observer_delay_pole_at_zero=True, shaping=(45.0, 150.0),
     law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
         "on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched synthesis L is constant on "
         "each cell of tau, from tables over alpha",
@@ -367,7 +371,7 @@ TV = Design(
 ROBUST = Design(
     "robust", "Robust design for random-access networks: tau_k unknown, tau_{k-1} acknowledged",
     Split.SCHEDULED, knows=("tau_prev",), delays=COMMON.delays, syntheses=(COMMON,),
-    estimator=Estimator.CURRENT,
+    estimator=Estimator.CURRENT, shaping=(35.0, 150.0),
     law="u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in [0, T/2] (tables "
         "over alpha, certified for every delay sequence); x^ = x(k) from y(k), the prediction "
         "completed with the delay tau_prev of u(k-1), acknowledged by the actuator",

@@ -176,3 +176,12 @@ def test_codegen_python_holds_no_hand_written_c():
                if re.search(r";\s*(\\n)?[\"']?\)?,?\s*$", ln) and not ln.lstrip().startswith("#")]
     assert len(c_lines) <= 40, c_lines
     assert (root / "templates" / "source.c.j2").exists()
+
+
+def test_printer_keeps_powers_together():
+    """a/x**2 is a/(x*x), not a/x*x (a power is printed as one factor)."""
+    import sympy as sp
+    from ncsgs.codegen.cprinter import ccode
+    a, x = sp.symbols("a x")
+    text = ccode(a / (x - 2) ** 2).replace("NCSGS_LIT", "")
+    assert eval(text, {"a": 3.0, "x": 5.0}) == pytest.approx(3.0 / 9.0)   # noqa: S307

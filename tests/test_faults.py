@@ -117,7 +117,7 @@ def test_step_functions_contract(lib, design):
     vals = [valid[a] for a in names]
     assert fn(None, *vals, ctypes.byref(u)) == E_NULL
     assert fn(c._state, *vals, None) == E_NULL
-    for bad in (0x8, 0x10, 0x2 if design != "robust" else 0x20):
+    for bad in (0x10, 0x20, 0x2 if design != "robust" else 0x40):
         assert fx(c._state, *vals, bad, ctypes.byref(u)) == E_FLAGS
     assert c.state_bytes() == before and u.value == -7777.0
     # the next valid call behaves exactly as if the bad calls never happened
@@ -171,7 +171,7 @@ def test_no_measurement_and_command_lost(lib):
     s1, b1 = c.state, c.state_bytes()
     d = s0["u_held"] - s0["u_last"]
     assert d != 0.0                                           # the correction is not trivial
-    np.testing.assert_allclose(s1["xhat"][:2], s0["xhat"][:2] + s0["g0"] * d, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(s1["dev"][:2], s0["dev"][:2] + s0["g0"] * d, rtol=1e-6, atol=1e-12)
     assert s1["u_last"] == s0["u_held"]
     c.command_lost()                                          # idempotent: nothing changes
     assert c.state_bytes() == b1
@@ -213,7 +213,7 @@ def test_all_commands_lost_holds_the_last_one(ce152_model):
 @pytest.mark.slow
 def test_notifying_lost_commands_helps(ce152_model):
     """command_lost: with 5 % lost commands, telling the controller never makes the IAE worse
-    and avoids the stop hits that happen without it (seed 3)."""
+    and keeps the overshoot small (measured worst 3.2 % told, 348 % not told: seed 1)."""
     ref = staircase()
     told, untold = [], []
     for seed in (1, 2, 3):
@@ -222,7 +222,8 @@ def test_notifying_lost_commands_helps(ce152_model):
                          faults=Faults(loss=0.05, notify=notify, seed=seed))
             acc.append(summary(r))
     assert all(a["iae"] <= b["iae"] for a, b in zip(told, untold))
-    assert not any(a["hit_stop"] for a in told) and any(b["hit_stop"] for b in untold)
+    assert not any(a["hit_stop"] for a in told)
+    assert max(a["overshoot"] for a in told) < 5.0 < 50.0 < max(b["overshoot"] for b in untold)
 
 
 @pytest.mark.slow
@@ -406,7 +407,7 @@ def test_integral_action_is_bounded(lib):
         for sign in (1.0, -1.0):
             final = []
             for r in (0.25, 0.75):          # one of the two moves pushes w outwards
-                c = lib.controller(design, 0.5, 0.5)
+                c = lib.controller(design, 0.5, 0.5, shaped=False)   # the bumpless moves of w
                 mid = c.state
                 view = np.frombuffer(c._state, dtype=lib._dtype)
                 for _ in range(50):

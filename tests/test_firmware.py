@@ -51,7 +51,7 @@ def test_embedded_cost(report):
     s = report["sizes"]
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
-    assert 0 < report["stack"]["float"]["step_tv_bytes"] < 512
+    assert 0 < report["stack"]["float"]["step_tv_bytes"] < 640     # 472 before the reference plan
     # 8 KiB of flash for the certified tv in a firmware that calls it (gain tables included)
     fp = report["footprint_one_design"]
     assert fp["float"]["tv"] <= 8192 and fp["float"]["tv"] < s["float -Os"]["text"]

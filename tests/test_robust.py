@@ -56,7 +56,7 @@ def test_c_and_numpy_controllers_agree_with_every_flag(lib, ref):
         y, r = 0.4 + 0.01 * rng.standard_normal(), (0.5 if k > 50 else 0.4)
         worst = max(worst, abs(c.step(y, r, **kw) - d.step(y, r, **kw)))
     assert worst < 1e-12
-    np.testing.assert_allclose(c.state["xhat"], d.state["xhat"], rtol=1e-12)
+    np.testing.assert_allclose(c.state["dev"], d.state["dev"], rtol=1e-12)
 
 
 def test_flags_mean_what_the_header_says(lib):

@@ -199,13 +199,14 @@ def test_same_steps_as_reference_backend(lib, ref):
         assert seen == {0, 4}, design
 
 
-def _linear_plant_run(lib, ref, design, r_seq, taus):
-    """The C controller on the linearisation at alpha = 0.5, ZOH with delay, exact discretisation."""
+def _linear_plant_run(lib, ref, design, r_seq, taus, shaped=False):
+    """The C controller on the linearisation at alpha = 0.5, ZOH with delay, exact discretisation
+    (by default with r as a step: the placed poles show)."""
     m = ref.lin(0.5)
     T = lib.T
     x = np.array([m["x1ss"], 0.0])
     u_prev = m["uss"]
-    ctrl = lib.controller(design, m["c1"] * x[0], 0.5)
+    ctrl = lib.controller(design, m["c1"] * x[0], 0.5, shaped=shaped)
     ys = []
     for k, (r, tau) in enumerate(zip(r_seq, taus)):
         y = m["c1"] * x[0]

@@ -11,7 +11,8 @@ from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NDCBuffer, NetworkError,
                                       NoDelay, RandomDelay, parse_network)
 from ncsgs.simulation.plant import NonlinearPlant
-from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary
+from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary, top_step
+from ncsgs.simulation.tracking import reference
 
 T = 0.01
 
@@ -74,17 +75,17 @@ def test_network_models():
     assert isinstance(parse_network("cyclic:0.001,0.002:0.0001", T), CyclicSchedule)
 
 
-#: Measured (seed 1, staircase 0.1 -> 0.9 in steps of 0.1), see report/index.md: digital no
-#: delay 12.7 % / 0.12 s, NDC 21.2 % / 0.19 s, the certified time-varying 1.6 % / 0.14 s (the
-#: thesis's pole-placement one: 15.8 % / 0.20 s).
+#: Measured with r as a step (the thesis's controllers, NCSGS_UNSHAPED; seed 1, staircase
+#: 0.1 -> 0.9 in steps of 0.1), see report/index.md: digital no delay 12.7 % / 0.12 s, NDC
+#: 21.2 % / 0.19 s, the certified time-varying 1.6 % / 0.14 s (the thesis's pole-placement
+#: one: 15.8 % / 0.20 s).
 @pytest.mark.parametrize("design,net,os_range,max_ts", [
     ("digital", NoDelay(), (5.0, 14.0), 0.13),
     ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), (5.0, 23.0), 0.21),
     ("tv", RandomDelay(0.0, 0.9 * T, 1), (0.0, 2.0), 0.15),
-    ("continuous", NoDelay(), (0.1, 5.5), 0.12),
 ])
-def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, os_range, max_ts):
-    res = run(ce152_model, lib, design, staircase(), net)
+def test_staircase_unshaped_as_the_thesis(ce152_model, lib, design, net, os_range, max_ts):
+    res = run(ce152_model, lib, design, staircase(), net, shaped=False)
     steps = step_metrics(res)
     assert len(steps) == 8
     for s in steps:
@@ -92,6 +93,73 @@ def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, os_range
         assert s["settling"] <= max_ts, s
         assert s["ss_error"] < 1e-6, s
     assert not summary(res)["hit_stop"]
+
+
+#: The shipped controllers plan every change of r (symbolic/shaping.py).  Measured (seed 1):
+#: digital 0.002 % / 0.09 s, NDC 0.004 % / 0.10 s, tv 0.01 % / 0.11 s, robust 0 % / 0.14 s
+#: (it does not know tau_k when it sends); the continuous controller has no plan (analog).
+@pytest.mark.parametrize("design,net,max_os,max_ts", [
+    ("digital", NoDelay(), 0.05, 0.10),
+    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), 0.05, 0.11),
+    ("tv", RandomDelay(0.0, 0.9 * T, 1), 0.05, 0.11),
+    ("robust", RandomDelay(0.0, 0.5 * T, 1), 0.05, 0.15),
+    ("continuous", NoDelay(), 5.5, 0.12),
+])
+def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, max_os, max_ts):
+    res = run(ce152_model, lib, design, staircase(), net)
+    steps = step_metrics(res)
+    assert len(steps) == 8
+    for s in steps:
+        assert s["overshoot"] <= max_os and s["settling"] <= max_ts, s
+        assert s["ss_error"] < 1e-6, s
+    assert not summary(res)["hit_stop"]
+
+
+#: The targets of the tracking issue beyond the staircase, with the plan: the top step
+#: 0.9 -> 1.0 without touching the coil (measured peaks 1.00000, 1.00000, 1.00001, 1.00001),
+#: one step 0.1 -> 0.9 without a stop (1.4 %, 1.4 %, 2.2 %, 1.5 %), the ramp of slope 0.1
+#: within 0.005 after its first second (0.0035, 0.0045, 0.0042, 0.0043).
+@pytest.mark.parametrize("design,net", [
+    ("digital", NoDelay()), ("ndc", NDCBuffer(RandomDelay(0.0, T, 1))),
+    ("tv", RandomDelay(0.0, 0.9 * T, 1)), ("robust", RandomDelay(0.0, 0.5 * T, 1))])
+def test_top_step_large_step_and_ramp(ce152_model, lib, design, net):
+    top = summary(run(ce152_model, lib, design, top_step(), net))
+    assert not top["hit_stop"] and top["overshoot"] <= 1.0 and top["settling"] <= 0.11, top
+    big = summary(run(ce152_model, lib, design, reference("large-step"), net))
+    assert not big["hit_stop"] and not big["diverged"] and big["overshoot"] < 3.0, big
+    rmp = summary(run(ce152_model, lib, design, ramp(), net))
+    # robust: its plan is the slowest (it does not know tau_k when it sends): 0.0051
+    assert rmp["max_error"] < (0.0055 if design == "robust" else 0.005), rmp
+
+
+def test_plant_equal_to_the_model_follows_the_plan(ce152_model, lib):
+    """Sampled-exact: with no delay the plant is on the plan at every sample (the plan's RK4
+    against the simulator's 40-step RK4); the feedback has almost nothing to do."""
+    c = lib.controller("digital", 0.4, 0.4)
+    plant = NonlinearPlant(ce152_model.plant, T)
+    x = np.array([float(ce152_model.equilibrium(0.4)[0]), 0.0])
+    worst = 0.0
+    for k in range(60):
+        u = c.step(plant.output(x), 0.5)
+        s = c.state                       # the plan at this sample, kT
+        worst = max(worst, abs(x[0] - s["plan"][0]) / x[0])
+        x = plant.advance(x, u, T)
+    assert worst < 1e-5                   # measured 3.4e-6 (4 RK4 steps a sample against 40)
+    assert s["plan"][0] == pytest.approx(float(ce152_model.equilibrium(0.5)[0]), abs=1e-15)
+    assert s["plan"][1] == 0.0 and s["plan_u"] == s["uss"]          # at rest, snapped
+
+
+@pytest.mark.parametrize("design", ["digital", "ndc", "tv", "robust"])
+def test_plan_does_not_touch_the_loop_at_a_constant_reference(lib, design):
+    """With r constant the plan rests: the shaped and the unshaped step are the same
+    function of the measurements, to the last bit (the loop the certificate is about)."""
+    rng = np.random.default_rng(3)
+    a = lib.controller(design, 0.42, 0.5)
+    b = lib.controller(design, 0.42, 0.5, shaped=False)
+    for _ in range(40):
+        y, tau = 0.5 + 0.003 * rng.standard_normal(), float(rng.uniform(0, 0.5 * T))
+        assert a.step(y, 0.5, tau, tau_prev=tau) == b.step(y, 0.5, tau, tau_prev=tau)
+    assert a.state_bytes() == b.state_bytes()
 
 
 #: The schedules that break the thesis's tv (``ncsgs certify`` finds alternating 0 / 0.9T).
@@ -156,10 +224,26 @@ def test_cli_simulate_and_report(tmp_path):
     assert "Table 6.1" in index and "0.11 s" in index and "0.09 s" in index
     pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
     # 12 chapter-6 cases (the robust design's two among them), 6.14, 6.15, the top step, the
-    # thesis vs certified tv twice, the certified region, the counterexample, latency
-    assert len(pngs) == 20 and {"certified_region.png", "counterexample_tv.png", "latency.png",
-                                "robust_steps.png", "fig6_12_tv_thesis_vs_certified.png"} <= pngs
+    # thesis vs certified tv twice, the certified region, the counterexample, latency, the two
+    # tracking figures (one step zoomed, the top step with the coil)
+    assert len(pngs) == 22 and {"certified_region.png", "counterexample_tv.png", "latency.png",
+                                "robust_steps.png", "fig6_12_tv_thesis_vs_certified.png",
+                                "tracking_step.png", "tracking_top.png"} <= pngs
+    assert "planned (shipped)" in index and "r as a step (as in the thesis)" in index
     assert "Switching stability" in index and "known failure" in index
     r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "tau_max must be in" in r.stderr
+
+
+def test_cli_simulate_unshaped_is_the_thesis():
+    """--unshaped: r as a step (12.7 % on the staircase); by default every change is planned."""
+    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
+    out = {}
+    for flag in ([], ["--unshaped"]):
+        r = subprocess.run([ncsgs, "simulate", "steps", "--controller", "digital", *flag,
+                            "--out", "build/test-simulate"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("overshoot"))
+        out[bool(flag)] = float(line.split()[1])
+    assert out[True] == pytest.approx(12.66, abs=0.01) and out[False] < 0.05

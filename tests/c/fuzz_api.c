@@ -46,7 +46,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         const uint8_t op = data[off] % 13;
         const ncsgs_real a = real_at(data + off + 1), b = real_at(data + off + 9),
                          t = real_at(data + off + 17);
-        const unsigned flags = (unsigned)(data[off] >> 4) & 0x3u;
+        const unsigned flags = (unsigned)(data[off] >> 4) & 0xFu;
         const int fin = isfinite(a) && (op != 1 && op != 5 ? 1 : isfinite(t));
         const int step = op >= 6 && op != 9 && op != 10;
         memcpy(out, sentinel, sizeof out);
@@ -91,7 +91,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         } else if (op == 10 && st < 0) {
             require(memcmp(&before, &c, sizeof c) == 0);
         }
-        require(all_finite(c.xhat, 3) && isfinite(c.w) && isfinite(c.alpha));
+        require(all_finite(c.dev, 3) && all_finite(c.plan, 2) && isfinite(c.plan_u) && isfinite(c.w) && isfinite(c.alpha));
         require(fabs(c.w) <= NCSGS_CE152_W_MAX);
         require(c.rejects >= 0 && c.rejects <= NCSGS_CE152_REACQUIRE);
         require(c.alpha >= NCSGS_CE152_ALPHA_MIN && c.alpha <= NCSGS_CE152_ALPHA_MAX);

@@ -54,7 +54,7 @@ int main(int argc, char **argv)
         } else {
             y = yy;
         }
-        if (!isfinite(c.w) || !isfinite(c.xhat[0])) ++bad;
+        if (!isfinite(c.w) || !isfinite(c.dev[0])) ++bad;
         if (k % 97 == 0) {   /* design functions with random (also invalid) arguments */
             (void)ncsgs_ce152_gains_tv(pick(0.0, 1.0), tau, L, H);
             (void)ncsgs_ce152_zoh(pick(0.0, 1.0), P, G);
