@@ -317,7 +317,7 @@ def model_card(model: Model, ctx: dict) -> str:
             "table": getattr(k, "data", None) or None,
             "estimator": k.design.estimator.value,
             "tau_guess": (0.5 * sum(k.design.delays) * spec.T if k.design.current else 0.0),
-            "shaping": [float(v) for v in k.design.shaping],
+            "shaping": [float(v) for v in k.design.shaping_poles(spec)],
             "hold_mid": shaping.hold_mid(k.design, spec.T) if k.design.needs_tau else 0.0,
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}

@@ -66,7 +66,7 @@ class DesignInfo:
     table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
     estimator: str = "prediction"    # or "current" (told tau_prev, acknowledged)
     tau_guess: float = 0.0           # current estimator: the delay assumed without an acknowledgement
-    shaping: tuple = (70.0, 70.0)    # the reference plan's poles -s [rad/s]
+    shaping: tuple = ()              # the reference plan's poles -s [rad/s]
     hold_mid: float = 0.0            # told-tau designs: the delay expected for the next command
 
     @classmethod
@@ -79,7 +79,7 @@ class DesignInfo:
         return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
                    d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles,
                    d.get("synthesis", "poles"), table, d.get("estimator", "prediction"),
-                   d.get("tau_guess", 0.0), tuple(d.get("shaping", (70.0, 70.0))),
+                   d.get("tau_guess", 0.0), tuple(d.get("shaping", ())),
                    d.get("hold_mid", 0.0))
 
     @property

@@ -148,13 +148,13 @@ class ReferenceLibrary(_Backend):
 
     @staticmethod
     def _held_back(s):
-        """(deviation, u_last) as if the last command had never been sent (the actuator kept
-        the one before): the C's held_back."""
-        d = s["u_held"] - s["u_last"]
-        return s["dev"] + np.r_[s["g0"] * d, d], s["u_held"]
+        """(deviation, u_last, plan_u) as if the last command had never been sent (the
+        actuator kept the one before; the plan's did not land either): the C's held_back."""
+        d = (s["u_held"] - s["u_last"]) - (s["plan_held"] - s["plan_u"])
+        return s["dev"] + np.r_[s["g0"] * d, d], s["u_held"], s["plan_held"]
 
     def _command_lost(self, s):
-        s["dev"], s["u_last"] = self._held_back(s)
+        s["dev"], s["u_last"], s["plan_u"] = self._held_back(s)
         return OK
 
     # -- the reference plan (symbolic/shaping.py) -------------------------------
@@ -211,11 +211,11 @@ class ReferenceLibrary(_Backend):
         a = min(max(r, lo), hi)
         status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
         if flags & self.COMMAND_LOST:      # as command_lost: the actuator kept the one before
-            dv, ul = self._held_back(s)
+            dv, ul, zu = self._held_back(s)
         else:
-            dv, ul = s["dev"].copy(), s["u_last"]
+            dv, ul, zu = s["dev"].copy(), s["u_last"], s["plan_u"]
         # the plan at kT, advanced with the delay its last command landed with
-        z, zu, zh = s["plan"].copy(), s["plan_u"], s["plan_held"]
+        z, zh = s["plan"].copy(), s["plan_held"]
         tl = (tau if told else info.tau_guess) if info.current else s["plan_tau"]
         resting = (a == s["alpha"] and z[0] == s["x1ss"] and z[1] == 0.0 and zu == s["uss"]
                    and zh == s["uss"])

@@ -141,8 +141,10 @@ class Design:
         Prediction observer (the thesis) or current estimator (the robust design: its
         observer is told the delay of the previous command, acknowledged by the actuator).
     shaping : (float, float)
-        Poles -s (rad/s) of the reference plan's virtual feedback (``symbolic.shaping``):
-        how fast a change of r is planned.  Chosen by measurement (docs/tracking.md).
+        The reference plan's virtual-feedback poles as multiples beta of zeta omega_n (the
+        real part of the dominant pair; s = -beta zeta omega_n, as ``real_pole``): how fast
+        a change of r is planned (``symbolic.shaping``).  Chosen by measurement
+        (docs/tracking.md).
     """
 
     name: str
@@ -155,7 +157,7 @@ class Design:
     equations: dict = field(default_factory=dict)
     observer_delay_pole_at_zero: bool = False
     estimator: Estimator = Estimator.PREDICTION
-    shaping: tuple = (70.0, 70.0)
+    shaping: tuple = (1.75, 1.75)
 
     # -- what the layers ask ----------------------------------------------
     @property
@@ -236,6 +238,10 @@ class Design:
             return s if self.continuous else spec.to_z(s)
         delay = -np.inf if self.observer_delay_pole_at_zero else spec.real_pole(spec.beta4)
         return spec.to_z([*(spec.beta3 * spec.pair), delay])
+
+    def shaping_poles(self, spec) -> tuple:
+        """The reference plan's poles -s [rad/s]: beta zeta omega_n for each beta of ``shaping``."""
+        return tuple(-spec.real_pole(b) for b in self.shaping)
 
     def coefficient_map(self, spec) -> dict:
         """{d_i, p_i: coefficient} of the desired polynomials (monic, highest power first)."""
@@ -360,7 +366,7 @@ NDC = Design(
 TV = Design(
     "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
     delays=(0.0, 0.9), syntheses=(SWITCHED, POLES),
-    observer_delay_pole_at_zero=True, shaping=(45.0, 150.0),
+    observer_delay_pole_at_zero=True, shaping=(1.125, 3.75),
     law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
         "on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched synthesis L is constant on "
         "each cell of tau, from tables over alpha",
@@ -371,7 +377,7 @@ TV = Design(
 ROBUST = Design(
     "robust", "Robust design for random-access networks: tau_k unknown, tau_{k-1} acknowledged",
     Split.SCHEDULED, knows=("tau_prev",), delays=COMMON.delays, syntheses=(COMMON,),
-    estimator=Estimator.CURRENT, shaping=(35.0, 150.0),
+    estimator=Estimator.CURRENT, shaping=(0.875, 3.75),
     law="u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in [0, T/2] (tables "
         "over alpha, certified for every delay sequence); x^ = x(k) from y(k), the prediction "
         "completed with the delay tau_prev of u(k-1), acknowledged by the actuator",

@@ -231,7 +231,8 @@ def test_notifying_lost_commands_helps(ce152_model):
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.1, 0.2),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 1, 2),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 4, 6),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 6, 8),
+    ("digital", lambda s: NoDelay(), "command loss, i.i.d. (probability)", 0.3, 0.5),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.0005, 0.001),
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
     ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
