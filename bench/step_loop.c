@@ -1,9 +1,12 @@
 /* Tight loop over one per-sample controller of the generated C, for timing and callgrind.
- *   step_loop DESIGN N      DESIGN in digital|ndc|tv|robust|none; prints ns/step (CLOCK_MONOTONIC).
+ *   step_loop DESIGN N [PERIOD]   DESIGN in digital|ndc|tv|robust|none; prints ns/step
+ *                                 (CLOCK_MONOTONIC).
  * "none" runs the same loop without the controller call: the harness's own cost, which
  * bench/suite.py subtracts from the instruction counts.
- * The reference moves every 50 samples and tau changes every sample, as on a real network;
- * y follows a first-order response so the controller sees a live loop. */
+ * The reference moves between 0.3 and 0.4 every PERIOD samples (default 50: the reference
+ * plan then moves about half of the time; 0: r stays at 0.3 and only tau changes, the
+ * steady state) and tau changes every sample, as on a real network; y follows a
+ * first-order response so the controller sees a live loop. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,6 +19,7 @@ int main(int argc, char **argv)
 {
     const char *design = argc > 1 ? argv[1] : "tv";
     const long n = argc > 2 ? atol(argv[2]) : 1000000;
+    const long period = argc > 3 ? atol(argv[3]) : 50;
     const int d = strcmp(design, "digital") == 0 ? 0 : strcmp(design, "ndc") == 0 ? 1
                 : strcmp(design, "none") == 0 ? 3 : strcmp(design, "robust") == 0 ? 4 : 2;
     ncsgs_ce152_ctrl c;
@@ -26,7 +30,7 @@ int main(int argc, char **argv)
     ncsgs_ce152_init(&c, y, y);
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (k = 0; k < n; ++k) {
-        const ncsgs_real r = (ncsgs_real)(0.3 + 0.1 * (double)((k / 50) % 2));
+        const ncsgs_real r = (ncsgs_real)(0.3 + (period > 0 ? 0.1 * (double)((k / period) % 2) : 0.0));
         ncsgs_real tau;
         s = s * 1664525u + 1013904223u;                       /* LCG: tau in [0, T) */
         tau = (ncsgs_real)((double)(s >> 8) * (0.01 / 16777216.0));

@@ -57,10 +57,15 @@ def build_loop(out: Path, real: str, gen: Path | None = None) -> Path:
     return exe
 
 
-def c_loop_ns(exe: Path, design: str, n=1_000_000, repeats=3) -> float:
+#: step_loop.c's reference: it moves every MOVING samples (the plan at work about half of
+#: the time) or never (FIXED: only tau changes, the steady state and the arithmetic floor's case)
+MOVING, FIXED = 50, 0
+
+
+def c_loop_ns(exe: Path, design: str, n=1_000_000, repeats=3, period=MOVING) -> float:
     best = np.inf
     for _ in range(repeats):
-        out = subprocess.run([str(exe), design, str(n)], capture_output=True, text=True,
+        out = subprocess.run([str(exe), design, str(n), str(period)], capture_output=True, text=True,
                              check=True).stdout.split()
         best = min(best, float(out[2]))
     return best
@@ -73,10 +78,10 @@ def _callgrind_total(exe: Path, *args) -> int:
     return int(re.search(r"Collected : (\d+)", r.stderr).group(1))
 
 
-def callgrind_instructions(exe: Path, design: str, n=20000) -> float:
+def callgrind_instructions(exe: Path, design: str, n=20000, period=MOVING) -> float:
     """Instructions of one controller call: the loop with the call minus the loop without
-    it (same n, same inputs), per step."""
-    return (_callgrind_total(exe, design, n) - _callgrind_total(exe, "none", n)) / n
+    it (same n, same inputs), per step; the reference moves every ``period`` samples."""
+    return (_callgrind_total(exe, design, n, period) - _callgrind_total(exe, "none", n, period)) / n
 
 
 def libm_instructions(out: Path) -> dict:
@@ -453,14 +458,16 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         exes = {real: build_loop(d, real) for real in ("double", "float")}
-        res["c"] = {real: {des: {"ns": c_loop_ns(exes[real], des, 200_000 if quick else 1_000_000),
-                                 "instructions": callgrind_instructions(exes[real], des, 5000 if quick else 20000)}
-                           for des in DESIGNS} for real in ("double", "float")}
+        nt, ni = (200_000, 5000) if quick else (1_000_000, 20000)
+
+        def measure(exe, des):
+            return {"ns": c_loop_ns(exe, des, nt), "instructions": callgrind_instructions(exe, des, ni),
+                    "ns_fixed": c_loop_ns(exe, des, nt, period=FIXED),
+                    "instructions_fixed": callgrind_instructions(exe, des, ni, period=FIXED)}
+        res["c"] = {real: {des: measure(exes[real], des) for des in DESIGNS}
+                    for real in ("double", "float")}
         poles = {real: build_loop(d, real, poles_dir) for real in ("double", "float")}
-        res["c_poles"] = {real: {"ns": c_loop_ns(poles[real], HEADLINE, 200_000 if quick else 1_000_000),
-                                 "instructions": callgrind_instructions(poles[real], HEADLINE,
-                                                                        5000 if quick else 20000)}
-                          for real in ("double", "float")}
+        res["c_poles"] = {real: measure(poles[real], HEADLINE) for real in ("double", "float")}
         log("C loop done")
         if quick:
             return res
@@ -522,6 +529,8 @@ def format_markdown(r) -> str:
                      + " | ".join(f(per_design.get(d)) for d in others) + " |")
     row("(a) generated C, tight C loop, -O2, double", {d: c["double"][d]["ns"] for d in DESIGNS})
     row("(a) generated C, tight C loop, -O2, float", {d: c["float"][d]["ns"] for d in DESIGNS})
+    row("(a) the same, double, r constant (only τ changes: the plan at rest)",
+        {d: c["double"][d]["ns_fixed"] for d in DESIGNS})
     row("(b) through ctypes (raw call)", r["ctypes_ns"])
     row("(b) through `Controller.step` (argument checks, status)", r["controller_api_ns"])
     row("(c) NumPy reference backend", r["reference_ns"])
@@ -535,12 +544,21 @@ def format_markdown(r) -> str:
               f"{r['naive_tv_ns'] / r['controller_api_ns'][HEADLINE]:.0f}×. The CasADi gains agree with "
               f"the C to {r['casadi_check_rel']:.1e} relative.", "",
               "## Instructions per step (callgrind, x86-64, -O2)", "",
-              "| design | double | float |", "|---|---|---|"]
+              f"Two workloads of `step_loop.c`: r moving between 0.3 and 0.4 every {MOVING} "
+              "samples (the reference plan integrates the plant model about half of the time: "
+              "the times above), and r constant (only τ changes; the plan rests and the step is "
+              "the thesis's: the steady state, and the case of the arithmetic floor below).", "",
+              "| design | double, r moving | float, r moving | double, r constant | float, r constant |",
+              "|---|---|---|---|---|"]
+
+    def counts(v):
+        return (f"{v['double']['instructions']:.0f} | {v['float']['instructions']:.0f} | "
+                f"{v['double']['instructions_fixed']:.0f} | {v['float']['instructions_fixed']:.0f}")
     for d in DESIGNS:
-        lines.append(f"| step_{d} | {c['double'][d]['instructions']:.0f} | {c['float'][d]['instructions']:.0f} |")
+        lines.append(f"| step_{d} | {counts({k: c[k][d] for k in c})} |")
     cp_ = r["c_poles"]
     lines.append(f"| step_{HEADLINE} of the thesis's pole placement (`--synthesis poles`) | "
-                 f"{cp_['double']['instructions']:.0f} | {cp_['float']['instructions']:.0f} |")
+                 f"{counts(cp_)} |")
     fl, fp = r["floor"], r["floor_poles"]
     lines += ["", "## Distance to the arithmetic floor", "",
               f"When only τ changes (α cached in the controller), the thesis's time-varying step "
@@ -550,8 +568,8 @@ def format_markdown(r) -> str:
               f"update and the acceptance of y) and 3 transcendental calls (one exp, two expm1; callgrind: exp "
               f"{r['libm']['exp']:.0f}, expm1 {r['libm']['expm1']:.0f} instructions each): a floor of "
               f"about {fp['instructions']:.0f} instructions. Its generated step executes "
-              f"{cp_['double']['instructions']:.0f}: "
-              f"{cp_['double']['instructions'] / fp['instructions']:.2f}× the floor. "
+              f"{cp_['double']['instructions_fixed']:.0f} with r constant: "
+              f"{cp_['double']['instructions_fixed'] / fp['instructions']:.2f}× the floor. "
               "The rest: the ZOH-integral series where its closed form would cancel (|a2| t² < "
               f"{C_SERIES_THRESHOLD['double']:g}, {series_context(poles_model())['terms_double']} "
               "terms in double), the argument checks, the saturation and the final check that "
@@ -562,18 +580,20 @@ def format_markdown(r) -> str:
               "is computed once per operating point and cached in the controller struct. The "
               f"shipped (certified) step_tv picks its gains from a table: {fl['flops']} operations "
               f"({fl['gain_and_delay_flops']} for Γd0, Γd1), a floor of about "
-              f"{fl['instructions']:.0f} instructions; it executes {tv['instructions']:.0f} "
-              f"({tv['instructions'] / fl['instructions']:.2f}× its floor: the fixed costs above "
-              "weigh more on less arithmetic).", "",
+              f"{fl['instructions']:.0f} instructions; it executes {tv['instructions_fixed']:.0f} "
+              f"({tv['instructions_fixed'] / fl['instructions']:.2f}× its floor: the fixed costs above "
+              "weigh more on less arithmetic). While r moves, the reference plan adds its RK4 "
+              "integrations of the plant model (up to three segments a sample) and, for tv, the "
+              f"plan's gain for the expected hold: {tv['instructions']:.0f} on the moving workload.", "",
               "## Targets", "", "| target | measured | met |", "|---|---|---|"]
     tgt = [("generated step_tv ≤ 300 ns (x86-64, -O2, double)", f"{tv['ns']:.0f} ns", tv["ns"] <= 300),
            ("generated step_tv ≤ 2000 instructions", f"{tv['instructions']:.0f}", tv["instructions"] <= 2000),
            ("certified step_tv no dearer than the thesis's",
             f"{tv['instructions']:.0f} vs {cp_['double']['instructions']:.0f}",
             tv["instructions"] <= cp_["double"]["instructions"]),
-           ("the closed-form kernel (thesis step_tv) within 2× of its arithmetic floor",
-            f"{cp_['double']['instructions'] / fp['instructions']:.2f}×",
-            cp_["double"]["instructions"] <= 2 * fp["instructions"]),
+           ("the closed-form kernel (thesis step_tv, r constant) within 2× of its arithmetic floor",
+            f"{cp_['double']['instructions_fixed'] / fp['instructions']:.2f}×",
+            cp_["double"]["instructions_fixed"] <= 2 * fp["instructions"]),
            ("≥ 1000× faster than (d), per step", f"{r['naive_tv_ns'] / tv['ns']:.0f}×",
             r["naive_tv_ns"] >= 1000 * tv["ns"]),
            ("simulation cost dominated by the plant, not the controller call",

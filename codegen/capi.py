@@ -114,6 +114,7 @@ STATE_FIELDS = (
     ("plan_u", 1, "the plan's last command u_p(k-1) (the feed-forward) [{u}]"),
     ("plan_held", 1, "the plan's command before it, u_p(k-2)"),
     ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
+    ("plan_rest", 1, "1 while the plan rests at the equilibrium of alpha (nothing to integrate), else 0"),
 )
 
 

@@ -122,7 +122,7 @@ class ReferenceLibrary(_Backend):
         return {"dev": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
                 "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0, "rejects": 0.0,
                 "envelope": 0.0, "plan": np.zeros(2), "plan_u": 0.0, "plan_held": 0.0,
-                "plan_tau": 0.0}
+                "plan_tau": 0.0, "plan_rest": 1.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -134,7 +134,7 @@ class ReferenceLibrary(_Backend):
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
-                 plan_tau=0.0)
+                 plan_tau=0.0, plan_rest=1.0)
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, info):
@@ -217,8 +217,7 @@ class ReferenceLibrary(_Backend):
         # the plan at kT, advanced with the delay its last command landed with
         z, zh = s["plan"].copy(), s["plan_held"]
         tl = (tau if told else info.tau_guess) if info.current else s["plan_tau"]
-        resting = (a == s["alpha"] and z[0] == s["x1ss"] and z[1] == 0.0 and zu == s["uss"]
-                   and zh == s["uss"])
+        resting = a == s["alpha"] and s["plan_rest"] != 0.0
         if shaped and not resting:
             z = self._plan_advance(self._plan_advance(z, zh, tl), zu, self.T - tl)
         m = self.lin(a)
@@ -250,7 +249,7 @@ class ReferenceLibrary(_Backend):
             w = s["w"] * (La / s["la"])      # a new cell's La: x_a = -w / La carries over
         else:
             w = s["w"]
-        yp = a + m["c1"] * (z[0] - m["x1ss"])
+        yp = a if resting else a + m["c1"] * (z[0] - m["x1ss"])
         sup = self.supervision
         e, rejects, envelope = 0.0, s["rejects"], sup["decay"] * s["envelope"]
         if measured:           # the sensor's range, the widening gate, REACQUIRE: a real jump
@@ -269,11 +268,11 @@ class ReferenceLibrary(_Backend):
         if info.current:       # correct with y(k)
             dv[:2] += Hs[:2] * e
         # the plan's command, for the instant it lands
-        tl = {"no_delay": 0.0, "buffered": self.T}.get(
-            info.split, info.tau_guess if info.current else tau)
         ulo, uhi = self.u_range
-        u_p = m["uss"]
+        u_p, tl = m["uss"], 0.0
         if shaped and not resting:
+            tl = {"no_delay": 0.0, "buffered": self.T}.get(
+                info.split, info.tau_guess if info.current else tau)
             zl = self._plan_advance(z, zu, tl)
             hold = self.T - tl + info.hold_mid if "tau" in info.knows else self.T
             F = self._plan_gain(m, hold, info.shaping)
@@ -292,21 +291,24 @@ class ReferenceLibrary(_Backend):
         else:
             dn = np.r_[Phi @ dv[:2] + D1 * dv[2] + D0 * (u - u_p) + Hs[:2] * e,
                        u - u_p + Hs[2] * e]
-        snap = self.card["plan"]["snap"]
-        g = m["c1"] * self._block(m, self.T)[1][0]     # a command's effect over a sample
-        if (abs(yp - a) <= snap and abs(m["c1"] * self.T * z[1]) <= snap
-                and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap):
-            z, u_p = np.array([m["x1ss"], 0.0]), m["uss"]
-            zu = u_p
+        if not resting:       # arrived within PLAN_SNAP of the equilibrium: it rests
+            snap = self.card["plan"]["snap"]
+            g = m["c1"] * self._block(m, self.T)[1][0]     # a command's effect over a sample
+            arrived = (abs(yp - a) <= snap and abs(m["c1"] * self.T * z[1]) <= snap
+                       and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap)
+            if arrived:
+                z, u_p = np.array([m["x1ss"], 0.0]), m["uss"]
+                zu = u_p
+            s.update(plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl, plan_rest=float(arrived))
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
-                 envelope=envelope, plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl)
+                 envelope=envelope)
         return status, u
 
     def _state_values(self, s):
         return np.r_[s["dev"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
                      s["u_held"], s["la"], s["rejects"], s["envelope"], s["plan"],
-                     s["plan_u"], s["plan_held"], s["plan_tau"]]
+                     s["plan_u"], s["plan_held"], s["plan_tau"], s["plan_rest"]]
 
     def _state_bytes(self, s):
         return self._state_values(s).tobytes()

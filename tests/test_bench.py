@@ -23,10 +23,15 @@ def loops(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("design", suite.DESIGNS)
-def test_instructions_per_step_not_above_the_recorded_benchmark(loops, design, real):
-    """Instructions per step no more than benchmarks.json records (make bench), + MARGIN."""
-    n = suite.callgrind_instructions(loops[real], design, n=3000)
-    assert 50 < n <= MARGIN * MEASURED[real][design]["instructions"], n
+@pytest.mark.parametrize("period,key", [(suite.MOVING, "instructions"),
+                                        (suite.FIXED, "instructions_fixed")])
+def test_instructions_per_step_not_above_the_recorded_benchmark(loops, design, real, period, key):
+    """Instructions per step no more than benchmarks.json records (make bench), + MARGIN, with
+    r moving (the plan at work) and r constant (the plan at rest: cheaper)."""
+    n = suite.callgrind_instructions(loops[real], design, n=3000, period=period)
+    assert 50 < n <= MARGIN * MEASURED[real][design][key], n
+    if period == suite.FIXED:
+        assert n < MEASURED[real][design]["instructions"]
 
 
 def test_floor_counts_the_closed_form(ce152_model, poles_model):

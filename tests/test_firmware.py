@@ -52,9 +52,10 @@ def test_embedded_cost(report):
     assert s["float -Os"]["text"] < s["float -O2"]["text"] < s["double -Os"]["text"]
     assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())    # no static state
     assert 0 < report["stack"]["float"]["step_tv_bytes"] < 640     # 472 before the reference plan
-    # 8 KiB of flash for the certified tv in a firmware that calls it (gain tables included)
+    # 9 KiB of flash for the certified tv in a firmware that calls it (gain tables included)
     fp = report["footprint_one_design"]
-    assert fp["float"]["tv"] <= 8192 and fp["float"]["tv"] < s["float -Os"]["text"]
+    # (7186 B before the reference plan: its RK4, the plant dynamics and the plan gain add 1.5 KB)
+    assert fp["float"]["tv"] <= 9216 and fp["float"]["tv"] < s["float -Os"]["text"]
     assert all(0 < v < fp["double"][d] for d, v in fp["float"].items())
     # the certified tv's table look-up is no dearer than the thesis's closed-form kernel (1075)
     assert 500 < report["instructions_step_tv"]["float"] <= 1075

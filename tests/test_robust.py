@@ -96,18 +96,19 @@ def test_certified_on_its_range_and_not_beyond(ce152_model):
 
 
 @pytest.mark.parametrize("net,max_ts", [
-    (RandomDelay(0, 0.5 * T, 1), 0.25), (RandomDelay(0, 0.5 * T, 2), 0.25),
-    (CyclicSchedule((0.1 * T, 0.3 * T, 0.5 * T)), 0.25),
-    (CyclicSchedule((0.0, 0.5 * T)), 0.33)])      # measured 0.32 s on the top step
+    (RandomDelay(0, 0.5 * T, 1), 0.15), (RandomDelay(0, 0.5 * T, 2), 0.15),
+    (CyclicSchedule((0.1 * T, 0.3 * T, 0.5 * T)), 0.15),
+    (CyclicSchedule((0.0, 0.5 * T)), 0.2)])       # measured 0.19 s
 def test_tracks_delays_it_is_not_told(ce152_model, lib, net, max_ts):
     """Random, cyclic and alternating delays in [0, T/2], told only one sample late:
-    measured worst overshoot 0.3 %, 0 %, 2.9 %; settling 0.19, 0.22, 0.23, 0.32 s."""
+    measured worst overshoot 0.01 %, 0 %, 0 %; settling 0.14, 0.13, 0.14, 0.19 s (with r
+    as a step: 0.3 %, 0 %, 2.9 %; 0.19, 0.22, 0.23, 0.32 s)."""
     ref = staircase()
     res = simulate(ce152_model, "robust", ref, ref.duration, net, library=lib)
     steps = step_metrics(res)
     assert len(steps) == 8 and not summary(res)["hit_stop"]
     for s in steps:
-        assert s["overshoot"] <= 10.0 and s["settling"] <= max_ts and s["ss_error"] < 2e-4, s
+        assert s["overshoot"] <= 0.1 and s["settling"] <= max_ts and s["ss_error"] < 2e-4, s
 
 
 def test_lost_acknowledgements_are_survived(ce152_model, lib):
