@@ -247,3 +247,20 @@ def test_cli_simulate_unshaped_is_the_thesis():
         line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("overshoot"))
         out[bool(flag)] = float(line.split()[1])
     assert out[True] == pytest.approx(12.66, abs=0.01) and out[False] < 0.05
+
+
+@pytest.mark.parametrize("design,net", [
+    ("digital", NoDelay()), ("ndc", NDCBuffer(RandomDelay(0.0, T, 1))),
+    ("tv", RandomDelay(0.0, 0.9 * T, 1)), ("robust", RandomDelay(0.0, 0.5 * T, 1))])
+def test_random_reference_every_fifth_of_a_second(ce152_model, lib, design, net):
+    """A new random level in [0.1, 0.9] every 0.2 s for 3 s: the planned controllers never
+    touch a stop; with r as a step digital, NDC and tv do (measured)."""
+    levels = np.random.default_rng(5).uniform(0.1, 0.9, 20)
+
+    def r(t):
+        return levels[np.minimum((np.asarray(t) / 0.2 + 1e-9).astype(int), len(levels) - 1)]
+    planned = summary(simulate(ce152_model, design, r, 3.0, net, library=lib))
+    assert not planned["hit_stop"] and planned["iae"] < 0.16, planned
+    if design != "robust":
+        assert summary(simulate(ce152_model, design, r, 3.0, net, library=lib,
+                                shaped=False))["hit_stop"]
