@@ -2,6 +2,7 @@
 
 import importlib.util
 import shutil
+import sys
 
 import pytest
 
@@ -10,6 +11,7 @@ from helpers import ROOT
 spec = importlib.util.spec_from_file_location(
     "firmware", ROOT / "examples" / "firmware" / "cortex-m4" / "firmware.py")
 firmware = importlib.util.module_from_spec(spec)
+sys.modules["firmware"] = firmware          # dataclasses look their module up there
 spec.loader.exec_module(firmware)
 
 
@@ -67,3 +69,24 @@ def test_missing_tool_message(monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda t: None)
     with pytest.raises(firmware.FirmwareError, match="missing tools: arm-none-eabi-gcc"):
         firmware.run_all(ROOT / "build" / "never")
+
+
+@pytest.mark.slow
+def test_another_plant_builds_and_agrees_in_double(tmp_path):
+    """--plant: the firmware of the pendulum (generated into the cache, prefix
+    ncsgs_pendulum_) runs on the target and agrees with the host in double.  Its float
+    build does not agree bit for bit: its dynamics call sinf, and newlib's differs from
+    glibc's in the last bit (measured 9e-5 relative in the loop runs)."""
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import pendulum
+    src = firmware.Source.of(Model(pendulum()))
+    rep = firmware.run_all(tmp_path, log=lambda *a: None, src=src)
+    assert rep["plant"] == "pendulum" and src.prefix == "ncsgs_pendulum"
+    assert max(rep["agreement"]["double target vs host (relative)"].values()) <= 1e-12
+    assert 0 < rep["instructions_step_tv"]["float"] < 2000
+    assert all(v["data"] == 0 and v["bss"] == 0 for v in rep["sizes"].values())
+
+
+def test_cli_plant_option_errors():
+    """A bad plant is one line and exit 2 (no tools needed)."""
+    assert firmware.main(["--plant", "nosuch"]) == 2

@@ -17,7 +17,8 @@ from ncsgs.errors import NcsgsError, UsageError
 
 
 
-def _model(args):
+def model_from_args(args):
+    """The ``Model`` of the design options (``add_design_args``) in ``args``."""
     from ncsgs.symbolic.model import Model
     from ncsgs.symbolic.plant_file import parse_overrides
     from ncsgs.symbolic.plants import get_plant
@@ -48,7 +49,7 @@ def _out_dir(path) -> Path:
 def cmd_derive(args):
     from ncsgs.symbolic.derive import derivation
     t0 = time.perf_counter()
-    model = _model(args)
+    model = model_from_args(args)
     text = derivation(model)
     out = _out_dir(args.out)
     path = out / f"derivation_{model.plant.name}.md"
@@ -60,7 +61,7 @@ def cmd_derive(args):
 def cmd_verify(args):
     from ncsgs.symbolic import thesis, verify
     t0 = time.perf_counter()
-    model = _model(args)
+    model = model_from_args(args)
     rows = verify.run(model)
     print(verify.format_table(rows, f"ncsgs verify: plant {model.plant.name}, "
                                     f"T = {model.spec.T:g} s"))
@@ -89,7 +90,8 @@ def cmd_verify(args):
     return 1 if failed else 0
 
 
-def _add_design_args(p):
+def add_design_args(p):
+    """The plant and design options every command shares (``--plant``, ``--param``, ...)."""
     p.add_argument("--plant", default="ce152",
                    help="a built-in plant (ce152, pendulum; default ce152) or a plant file "
                         "FILE.toml (docs/plant-files.md)")
@@ -128,19 +130,19 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"ncsgs {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("derive", help="write the derived formulas (Markdown with LaTeX)")
-    _add_design_args(p)
+    add_design_args(p)
     p.add_argument("--out", default="derivation", help="output folder (default: derivation)")
     p.set_defaults(func=cmd_derive)
     p = sub.add_parser("verify", help="check every closed form against independent numerics")
-    _add_design_args(p)
+    add_design_args(p)
     p.add_argument("--thesis", action="store_true",
                    help="also compare with the thesis's printed numbers and formulas")
     p.add_argument("--no-certify", action="store_true",
                    help="skip the switching-stability certificates of the generated C")
     p.set_defaults(func=cmd_verify)
-    register_codegen(sub, _add_design_args, _model, _out_dir)
-    register_certify(sub, _add_design_args, _model, _out_dir)
-    register_simulation(sub, _add_design_args, _model, _out_dir)
+    register_codegen(sub, add_design_args, model_from_args, _out_dir)
+    register_certify(sub, add_design_args, model_from_args, _out_dir)
+    register_simulation(sub, add_design_args, model_from_args, _out_dir)
     register_bench(sub, _out_dir)
     return parser
 

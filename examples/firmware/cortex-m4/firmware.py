@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Build the Cortex-M4F firmware, run it under QEMU, compare with the host, report its cost.
 
-    python examples/firmware/cortex-m4/firmware.py [--out build/firmware]
+    python examples/firmware/cortex-m4/firmware.py [--out build/firmware] [--plant P] [--param N=V]
+                                                   [design options of ncsgs generate | --generated DIR]
 
 Steps (each a function, used by tests/test_firmware.py):
 
-1. ``make_sequence``: a recorded (y, r, tau) sequence from a closed-loop
-   simulation of the time-varying controller on the nonlinear CE152;
-2. ``build``: the same ``main.c`` + ``generated/ncsgs_ce152.c`` for the target
+1. ``make_sequence``: a recorded (y, r, tau) sequence from closed-loop
+   simulations of the controllers on the nonlinear plant;
+2. ``build``: the same ``main.c`` + ``ncsgs_<plant>.c`` (the shipped ``generated/`` for the
+   default CE152 design, else the C of exactly the model asked for) for the target
    (arm-none-eabi-gcc, -mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard,
    newlib-nano + semihosting) and for the host, in double and float;
 3. ``run_qemu``: the firmware on QEMU's mps2-an386 (Cortex-M4) with semihosting;
@@ -29,6 +31,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ncsgs.errors import NcsgsError
@@ -48,6 +52,28 @@ class FirmwareError(NcsgsError, RuntimeError):
     pass
 
 
+@dataclass(frozen=True)
+class Source:
+    """The generated C that the firmware builds: its folder, the model it was made from."""
+
+    dir: Path
+    model: object                  # ncsgs.symbolic.model.Model
+
+    @property
+    def prefix(self) -> str:
+        return f"ncsgs_{self.model.plant.name}"
+
+    @property
+    def c_file(self) -> Path:
+        return self.dir / f"{self.prefix}.c"
+
+    @classmethod
+    def of(cls, model):
+        """The C of ``model``, generated into the content-keyed cache (``ncsgs.codegen.cache``)."""
+        from ncsgs.codegen.cache import generated_for
+        return cls(Path(generated_for(model)).resolve(), model)
+
+
 def missing_tools():
     return [t for t in TOOLS if shutil.which(t) is None]
 
@@ -63,25 +89,29 @@ def _run(cmd, **kw):
 DESIGNS = ("digital", "ndc", "tv", "robust")
 
 
-def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 0.35,
-                  seed: int = 4):
-    """Write ``sequence.h`` (see main.c): a replay window recorded from closed-loop runs
-    on the nonlinear CE152 (digital: no delay, ndc: buffered random delay, tv: known
-    random delay, robust: random delay in [0, T/2] told one sample late), and the
-    linearised plant at ``alpha0`` with Gd0, Gd1 per step."""
+def make_sequence(path: Path, src: Source, n: int = 300, n_replay: int = 25,
+                  alpha0: float = 0.35, seed: int = 4):
+    """Write ``sequence.h`` (see main.c): the plant's header and function names, a replay
+    window recorded from closed-loop runs on the nonlinear plant (digital: no delay, ndc:
+    buffered random delay, tv: known random delay, robust: random delay in [0, T/2] told
+    one sample late), and the linearised plant at ``alpha0`` (a fraction of the design
+    range of alpha) with Gd0, Gd1 per step."""
+    from ncsgs.runtime import Library
     from ncsgs.simulation.closed_loop import simulate
     from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
     from ncsgs.simulation.scenarios import staircase
-    from ncsgs.symbolic.model import Model
-    from ncsgs.symbolic.plants import ce152
 
-    model = Model(ce152())
+    model = src.model
     T = model.spec.T
-    ref = staircase(0.3, 0.4, 0.1, 5 * T)              # a step of 0.1 after 5 samples
+    lo, hi = (float(v) for v in model.plant.alpha_range)
+    span = hi - lo
+    alpha0 = lo + alpha0 * span
+    ref = staircase(lo + 0.3 * span, lo + 0.4 * span, 0.1 * span, 5 * T)   # a step after 5 samples
     nets = {"digital": NoDelay(), "ndc": NDCBuffer(RandomDelay(0.0, T, seed)),
             "tv": RandomDelay(0.0, 0.9 * T, seed), "robust": RandomDelay(0.0, 0.5 * T, seed)}
-    runs = {d: simulate(model, d, ref, n_replay * T, net) for d, net in nets.items()}
-    r_loop = alpha0 + 0.01 * (np.arange(n) >= 20) - 0.02 * (np.arange(n) >= 150)
+    lib = Library(model.plant.name, source_dir=src.dir)
+    runs = {d: simulate(model, d, ref, n_replay * T, net, library=lib) for d, net in nets.items()}
+    r_loop = alpha0 + span * (0.01 * (np.arange(n) >= 20) - 0.02 * (np.arange(n) >= 150))
     # the delay of each step in the linear loop, as the plant sees it
     taus = {"digital": np.zeros(n), "ndc": np.full(n, T),
             "tv": RandomDelay(0.0, 0.9 * T, seed).delays(n, T)[0],
@@ -101,7 +131,10 @@ def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 
 
     def rows(arrays):
         return ",\n".join("  {\n" + lits(a) + "\n  }" for a in arrays)
+    names = "".join(f"#define STEP_{d.upper()} {src.prefix}_step_{d}\n" for d in DESIGNS)
     text = ("/* Written by firmware.py; see main.c. */\n"
+            f'#include "{src.prefix}.h"\n'
+            f"#define CTRL {src.prefix}_ctrl\n#define CTRL_INIT {src.prefix}_init\n{names}"
             f"#define N_DESIGNS {nd}\n#define REPLAY_N {n_replay}L\n"
             f"static const ncsgs_real rep_y[{nd}][{n_replay}] = {{\n"
             f"{rows(runs[d].y for d in DESIGNS)}\n}};\n"
@@ -120,14 +153,14 @@ def make_sequence(path: Path, n: int = 300, n_replay: int = 25, alpha0: float = 
     return runs
 
 
-def build(out: Path, real: str, target: bool, count_only=False) -> Path:
+def build(out: Path, src: Source, real: str, target: bool, count_only=False) -> Path:
     """Compile main.c with the generated controller; return the executable."""
     out.mkdir(parents=True, exist_ok=True)
     name = f"{'fw' if target else 'host'}-{real}{'-count' if count_only else ''}"
     exe = out / (name + (".elf" if target else ""))
-    common = [f"-DNCSGS_REAL={real}", f"-I{GENERATED}", f"-I{out}", "-std=c99", "-O2",
+    common = [f"-DNCSGS_REAL={real}", f"-I{src.dir}", f"-I{out}", "-std=c99", "-O2",
               "-Wall", "-Wextra"] + (["-DCOUNT_ONLY"] if count_only else [])
-    srcs = [HERE / "main.c", GENERATED / "ncsgs_ce152.c"]
+    srcs = [HERE / "main.c", src.c_file]
     if target:
         _run(["arm-none-eabi-gcc", *TARGET_FLAGS, *common, "-ffunction-sections",
               "-fdata-sections", "--specs=nano.specs", "--specs=rdimon.specs",
@@ -168,33 +201,33 @@ def max_abs(a: dict, b: dict) -> dict:
     return {k: float(np.max(np.abs(a[k] - b[k]))) for k in b}
 
 
-def bound_float() -> float:
-    """Bound on |u_float - u_double| (MU) for the recorded sequence.
+def bound_float(u_range=(0.0, 0.5)) -> float:
+    """Bound on |u_float - u_double| (in u's units) for the recorded sequence.
 
     In closed loop (the ``loop`` runs).  The float build evaluates the design
     functions with a normwise relative error below 1e-5 (tests/test_runtime.py,
     measured 2.3e-6); u is a combination of those gains with the state and of
-    u_ss, w, all inside the actuator range [0, 0.5], so one step errs by at
-    most ~1e-5 * 0.5 MU, and the closed loop (all poles inside |z| < 0.68)
-    does not accumulate it beyond that order.  Bound: 1e-5 * 0.5 = 5e-6 MU.
+    u_ss, w, all inside the actuator range (CE152: [0, 0.5]), so one step errs by at
+    most ~1e-5 max |u|, and the closed loop (all poles inside |z| < 0.68)
+    does not accumulate it beyond that order.  Bound: 1e-5 max |u| (CE152: 5e-6 MU).
     """
-    return 5e-6
+    return 1e-5 * max(abs(float(v)) for v in u_range)
 
 
-def sizes(out: Path) -> dict:
+def sizes(out: Path, src: Source) -> dict:
     """arm-none-eabi-size of the controller object at -Os and -O2, float and double."""
     res = {}
     for real in ("float", "double"):
         for opt in ("-Os", "-O2"):
             obj = out / f"ctrl-{real}{opt}.o"
             _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", opt, f"-DNCSGS_REAL={real}",
-                  f"-I{GENERATED}", "-c", GENERATED / "ncsgs_ce152.c", "-o", obj])
+                  f"-I{src.dir}", "-c", src.c_file, "-o", obj])
             line = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[1].split()
             res[f"{real} {opt}"] = {"text": int(line[0]), "data": int(line[1]), "bss": int(line[2])}
     return res
 
 
-def footprints(out: Path) -> dict:
+def footprints(out: Path, src: Source) -> dict:
     """Flash of the controller in a firmware that calls one design (init, step, step_ex,
     command_lost): the -Os object with -ffunction-sections, garbage-collected by a
     relocatable link that keeps those symbols ({real: {design: text bytes}})."""
@@ -202,24 +235,24 @@ def footprints(out: Path) -> dict:
     for real in ("float", "double"):
         obj = out / f"ctrl-{real}-sections.o"
         _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", "-Os", f"-DNCSGS_REAL={real}",
-              "-ffunction-sections", "-fdata-sections", f"-I{GENERATED}", "-c",
-              GENERATED / "ncsgs_ce152.c", "-o", obj])
+              "-ffunction-sections", "-fdata-sections", f"-I{src.dir}", "-c",
+              src.c_file, "-o", obj])
         res[real] = {}
         for d in DESIGNS:
             kept = out / f"ctrl-{real}-{d}.o"
             keep = [a for f in ("init", f"step_{d}", f"step_{d}_ex", "command_lost")
-                    for a in ("-u", f"ncsgs_ce152_{f}")]
+                    for a in ("-u", f"{src.prefix}_{f}")]
             _run(["arm-none-eabi-ld", "-r", "--gc-sections", *keep, obj, "-o", kept])
             res[real][d] = int(_run(["arm-none-eabi-size", kept]).stdout.splitlines()[1].split()[0])
     return res
 
 
-def stack(out: Path, real: str) -> dict:
+def stack(out: Path, src: Source, real: str) -> dict:
     """Worst-case stack of step_tv: the sum of -fstack-usage frames along the deepest path."""
     d = out / f"su-{real}"
     d.mkdir(parents=True, exist_ok=True)
     _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", "-O2", f"-DNCSGS_REAL={real}",
-          "-fstack-usage", "-fcallgraph-info", f"-I{GENERATED}", "-c", GENERATED / "ncsgs_ce152.c",
+          "-fstack-usage", "-fcallgraph-info", f"-I{src.dir}", "-c", src.c_file,
           "-o", d / "c.o"], cwd=d)
     frames = {}
     for line in (d / "c.su").read_text().splitlines():
@@ -237,12 +270,12 @@ def stack(out: Path, real: str) -> dict:
             external.add(f)
             return 0
         return frames[f] + max([worst(g, seen + (f,)) for g in edges.get(f, ()) if g not in seen] or [0])
-    return {"step_tv_bytes": worst("ncsgs_ce152_step_tv"), "libm_calls": sorted(external)}
+    return {"step_tv_bytes": worst(f"{src.prefix}_step_tv"), "libm_calls": sorted(external)}
 
 
-def count_instructions(out: Path, real: str) -> int:
+def count_instructions(out: Path, src: Source, real: str) -> int:
     """Instructions executed by one step_tv on the target (QEMU, one instruction per TB)."""
-    elf = build(out, real, target=True, count_only=True)
+    elf = build(out, src, real, target=True, count_only=True)
     nm = _run(["arm-none-eabi-nm", elf]).stdout
     addr = {n: int(a, 16) & ~1 for a, t, n in re.findall(r"^([0-9a-f]+) (\w) (\w+)$", nm, re.M)}
     begin, end = addr["ncsgs_bench_begin"], addr["ncsgs_bench_end"]
@@ -262,19 +295,21 @@ def link_has_double_routines(map_file: Path) -> list:
     return sorted(set(re.findall(r"__aeabi_d\w+|__aeabi_[fil]2d|__aeabi_d2\w+", map_file.read_text())))
 
 
-def run_all(out: Path, log=print) -> dict:
+def run_all(out: Path, log=print, src: Source | None = None) -> dict:
+    """Every step for the C of ``src`` (default: the shipped CE152 controller)."""
     missing = missing_tools()
     if missing:
         raise FirmwareError(f"missing tools: {', '.join(missing)} (Debian: apt-get install "
                             "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)")
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    make_sequence(out / "sequence.h")
-    report = {"agreement": {}}
+    src = src or Source(GENERATED, _default_model())
+    make_sequence(out / "sequence.h", src)
+    report = {"plant": src.model.plant.name, "generated": str(src.dir), "agreement": {}}
     outputs = {}
     for real in ("double", "float"):
-        fw = build(out, real, target=True)
-        host = build(out, real, target=False)
+        fw = build(out, src, real, target=True)
+        host = build(out, src, real, target=False)
         t_out, h_out = run_qemu(fw), run_host(host)
         outputs[real] = (parse(t_out, real), parse(h_out, real))
         report["sizeof_ctrl_" + real] = int(re.search(r"sizeof_ctrl (\d+)", t_out).group(1))
@@ -283,11 +318,12 @@ def run_all(out: Path, log=print) -> dict:
     report["agreement"]["float target vs float host (relative)"] = compare(*outputs["float"])
     report["agreement"]["float target vs double host (abs, MU)"] = max_abs(outputs["float"][0],
                                                                         outputs["double"][1])
-    report["float_bound_MU"] = bound_float()
-    report["sizes"] = sizes(out)
-    report["footprint_one_design"] = footprints(out)
-    report["stack"] = {real: stack(out, real) for real in ("float", "double")}
-    report["instructions_step_tv"] = {real: count_instructions(out, real) for real in ("float", "double")}
+    report["float_bound_MU"] = bound_float(src.model.plant.u_range)
+    report["sizes"] = sizes(out, src)
+    report["footprint_one_design"] = footprints(out, src)
+    report["stack"] = {real: stack(out, src, real) for real in ("float", "double")}
+    report["instructions_step_tv"] = {real: count_instructions(out, src, real)
+                                      for real in ("float", "double")}
     # The count-only firmware links the controller with nothing but integer printf: its map
     # shows what the controller pulls in (the full firmware's plant model is double on purpose).
     for real in ("float", "double"):
@@ -313,18 +349,32 @@ def check(rep) -> bool:
             and not rep["double_routines_float"])
 
 
+def _default_model():
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    return Model(ce152())
+
+
 def main(argv=None):
-    global GENERATED
+    from ncsgs.cli import add_design_args, model_from_args
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "build" / "firmware"))
-    ap.add_argument("--generated", default=str(GENERATED),
-                    help="the generated C to build (default: the shipped generated/; e.g. "
-                         "ncsgs generate --synthesis poles --out DIR for the thesis's tv)")
+    add_design_args(ap)
+    ap.add_argument("--generated", metavar="DIR",
+                    help="the generated C to build, made from the same design options (default: "
+                         "the shipped generated/ for the default CE152 design, else generated "
+                         "into the cache; e.g. ncsgs generate --synthesis poles --out DIR)")
     args = ap.parse_args(argv)
-    GENERATED = Path(args.generated).resolve()
     try:
-        rep = run_all(Path(args.out).resolve())
-    except FirmwareError as exc:
+        model = model_from_args(args)
+        default = args.plant == "ce152" and model.spec == _default_model().spec and not args.param
+        src = (Source(Path(args.generated).resolve(), model) if args.generated
+               else Source(GENERATED, model) if default else Source.of(model))
+        if not src.c_file.exists():
+            raise FirmwareError(f"{src.c_file} not found: --generated must hold the C of "
+                                f"plant {model.plant.name!r}")
+        rep = run_all(Path(args.out).resolve(), src=src)
+    except (FirmwareError, NcsgsError, ValueError) as exc:
         print(f"firmware: error: {exc}", file=sys.stderr)
         return 2
     ok = check(rep)

@@ -1,20 +1,21 @@
 /* The generated controllers on a Cortex-M4F (QEMU, semihosting) and on the host, from the
  * same source, so that the two outputs can be compared bit for bit.
  *
- * replay: a recorded (y, r, tau) window from closed-loop runs on the nonlinear CE152 is fed
+ * replay: a recorded (y, r, tau) window from closed-loop runs on the nonlinear plant is fed
  *         to step_digital / step_ndc / step_tv / step_robust (told the previous delay).  The controllers are open-loop unstable
  *         (|eig| 1.16 digital, 1.6 tv per step), so a replay amplifies last-bit libm
  *         differences; it is kept short (REPLAY_N).
  * loop:   SEQ_N steps closed through the linearised plant at alpha0, exactly discretised
  *         (Phi, Gd0(tau_k), Gd1(tau_k) recorded from the host, evaluated in double on both
  *         targets): stable, so the outputs stay comparable over the whole run.
- * Output: "<mode> <design> <k> <hex bits of u>", then "done". */
+ * Output: "<mode> <design> <k> <hex bits of u>", then "done".
+ * The plant's generated header and the names of its functions (CTRL, CTRL_INIT, STEP_DIGITAL,
+ * ...: the prefix ncsgs_<plant>_) come with sequence.h, which firmware.py writes. */
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "ncsgs_ce152.h"
-#include "sequence.h"   /* N_DESIGNS, REPLAY_N, rep_y[N_DESIGNS][], rep_r[], rep_tau[N_DESIGNS][];
+#include "sequence.h"   /* the plant's header and names; N_DESIGNS, REPLAY_N, rep_y[N_DESIGNS][], rep_r[], rep_tau[N_DESIGNS][];
                            SEQ_N, seq_r[], seq_tau[N_DESIGNS][], plant_phi[4],
                            plant_gd[N_DESIGNS][SEQ_N][4], PLANT_C1, PLANT_X1SS, PLANT_USS */
 
@@ -39,26 +40,26 @@ static void print_u(const char *mode, int d, long k, ncsgs_real u)
 }
 
 /* tau: the delay of this command (tv); tau_prev: of the previous one (robust) */
-static int step(int d, ncsgs_ce152_ctrl *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau,
+static int step(int d, CTRL *c, ncsgs_real y, ncsgs_real r, ncsgs_real tau,
                 ncsgs_real tau_prev, ncsgs_real *u)
 {
-    if (d == 0) return ncsgs_ce152_step_digital(c, y, r, u);
-    if (d == 1) return ncsgs_ce152_step_ndc(c, y, r, u);
-    if (d == 2) return ncsgs_ce152_step_tv(c, y, r, tau, u);
-    return ncsgs_ce152_step_robust(c, y, r, tau_prev, u);
+    if (d == 0) return STEP_DIGITAL(c, y, r, u);
+    if (d == 1) return STEP_NDC(c, y, r, u);
+    if (d == 2) return STEP_TV(c, y, r, tau, u);
+    return STEP_ROBUST(c, y, r, tau_prev, u);
 }
 
 int main(void)
 {
-    ncsgs_ce152_ctrl c;
+    CTRL c;
     ncsgs_real u = (ncsgs_real)0;
     long k;
     int d;
-    printf("sizeof_ctrl %u real %u\n", (unsigned)sizeof(ncsgs_ce152_ctrl),
+    printf("sizeof_ctrl %u real %u\n", (unsigned)sizeof(CTRL),
            (unsigned)sizeof(ncsgs_real));
 #ifndef COUNT_ONLY
     for (d = 0; d < N_DESIGNS; ++d) {               /* replay */
-        if (ncsgs_ce152_init(&c, rep_y[d][0], rep_r[0]) < 0) return 2;
+        if (CTRL_INIT(&c, rep_y[d][0], rep_r[0]) < 0) return 2;
         for (k = 0; k < REPLAY_N; ++k) {
             const ncsgs_real tp = k ? rep_tau[d][k - 1] : (ncsgs_real)0;
             if (step(d, &c, rep_y[d][k], rep_r[k], rep_tau[d][k], tp, &u) < 0) return 3;
@@ -67,7 +68,7 @@ int main(void)
     }
     for (d = 0; d < N_DESIGNS; ++d) {               /* closed loop through the linear plant */
         double x1 = PLANT_X1SS, x2 = 0.0, u_prev = PLANT_USS;
-        if (ncsgs_ce152_init(&c, (ncsgs_real)(PLANT_C1 * x1), seq_r[0]) < 0) return 2;
+        if (CTRL_INIT(&c, (ncsgs_real)(PLANT_C1 * x1), seq_r[0]) < 0) return 2;
         for (k = 0; k < SEQ_N; ++k) {
             const double *g = plant_gd[d][k];       /* Gd0[2], Gd1[2] of this step */
             double dx1 = x1 - PLANT_X1SS, du, dup;
@@ -85,11 +86,11 @@ int main(void)
     }
 #else
     (void)print_u;
-    if (ncsgs_ce152_init(&c, rep_y[2][0], rep_r[0]) < 0) return 2;
+    if (CTRL_INIT(&c, rep_y[2][0], rep_r[0]) < 0) return 2;
     (void)step(2, &c, rep_y[2][0], rep_r[0], rep_tau[2][0], (ncsgs_real)0, &u);
 #endif
     ncsgs_bench_begin();                            /* one step_tv for instruction counting */
-    (void)ncsgs_ce152_step_tv(&c, rep_y[2][1], rep_r[1], rep_tau[2][1], &u);
+    (void)STEP_TV(&c, rep_y[2][1], rep_r[1], rep_tau[2][1], &u);
     ncsgs_bench_end();
     printf("done\n");
     return 0;
