@@ -28,8 +28,9 @@ import sympy as sp
 from .plant import Plant
 
 #: RK4 steps of the plan per sampling period (each segment [0, tau], [tau, T] gets its
-#: share, at least one): the plan then agrees with a 40-step integration of CE152 to
-#: about 1e-6 MU per sample, far below what the feedback corrects.
+#: share, at least one): a CE152 step then stays within 3.4e-6 (relative, in x1) of the
+#: simulator's 40-step integration (tests/test_simulation.py), far below what the
+#: feedback corrects.
 PLAN_SUBSTEPS = 4
 #: The plan is snapped to the equilibrium (and the controller's alpha-only cache is used
 #: again) once it is this close to it, in units of the design range of alpha per
