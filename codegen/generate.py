@@ -37,8 +37,8 @@ from ncsgs.errors import GenerateError
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
-from ncsgs.symbolic.plant import alpha, u as U, x1 as X1, x2 as X2
 from ncsgs.symbolic import shaping
+from ncsgs.symbolic.plant import alpha
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 
 from . import checks
@@ -197,11 +197,13 @@ def context(model: Model, real: str) -> dict:
         la_moves_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
         no_delay_test=_any_of(prefix, no_delay),
         current_test=_any_of(prefix, [k for k in step if k.design.current]),
-        tau_guess=_tau_guess(prefix, [k for k in step if k.design.current]),
-        f=cse_block([("f", plant_dynamics(model))]), plan_substeps=shaping.PLAN_SUBSTEPS,
+        tau_guess=_select(prefix, [k for k in step if k.design.current],
+                          lambda k: f"{prefix.upper()}_{k.NAME}_TAU_GUESS"),
+        f=cse_block([("f", shaping.dynamics(plant))]), plan_substeps=shaping.PLAN_SUBSTEPS,
         plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
         landing=_landing(prefix, step), hold_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
-        hold_mid=_hold_mid(prefix, [k for k in step if k.design.needs_tau], spec.T),
+        hold_mid=_select(prefix, [k for k in step if k.design.needs_tau],
+                         lambda k: f"NCSGS_LIT({k.design.mid_delay(spec.T)!r})"),
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
         regenerate=regenerate_command(model), source_key=source_key(model),
         parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
@@ -214,43 +216,29 @@ def _any_of(prefix, kernels) -> str:
     return "(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in kernels) + ")"
 
 
-def plant_dynamics(model: Model):
-    """f(x1, x2, u) of the plant with its parameter values, in the C printer's symbols."""
-    import sympy as sp
-    return shaping.dynamics(model.plant).subs({X1: sp.Symbol("x1"), X2: sp.Symbol("x2"),
-                                               U: sp.Symbol("u")})
+def _select(prefix, kernels, value) -> str:
+    """C expression: ``value(k)`` (C text) for the design the step core runs, among
+    ``kernels``; 0 for the others (and where ``value`` gives None)."""
+    out = "NCSGS_LIT(0.0)"
+    for k in reversed(kernels):
+        v = value(k)
+        if v is not None:
+            out = f"(design == {prefix.upper()}_{k.NAME} ? {v} : {out})"
+    return out
 
 
 def _landing(prefix, kernels) -> str:
     """C expression: the delay with which this step's command lands, as the plan models it
     (no delay 0, buffered T, told tau, a current estimator's guess)."""
     P = prefix.upper()
-    out = "NCSGS_LIT(0.0)"
-    for k in reversed(kernels):
+
+    def value(k):
         d = k.design
         if d.split is registry.Split.NO_DELAY:
-            continue
-        v = (f"{P}_TS" if d.split is registry.Split.BUFFERED else
-             "tau" if d.needs_tau else f"{P}_{k.NAME}_TAU_GUESS")
-        out = f"(design == {P}_{k.NAME} ? {v} : {out})"
-    return out
-
-
-def _hold_mid(prefix, kernels, T) -> str:
-    """C expression: the delay a told-tau design expects for its next command."""
-    out = "NCSGS_LIT(0.0)"
-    for k in reversed(kernels):
-        out = f"(design == {prefix.upper()}_{k.NAME} ? NCSGS_LIT({shaping.hold_mid(k.design, T)!r}) : {out})"
-    return out
-
-
-def _tau_guess(prefix, kernels) -> str:
-    """C expression: the delay a current estimator assumes when the previous command's
-    acknowledgement is missing (the middle of its design range)."""
-    out = "NCSGS_LIT(0.0)"
-    for k in reversed(kernels):
-        out = f"(design == {prefix.upper()}_{k.NAME} ? {prefix.upper()}_{k.NAME}_TAU_GUESS : {out})"
-    return out
+            return None
+        return (f"{P}_TS" if d.split is registry.Split.BUFFERED else
+                "tau" if d.needs_tau else f"{P}_{k.NAME}_TAU_GUESS")
+    return _select(prefix, kernels, value)
 
 
 def generate(model: Model, real: str = "double", check: bool = True) -> dict:
@@ -316,9 +304,9 @@ def model_card(model: Model, ctx: dict) -> str:
             "synthesis": k.design.synthesis(spec).name,
             "table": getattr(k, "data", None) or None,
             "estimator": k.design.estimator.value,
-            "tau_guess": (0.5 * sum(k.design.delays) * spec.T if k.design.current else 0.0),
+            "tau_guess": k.design.mid_delay(spec.T) if k.design.current else 0.0,
             "shaping": [float(v) for v in k.design.shaping_poles(spec)],
-            "hold_mid": shaping.hold_mid(k.design, spec.T) if k.design.needs_tau else 0.0,
+            "hold_mid": k.design.mid_delay(spec.T) if k.design.needs_tau else 0.0,
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},
@@ -326,7 +314,7 @@ def model_card(model: Model, ctx: dict) -> str:
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "plan": {"substeps": ctx["plan_substeps"], "snap": ctx["plan_snap"],
-                 "f": pr.doprint(plant_dynamics(model))},
+                 "f": pr.doprint(shaping.dynamics(plant))},
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),
                                                  ("b2", lin["b2"]), ("c1", lin["c1"]),
                                                  ("x1ss", x1s), ("uss", us))},

@@ -239,6 +239,12 @@ class Design:
         delay = -np.inf if self.observer_delay_pole_at_zero else spec.real_pole(spec.beta4)
         return spec.to_z([*(spec.beta3 * spec.pair), delay])
 
+    def mid_delay(self, T: float) -> float:
+        """The middle of its documented delay range [s]: what a current estimator assumes
+        without an acknowledgement, and the delay a told-tau design's plan expects next."""
+        lo, hi = self.delays
+        return float(f"{0.5 * (lo + hi) * T:.15g}")
+
     def shaping_poles(self, spec) -> tuple:
         """The reference plan's poles -s [rad/s]: beta zeta omega_n for each beta of ``shaping``."""
         return tuple(-spec.real_pole(b) for b in self.shaping)

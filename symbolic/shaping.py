@@ -42,9 +42,3 @@ def dynamics(plant: Plant) -> sp.Expr:
     """f(x1, x2, u) with the plant's parameter values substituted (what the plan integrates)."""
     return plant.f.subs(plant.values)
 
-
-def hold_mid(design, T: float) -> float:
-    """The delay the next command of a told-tau design is expected to see (the middle of
-    its documented range): the plan's virtual gain is made for the hold T - tau + this."""
-    lo, hi = design.delays
-    return float(f"{0.5 * (lo + hi) * T:.15g}")
