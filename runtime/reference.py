@@ -25,6 +25,7 @@ class ReferenceLibrary(_Backend):
         self._read_card(load_card(source_dir, plant))
         self.prefix = self.card["prefix"] + "_ref"
         self._lin_code = {k: compile(v, f"<{k}>", "eval") for k, v in self.card["numpy"].items()}
+        self._plan_code = compile(self.card["plan"]["f"], "<plan f>", "eval")
 
     # -- helpers ---------------------------------------------------------------
     def lin(self, a):
@@ -179,16 +180,12 @@ class ReferenceLibrary(_Backend):
             x2 += h / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
         return np.array([x1, x2])
 
-    @property
-    def _plan_f(self):
-        code = compile(self.card["plan"]["f"], "<plan f>", "eval")
-
-        def f(x1, x2, u):
-            try:
-                return float(eval(code, {"numpy": np, "x1": x1, "x2": x2, "u": u}))  # noqa: S307
-            except (OverflowError, ZeroDivisionError):    # the C gets Inf or NaN there
-                return float("nan")
-        return f
+    def _plan_f(self, x1, x2, u):
+        """x2' = f(x1, x2, u) of the plan (the card's NumPy text of the plant's dynamics)."""
+        try:
+            return float(eval(self._plan_code, {"numpy": np, "x1": x1, "x2": x2, "u": u}))  # noqa: S307
+        except (OverflowError, ZeroDivisionError):    # the C gets Inf or NaN there
+            return float("nan")
 
     def _plan_gain(self, m, h, poles):
         """The plan's virtual gain for the hold ``h`` (Ackermann on Phi(h), Gamma(h))."""
@@ -306,9 +303,7 @@ class ReferenceLibrary(_Backend):
         return status, u
 
     def _state_values(self, s):
-        return np.r_[s["dev"], s["w"], s["alpha"], s["x1ss"], s["uss"], s["g0"], s["u_last"],
-                     s["u_held"], s["la"], s["rejects"], s["envelope"], s["plan"],
-                     s["plan_u"], s["plan_held"], s["plan_tau"], s["plan_rest"]]
+        return np.concatenate([np.ravel(s[name]) for name, _ in self.state_fields])
 
     def _state_bytes(self, s):
         return self._state_values(s).tobytes()
