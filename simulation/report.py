@@ -20,8 +20,9 @@ from ncsgs.progress import progress_bar
 
 from .closed_loop import Variants, simulate
 from .figures import plot
-from .network import NoDelay
 from . import tracking
+from .network import NoDelay
+from .plant import NonlinearPlant
 from .scenarios import chapter6_cases, ramp, staircase, summary, top_step
 
 
@@ -95,7 +96,6 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
          labels=["digital, no delay", "NDC", "time-varying"])
     plot(tops, "Beyond the thesis — the top step 0.9 -> 1.0: the coil stop is at y = c1 L = 1.0048",
          out / "top_step.png", units, labels=[res.design for res in tops])
-    from .plant import NonlinearPlant
     plant = NonlinearPlant(model.plant, T)
     stop = plant.output([plant.stops[1], 0.0]) if plant.stops else None
     tracking.step_figure(tracked, out / "tracking_step.png", units)

@@ -13,11 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV
-
 from .closed_loop import simulate
 from .figures import new_figure
-from .network import NDCBuffer, NoDelay, RandomDelay
+from .robustness import CONTROLLERS
 from .scenarios import scenario, staircase, step_metrics, summary
 
 #: the references of the tracking targets (issue: every 0.1 step, the top step, one
@@ -27,20 +25,17 @@ REFERENCES = ("steps", "top-step", "large-step", "ramp")
 
 @dataclass
 class Row:
-    """One design on one network, shaped or not: {reference: Result}."""
+    """One design on its network, shaped or not: {reference: Result}."""
 
     design: object
-    label: str
+    label: str                 # the controller and its network (robustness.CONTROLLERS)
     shaped: bool
     results: dict
 
 
-def networks(T, seed=1):
-    """[(design, label)] with each design's network of chapter 6 (robust: T/2, unknown)."""
-    return [(DIGITAL, "no delay", NoDelay()),
-            (NDC, "random τ ≤ T, buffered", NDCBuffer(RandomDelay(0.0, T, seed))),
-            (TV, "known random τ ≤ 0.9T", RandomDelay(0.0, 0.9 * T, seed)),
-            (ROBUST, "random τ ≤ T/2, unknown when sent", RandomDelay(0.0, 0.5 * T, seed))]
+#: the shipped controllers on their networks: those of the robustness study (not the
+#: thesis's pole-placement tv, whose gains are another library)
+SHIPPED = tuple(c for c in CONTROLLERS if c.shaped)
 
 
 def reference(name, alpha_range=(0.0, 1.0)):
@@ -56,20 +51,21 @@ def samples(model) -> int:
     """How many samples ``runs`` simulates (for a progress bar)."""
     T = model.spec.T
     per = sum(int(round(reference(n, model.plant.alpha_range).duration / T)) for n in REFERENCES)
-    return 2 * len(networks(T)) * per
+    return 2 * len(SHIPPED) * per
 
 
 def runs(model, library, seed=1, progress=None) -> list:
-    """[Row]: each design of ``networks`` unshaped and shaped over ``REFERENCES``."""
+    """[Row]: each controller of ``SHIPPED`` unshaped and shaped over ``REFERENCES``."""
     out = []
-    for design, label, net in networks(model.spec.T, seed):
+    for c in SHIPPED:
+        net = c.network(model.spec.T, seed)
         for shaped in (False, True):
             res = {}
             for name in REFERENCES:
                 r = reference(name, model.plant.alpha_range)
-                res[name] = simulate(model, design, r, r.duration, net, library=library,
+                res[name] = simulate(model, c.design, r, r.duration, net, library=library,
                                      progress=progress, shaped=shaped)
-            out.append(Row(design, label, shaped, res))
+            out.append(Row(c.design, c.name, shaped, res))
     return out
 
 
@@ -88,18 +84,18 @@ def metrics(row: Row) -> dict:
 
 def table(rows, fmt) -> list:
     """Markdown lines: Table 6.1's controllers, then each design before and after."""
-    lines = ["| controller | network | staircase overshoot | settling (2 %) | top step 0.9 → 1.0: "
-             "overshoot, settling, peak | large step 0.1 → 0.9 | ramp error |",
+    lines = ["| controller (network) | reference | staircase overshoot | settling (2 %) | top step "
+             "0.9 → 1.0: overshoot, settling, peak | large step 0.1 → 0.9 | ramp error |",
              "|---|---|---|---|---|---|---|",
-             "| thesis, Table 6.1 | delay compensated | 0 % | 0.11 s | – | – | – |",
-             "| fuzzy gain scheduling [25] | none | 0 % | 0.09 s | – | – | – |"]
+             "| thesis, Table 6.1 (delay compensated) | – | 0 % | 0.11 s | – | – | – |",
+             "| fuzzy gain scheduling [25] (no delay) | – | 0 % | 0.09 s | – | – | – |"]
     for row in rows:
         m = metrics(row)
-        name = f"ncsgs {row.design.name}, {'planned (shipped)' if row.shaped else 'r as a step (as in the thesis)'}"
+        mode = "planned (shipped)" if row.shaped else "r as a step (as in the thesis)"
         top = (f"{fmt(m['top_overshoot'], ' %')}, {fmt(m['top_settling'], ' s')}, "
                f"{m['top_peak']:.4f}" + (" **coil**" if m["top_contact"] else ""))
         big = fmt(m["large_overshoot"], " %") + (" **stop**" if m["large_contact"] else "")
-        lines.append(f"| {name} | {row.label} | {fmt(m['overshoot'], ' %')} | "
+        lines.append(f"| ncsgs {row.label} | {mode} | {fmt(m['overshoot'], ' %')} | "
                      f"{fmt(m['settling'], ' s')} | {top} | {big} | {m['ramp_error']:.4f} |")
     return lines
 
