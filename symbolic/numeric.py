@@ -56,9 +56,26 @@ def zoh_integral(lam, a2, t):
 NUMPY_FUNCTIONS = {"cosh_q": cosh_q, "sinh_q": sinh_q, "zoh_integral": zoh_integral}
 
 
+#: integers beyond this leave NumPy's int64 (an object array has no sqrt, exp, ...)
+EXACT_LIMIT = 2 ** 62
+
+
+def _inexact_large(expr):
+    """``expr`` with every rational whose numerator or denominator exceeds ``EXACT_LIMIT``
+    as a 40-digit float: a parameter given with many digits (0.007560000000000001) becomes
+    such a rational, and NumPy cannot take its square root exactly anyway."""
+    if isinstance(expr, (list, tuple)):
+        return type(expr)(_inexact_large(e) for e in expr)
+    if not isinstance(expr, sp.Basic):
+        return expr
+    big = {r: sp.Float(r, 40) for r in expr.atoms(sp.Rational)
+           if abs(r.p) > EXACT_LIMIT or r.q > EXACT_LIMIT}
+    return expr.xreplace(big) if big else expr
+
+
 def lambdify(args, expr):
-    """``sympy.lambdify`` with the entire functions of ``discretise``."""
-    return sp.lambdify(args, expr, modules=[NUMPY_FUNCTIONS, "numpy"])
+    """``sympy.lambdify`` with the entire functions of ``discretise`` (vectorised NumPy)."""
+    return sp.lambdify(args, _inexact_large(expr), modules=[NUMPY_FUNCTIONS, "numpy"])
 
 
 def check_sampling(a1_value, T_value):

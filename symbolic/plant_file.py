@@ -36,6 +36,7 @@ import sympy as sp
 from ncsgs.errors import PlantError
 
 from . import tomlfile
+from .numeric import lambdify
 from .plant import Parameter, Plant, alpha, u, x1, x2
 
 C_IDENTIFIER = re.compile(r"[a-z_][a-z0-9_]*\Z")
@@ -138,8 +139,8 @@ def checked(plant: Plant) -> Plant:
     observable at 9 points of the design range; a ``PlantError`` naming the fault otherwise."""
     plant.equilibrium                                    # raises if not unique
     lin = plant.linearisation_numeric
-    b2 = sp.lambdify(alpha, lin["b2"], "numpy")
-    c1 = sp.lambdify(alpha, lin["c1"], "numpy")
+    b2 = lambdify([alpha], lin["b2"])
+    c1 = lambdify([alpha], lin["c1"])
     for a in np.linspace(*plant.alpha_range, 9):
         with np.errstate(all="ignore"):
             vb, vc = complex(b2(a)), complex(c1(a))

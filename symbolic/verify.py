@@ -30,6 +30,7 @@ from ncsgs.linalg import acker, charpoly
 
 from . import designs
 from .model import Model
+from .numeric import lambdify
 
 RTOL = 1e-9
 
@@ -112,8 +113,8 @@ def run(model: Model) -> list:
 
     # -- equilibrium and linearisation vs finite differences -------------------
     from .plant import u as U, x1 as X1, x2 as X2
-    f_num = sp.lambdify([X1, X2, U], plant.f.subs(plant.values), "numpy")
-    h_num = sp.lambdify([X1], plant.h.subs(plant.values), "numpy")
+    f_num = lambdify([X1, X2, U], plant.f.subs(plant.values))
+    h_num = lambdify([X1], plant.h.subs(plant.values))
     e_eq = e_lin = 0.0
     for a in A_grid:
         xs, us = (float(v) for v in model.equilibrium(a))
@@ -247,7 +248,6 @@ def _abs_rel(x, ref):
 
 def _lambdify_matrix(M, entries):
     """NumPy function of the entry values returning the float matrix ``M``."""
-    from .numeric import lambdify
     f = lambdify([list(entries)], M)
     return lambda vals: np.array(f(vals), float)
 

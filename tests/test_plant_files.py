@@ -90,6 +90,10 @@ def test_overrides_and_parameters():
         with pytest.raises(PlantError, match=msg):
             get_plant("ce152", over)
     assert Parameter("k", 2.0).value == "2.0" and Parameter("k", 3).exact == 3
+    # a value with many digits is an exact rational beyond int64 (NumPy has no sqrt of it)
+    m = Model(get_plant("ce152", {"m_k": str(0.0084 * 0.9)}))         # 0.007560000000000001
+    assert m.linearisation(0.5)[2] == pytest.approx(
+        Model(get_plant("ce152", {"m_k": "0.00756"})).linearisation(0.5)[2], rel=1e-14)
     with pytest.raises(PlantError, match="value must be a number"):
         Parameter("k", True)
 
