@@ -274,11 +274,17 @@ def _run_one(args):
 
 
 def loop_for(model, backend, design, real="double"):
-    """The loop model of ``design`` (every design with a step function in the C)."""
+    """The loop model of ``design`` (every design with a step function in the C) as the
+    backend's C was generated: with the synthesis its model card records (the estimator
+    and the gains' form follow it), whatever ``model.spec`` asks."""
     if not design.has_step:
         raise CertifyError(f"design {design.name} has no sampled loop to certify (it runs as "
                            "analog dynamics)")
-    return PredictionLoop(model, backend, design, real)
+    built = getattr(backend, "design", None)
+    if built is not None and built(design.name).synthesis != design.synthesis(model.spec).name:
+        from ncsgs.symbolic.model import Model
+        model = Model(model.plant, model.spec.replace(synthesis=built(design.name).synthesis))
+    return PredictionLoop(model, backend, design.resolved(model.spec), real)
 
 
 def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: Options = None,

@@ -40,6 +40,10 @@ def register(sub, add_design_args, make_model, out_dir):
                         "switched where the gains change with tau)")
     p.add_argument("--cells", type=int, default=8, help="cells of tau (default 8)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--param-box", metavar="NAME=REL[,...]",
+                   help="certify the C of the nominal plant on the plant with each parameter "
+                        "scaled by 1 ± REL, at every corner and the centre of that box "
+                        "(e.g. m_k=0.1,k_f=0.1 for ±10 %%; not a proof between the corners)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
 
     def run(args):
@@ -54,11 +58,21 @@ def register(sub, add_design_args, make_model, out_dir):
         if args.alpha_grid < 1:
             raise UsageError(f"--alpha-grid must be >= 1, got {args.alpha_grid}")
         t0 = time.perf_counter()
-        n = args.alpha_grid + max(args.alpha_grid - 1, 0)
-        bar = progress_bar(n, desc="ncsgs certify", unit="alpha")
-        cert = certify(model, args.controller, (lo, hi), args.alpha_grid,
-                       source_dir=generated_for(model), workers=args.workers, progress=bar,
-                       opts=Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real))
+        opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
+        if args.param_box:
+            from .box import box_points, certify_box, parse_box
+            box = parse_box(args.param_box)
+            bar = progress_bar(len(box_points(box)) * args.alpha_grid, desc="ncsgs certify",
+                               unit="point")
+            cert = certify_box(model, args.controller, (lo, hi), box, args.alpha_grid,
+                               source_dir=generated_for(model), workers=args.workers,
+                               progress=bar, opts=opts)
+        else:
+            n = args.alpha_grid + max(args.alpha_grid - 1, 0)
+            bar = progress_bar(n, desc="ncsgs certify", unit="alpha")
+            cert = certify(model, args.controller, (lo, hi), args.alpha_grid,
+                           source_dir=generated_for(model), workers=args.workers, progress=bar,
+                           opts=opts)
         bar.close()
         print(cert.table())
         print(f"({time.perf_counter() - t0:.1f} s)")

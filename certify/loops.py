@@ -292,7 +292,7 @@ class PredictionLoop:
             adj = t.adjugate(method="berkowitz")
             det = sum(t[i, 0] * adj[0, i] for i in range(n))
             adj_f = sp.lambdify(list(t), [adj.tolist(), det], "math")
-            cm = self.model.coefficients[self.design.name]
+            cm = self.model.coefficients(self.design)
             Kx_f = sp.lambdify(list(st.entries), list(st.feedback.Kx.subs(cm)), "math")
 
             def f(args):

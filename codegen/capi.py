@@ -90,7 +90,7 @@ def api(designs) -> list:
         fns.append(Function(f"step_{d.name}_ex", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows),
                                                  Arg("unsigned", "flags"), Arg("real*", "u")),
                             "int", f"step_{d.name} with fault flags (NCSGS_NO_MEASUREMENT, "
-                                   "NCSGS_COMMAND_LOST" + (", NCSGS_NO_ACK" if d.current else "")
+                                   "NCSGS_COMMAND_LOST" + (", NCSGS_NO_ACK" if d.acknowledged else "")
                                    + ")."))
     fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
                         "The last command never reached the actuator: correct the observer."))
@@ -114,6 +114,7 @@ STATE_FIELDS = (
     ("plan_u", 1, "the plan's last command u_p(k-1) (the feed-forward) [{u}]"),
     ("plan_held", 1, "the plan's command before it, u_p(k-2)"),
     ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
+    ("tau_last", 1, "the delay argument of the last step (tv: the delay of u(k-1), which its current estimator completes the prediction with)"),
     ("plan_rest", 1, "1 while the plan rests at the equilibrium of alpha (nothing to integrate), else 0"),
 )
 

@@ -174,14 +174,15 @@ def context(model: Model, real: str) -> dict:
     plant, spec = model.plant, model.spec
     prefix = f"ncsgs_{plant.name}"
     kernels, offset = [], 0
-    for d in registry.REGISTRY:
+    designs = registry.for_spec(spec)
+    for d in designs:
         k = kernel(model, d, prefix, offset)
         offset += k.cache_size
         kernels.append(k)
     layout, nop = op_layout(offset)
-    fns = api(registry.REGISTRY)
+    fns = api(designs)
     protos = [{"group": f.group, "prototype": f.prototype(prefix)} for f in fns]
-    width = max(len(d.name) for d in registry.REGISTRY)
+    width = max(len(d.name) for d in designs)
 
     step = [k for k in kernels if k.design.has_step]
     no_delay = [k for k in step if k.design.split is registry.Split.NO_DELAY]
@@ -189,7 +190,7 @@ def context(model: Model, real: str) -> dict:
         prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
         units=plant.units, alpha_range=[float(v) for v in plant.alpha_range],
         u_range=[float(v) for v in plant.u_range], nop=nop, layout=layout,
-        series=series_context(model), designs=registry.REGISTRY, width=width, api=protos,
+        series=series_context(model), designs=designs, width=width, api=protos,
         sig={f.name: f.prototype(prefix)[:-1] for f in fns}, state_fields=[
             (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
@@ -197,7 +198,8 @@ def context(model: Model, real: str) -> dict:
         la_moves_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
         no_delay_test=_any_of(prefix, no_delay),
         current_test=_any_of(prefix, [k for k in step if k.design.current]),
-        tau_guess=_select(prefix, [k for k in step if k.design.current],
+        ack_test=_any_of(prefix, [k for k in step if k.design.acknowledged]),
+        tau_guess=_select(prefix, [k for k in step if k.design.acknowledged],
                           lambda k: f"{prefix.upper()}_{k.NAME}_TAU_GUESS"),
         f=cse_block([("f", shaping.dynamics(plant))]), plan_substeps=shaping.PLAN_SUBSTEPS,
         plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
@@ -304,7 +306,7 @@ def model_card(model: Model, ctx: dict) -> str:
             "synthesis": k.design.synthesis(spec).name,
             "table": getattr(k, "data", None) or None,
             "estimator": k.design.estimator.value,
-            "tau_guess": k.design.mid_delay(spec.T) if k.design.current else 0.0,
+            "tau_guess": k.design.mid_delay(spec.T) if k.design.acknowledged else 0.0,
             "shaping": [float(v) for v in k.design.shaping_poles(spec)],
             "hold_mid": k.design.mid_delay(spec.T) if k.design.needs_tau else 0.0,
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],

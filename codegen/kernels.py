@@ -40,7 +40,7 @@ def gain_assignments(model, design: Design):
     same exact value, far fewer operations after CSE.
     """
     st = design.structure
-    cm = {k: sp.Float(v, 17) for k, v in model.coefficients[design.name].items()}
+    cm = {k: sp.Float(v, 17) for k, v in model.coefficients(design).items()}
     ren = {s: sp.Symbol(c) for s, c in ENTRY_C.items()}
     H = [(f"H[{i}]", h.subs(ren)) for i, h in enumerate(st.H.subs(cm))]
     if st.feedback is None:                    # a table design: only the observer is closed form

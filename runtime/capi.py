@@ -64,8 +64,8 @@ class DesignInfo:
     poles: dict
     synthesis: str = "poles"
     table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
-    estimator: str = "prediction"    # or "current" (told tau_prev, acknowledged)
-    tau_guess: float = 0.0           # current estimator: the delay assumed without an acknowledgement
+    estimator: str = "prediction"    # or "current" (x^ from y(k), completed with tau_{k-1})
+    tau_guess: float = 0.0           # acknowledged designs: the delay assumed without one
     shaping: tuple = ()              # the reference plan's poles -s [rad/s]
     hold_mid: float = 0.0            # told-tau designs: the delay expected for the next command
 
@@ -85,6 +85,11 @@ class DesignInfo:
     @property
     def current(self) -> bool:
         return self.estimator == "current"
+
+    @property
+    def acknowledged(self) -> bool:
+        """Told the previous command's delay one sample late (which may be missing)."""
+        return "tau_prev" in self.knows
 
 
 class _Backend:

@@ -87,7 +87,7 @@ class ReferenceLibrary(_Backend):
         Phi, Gam = self._block(m, self.T)
         if info.current:               # observer of x alone, with the output c1 x1 one step on
             H = acker(Phi.T, c1 * Phi[0], info.poles["observer"])
-            return self._table_row(info, m["alpha"], tau), H
+            return self._table_row(info, m["alpha"], tau), np.r_[H, 0.0][:info.nh]
         Phi, g0, g1 = self._split(info, m, tau)
         if info.table is not None:     # switched synthesis: the cell's row, linear in alpha
             return self._table_row(info, m["alpha"], tau), self._delay_observer(info, Phi, c1)
@@ -123,7 +123,7 @@ class ReferenceLibrary(_Backend):
         return {"dev": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
                 "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0, "rejects": 0.0,
                 "envelope": 0.0, "plan": np.zeros(2), "plan_u": 0.0, "plan_held": 0.0,
-                "plan_tau": 0.0, "plan_rest": 1.0}
+                "plan_tau": 0.0, "plan_rest": 1.0, "tau_last": 0.0}
 
     def _ctrl_init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
@@ -135,7 +135,7 @@ class ReferenceLibrary(_Backend):
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
-                 plan_tau=0.0, plan_rest=1.0)
+                 plan_tau=0.0, plan_rest=1.0, tau_last=0.0)
         return CLAMPED if a != r0 else OK
 
     def _stepper(self, info):
@@ -197,7 +197,7 @@ class ReferenceLibrary(_Backend):
         told = not flags & self.NO_ACK
         shaped = not flags & self.UNSHAPED
         allowed = (self.NO_MEASUREMENT | self.COMMAND_LOST | self.UNSHAPED
-                   | (self.NO_ACK if info.current else 0))
+                   | (self.NO_ACK if info.acknowledged else 0))
         if flags & ~allowed:
             return E_FLAGS, 0.0
         if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
@@ -213,7 +213,7 @@ class ReferenceLibrary(_Backend):
             dv, ul, zu = s["dev"].copy(), s["u_last"], s["plan_u"]
         # the plan at kT, advanced with the delay its last command landed with
         z, zh = s["plan"].copy(), s["plan_held"]
-        tl = (tau if told else info.tau_guess) if info.current else s["plan_tau"]
+        tl = (tau if told else info.tau_guess) if info.acknowledged else s["plan_tau"]
         resting = a == s["alpha"] and s["plan_rest"] != 0.0
         if shaped and not resting:
             z = self._plan_advance(self._plan_advance(z, zh, tl), zu, self.T - tl)
@@ -224,7 +224,7 @@ class ReferenceLibrary(_Backend):
             D0 = D1 = np.zeros(2)
         else:
             Phi, D0, D1 = self._split(info, m, tau)
-        K, H = self._gains(info, m, None if info.current else tau)
+        K, H = self._gains(info, m, None if info.acknowledged else tau)
         L, Hs = np.zeros(4), np.zeros(3)
         L[list(info.slots[0])] = K
         Hs[list(info.slots[1])] = H
@@ -234,7 +234,7 @@ class ReferenceLibrary(_Backend):
             if not (np.isfinite(z[1]) and sup_range[0] <= y_plan <= sup_range[1]):
                 z, shaped = s["plan"].copy(), False
         if info.current:       # complete x(k) with the delay u(k-1) saw
-            g0p = self._delay(m, tl)[0]
+            g0p = self._delay(m, tl if info.acknowledged else s["tau_last"])[0]
             dv[:2] += g0p * ((ul - zu) - (s["u_held"] - zh))
             dv[2] = ul - zu
         if not shaped:         # the plan is the equilibrium of alpha: dev absorbs its move
@@ -269,7 +269,7 @@ class ReferenceLibrary(_Backend):
         u_p, tl = m["uss"], 0.0
         if shaped and not resting:
             tl = {"no_delay": 0.0, "buffered": self.T}.get(
-                info.split, info.tau_guess if info.current else tau)
+                info.split, info.tau_guess if info.acknowledged else tau)
             zl = self._plan_advance(z, zu, tl)
             hold = self.T - tl + info.hold_mid if "tau" in info.knows else self.T
             F = self._plan_gain(m, hold, info.shaping)
@@ -299,7 +299,7 @@ class ReferenceLibrary(_Backend):
             s.update(plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl, plan_rest=float(arrived))
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
-                 envelope=envelope)
+                 envelope=envelope, tau_last=tau if told else info.tau_guess)
         return status, u
 
     def _state_values(self, s):

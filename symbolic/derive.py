@@ -112,7 +112,7 @@ def derivation(model: Model) -> str:
                       "given through Tc above; the generated C evaluates it after CSE.", ""]
         lines += _observer_items(st, eq)
         if not d.continuous:
-            cm = model.coefficients[d.name]
+            cm = model.coefficients(d)
             lines += ["Desired coefficients for this design: "
                       + ", ".join(f"{k} = {v:.10g}" for k, v in cm.items()), ""]
     return "\n".join(lines)

@@ -25,7 +25,7 @@ new kind of gain law adds its kernel template in ``codegen``.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -38,6 +38,13 @@ from .canonical import (D01, D02, D11, D12, G1, G2, P11, P12, P21, P22, Observer
                         StateFeedback, d1, d2, d3, d4, p1, p2, p3)
 
 
+class Estimator(enum.Enum):
+    """When the observer takes the measurement y(k)."""
+
+    PREDICTION = "prediction"    # x^(k+1) from y(k) and u(k) (the thesis's observers)
+    CURRENT = "current"          # x^(k) from y(k), completing the prediction with tau_{k-1}
+
+
 @dataclass(frozen=True)
 class Synthesis:
     """How a design's gains are made.
@@ -46,7 +53,8 @@ class Synthesis:
     and tau).  ``SWITCHED``: one state-feedback gain per cell of tau from a
     switched Lyapunov function (``certify.synthesis``), stable for every delay
     sequence; the gains are tables over ``alpha_nodes`` operating points,
-    interpolated linearly in alpha.  ``COMMON``: the same LMIs with one gain for
+    interpolated linearly in alpha, paired with a current estimator (``estimator``:
+    it tolerates plant errors the thesis's prediction observer does not, docs/rig.md).  ``COMMON``: the same LMIs with one gain for
     every cell (a controller that is not told the delay).
     """
 
@@ -56,6 +64,7 @@ class Synthesis:
     alpha_nodes: int = 0
     delays: tuple = (0.0, 1.0)   # the delays it is made for, in sampling periods
     common_gain: bool = False    # one gain for every cell (the controller is not told tau)
+    estimator: Estimator | None = None   # the observer it pairs with (None: the design's own)
 
     def edges(self, T) -> np.ndarray:
         """The cells of tau (of the Lyapunov function, and of the gains unless common)."""
@@ -68,19 +77,13 @@ class Synthesis:
 
 
 POLES = Synthesis("poles", "pole placement for each frozen delay (the thesis)")
-SWITCHED = Synthesis("switched", "a gain per cell of tau, switched Lyapunov function (certified)",
-                     cells=8, alpha_nodes=21)
+SWITCHED = Synthesis("switched", "a gain per cell of tau, switched Lyapunov function, with a "
+                                 "current estimator (certified)", cells=8, alpha_nodes=21,
+                     estimator=Estimator.CURRENT)
 COMMON = Synthesis("common", "one gain for every delay of [0, T/2] (the controller is not told "
                              "tau), switched Lyapunov function (certified)", cells=8,
                    alpha_nodes=21, delays=(0.0, 0.5), common_gain=True)
 SYNTHESES = {s.name: s for s in (SWITCHED, POLES, COMMON)}
-
-
-class Estimator(enum.Enum):
-    """When the observer takes the measurement y(k)."""
-
-    PREDICTION = "prediction"    # x^(k+1) from y(k) and u(k) (the thesis's observers)
-    CURRENT = "current"          # x^(k) from y(k), completing the prediction with tau_{k-1}
 
 
 class Split(enum.Enum):
@@ -181,6 +184,26 @@ class Design:
         return self.estimator is Estimator.CURRENT
 
     @property
+    def acknowledged(self) -> bool:
+        """Told the delay of the previous command one sample late (``tau_prev``), which may
+        be missing (``NCSGS_NO_ACK``)."""
+        return "tau_prev" in self.knows
+
+    def resolved(self, spec) -> "Design":
+        """The design as ``spec`` generates it: with the estimator of its synthesis."""
+        est = self.synthesis(spec).estimator
+        if est is None or est is self.estimator:
+            return self
+        key = (self.name, est)
+        if key not in _RESOLVED:
+            eq = {**self.equations, **(CURRENT_EQUATIONS if est is Estimator.CURRENT else {})}
+            current = est is Estimator.CURRENT
+            _RESOLVED[key] = replace(self, estimator=est, equations=eq,
+                                     observer_delay_pole_at_zero=self.observer_delay_pole_at_zero
+                                     and not current)
+        return _RESOLVED[key]
+
+    @property
     def has_step(self) -> bool:
         """A per-sample controller in the generated C (the continuous one runs as analog)."""
         return not self.continuous
@@ -191,7 +214,11 @@ class Design:
 
     @property
     def nh(self) -> int:
-        return 3 if self.delay_state and not self.current else 2
+        """Observer gains [H1, H2, Hd]; [H1, H2] for a current estimator that is not told
+        tau (a told-tau design keeps the thesis's three in either form: Hd = 0 there)."""
+        if not self.delay_state or (self.current and not self.needs_tau):
+            return 2
+        return 3
 
     @property
     def gain_args(self) -> tuple:
@@ -292,6 +319,8 @@ class Design:
             # u(k-1) is known exactly: the observer estimates x alone, from y(k); its error
             # e+ = (I - H C) Phi e does not depend on the delay (told one sample late)
             ob = Observer.place(Phi, Cx * Phi, [p1, p2])
+            if self.nh == 3:                       # the told-tau API's Hd slot: 0
+                ob = replace(ob, H=ob.H.col_join(sp.zeros(1, 1)))
             return Structure(Aa, Ba, Ct.row_join(sp.zeros(1, 1)), None, ob, entries)
         fb = StateFeedback.place(Aa, Ba, [d1, d2, d3, d4])
         ob = Observer.place(Phit, Ct, [p1, p2, p3])
@@ -373,12 +402,18 @@ TV = Design(
     "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
     delays=(0.0, 0.9), syntheses=(SWITCHED, POLES),
     observer_delay_pole_at_zero=True, shaping=(1.125, 3.75),
-    law="the same at (alpha, tau); the observer's delay pole is at z = 0, so H is finite "
-        "on [0, T] and H[2] = 0 (ERRATA 4.8.2); with the switched synthesis L is constant on "
-        "each cell of tau, from tables over alpha",
+    law="u = -L(alpha, tau) [x1^, x2^, u(k-1), xa]; switched synthesis (default): L constant "
+        "on each cell of tau from tables over alpha, x^ = x(k) from y(k) (a current "
+        "estimator, the prediction completed with the delay tau_{k-1} it was told), H[2] = 0; "
+        "poles (the thesis): K(alpha, tau), a prediction observer whose delay pole is at z = 0, "
+        "so H is finite on [0, T] and H[2] = 0 (ERRATA 4.8.2)",
     equations=dict(model="(4.16), (4.62)-(4.63)", Tc="(4.64)-(4.65), Tc(alpha, tau) of 4.8.1",
                    To="(4.68)-(4.69)", K="(4.66)", H="(4.69); delay pole at 0 (ERRATA)",
                    poly="(4.35)", obs_poly="(4.38) with beta4 -> inf"))
+
+#: the equations of a current estimator's observer (the robust design; tv's switched synthesis)
+CURRENT_EQUATIONS = dict(To="(3.44)-(3.48) on (Phi, C Phi)",
+                         H="current estimator, (3.54) on (Phi, C Phi)", obs_poly="beta3 pair (4.36)")
 
 ROBUST = Design(
     "robust", "Robust design for random-access networks: tau_k unknown, tau_{k-1} acknowledged",
@@ -387,13 +422,19 @@ ROBUST = Design(
     law="u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in [0, T/2] (tables "
         "over alpha, certified for every delay sequence); x^ = x(k) from y(k), the prediction "
         "completed with the delay tau_prev of u(k-1), acknowledged by the actuator",
-    equations=dict(model="(4.16)", Tc="—", To="(3.44)-(3.48) on (Phi, C Phi)", K="robust SDP",
-                   H="current estimator, (3.54) on (Phi, C Phi)", poly="—",
-                   obs_poly="beta3 pair (4.36)"))
+    equations=dict(model="(4.16)", Tc="—", K="robust SDP", poly="—", **CURRENT_EQUATIONS))
+
+#: designs with another synthesis' estimator (``Design.resolved``), made once
+_RESOLVED: dict = {}
 
 #: Every design, in the pinned order of the generated C.
 REGISTRY = (CONTINUOUS, DIGITAL, NDC, TV, ROBUST)
 _BY_NAME = {d.name: d for d in REGISTRY}
+
+
+def for_spec(spec) -> tuple:
+    """``REGISTRY`` as ``spec`` generates it (each design with its synthesis' estimator)."""
+    return tuple(d.resolved(spec) for d in REGISTRY)
 
 
 def get(design) -> Design:

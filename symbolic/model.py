@@ -31,6 +31,7 @@ class Model:
     def __init__(self, plant: Plant, spec: DesignSpec | None = None):
         self.plant = plant
         self.spec = spec or DesignSpec()
+        self._gain_fs = {}
         lin = plant.linearisation_numeric
         self.linear = {dz.a1: lin["a1"], dz.a2: lin["a2"], dz.b2: lin["b2"], dz.c1: lin["c1"]}
         self._lin_f = lambdify([alpha], [lin["a1"], lin["a2"], lin["b2"], lin["c1"]])
@@ -103,24 +104,23 @@ class Model:
         Gd1 = np.moveaxis(np.array(np.broadcast_arrays(*Gd1), float), 0, -1)
         return Gd0, Gd1
 
-    @cached_property
-    def coefficients(self):
-        """{design name: {d_i, p_i: coefficient}} of the desired polynomials."""
-        return {d.name: d.coefficient_map(self.spec) for d in designs.REGISTRY}
+    def coefficients(self, design) -> dict:
+        """{d_i, p_i: coefficient} of the desired polynomials of ``design`` (a ``Design``: its
+        estimator is part of it, ``Design.resolved``)."""
+        return designs.get(design).coefficient_map(self.spec)
 
     def gain_expressions(self, design):
         """(K, H) of ``design`` in its entry symbols, coefficients substituted."""
         d = designs.get(design)
-        cm = {k: sp.Float(v) for k, v in self.coefficients[d.name].items()}
+        cm = {k: sp.Float(v) for k, v in self.coefficients(d).items()}
         return d.structure.K.subs(cm), d.structure.H.subs(cm)
 
-    @cached_property
-    def _gain_f(self):
-        out = {}
-        for d in designs.REGISTRY:
+    def _gain_f(self, d):
+        key = (d.name, d.estimator)
+        if key not in self._gain_fs:
             K, H = self.gain_expressions(d)
-            out[d.name] = lambdify(list(d.structure.entries), [list(K), list(H)])
-        return out
+            self._gain_fs[key] = lambdify(list(d.structure.entries), [list(K), list(H)])
+        return self._gain_fs[key]
 
     def entries(self, design, a, t=None):
         """Values of the entry symbols of ``design`` (in ``structure.entries`` order)."""
@@ -130,7 +130,7 @@ class Model:
         """(K, H) of ``design`` at alpha ``a`` (and tau ``t`` where the gains need it)."""
         d = designs.get(design)
         vals = d.entry_values(self, a, t)
-        K, H = self._gain_f[d.name](*vals)
+        K, H = self._gain_f(d)(*vals)
         shape = np.broadcast(*vals).shape
         K = np.moveaxis(np.array([np.broadcast_to(k, shape) for k in K], float), 0, -1)
         H = np.moveaxis(np.array([np.broadcast_to(h, shape) for h in H], float), 0, -1)

@@ -163,7 +163,9 @@ def run(model: Model) -> list:
                       grid_at, e1))
 
     # -- augmented models, canonical forms and gains -----------------------------
-    for d in designs.REGISTRY:
+    # the thesis's designs, and those a synthesis pairs with another estimator (tv switched)
+    variants = [d for d in designs.for_spec(spec) if d not in designs.REGISTRY]
+    for d in (*designs.REGISTRY, *variants):
         st = d.structure
         scheduled = d.split is designs.Split.SCHEDULED      # the model depends on tau
         taus = t_grid if scheduled else [None]
@@ -212,6 +214,9 @@ def run(model: Model) -> list:
                                _abs_rel(Toi_fun(vals) @ To, np.eye(m)))
                 # gains
                 K, H = model.gains(d, a, t)
+                if len(H) > m:               # a told-tau current estimator's Hd slot: 0
+                    e_h = max(e_h, float(np.max(np.abs(H[m:]))))
+                    H = H[:m]
                 if placed:
                     e_k = max(e_k, relerr(K, acker(Aa_r, Ba_r, fb_poles)))
                     want_fb = np.real(np.poly(fb_poles))[1:]
@@ -223,7 +228,7 @@ def run(model: Model) -> list:
                 e_h = max(e_h, relerr(H, H_ref))
                 want_ob = np.real(np.poly(ob_poles))[1:]
                 e_ol = max(e_ol, _abs_rel(charpoly(Ao_r - np.outer(H, Co_r)), want_ob))
-        eq, name = d.equations, d.name
+        eq, name = d.equations, d.name + (f" ({d.estimator.value} estimator)" if d in variants else "")
         rows.append(Check(f"{name}: augmented model vs expm construction", eq["model"], grid, e_aug))
         if placed:
             rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid,

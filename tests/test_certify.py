@@ -180,3 +180,28 @@ def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
         assert row[certified][1] < 3.0, name                  # worst overshoot, %
         if "0.9T" in name and not name.startswith("i.i.d."):
             assert not row[thesis][0], name
+
+
+def test_param_box_certifies_the_corners_and_finds_the_unstable_one(ce152_model, tmp_path):
+    """The nominal C on the plant with m_k, k_f ± 10 %: every corner certified at alpha = 0.25;
+    at alpha = 1 the corner m_k -10 %, k_f +10 % has a periodic delay sequence that grows
+    (the current estimator's margin ends there, docs/rig.md); bad boxes are one line, exit 2."""
+    from ncsgs.certify.box import box_points, certify_box, parse_box
+    box = parse_box("m_k=0.1,k_f=0.1")
+    assert len(box_points(box)) == 5 and box_points(box)[0] == ("nominal", {})
+    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, 1, workers=1)      # alpha = 0 only
+    assert c.certified and np.nanmax(c.rho_upper) < 0.95 and c.alpha == [0.0]
+    c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), {"m_k": 0.1, "k_f": 0.1}, 2, workers=2)
+    assert list(c.certified_at()) == [True, False] and np.max(c.rho_lower[:, 1]) > 1.0
+    worst = c.points[int(np.argmax(c.rho_lower[:, 1]))]
+    assert worst == "k_f +10 %, m_k -10 %", worst
+    out = tmp_path / "b.json"
+    c.to_json(out)
+    data = json.loads(out.read_text())
+    assert data["box"] == {"k_f": [0.9, 1.1], "m_k": [0.9, 1.1]} and not data["certified"]
+    assert "not a proof for its interior" in data["covers"]
+    for arg, msg in (("m_k=2", "0 < REL <= 0.5"), ("mass=0.1", "has no parameter mass"),
+                     ("m_k", "NAME=REL")):
+        r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--tau", "0:0.9T",
+                            "--param-box", arg], capture_output=True, text=True)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1

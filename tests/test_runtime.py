@@ -88,7 +88,8 @@ def test_float_build_within_stated_bound(lib, flib):
 
 def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
     """The shipped tv: its C gains are the certified tables (to 1e-12 at the nodes, cell by cell)
-    and agree with the NumPy backend's interpolation everywhere; the observer is the thesis's."""
+    and agree with the NumPy backend's interpolation everywhere; the observer is the current
+    estimator the switched synthesis pairs with (Design.resolved)."""
     from ncsgs.certify.synthesis import tables
     from ncsgs.symbolic.designs import TV
     tab = tables(ce152_model, TV.synthesis(ce152_model.spec))
@@ -98,7 +99,8 @@ def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
         for j in range(len(edges) - 1):
             Lc, Hc = lib.gains("tv", a, 0.5 * (edges[j] + edges[j + 1]))
             np.testing.assert_allclose(Lc, L[i, j], rtol=1e-12)
-            np.testing.assert_allclose(Hc, ce152_model.gains(TV, a, 0.3 * lib.T)[1], rtol=1e-12)
+            np.testing.assert_allclose(Hc, ce152_model.gains(TV.resolved(ce152_model.spec), a,
+                                                                0.3 * lib.T)[1], rtol=1e-12)
     rng = np.random.default_rng(8)
     for a, tau in zip(rng.uniform(0, 1, 200), rng.uniform(0, lib.T, 200)):
         np.testing.assert_allclose(lib.gains("tv", a, tau)[0], ref.gains("tv", a, tau)[0], rtol=1e-12)
@@ -141,7 +143,7 @@ def test_placed_eigenvalues_from_c_gains(poles_lib, ref):
             want = np.real(np.poly(ref.design("tv").poles["feedback"]))[1:]  # same poles as poles_lib
             np.testing.assert_allclose(charpoly(A - np.outer(B, L)), want, atol=1e-12)
             Ao = A[:3, :3]
-            wo = np.real(np.poly(ref.design("tv").poles["observer"]))[1:]
+            wo = np.real(np.poly(lib.design("tv").poles["observer"]))[1:]   # the thesis's observer
             np.testing.assert_allclose(charpoly(Ao - np.outer(H, [c1, 0, 0])), wo, atol=1e-12)
 
 

@@ -85,7 +85,7 @@ def closed_loop(model, design, alpha, tau=None, library=None):
     if library is None:
         from ncsgs.codegen.cache import library_for
         library = library_for(model)
-    loop = PredictionLoop(model, library, design)
+    loop = PredictionLoop(model, library, design.resolved(model.spec))
     A = loop.matrix(alpha, tau)
     c1 = float(model.linearisation(alpha)[3])
     B = np.zeros((N_STATE, 1))
