@@ -114,7 +114,7 @@ STATE_FIELDS = (
     ("plan_u", 1, "the plan's last command u_p(k-1) (the feed-forward) [{u}]"),
     ("plan_held", 1, "the plan's command before it, u_p(k-2)"),
     ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
-    ("tau_last", 1, "the delay argument of the last step (tv: the delay of u(k-1), which its current estimator completes the prediction with)"),
+    ("tau_last", 1, "tv: the delay it was told at the last step, that of u(k-1), which its current estimator completes the prediction with (other designs: 0)"),
     ("plan_rest", 1, "1 while the plan rests at the equilibrium of alpha (nothing to integrate), else 0"),
 )
 
