@@ -1,23 +1,35 @@
 """The certificate over a box of plant parameters: the nominal C on a plant that differs.
 
 A rig is never the model: its ball mass or coil constant is known to a few per
-cent.  ``certify_box`` runs the switching-stability certificate of ``certificate``
-for the loop of the *nominal* generated C closed around the plant with other
-parameter values (``PredictionLoop``: the plant side from a ``Model`` of the
-changed plant, linearised where its output is alpha; the controller side from
-the C), at every corner of the box and at its centre.
+cent.  ``certify_box`` proves a decay rate for every delay sequence of the loop
+of the *nominal* generated C closed around *every* plant of a box of parameters
+(each parameter in [1 - REL, 1 + REL] times its value), at each alpha:
 
-What it proves: a decay rate for every delay sequence at each of those points
-(rigorous there, as ``certify``).  What it does not: the points between them.
-The loop is affine in the plant's (Phi, Gamma, Gd0) and those are smooth in the
-parameters, so the corners are where the loop moves most (b2, the gain that
-parameters such as k_f / m_k change, enters Gamma and Gd0 linearly), but an
-interior point is not covered by a proof; the report says so.
+* the box is mapped to an enclosure of the linearisation: intervals of a1, a2,
+  b2, c1 at alpha, by interval arithmetic (mpmath.iv) on the plant's closed
+  forms over a grid of sub-boxes (``linearisation_box``);
+* the loop matrix is affine in the plant's (Phi, Gamma, Gd0), multi-affine with
+  c1, and Gamma, Gd0 are proportional to b2, so the loop over the b2 and c1
+  intervals is the convex hull of its values at their ends (a quantity that does
+  not depend on the boxed parameters is one exact value); in a1, a2 it is smooth: the
+  vertices are the corners of the (a1, a2) box, and the distance of the true
+  (Phi, Gamma, Gd0) from their multilinear interpolation is bounded by
+  sum_i h_i^2 / 8 max |d^2/da_i^2 e^{M t}| <= h_i^2 / 8 t^2 |E_i|^2 e^{|M| t}
+  (the Dyson expansion of the exponential, in a scaled norm), an entrywise
+  margin that the a-posteriori check carries like rounding (``BoxLoop``);
+* the box is tiled into sub-boxes (``splits`` per parameter), each proved with a
+  switched Lyapunov function of its own: the parameters are constant, so a plant
+  needs only the function of its sub-box (one function for a large box is
+  conservative: ±10 % of m_k and k_f at once is not proved with one, half of it is);
+  every function is checked outside the solver as ``certify`` does;
+* the lower bound: periodic delay sequences at each corner plant of the
+  parameter box (a counterexample is a real plant of the box).
 """
 
 from __future__ import annotations
 
 import itertools
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -27,7 +39,8 @@ import numpy as np
 from ncsgs.errors import CertifyError
 from ncsgs.symbolic import designs as registry
 
-from .certificate import Options, certify_alpha, loop_for
+from .certificate import Options, loop_for, lower_bound, upper_bound
+from .loops import N_STATE, PredictionLoop
 
 #: most relative change of one parameter a box may ask for
 MAX_REL = 0.5
@@ -76,35 +89,40 @@ def scaled_plant(plant, factors: dict):
 
 @dataclass
 class BoxCertificate:
-    """``certify_box``'s answer: per alpha and per point of the box, the certificate."""
+    """``certify_box``'s answer, per alpha: the rate proved for every plant of the box and every
+    delay sequence, and the growth of the worst periodic sequence at each corner plant."""
 
     controller: str
     tau: tuple
     box: dict
-    points: list              # labels, as ``box_points``
+    points: list              # labels of the corner plants (and the centre), as ``box_points``
     alpha: list
-    rho_upper: np.ndarray     # (points, alphas), nan where none was proved
+    rho_upper: np.ndarray     # (alphas,), nan where none was proved
     rho_lower: np.ndarray     # (points, alphas)
+    splits: int = 1           # sub-boxes per parameter, each with its own Lyapunov function
 
     def certified_at(self) -> np.ndarray:
-        """(alphas,) bool: proved at every point of the box."""
-        up = np.where(np.isnan(self.rho_upper), np.inf, self.rho_upper)
-        return np.all(up < 1.0, axis=0)
+        """(alphas,) bool: a decay rate < 1 proved for the whole box."""
+        return np.where(np.isnan(self.rho_upper), np.inf, self.rho_upper) < 1.0
 
     @property
     def certified(self) -> bool:
         return bool(np.all(self.certified_at()))
 
     def to_dict(self) -> dict:
-        def rows(M):
-            return [[None if np.isnan(v) else float(v) for v in r] for r in M]
+        def num(v):
+            return None if np.isnan(v) else float(v)
         return {"controller": self.controller, "tau": list(self.tau),
-                "box": {k: [1 - v, 1 + v] for k, v in self.box.items()},
-                "points": self.points, "alpha": self.alpha,
-                "rho_upper": rows(self.rho_upper), "rho_lower": rows(self.rho_lower),
+                "box": {k: [1 - v, 1 + v] for k, v in sorted(self.box.items())},
+                "alpha": self.alpha, "rho_upper": [num(v) for v in self.rho_upper],
+                "points": self.points,
+                "rho_lower": [[float(v) for v in r] for r in self.rho_lower],
                 "certified_alpha": [bool(v) for v in self.certified_at()],
                 "certified": self.certified,
-                "covers": "the box's corners and centre (not a proof for its interior)"}
+                "splits": self.splits,
+                "covers": "every plant of the box (an enclosure of its linearisation, in "
+                          f"{self.splits ** len(self.box)} sub-boxes with a Lyapunov function "
+                          "each) and every delay sequence; rho_lower at the listed plants"}
 
     def to_json(self, path):
         import json
@@ -114,29 +132,191 @@ class BoxCertificate:
 
     def table(self) -> str:
         box = ", ".join(f"{k} ±{v * 100:g} %" for k, v in sorted(self.box.items()))
-        lines = [f"certify {self.controller} for tau in [{self.tau[0]:g}, {self.tau[1]:g}] s on "
-                 f"the plant with {box} (nominal C; the box's corners and centre)",
-                 f"{'alpha':>7}  {'max rho upper':>13}  {'max rho lower':>13}  worst point / verdict",
+        lines = [f"certify {self.controller} for tau in [{self.tau[0]:g}, {self.tau[1]:g}] s "
+                 f"and every plant with {box} (the nominal C; {self.splits ** len(self.box)} "
+                 "sub-boxes)",
+                 f"{'alpha':>7}  {'rho upper':>10}  {'rho lower':>10}  verdict (worst corner)",
                  "-" * 72]
-        up = np.where(np.isnan(self.rho_upper), np.inf, self.rho_upper)
         for j, a in enumerate(self.alpha):
-            i = int(np.argmax(np.where(np.isinf(up[:, j]), 1e9, up[:, j])))
-            u = up[i, j]
-            low = float(np.max(self.rho_lower[:, j]))
-            verdict = "certified at every point" if u < 1 else (
-                "NOT stable at " if np.max(self.rho_lower[:, j]) >= 1 else "not certified at ") \
-                + self.points[int(np.argmax(self.rho_lower[:, j])) if low >= 1 else i]
-            lines.append(f"{a:7.3f}  {('—' if np.isinf(u) else f'{u:.4f}'):>13}  {low:13.4f}  "
-                         + (f"{self.points[i]}: " if u < 1 else "") + verdict)
+            u = self.rho_upper[j]
+            i = int(np.argmax(self.rho_lower[:, j]))
+            low = float(self.rho_lower[i, j])
+            verdict = ("certified for the whole box" if u < 1 else
+                       "NOT stable" if low >= 1 else "not certified")
+            lines.append(f"{a:7.3f}  {('—' if np.isnan(u) else f'{u:.4f}'):>10}  {low:10.4f}  "
+                         f"{verdict} ({self.points[i]})")
         ok = self.certified_at()
-        lines.append("CERTIFIED at every point of the box for every delay sequence" if ok.all()
-                     else f"certified at every point for alpha in "
-                          f"{_ranges([a for a, v in zip(self.alpha, ok) if v])}; not elsewhere")
+        lines.append("CERTIFIED for every plant of the box and every delay sequence" if ok.all()
+                     else "certified for alpha in " + (", ".join(
+                         f"{a:g}" for a, v in zip(self.alpha, ok) if v) or "none")
+                     + "; not elsewhere")
         return "\n".join(lines)
 
 
-def _ranges(values) -> str:
-    return ", ".join(f"{v:g}" for v in values) if values else "none"
+# -- the linearisation over the box: interval arithmetic on the closed forms ----------
+
+def _iv(expr, env):
+    """``expr`` (SymPy) in mpmath interval arithmetic, symbols from ``env``."""
+    import mpmath
+    import sympy as sp
+    iv = mpmath.iv
+    if expr in env:
+        return env[expr]
+    if expr.is_Integer:
+        return iv.mpf(int(expr))
+    if expr.is_Rational:
+        return iv.mpf(int(expr.p)) / iv.mpf(int(expr.q))
+    if expr.is_Float:
+        return iv.mpf(mpmath.mpf(expr._mpf_))
+    if expr is sp.pi:
+        return iv.pi
+    if expr is sp.E:
+        return iv.e
+    args = [_iv(a, env) for a in expr.args]
+    if expr.is_Add:
+        out = args[0]
+        for v in args[1:]:
+            out = out + v
+        return out
+    if expr.is_Mul:
+        out = args[0]
+        for v in args[1:]:
+            out = out * v
+        return out
+    if expr.is_Pow:
+        base, e = args[0], expr.args[1]
+        if e.is_Integer:
+            return base ** int(e)
+        if e == sp.Rational(1, 2):
+            return iv.sqrt(base)
+        if e == -sp.Rational(1, 2):
+            return 1 / iv.sqrt(base)
+        return iv.exp(args[1] * iv.log(base))
+    funcs = {sp.exp: iv.exp, sp.log: iv.log, sp.sin: iv.sin, sp.cos: iv.cos, sp.tan: iv.tan,
+             sp.sinh: iv.sinh, sp.cosh: iv.cosh, sp.tanh: iv.tanh, sp.atan: iv.atan,
+             sp.Abs: abs}
+    if expr.func in funcs:
+        return funcs[expr.func](*args)
+    raise CertifyError(f"--param-box: cannot bound {expr.func.__name__} in interval arithmetic")
+
+
+#: sub-boxes per parameter for the interval hull of the linearisation
+SPLITS = 4
+
+
+def linearisation_box(plant, a, box: dict) -> dict:
+    """{'a1', 'a2', 'b2', 'c1': (lo, hi)} at alpha ``a`` for every plant of ``box``
+    ({name: (lowest factor, highest factor)} of the parameter's value; derived parameters
+    follow their formula), rounded outwards."""
+    import mpmath
+    import sympy as sp
+
+    from ncsgs.symbolic.plant import alpha
+    # as with_parameters: a derived parameter follows its formula where that depends,
+    # transitively, on a boxed one; the others keep their values
+    moved = {plant.symbol(n) for n in box}
+    while True:
+        more = {p.symbol for p in plant.parameters if p.formula is not None
+                and p.symbol not in moved and p.formula.free_symbols & moved}
+        if not more:
+            break
+        moved |= more
+    values = {p.symbol: (p.formula if p.symbol in moved else p.exact)
+              for p in plant.parameters if p.name not in box}
+    exprs = {}
+    for k, e in plant.linearisation.items():
+        e = e.subs(alpha, sp.Rational(a))
+        for _ in range(len(plant.parameters) + 1):
+            nxt = e.xreplace(values)
+            if nxt == e:
+                break
+            e = nxt
+        exprs[k] = e
+    names = sorted(box)
+    boxed = {plant.symbol(n) for n in names}
+    # what does not depend on the box is one exact value (one vertex, no margin)
+    fixed = {k: float(e) for k, e in exprs.items() if not e.free_symbols & boxed}
+    exprs = {k: e for k, e in exprs.items() if k not in fixed}
+    out = {k: [np.inf, -np.inf] for k in exprs}
+    with mpmath.workdps(30):
+        iv = mpmath.iv
+        iv.dps = 30
+        for idx in itertools.product(range(SPLITS), repeat=len(names)):
+            env = {}
+            for n, i in zip(names, idx):
+                v = float(plant.parameter(n).exact)
+                lo, hi = v * box[n][0], v * box[n][1]
+                w = (hi - lo) / SPLITS
+                env[plant.symbol(n)] = iv.mpf([lo + i * w, lo + (i + 1) * w if i < SPLITS - 1 else hi])
+            for k, e in exprs.items():
+                r = _iv(e, env)
+                out[k][0] = min(out[k][0], float(mpmath.mpf(r.a)))
+                out[k][1] = max(out[k][1], float(mpmath.mpf(r.b)))
+    return {**{k: (v, v) for k, v in fixed.items()},
+            **{k: (lo - 1e-14 * abs(lo), hi + 1e-14 * abs(hi)) for k, (lo, hi) in out.items()}}
+
+
+class BoxLoop(PredictionLoop):
+    """The loop of the nominal C around every plant of a parameter box (see the module
+    docstring): ``PredictionLoop`` with the plant side replaced by the box's enclosure."""
+
+    def __init__(self, model, backend, design, box: dict, real="double"):
+        super().__init__(model, backend, design, real)
+        self.box, self._q = dict(box), {}
+
+    def q_box(self, a):
+        """The linearisation's intervals at ``a`` (cached)."""
+        if a not in self._q:
+            self._q[a] = linearisation_box(self.model.plant, a, self.box)
+        return self._q[a]
+
+    def controller_c1(self, a):
+        return float(self.model.linearisation(a)[3])
+
+    def plant_vertices(self, a, lo, hi):
+        from .enclosure import delay_parallelogram
+        q = self.q_box(a)
+        out = []
+        for a1, a2, b2, c1 in itertools.product(*(sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))):
+            Phi, Gam = self.model._zoh_f(a1, a2, b2, self.T)
+            G0s = [np.zeros(2)] if self.time_invariant else \
+                list(delay_parallelogram(a1, a2, b2, self.T, lo, hi))
+            out.append((np.array(Phi, float).reshape(2, 2), np.array(Gam, float), c1, G0s))
+        return out
+
+    def plant_margin(self, a, L, H):
+        return _interpolation_margin(self.q_box(a), self.T, L, H, self.design.current)
+
+    def matrix(self, a, tau):
+        raise CertifyError("a box has no single loop matrix: its corner plants have")
+
+
+def _interpolation_margin(q, T, L, H, current):
+    """Entrywise bound (7, 7) on the loop's distance from the multilinear interpolation of its
+    values at the corners of the (a1, a2) box (see the module docstring)."""
+    from .loops import N_STATE
+    a1m = max(abs(v) for v in q["a1"])
+    a2m = max(abs(v) for v in q["a2"])
+    b2m = max(abs(v) for v in q["b2"])
+    c1m = max(abs(v) for v in q["c1"])
+    w = np.sqrt(max(a2m, a1m ** 2, 1.0))
+    s = np.array([1.0, 1.0 / w, max(b2m, 1e-300) / (w * w)])      # S M S^-1 balanced
+    Ms = np.array([[0.0, w, 0.0], [a2m / w, a1m, w], [0.0, 0.0, 0.0]])   # |entries| bound
+    growth = T * T * np.exp(np.linalg.norm(Ms, "fro") * T)
+    # |d2/da_i^2 X_jk| <= (s_k / s_j) |S E_i S^-1|^2 growth; E_a1 = -e_11 (norm 1), E_a2 = -e_10 (1/w)
+    hs = {"a1": (q["a1"][1] - q["a1"][0], 1.0), "a2": (q["a2"][1] - q["a2"][0], 1.0 / w)}
+    bound = sum(h * h / 8.0 * e * e * growth for h, e in hs.values())
+    scale = np.outer(1.0 / s, s)                                  # (s_k / s_j)
+    R = bound * scale * (1 + 1e-12)
+    rPhi, rGam = R[:2, :2], R[:2, 2]
+    k = np.abs(np.r_[0.0, 0.0, 0.0, -L[0], -L[1], -L[2], -L[3]])
+    E = np.zeros((N_STATE, N_STATE))
+    E[0:2, 0:2] += rPhi
+    E[0:2, 2] += 2.0 * rGam                                       # Gamma - Gd0
+    E[0:2] += np.outer(rGam, k)                                   # Gd0 u
+    if current:                                                   # H c1 x1+ carries row 0
+        E[3:5] += np.outer(np.abs(H[:2]) * c1m, E[0])
+    return E
 
 
 _LOOPS: dict = {}
@@ -147,22 +327,60 @@ def _init(plant, spec, source_dir, real, design_name):
     _LOOPS["args"] = (plant, spec, source_dir, real, design_name)
 
 
-def _job(args):
-    i, factors, a, tau_range, opts = args
-    if i not in _LOOPS:
+def _loop(key, factors=None):
+    """The loop of corner plant ``key`` (``factors``), or of the nominal C ("nominal")."""
+    if key not in _LOOPS:
         from ncsgs.runtime import Library
         from ncsgs.symbolic.model import Model
         plant, spec, source_dir, real, name = _LOOPS["args"]
         lib = Library(plant.name, source_dir=source_dir, real=real)
-        _LOOPS[i] = loop_for(Model(scaled_plant(plant, factors), spec), lib,
-                             registry.get(name), real)
-    r = certify_alpha(_LOOPS[i], a, tau_range, opts)
-    return i, a, (np.nan if r.rho_upper is None else r.rho_upper), r.rho_lower
+        model = Model(plant if factors is None else scaled_plant(plant, factors), spec)
+        _LOOPS[key] = loop_for(model, lib, registry.get(name), real)
+    return _LOOPS[key]
 
 
-def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, source_dir=None,
-                opts: Options = None, workers=None, progress=None) -> BoxCertificate:
-    """The certificate of the nominal C on the plant at each corner and the centre of ``box``.
+def _corner_job(args):
+    i, factors, a, tau_range, opts = args
+    return i, a, lower_bound(_loop(i, factors), a, tau_range, opts)[2]
+
+
+def _box_job(args):
+    a, sub, tau_range, opts, rho_lower = args
+    nominal = _loop("nominal")
+    loop = BoxLoop(nominal.model, nominal.backend, nominal.design, sub, opts.real)
+    return a, upper_bound(loop, a, tau_range, opts, rho_lower)[0]
+
+
+class _InProcess:
+    """``ex.map`` in this process (one worker)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        _LOOPS.clear()
+
+    @staticmethod
+    def map(f, jobs, chunksize=1):
+        return map(f, jobs)
+
+
+def sub_boxes(box: dict, splits: int) -> list:
+    """The ``splits``^n sub-boxes {name: (lowest factor, highest factor)} that tile ``box``."""
+    names = sorted(box)
+    edges = {n: np.linspace(1 - box[n], 1 + box[n], splits + 1) for n in names}
+    return [{n: (float(edges[n][i]), float(edges[n][i + 1])) for n, i in zip(names, idx)}
+            for idx in itertools.product(range(splits), repeat=len(names))]
+
+
+def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
+                source_dir=None, opts: Options = None, workers=None,
+                progress=None) -> BoxCertificate:
+    """A decay rate for the nominal C around every plant of ``box`` and every delay sequence.
+
+    The box is tiled into ``splits``^n sub-boxes, each proved with a Lyapunov function of its
+    own (the parameters are constant, so a plant needs only the one of its sub-box); the
+    lower bound searches periodic delay sequences at every corner plant and the centre.
 
     Parameters
     ----------
@@ -173,10 +391,14 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, source_di
         Delays in seconds, 0 <= min <= max <= T.
     box : dict
         {parameter name: relative half-width}, e.g. {'m_k': 0.1, 'k_f': 0.1}.
-    alpha_grid : int
-        Equally spaced alphas over the design range.
+    alpha_grid : int or sequence of float
+        Equally spaced alphas over the design range (1: the lowest alpha), or the alphas.
+    splits : int
+        Sub-boxes per parameter.
     source_dir : path, optional
         The generated C (default: the installed ``ncsgs.generated``).
+    progress : callable, optional
+        Called with 1 after each corner plant's search and each sub-box's proof.
 
     Returns
     -------
@@ -188,20 +410,43 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, source_di
     lo, hi = (float(v) for v in tau_range)
     if not (0.0 <= lo <= hi <= T):
         raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
+    if int(splits) < 1:
+        raise CertifyError(f"--box-splits must be >= 1, got {splits}")
     points = box_points(box)
     for _, f in points[1:]:
         scaled_plant(model.plant, f)                  # a bad name or value: one line, now
-    alphas = [float(a) for a in np.linspace(*model.plant.alpha_range, int(alpha_grid))]
-    jobs = [(i, f, a, (lo, hi), opts) for i, (_, f) in enumerate(points) for a in alphas]
-    up = np.full((len(points), len(alphas)), np.nan)
-    low = np.zeros_like(up)
+    if np.isscalar(alpha_grid):
+        alphas = [float(a) for a in np.linspace(*model.plant.alpha_range, int(alpha_grid))] \
+            if int(alpha_grid) > 1 else [float(model.plant.alpha_range[0])]
+    else:
+        alphas = [float(a) for a in alpha_grid]
+    low = np.zeros((len(points), len(alphas)))
+    up = np.full(len(alphas), np.nan)
+    subs = sub_boxes(box, int(splits))
     init = (model.plant, model.spec, source_dir, opts.real, design.name)
-    with ProcessPoolExecutor(workers or os.cpu_count() or 1, initializer=_init,
-                             initargs=init) as ex:
-        for i, a, u, r in ex.map(_job, jobs, chunksize=len(alphas)):
-            j = alphas.index(a)
-            up[i, j], low[i, j] = u, r
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        _init(*init)
+        ex = _InProcess()
+    else:          # spawned: a forked worker can inherit a lock some thread of the caller held
+        ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_init, initargs=init)
+    with ex:
+        jobs = [(i, f, a, (lo, hi), opts) for i, (_, f) in enumerate(points) for a in alphas]
+        for i, a, r in ex.map(_corner_job, jobs, chunksize=len(alphas)):
+            low[i, alphas.index(a)] = r
             if progress:
                 progress(1)
+        worst = low.max(axis=0)
+        jobs = [(a, sub, (lo, hi), opts, w) for a, w in zip(alphas, worst) if w < 1.0
+                for sub in subs]
+        proved = {a: [] for a in alphas}
+        for a, rho in ex.map(_box_job, jobs):
+            proved[a].append(np.inf if rho is None else rho)
+            if progress:
+                progress(1)
+    for j, a in enumerate(alphas):
+        if proved[a] and max(proved[a]) < 1.0:
+            up[j] = max(proved[a])
     return BoxCertificate(design.name, (lo, hi), dict(box), [p for p, _ in points], alphas,
-                          up, low)
+                          up, low, int(splits))

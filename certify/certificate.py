@@ -222,27 +222,31 @@ def _lyapunov(cells, scale, lyapunov, rho_lower):
 ERROR_ORDER = [0, 1, 2, 6, 3, 4, 5]
 
 
-def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
-    """The certificate at one alpha (see the module docstring)."""
+def lower_bound(loop, a, tau_range, opts: Options):
+    """(rho_frozen, worst periodic sequence found, rho_lower) of ``loop`` at ``a``."""
     lo, hi = tau_range
     taus = np.linspace(lo, hi, opts.frozen_grid) if hi > lo else np.array([lo])
     rho_frozen = max(search.spectral_radius(loop.matrix(a, t)) for t in taus)
     grid = np.linspace(lo, hi, opts.search_grid) if hi > lo and not loop.time_invariant \
         else np.array([lo])
     mats = [loop.matrix(a, t) for t in grid]
-    scale = _scale(loop.model, a, loop._controller(a, lo)[3])
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
-        worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst, scale=scale,
+        worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst,
+                                        scale=_scale(loop.model, a, loop._controller(a, lo)[3]),
                                         max_nodes=opts.bnb_nodes)
-    rho_lower = max(worst.growth, rho_frozen)
-    if rho_lower >= 1.0:
-        return AlphaResult(a, rho_frozen, rho_lower, None, worst)
+    return rho_frozen, worst, max(worst.growth, rho_frozen)
+
+
+def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
+    """(the decay rate proved for every delay sequence, or None; SDPs solved)."""
+    lo, hi = tau_range
     n_cells = 1 if loop.time_invariant or hi == lo else opts.cells
     cells = loop.cells(a, loop.cell_edges(lo, hi, n_cells), opts.max_split)
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
-        return AlphaResult(a, rho_frozen, rho_lower, None, worst)
+        return None, 0
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
+    scale = _scale(loop.model, a, loop._controller(a, lo)[3])
     solves = 0
     lyapunov = opts.lyapunov
     if lyapunov == "auto":          # switched where the loop moves with the delay it is told
@@ -251,8 +255,17 @@ def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
         solves = sol.solves
         rho = check.proved(sol.P, vertices, rounding, W)
         if rho < 1.0:
-            return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves)
-    return AlphaResult(a, rho_frozen, rho_lower, None, worst, solves)
+            return rho, solves
+    return None, solves
+
+
+def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
+    """The certificate at one alpha (see the module docstring)."""
+    rho_frozen, worst, rho_lower = lower_bound(loop, a, tau_range, opts)
+    if rho_lower >= 1.0:
+        return AlphaResult(a, rho_frozen, rho_lower, None, worst)
+    rho, solves = upper_bound(loop, a, tau_range, opts, rho_lower)
+    return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves)
 
 
 # -- over the alpha range, in worker processes ---------------------------------------

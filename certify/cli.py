@@ -41,9 +41,11 @@ def register(sub, add_design_args, make_model, out_dir):
     p.add_argument("--cells", type=int, default=8, help="cells of tau (default 8)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--param-box", metavar="NAME=REL[,...]",
-                   help="certify the C of the nominal plant on the plant with each parameter "
-                        "scaled by 1 ± REL, at every corner and the centre of that box "
-                        "(e.g. m_k=0.1,k_f=0.1 for ±10 %%; not a proof between the corners)")
+                   help="certify the C of the nominal plant for every plant with each named "
+                        "parameter in (1 ± REL) times its value (e.g. m_k=0.1,k_f=0.1 for ±10 %%)")
+    p.add_argument("--box-splits", type=int, default=2, metavar="N",
+                   help="with --param-box: sub-boxes per parameter, each proved with its own "
+                        "Lyapunov function (default 2)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
 
     def run(args):
@@ -62,11 +64,13 @@ def register(sub, add_design_args, make_model, out_dir):
         if args.param_box:
             from .box import box_points, certify_box, parse_box
             box = parse_box(args.param_box)
-            bar = progress_bar(len(box_points(box)) * args.alpha_grid, desc="ncsgs certify",
-                               unit="point")
+            if args.box_splits < 1:
+                raise UsageError(f"--box-splits must be >= 1, got {args.box_splits}")
+            n = (len(box_points(box)) + args.box_splits ** len(box)) * args.alpha_grid
+            bar = progress_bar(n, desc="ncsgs certify", unit="job")
             cert = certify_box(model, args.controller, (lo, hi), box, args.alpha_grid,
-                               source_dir=generated_for(model), workers=args.workers,
-                               progress=bar, opts=opts)
+                               splits=args.box_splits, source_dir=generated_for(model),
+                               workers=args.workers, progress=bar, opts=opts)
         else:
             n = args.alpha_grid + max(args.alpha_grid - 1, 0)
             bar = progress_bar(n, desc="ncsgs certify", unit="alpha")

@@ -54,7 +54,8 @@ ARITHMETIC = {"double": 8 * 2.0 ** -53, "float": 8 * 2.0 ** -24}
 PLANT_ROUNDING = 1e-13
 
 
-def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=False):
+def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=False,
+                c1c=None):
     """The 7 x 7 loop matrix of one sample (see the module docstring).
 
     With ``absolute=True`` every term enters by its absolute value: the sums of
@@ -71,13 +72,16 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
     Gam : (2,)  Gamma(T) of the plant
     current : bool
         A current estimator (the robust design), see the module docstring.
+    c1c : float, optional
+        The controller's model of c1 (default: the plant's).
     """
     f = np.abs if absolute else (lambda v: v)
+    c1c = c1 if c1c is None else c1c
     M = np.zeros((N_STATE, N_STATE))
     k = np.zeros(N_STATE)                 # u = k . z
     k[3], k[4], k[5], k[6] = -L[0], -L[1], -L[2], -L[3]
     e = np.zeros(N_STATE)                 # c1 (x1 - x1^)
-    e[0], e[3] = c1, -c1
+    e[0], e[3] = c1, -c1c
     M[0:2, 0:2] = f(Phi)
     M[0:2, 2] = f(Gam - G0p)
     M[0:2] += f(np.outer(G0p, k))
@@ -87,7 +91,7 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
     M[3:5] += f(np.outer(D0, k))
     if current:
         # x^+ = J pred + H c1 x1+, J = I - H [c1, 0]; absolute: |J| |pred| + |H c1| |x1+ row|
-        J = np.eye(2) - np.outer(H[:2], [c1, 0.0])
+        J = np.eye(2) - np.outer(H[:2], [c1c, 0.0])
         pred = M[3:5].copy()
         M[3:5] = f(J) @ pred + f(np.outer(H[:2] * c1, M[0]))
         M[5] = f(k)
@@ -177,7 +181,11 @@ class PredictionLoop:
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
         return loop_matrix(Phi, G0p, c1, *self._controller(a, tau), Gam,
-                           current=self.design.current)
+                           current=self.design.current, c1c=self.controller_c1(a))
+
+    def controller_c1(self, a):
+        """The controller's c1 at ``a`` (None: the plant's; they differ on another plant)."""
+        return None
 
     @property
     def time_invariant(self) -> bool:
@@ -185,6 +193,20 @@ class PredictionLoop:
         return self.design.split is Split.BUFFERED
 
     # -- rigorous enclosures over cells of tau ---------------------------------
+    def plant_vertices(self, a, lo, hi):
+        """[(Phi, Gam, c1, G0 vertices (m, 2))] whose loop matrices span the plant's over
+        delays in [lo, hi] (the plant sees ``plant_tau``), and an entrywise bound (7, 7)
+        on what they miss, given the gains ``k`` of u = k . z (``plant_margin``)."""
+        (a1, a2, b2, c1), Phi, Gam = self._plant(a)
+        if self.time_invariant:
+            return [(Phi, Gam, c1, [self.model.delay_input(a, self.T)[0]])]
+        return [(Phi, Gam, c1, list(delay_parallelogram(a1, a2, b2, self.T, lo, hi)))]
+
+    def plant_margin(self, a, L, H):
+        """Entrywise bound on the loop matrix's error that ``plant_vertices`` leaves (none:
+        its vertices enclose the plant exactly)."""
+        return 0.0
+
     def cells(self, a, edges, max_split=4):
         """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin.
 
@@ -192,40 +214,40 @@ class PredictionLoop:
         needs narrow cells), the interval is halved, up to ``max_split`` times; a cell
         that stays unbounded has no vertices (nothing can be certified over it).
         """
-        (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         out = []
         todo = [(lo, hi, 0) for lo, hi in zip(edges[:-1], edges[1:])]
+        cur = self.design.current
+        c1c = self.controller_c1(a)
         while todo:
             lo, hi, depth = todo.pop(0)
             mid = 0.5 * (lo + hi)
             Phi_c, D0c, D1c, L0, H = self._controller(a, mid)
-            if self.time_invariant:
-                parts = [(self.model.delay_input(a, self.T)[0], D0c, D1c, L0)]
-            else:
-                gains = self._gain_vertices(a, lo, hi)
-                elo, ehi = lo, hi
-                if self.per_cell:            # the delays the C may give this cell's gains
-                    elo, ehi = max(0.0, lo - self.edge_slack), min(self.T, hi + self.edge_slack)
-                if any(g is not None and not np.all(np.isfinite(g)) for g in gains):
-                    if depth < max_split:
-                        todo[:0] = [(lo, mid, depth + 1), (mid, hi, depth + 1)]
-                        continue
-                    out.append(Cell(lo, hi, [], np.full((N_STATE, N_STATE), np.inf)))
+            gains = [None] if self.time_invariant else self._gain_vertices(a, lo, hi)
+            elo, ehi = lo, hi
+            if self.per_cell and not self.time_invariant:   # the delays the C may give these gains
+                elo, ehi = max(0.0, lo - self.edge_slack), min(self.T, hi + self.edge_slack)
+            if any(g is not None and not np.all(np.isfinite(g)) for g in gains):
+                if depth < max_split:
+                    todo[:0] = [(lo, mid, depth + 1), (mid, hi, depth + 1)]
                     continue
-                parts = []
+                out.append(Cell(lo, hi, [], np.full((N_STATE, N_STATE), np.inf)))
+                continue
+            verts, E = [], np.zeros((N_STATE, N_STATE))
+            for Phi, Gam, c1, G0s in self.plant_vertices(a, elo, ehi):
                 for Lv in gains:
-                    for G0 in delay_parallelogram(a1, a2, b2, self.T, elo, ehi):
-                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
-                        parts.append((G0, *D, L0 if Lv is None else Lv))
-            cur = self.design.current
-            verts = [loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, current=cur)
-                     for G0, D0, D1, L in parts]
-            E = np.max([self._rounding(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam)
-                        for G0, D0, D1, L in parts], axis=0)
+                    L = L0 if Lv is None else Lv
+                    for G0 in G0s:
+                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED and not \
+                            self.time_invariant else (D0c, D1c)
+                        verts.append(loop_matrix(Phi, G0, c1, Phi_c, *D, L, H, Gam, current=cur,
+                                                 c1c=c1c))
+                        E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c))
+            E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
+                                            E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
 
-    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam):
+    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None):
         """Entrywise bound on what rounding moves in the loop matrix.
 
         The plant's rows by PLANT_ROUNDING; every entry by the step's arithmetic;
@@ -234,23 +256,24 @@ class PredictionLoop:
         """
         eps = self.eps
         M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True,
-                            current=self.design.current)
+                            current=self.design.current, c1c=c1c)
+        c1c = c1 if c1c is None else c1c
         R = self.arith * M_abs
         R[0:2] += 3.0 * PLANT_ROUNDING * M_abs[0:2]
         if self.design.current:
             # every controller row is a sum of products of at most three quantities of the
             # C (H, Phi^ or Gd0/Gd1 or Gamma, the gains' data): their relative errors add;
             # Gd0, Gd1 err relative to |Gamma|, which may exceed |Gd0|
-            J = np.abs(np.eye(2) - np.outer(H[:2], [c1, 0.0]))
+            J = np.abs(np.eye(2) - np.outer(H[:2], [c1c, 0.0]))
             k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
-            g = np.abs(Gam)
+            g = np.maximum(np.abs(Gam), np.abs(D0) + np.abs(D1))   # the C's Gamma, or the plant's
             R[3:5] += (eps["phi"] + eps["h"] + eps["gamma"]) * M_abs[3:5]
             R[3:5, 5] += eps["gamma"] * (J @ g)
             R[3:5] += eps["gamma"] * np.outer(J @ g, k)
             return R
         k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
-        e = np.abs(np.r_[c1, 0.0, 0.0, c1, 0.0, 0.0, 0.0])
-        g = np.abs(Gam)
+        e = np.abs(np.r_[c1, 0.0, 0.0, c1c, 0.0, 0.0, 0.0])
+        g = np.maximum(np.abs(Gam), np.abs(D0) + np.abs(D1))
         R[3:5, 3:5] += eps["phi"] * np.abs(Phi_c)
         R[3:5, 5] += eps["gamma"] * g                     # Gd1 = Gamma - Gd0
         R[3:5] += eps["gamma"] * np.outer(g, k)           # Gd0 u

@@ -182,24 +182,36 @@ def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
             assert not row[thesis][0], name
 
 
-def test_param_box_certifies_the_corners_and_finds_the_unstable_one(ce152_model, tmp_path):
-    """The nominal C on the plant with m_k, k_f ± 10 %: every corner certified at alpha = 0.25;
-    at alpha = 1 the corner m_k -10 %, k_f +10 % has a periodic delay sequence that grows
-    (the current estimator's margin ends there, docs/rig.md); bad boxes are one line, exit 2."""
-    from ncsgs.certify.box import box_points, certify_box, parse_box
+def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_model, tmp_path):
+    """The nominal C around every plant with m_k, k_f within ±2 %: proved at alpha = 0 (the
+    linearisation's enclosure, one Lyapunov function); with ±10 % at alpha = 1 the corner
+    m_k -10 %, k_f +10 % has a periodic delay sequence that grows (docs/rig.md); the margin
+    for the a1 nonlinearity is small; bad boxes are one line, exit 2."""
+    from ncsgs.certify.box import (_interpolation_margin, box_points, certify_box,
+                                   linearisation_box, parse_box, sub_boxes)
     box = parse_box("m_k=0.1,k_f=0.1")
     assert len(box_points(box)) == 5 and box_points(box)[0] == ("nominal", {})
-    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, 1, workers=1)      # alpha = 0 only
-    assert c.certified and np.nanmax(c.rho_upper) < 0.95 and c.alpha == [0.0]
-    c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), {"m_k": 0.1, "k_f": 0.1}, 2, workers=2)
-    assert list(c.certified_at()) == [True, False] and np.max(c.rho_lower[:, 1]) > 1.0
-    worst = c.points[int(np.argmax(c.rho_lower[:, 1]))]
-    assert worst == "k_f +10 %, m_k -10 %", worst
+    assert sub_boxes(box, 2)[0] == {"k_f": (0.9, 1.0), "m_k": (0.9, 1.0)}
+    q = linearisation_box(ce152_model.plant, 0.5, {"m_k": (0.9, 1.1), "k_f": (0.9, 1.1)})
+    a1, a2, b2, c1 = (float(v) for v in ce152_model.linearisation(0.5))
+    assert q["a2"] == (a2, a2) and q["c1"] == (c1, c1)             # do not depend on m_k, k_f
+    assert q["a1"][0] <= a1 / 1.1 and q["a1"][1] >= a1 / 0.9 and q["a1"][1] < 1.001 * a1 / 0.9
+    assert q["b2"][0] <= b2 * (0.9 / 1.1) ** 0.5 and q["b2"][1] >= b2 * (1.1 / 0.9) ** 0.5
+    loop = loop_for(ce152_model, Library("ce152"), TV)
+    L, H = loop._controller(0.5, 0.3 * T)[3:]
+    E, M = _interpolation_margin(q, T, L, H, True), np.abs(loop.matrix(0.5, 0.3 * T))
+    assert not E[M == 0].any() and 0 < np.max(E[M > 0] / M[M > 0]) < 3e-4   # a1 nonlinearity
+    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, 1, splits=1,
+                    workers=1)
+    assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.8, c.table()
+    c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), box, [1.0], workers=1)
+    assert not c.certified and np.max(c.rho_lower[:, 0]) > 1.0
+    assert c.points[int(np.argmax(c.rho_lower[:, 0]))] == "k_f +10 %, m_k -10 %"
     out = tmp_path / "b.json"
     c.to_json(out)
     data = json.loads(out.read_text())
-    assert data["box"] == {"k_f": [0.9, 1.1], "m_k": [0.9, 1.1]} and not data["certified"]
-    assert "not a proof for its interior" in data["covers"]
+    assert data["box"] == {"k_f": [0.9, 1.1], "m_k": [0.9, 1.1]} and data["rho_upper"] == [None]
+    assert "every plant of the box" in data["covers"]
     for arg, msg in (("m_k=2", "0 < REL <= 0.5"), ("mass=0.1", "has no parameter mass"),
                      ("m_k", "NAME=REL")):
         r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--tau", "0:0.9T",
