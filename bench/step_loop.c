@@ -6,14 +6,16 @@
  * The reference moves between 0.3 and 0.4 every PERIOD samples (default 50: the reference
  * plan then moves about half of the time; 0: r stays at 0.3 and only tau changes, the
  * steady state) and tau changes every sample, as on a real network; y follows a
- * first-order response so the controller sees a live loop. */
+ * first-order response so the controller sees a live loop.  The plant's names, T and the two
+ * reference levels (30 % and 40 % of its design range) come from bench_plant.h, which
+ * bench/suite.py writes from the model card. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
-#include "ncsgs_ce152.h"
+#include "bench_plant.h"
 
 int main(int argc, char **argv)
 {
@@ -22,22 +24,23 @@ int main(int argc, char **argv)
     const long period = argc > 3 ? atol(argv[3]) : 50;
     const int d = strcmp(design, "digital") == 0 ? 0 : strcmp(design, "ndc") == 0 ? 1
                 : strcmp(design, "none") == 0 ? 3 : strcmp(design, "robust") == 0 ? 4 : 2;
-    ncsgs_ce152_ctrl c;
-    ncsgs_real y = (ncsgs_real)0.3, u = (ncsgs_real)0, acc = (ncsgs_real)0;
+    BENCH(ctrl) c;
+    ncsgs_real y = (ncsgs_real)BENCH_R_LO, u = (ncsgs_real)0, acc = (ncsgs_real)0;
     struct timespec t0, t1;
     unsigned s = 12345u;
     long k;
-    ncsgs_ce152_init(&c, y, y);
+    BENCH(init)(&c, y, y);
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (k = 0; k < n; ++k) {
-        const ncsgs_real r = (ncsgs_real)(0.3 + (period > 0 ? 0.1 * (double)((k / period) % 2) : 0.0));
+        const ncsgs_real r = (ncsgs_real)(BENCH_R_LO + (period > 0 ? (BENCH_R_HI - BENCH_R_LO)
+                                                             * (double)((k / period) % 2) : 0.0));
         ncsgs_real tau;
         s = s * 1664525u + 1013904223u;                       /* LCG: tau in [0, T) */
-        tau = (ncsgs_real)((double)(s >> 8) * (0.01 / 16777216.0));
-        if (d == 0) ncsgs_ce152_step_digital(&c, y, r, &u);
-        else if (d == 1) ncsgs_ce152_step_ndc(&c, y, r, &u);
-        else if (d == 2) ncsgs_ce152_step_tv(&c, y, r, tau, &u);
-        else if (d == 4) ncsgs_ce152_step_robust(&c, y, r, tau, &u);   /* tau as tau_prev */
+        tau = (ncsgs_real)((double)(s >> 8) * (BENCH_TS / 16777216.0));
+        if (d == 0) BENCH(step_digital)(&c, y, r, &u);
+        else if (d == 1) BENCH(step_ndc)(&c, y, r, &u);
+        else if (d == 2) BENCH(step_tv)(&c, y, r, tau, &u);
+        else if (d == 4) BENCH(step_robust)(&c, y, r, tau, &u);   /* tau as tau_prev */
         else u = r + tau;                                      /* harness only */
         y += (ncsgs_real)0.2 * (r - y);
         acc += u;

@@ -58,3 +58,18 @@ def test_batch_backends_agree():
     assert suite.run_batch(seeds, "process", workers=2) == serial
     pytest.importorskip("distributed", reason="dask.distributed not installed")
     assert suite.run_batch(seeds, "dask", workers=2) == serial
+
+
+@pytest.mark.slow
+def test_bench_runs_the_c_of_another_plant(tmp_path):
+    """ncsgs bench --plant pendulum: the same tight loop on the pendulum's C (its names, T and
+    design range from the model card), every design in double and float."""
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import get_plant
+    res = suite.run_plant(tmp_path, Model(get_plant("pendulum")), quick=True, log=lambda m: None)
+    for real in ("double", "float"):
+        for d in suite.DESIGNS:
+            c = res["c"][real][d]
+            assert 50 < c["instructions_fixed"] <= c["instructions"] and c["ns"] > 0, (real, d)
+    text = (tmp_path / "BENCHMARKS_pendulum.md").read_text()
+    assert "ncsgs generate --plant pendulum" in text and "| step_tv |" in text

@@ -143,7 +143,7 @@ def build_parser():
     register_codegen(sub, add_design_args, model_from_args, _out_dir)
     register_certify(sub, add_design_args, model_from_args, _out_dir)
     register_simulation(sub, add_design_args, model_from_args, _out_dir)
-    register_bench(sub, _out_dir)
+    register_bench(sub, add_design_args, model_from_args, _out_dir)
     return parser
 
 
