@@ -195,8 +195,8 @@ class PredictionLoop:
     # -- rigorous enclosures over cells of tau ---------------------------------
     def plant_vertices(self, a, lo, hi):
         """[(Phi, Gam, c1, G0 vertices (m, 2))] whose loop matrices span the plant's over
-        delays in [lo, hi] (the plant sees ``plant_tau``), and an entrywise bound (7, 7)
-        on what they miss, given the gains ``k`` of u = k . z (``plant_margin``)."""
+        delays in [lo, hi] (the plant sees ``plant_tau``); ``plant_margin`` bounds what they
+        miss (``certify.box`` encloses a box of plants this way)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         if self.time_invariant:
             return [(Phi, Gam, c1, [self.model.delay_input(a, self.T)[0]])]

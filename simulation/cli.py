@@ -171,16 +171,20 @@ def register(sub, add_design_args, make_model, out_dir):
         table = format_table(study(model, lib, progress=bar))
         # the schedules include the counterexample that breaks the thesis's tv
         poles_model, poles_lib = Variants(model, lib)("poles")
-        cert = certify(poles_model, registry.TV, (0.0, 0.9 * model.spec.T), [0.9], dense=False,
-                       source_dir=poles_lib.source_dir)
+        lo, hi = (float(v) for v in model.plant.alpha_range)       # 90 % of the range
+        cert = certify(poles_model, registry.TV, (0.0, 0.9 * model.spec.T), [lo + 0.9 * (hi - lo)],
+                       dense=False, source_dir=poles_lib.source_dir)
         cx = cert.counterexample["taus"] if cert.counterexample else None
         sched = format_schedules(schedule_study(model, lib, cx, progress=bar))
         bar.close()
         out = out_dir(args.out) / "robustness.md"
+        unit = model.plant.units.get("y", "")
         out.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
-                       f"Staircase 0.1 -> 0.9 on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
+                       f"Staircase {lo + 0.1 * (hi - lo):g} -> {lo + 0.9 * (hi - lo):g} {unit} "
+                       f"on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
                        "tolerated when no run touches a stop and on every step the mean |y - r| "
-                       f"over the last 40 % of the hold stays below {TRACKING_TOLERANCE} MU. "
+                       f"over the last 40 % of the hold stays below "
+                       f"{TRACKING_TOLERANCE * (hi - lo):g} {unit}. "
                        "Grids are swept upwards and stop at the first failure.\n\n"
                        + table + "\n\n## Delay schedules: i.i.d. and adversarial\n\n"
                        "The same staircase with the delays of a cyclic-service network (the "

@@ -22,7 +22,7 @@ from .closed_loop import Variants, simulate
 from .faults import Faults
 from .network import CyclicSchedule, NDCBuffer, NoDelay, RandomDelay
 from .plant import NonlinearPlant
-from .scenarios import staircase, summary
+from .scenarios import scenario, summary
 
 #: mean |y - r| allowed over the end of every hold, MU (10 % of the 0.1 steps)
 TRACKING_TOLERANCE = 0.01
@@ -50,13 +50,15 @@ CONTROLLERS = (
 )
 
 
-def tolerated(res) -> bool:
+def tolerated(res, span=1.0) -> bool:
+    """No stop touched, and on every step the tail error below ``TRACKING_TOLERANCE`` times
+    ``span`` (the width of the plant's design range; 1 for CE152)."""
     if summary(res)["hit_stop"] or not np.all(np.isfinite(res.y)):
         return False
     edges = [0, *np.nonzero(np.abs(np.diff(res.r)) > 1e-9)[0] + 1, len(res.r)]
     for a, b in zip(edges[:-1], edges[1:]):
         tail = slice(a + int(0.6 * (b - a)), b)
-        if np.mean(np.abs(res.y[tail] - res.r[tail])) >= TRACKING_TOLERANCE:
+        if np.mean(np.abs(res.y[tail] - res.r[tail])) >= TRACKING_TOLERANCE * span:
             return False
     return True
 
@@ -70,7 +72,11 @@ class Sweep:
     only: tuple = ()      # the designs it applies to (default all)
 
 
-def sweeps(T):
+def sweeps(T, span=1.0, unit="MU"):
+    """The sweeps; output-sized levels (noise, glitches) are CE152's MU times ``span`` (the
+    width of the plant's design range), in the plant's output ``unit``."""
+    def y(*levels):
+        return tuple(float(f"{v * span:.6g}") for v in levels)
     return [
         Sweep("command loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5),
               lambda v, s: {"faults": Faults(loss=v, seed=s)}),
@@ -90,11 +96,12 @@ def sweeps(T):
               lambda v, s: {"faults": Faults(tau_error=v * 1e-3, seed=s)}, (TV, ROBUST)),
         Sweep("acknowledgements lost (probability)", "", (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0),
               lambda v, s: {"faults": Faults(ack_loss=v, seed=s)}, (ROBUST,)),
-        Sweep("sensor noise (std)", "MU", (0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
+        Sweep("sensor noise (std)", unit, y(0.0001, 0.0002, 0.0005, 0.001, 0.002, 0.005),
               lambda v, s: {"faults": Faults(noise=v, seed=s)}),
-        Sweep("sensor glitches of ±0.5 MU (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
-              lambda v, s: {"faults": Faults(glitch=v, glitch_size=0.5, seed=s)}),
-        Sweep("sensor glitch size (±, 2 % of samples)", "MU", (0.002, 0.005, 0.01, 0.02, 0.05, 0.2, 1.0),
+        Sweep(f"sensor glitches of ±{0.5 * span:g} {unit} (probability)", "",
+              (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
+              lambda v, s: {"faults": Faults(glitch=v, glitch_size=0.5 * span, seed=s)}),
+        Sweep("sensor glitch size (±, 2 % of samples)", unit, y(0.002, 0.005, 0.01, 0.02, 0.05, 0.2, 1.0),
               lambda v, s: {"faults": Faults(glitch=0.02, glitch_size=v, seed=s)}),
         Sweep("ball mass m_k error", "%", (-30, -20, -10, -5, -2, 2, 5, 10, 20, 30),
               lambda v, s: {"scale": {"m_k": 1 + v / 100}}),
@@ -111,7 +118,7 @@ def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=N
     reported as (most negative tolerated, most positive tolerated).
     """
     T = model.spec.T
-    ref = staircase()
+    ref, span = _staircase(model)
 
     def ok(level):
         for s in seeds:
@@ -121,7 +128,7 @@ def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=N
                            plant=plant, faults=kw.get("faults"), shaped=shaped)
             if progress:
                 progress(1)
-            if not tolerated(res):
+            if not tolerated(res, span):
                 return False
         return True
 
@@ -141,11 +148,19 @@ def _largest(levels, ok):
     return best
 
 
+def _staircase(model):
+    """The study's reference, 10 % … 90 % of the plant's design range in steps of 10 %
+    (CE152: 0.1 … 0.9 MU), and the range's width."""
+    lo, hi = (float(v) for v in model.plant.alpha_range)
+    return scenario("steps", (lo, hi)), hi - lo
+
+
 def study(model, lib, seeds=(1, 2, 3), progress=None):
     """{sweep name: {controller: largest tolerated level}}."""
     loops = Variants(model, lib)
     out = {}
-    for sw in sweeps(model.spec.T):
+    span = _staircase(model)[1]
+    for sw in sweeps(model.spec.T, span, model.plant.units.get("y", "")):
         row = {}
         names = {p.name for p in model.plant.parameters}
         if any(k not in names for k in (sw.make(sw.levels[0], 1).get("scale") or {})):
@@ -213,7 +228,7 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
     """{schedule: {controller: (tolerated, worst overshoot %), 'n/a' or 'beyond its range'}}
     on the staircase."""
     T = model.spec.T
-    ref = staircase()
+    ref, span = _staircase(model)
     loops = Variants(model, lib)
     out = {}
     for name, make in schedules(T, counterexample):
@@ -234,7 +249,7 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
                                library=library, shaped=c.shaped)
                 if progress:
                     progress(1)
-                ok = ok and tolerated(res)
+                ok = ok and tolerated(res, span)
                 worst = max(worst, summary(res)["overshoot"])
             row[cname] = (ok, worst)
         out[name] = row

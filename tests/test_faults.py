@@ -234,7 +234,7 @@ def test_notifying_lost_commands_helps(ce152_model):
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 1, 2),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 6, 8),
     ("digital", lambda s: NoDelay(), "command loss, i.i.d. (probability)", 0.3, 0.5),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.0005, 0.001),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.001, 0.002),   # current estimator
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
     ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
     ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "sensor noise (std)", 0.0002, 0.0005),
@@ -431,3 +431,16 @@ def test_out_of_range_sample_holds_the_integral(lib):
             c.step(y, 0.5, 0.005, tau_prev=0.003)        # the delays of _ctrl: La does not move
             assert c.status & (REJECTED | PREDICTED) == REJECTED | PREDICTED
             assert c.state["w"] == w
+
+
+def test_study_scales_to_the_plants_range():
+    """Another plant: the staircase spans 10 … 90 % of its design range, the tolerance and
+    the output-sized levels (noise, glitches) scale with the range, in its output unit."""
+    from ncsgs.simulation.robustness import _staircase
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import get_plant
+    ref, span = _staircase(Model(get_plant("pendulum")))
+    assert span == pytest.approx(0.495) and ref(0.0) == pytest.approx(0.0495)
+    noise = {s.name: s for s in sweeps(T, span, "m")}["sensor noise (std)"]
+    assert noise.unit == "m" and noise.levels[0] == pytest.approx(0.0001 * 0.495)
+    assert {s.name: s.levels for s in sweeps(T)}["sensor noise (std)"][0] == 0.0001   # CE152
