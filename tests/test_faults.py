@@ -231,7 +231,7 @@ def test_notifying_lost_commands_helps(ce152_model):
 #: The main figures of the robustness table (README), pinned at their grid level and the next.
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.1, 0.2),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 1, 2),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 3, 4),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 6, 8),
     ("digital", lambda s: NoDelay(), "command loss, i.i.d. (probability)", 0.3, 0.5),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.001, 0.002),   # current estimator
