@@ -51,7 +51,7 @@ def register(sub, add_design_args, make_model, out_dir):
 
         model = make_model(args)
         T = model.spec.T
-        cases = {c.key: c for c in chapter6_cases(T, args.seed)}
+        cases = {c.key: c for c in chapter6_cases(T, args.seed, model.plant.alpha_range)}
         if args.scenario in cases:
             case = cases[args.scenario]
             ref, design, net, title = case.reference, case.design, case.network, case.title

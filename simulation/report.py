@@ -23,7 +23,7 @@ from .figures import plot
 from . import tracking
 from .network import NoDelay
 from .plant import NonlinearPlant
-from .scenarios import chapter6_cases, ramp, staircase, summary, top_step
+from .scenarios import chapter6_cases, scenario, summary
 
 
 def _fmt(v, unit="", digits=3):
@@ -49,16 +49,18 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     out.mkdir(parents=True, exist_ok=True)
     lib = library_for(model)
     T = model.spec.T
-    cases = chapter6_cases(T, seed)
+    rng = model.plant.alpha_range
+    cases = chapter6_cases(T, seed, rng)
     total = sum(int(round(c.reference.duration / T)) for c in cases)
-    total += int(round(staircase().duration / T)) + int(round(ramp().duration / T))
-    total += int(round(top_step().duration / T)) * 2
+    total += int(round(scenario("steps", rng).duration / T))
+    total += int(round(scenario("ramp", rng).duration / T))
+    total += int(round(scenario("top-step", rng).duration / T)) * 2
     # the thesis's pole-placement tv next to the shipped (certified) one
     variants = Variants(model, lib)
     thesis_model, thesis_lib = variants("poles")
     thesis_cases = [c for c in cases if c.design is TV] if thesis_model is not model else []
     total += sum(int(round(c.reference.duration / T)) for c in thesis_cases)
-    total += 3 * int(round(staircase().duration / T))
+    total += 3 * int(round(scenario("steps", rng).duration / T))
     total += tracking.samples(model)
     bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
@@ -69,9 +71,9 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     latency = latency_runs(model, lib, T, seed, bar)
     # comparisons with the no-delay digital system (fig 6.14, 6.15)
     from .scenarios import Case
-    ref_steps = run_case(model, Case("d", "", DIGITAL, staircase(), NoDelay(), ""), lib, bar)
-    ref_ramp = run_case(model, Case("d", "", DIGITAL, ramp(), NoDelay(), ""), lib, bar)
-    tops = [run_case(model, Case("t", "", d, top_step(), NoDelay(), ""), lib, bar)
+    ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar)
+    ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar)
+    tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar)
             for d in (CONTINUOUS, DIGITAL)]
     tracked = tracking.runs(model, lib, seed, bar)
     bar.close()
@@ -155,7 +157,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     lines += ["", "![One step of 0.1 zoomed](tracking_step.png)", "",
               "![The top step and the coil stop](tracking_top.png)", ""]
     from .stability import section
-    stab_lines, stab_figs = section(model, lib, out)
+    stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir)
     figs += [("—", title, png) for title, png in stab_figs]
     lines += ["With r as a step, the design's 5 % overshoot (ζ = 0.690) and 0.1 s hold on small "
               "steps (4.9 %, 0.12 s, `tests/test_runtime.py`); on steps of 0.1 the nonlinearity "
@@ -178,7 +180,7 @@ def latency_runs(model, lib, T, seed, progress=None):
     for the NDC (buffered to T), the time-varying (told tau_k before sending) and the robust
     design (told tau_{k-1} by the acknowledgement)."""
     from .network import NDCBuffer, RandomDelay
-    ref = staircase()
+    ref = scenario("steps", model.plant.alpha_range)
     trace = RandomDelay(0.0, 0.5 * T, seed)
     mean = float(np.mean(trace.delays(int(round(ref.duration / T)), T)[0]))
     out = {}

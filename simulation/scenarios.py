@@ -136,9 +136,10 @@ class Case:
     label: str = ""
 
 
-def chapter6_cases(T, seed=1):
-    """The cases of figures 6.2-6.15; compensated runs use seeded random delays."""
-    stair, rmp, sq = staircase(), ramp(), square()
+def chapter6_cases(T, seed=1, alpha_range=(0.0, 1.0)):
+    """The cases of figures 6.2-6.15; compensated runs use seeded random delays.  The
+    references are scaled to ``alpha_range`` (``scenario``; CE152's is [0, 1])."""
+    stair, rmp, sq = (scenario(n, alpha_range) for n in ("steps", "ramp", "square"))
     ndc_net = NDCBuffer(RandomDelay(0.0, T, seed))
     tv_net = RandomDelay(0.0, 0.9 * T, seed)
     return [

@@ -17,10 +17,10 @@ from ncsgs.symbolic import designs as registry
 from .closed_loop import Variants, simulate
 from .figures import new_figure, plot
 from .network import CyclicSchedule
-from .scenarios import staircase, summary
+from .scenarios import scenario, summary
 
-#: the report's grid of the certified regions
-REGION_ALPHAS = np.linspace(0.0, 1.0, 6)
+#: the report's grid of the certified regions: alphas over the design range, tau_max / T
+REGION_ALPHAS = 6
 REGION_FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
 
 
@@ -87,8 +87,9 @@ def section(model, library, out, source_dir=None, progress=None):
         verdicts += verify_designs(m, src, alpha_grid=11, progress=progress, designs=designs)
         for d in designs:
             name = d.name if len(d.syntheses) < 2 else f"{d.name} ({d.synthesis(m.spec).name})"
-            regions[name] = (REGION_ALPHAS, REGION_FRACTIONS,
-                             region(m, d, REGION_ALPHAS, REGION_FRACTIONS, src, progress=progress))
+            alphas = np.linspace(*(float(v) for v in m.plant.alpha_range), REGION_ALPHAS)
+            regions[name] = (alphas, REGION_FRACTIONS,
+                             region(m, d, alphas, REGION_FRACTIONS, src, progress=progress))
     figs = [("Certified regions of the designs",
              region_figure(regions, out / "certified_region.png").name)]
     lines = ["## Switching stability: every delay sequence, not each frozen delay", "",
@@ -118,7 +119,7 @@ def section(model, library, out, source_dir=None, progress=None):
         if cx is None:
             continue
         taus = tuple(cx["taus"])
-        ref = staircase()
+        ref = scenario("steps", model.plant.alpha_range)
         m, lib = variants(v.certificate.synthesis)
         runs = [simulate(m, v.design, ref, ref.duration, CyclicSchedule(taus), library=lib)]
         labels = [f"{v.design} ({v.certificate.synthesis})"]
