@@ -277,7 +277,8 @@ class BoxLoop(PredictionLoop):
         from .enclosure import delay_parallelogram
         q = self.q_box(a)
         out = []
-        for a1, a2, b2, c1 in itertools.product(*(sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))):
+        ends = (sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))
+        for a1, a2, b2, c1 in itertools.product(*ends):
             Phi, Gam = self.model._zoh_f(a1, a2, b2, self.T)
             G0s = [np.zeros(2)] if self.time_invariant else \
                 list(delay_parallelogram(a1, a2, b2, self.T, lo, hi))
@@ -294,7 +295,6 @@ class BoxLoop(PredictionLoop):
 def _interpolation_margin(q, T, L, H, current):
     """Entrywise bound (7, 7) on the loop's distance from the multilinear interpolation of its
     values at the corners of the (a1, a2) box (see the module docstring)."""
-    from .loops import N_STATE
     a1m = max(abs(v) for v in q["a1"])
     a2m = max(abs(v) for v in q["a2"])
     b2m = max(abs(v) for v in q["b2"])
