@@ -14,8 +14,8 @@ def register(sub, add_design_args, make_model, out_dir):
         from ncsgs.codegen.cache import generated_for
         from ncsgs.runtime import generated_dir
 
+        from .suite import HEADLINE, run_plant
         from .suite import run as run_suite
-        from .suite import run_plant
         if args.batch_runs < 1:
             from ncsgs.errors import UsageError
             raise UsageError(f"--batch-runs must be >= 1, got {args.batch_runs}")
@@ -23,13 +23,12 @@ def register(sub, add_design_args, make_model, out_dir):
         if generated_for(model) != generated_dir():
             # another plant or design: its C in the tight loop (the comparisons are CE152's)
             res = run_plant(out_dir(args.out), model, log=lambda m: print(f"  {m}"))
-            tv = res["c"]["double"]["tv"]
-            print(f"step_tv ({model.plant.name}): {tv['ns']:.0f} ns, "
+            tv = res["c"]["double"][HEADLINE]
+            print(f"step_{HEADLINE} ({model.plant.name}): {tv['ns']:.0f} ns, "
                   f"{tv['instructions']:.0f} instructions")
             print(f"wrote {out_dir(args.out) / f'BENCHMARKS_{model.plant.name}.md'}")
             return 0
         res = run_suite(out_dir(args.out), batch_runs=args.batch_runs, log=lambda m: print(f"  {m}"))
-        from .suite import HEADLINE
         tv = res["c"]["double"][HEADLINE]
         print(f"step_{HEADLINE}: {tv['ns']:.0f} ns, {tv['instructions']:.0f} instructions; "
               f"batch {res['batch']['runs']} x 10 s: {res['batch']['wall_s']:.1f} s")
