@@ -39,7 +39,8 @@ import numpy as np
 from ncsgs.errors import CertifyError
 from ncsgs.symbolic import designs as registry
 
-from .certificate import Options, loop_for, lower_bound, upper_bound
+from .certificate import (Options, alpha_points, checked_tau, loop_for, lower_bound,
+                          upper_bound)
 from .loops import N_STATE, PredictionLoop
 
 #: most relative change of one parameter a box may ask for
@@ -392,7 +393,7 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     box : dict
         {parameter name: relative half-width}, e.g. {'m_k': 0.1, 'k_f': 0.1}.
     alpha_grid : int or sequence of float
-        Equally spaced alphas over the design range (1: the lowest alpha), or the alphas.
+        Equally spaced alphas over the design range (1: its middle), or the alphas.
     splits : int
         Sub-boxes per parameter.
     source_dir : path, optional
@@ -406,20 +407,13 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     """
     design = registry.get(design)
     opts = opts or Options()
-    T = model.spec.T
-    lo, hi = (float(v) for v in tau_range)
-    if not (0.0 <= lo <= hi <= T):
-        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
+    lo, hi = checked_tau(model, tau_range)
     if int(splits) < 1:
         raise CertifyError(f"--box-splits must be >= 1, got {splits}")
     points = box_points(box)
     for _, f in points[1:]:
         scaled_plant(model.plant, f)                  # a bad name or value: one line, now
-    if np.isscalar(alpha_grid):
-        alphas = [float(a) for a in np.linspace(*model.plant.alpha_range, int(alpha_grid))] \
-            if int(alpha_grid) > 1 else [float(model.plant.alpha_range[0])]
-    else:
-        alphas = [float(a) for a in alpha_grid]
+    alphas = alpha_points(model, alpha_grid)
     low = np.zeros((len(points), len(alphas)))
     up = np.full(len(alphas), np.nan)
     subs = sub_boxes(box, int(splits))

@@ -300,6 +300,27 @@ def loop_for(model, backend, design, real="double"):
     return PredictionLoop(model, backend, design.resolved(model.spec), real)
 
 
+def checked_tau(model, tau_range) -> tuple:
+    """(tau_min, tau_max) in seconds, or a ``CertifyError`` unless 0 <= min <= max <= T."""
+    T = model.spec.T
+    lo, hi = (float(v) for v in tau_range)
+    if not (0.0 <= lo <= hi <= T) or not np.isfinite([lo, hi]).all():
+        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
+    return lo, hi
+
+
+def alpha_points(model, alpha_grid) -> list:
+    """``alpha_grid`` equally spaced alphas over the design range (one: its middle), or the
+    alphas given."""
+    if not np.isscalar(alpha_grid):
+        return [float(a) for a in alpha_grid]
+    n = int(alpha_grid)
+    if n < 1:
+        raise CertifyError(f"alpha grid must have at least 1 point, got {alpha_grid}")
+    a_lo, a_hi = (float(v) for v in model.plant.alpha_range)
+    return [float(a) for a in np.linspace(a_lo, a_hi, n)] if n > 1 else [0.5 * (a_lo + a_hi)]
+
+
 def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: Options = None,
             workers=None, dense=True, progress=None) -> Certificate:
     """Certify ``design`` on ``model``'s plant for delays in ``tau_range`` (seconds).
@@ -328,18 +349,8 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     """
     design = registry.get(design)
     opts = opts or Options()
-    T = model.spec.T
-    lo, hi = (float(v) for v in tau_range)
-    if not (0.0 <= lo <= hi <= T) or not np.isfinite([lo, hi]).all():
-        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
-    a_lo, a_hi = model.plant.alpha_range
-    if np.isscalar(alpha_grid):
-        n = int(alpha_grid)
-        if n < 1:
-            raise CertifyError(f"alpha grid must have at least 1 point, got {alpha_grid}")
-        alphas = list(np.linspace(a_lo, a_hi, n)) if n > 1 else [0.5 * (a_lo + a_hi)]
-    else:
-        alphas = [float(a) for a in alpha_grid]
+    lo, hi = checked_tau(model, tau_range)
+    alphas = alpha_points(model, alpha_grid)
     mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
     jobs = [(a, (lo, hi), opts) for a in alphas + mids]
     workers = workers or min(os.cpu_count() or 1, len(jobs))

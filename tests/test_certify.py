@@ -201,8 +201,8 @@ def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_mode
     L, H = loop._controller(0.5, 0.3 * T)[3:]
     E, M = _interpolation_margin(q, T, L, H, True), np.abs(loop.matrix(0.5, 0.3 * T))
     assert not E[M == 0].any() and 0 < np.max(E[M > 0] / M[M > 0]) < 3e-4   # a1 nonlinearity
-    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, 1, splits=1,
-                    workers=1)
+    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [0.0],
+                    splits=1, workers=1)
     assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.8, c.table()
     c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), box, [1.0], workers=1)
     assert not c.certified and np.max(c.rho_lower[:, 0]) > 1.0
