@@ -237,8 +237,7 @@ class PredictionLoop:
                 for Lv in gains:
                     L = L0 if Lv is None else Lv
                     for G0 in G0s:
-                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED and not \
-                            self.time_invariant else (D0c, D1c)
+                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
                         verts.append(loop_matrix(Phi, G0, c1, Phi_c, *D, L, H, Gam, current=cur,
                                                  c1c=c1c))
                         E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c))

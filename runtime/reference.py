@@ -299,7 +299,8 @@ class ReferenceLibrary(_Backend):
             s.update(plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl, plan_rest=float(arrived))
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
-                 envelope=envelope, tau_last=tau if info.current and not info.acknowledged else s["tau_last"])
+                 envelope=envelope,
+                 tau_last=tau if info.current and not info.acknowledged else s["tau_last"])
         return status, u
 
     def _state_values(self, s):
