@@ -280,10 +280,10 @@ class BoxLoop(PredictionLoop):
         out = []
         ends = (sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))
         for a1, a2, b2, c1 in itertools.product(*ends):
-            Phi, Gam = self.model._zoh_f(a1, a2, b2, self.T)
+            Phi, Gam = self.model.zoh_of(a1, a2, b2)
             G0s = [np.zeros(2)] if self.time_invariant else \
                 list(delay_parallelogram(a1, a2, b2, self.T, lo, hi))
-            out.append((np.array(Phi, float).reshape(2, 2), np.array(Gam, float), c1, G0s))
+            out.append((Phi, Gam, c1, G0s))
         return out
 
     def plant_margin(self, a, L, H):

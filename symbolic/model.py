@@ -90,7 +90,12 @@ class Model:
     def zoh(self, a):
         """Phi (..., 2, 2) and Gamma (..., 2) at alpha ``a``, (3.8)-(3.9)."""
         a1v, a2v, b2v, _ = self.linearisation(a)
-        Phi, Gam = self._zoh_f(a1v, a2v, b2v, self.spec.T)
+        return self.zoh_of(a1v, a2v, b2v)
+
+    def zoh_of(self, a1, a2, b2):
+        """Phi (..., 2, 2) and Gamma (..., 2) of the linearisation (a1, a2, b2) itself (a plant
+        near this one: ``certify.box``)."""
+        Phi, Gam = self._zoh_f(a1, a2, b2, self.spec.T)
         Phi = np.moveaxis(np.array(np.broadcast_arrays(*Phi), float), 0, -1)
         Gam = np.moveaxis(np.array(np.broadcast_arrays(*Gam), float), 0, -1)
         return Phi.reshape(Phi.shape[:-1] + (2, 2)), Gam
