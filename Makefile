@@ -6,7 +6,7 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime simulation certify bench \
+SOURCES := pyproject.toml $(shell find src symbolic synthesis codegen generated runtime simulation certify bench \
              -type f \( -name '*.py' -o -name '*.c' -o -name '*.h' -o -name '*.json' \
              -o -name '*.j2' -o -name '*.md' \) 2>/dev/null)
 # Debian packages the checks need (C compilers and analysers, the ARM
@@ -14,7 +14,7 @@ SOURCES := pyproject.toml $(shell find src symbolic codegen generated runtime si
 DEB_PKGS := gcc clang cppcheck clang-tidy valgrind gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 DEB_CMDS := gcc clang cppcheck clang-tidy valgrind arm-none-eabi-gcc qemu-system-arm
 
-.PHONY: all demo test test-fast dev system-deps demo-deps venv clean firmware bench
+.PHONY: all demo test test-fast dev system-deps demo-deps venv clean firmware bench tables
 
 all: test
 
@@ -84,3 +84,10 @@ firmware: system-deps $(STAMP)
 # Benchmarks: writes BENCHMARKS.md (ratios measured side by side, callgrind instruction counts).
 bench: system-deps $(STAMP)
 	$(BIN)/ncsgs bench --out .
+
+# Re-solve the shipped design's synthesis tables into synthesis/tables/ (after a change of the
+# solver or of what it is given), then regenerate generated/ from them.
+tables: $(STAMP)
+	$(BIN)/python -m ncsgs.synthesis.store --into synthesis/tables
+	$(MAKE) venv
+	$(BIN)/ncsgs generate --out generated

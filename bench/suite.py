@@ -327,7 +327,7 @@ def generation_seconds(plant: str) -> dict:
             f"from ncsgs.symbolic.model import Model\nfrom ncsgs.symbolic.plants import get_plant\n"
             f"from ncsgs.symbolic import verify\nfrom ncsgs.symbolic.derive import derivation\n"
             f"from ncsgs.symbolic.designs import REGISTRY\n"
-            f"from ncsgs.certify.synthesis import tables\n"
+            f"from ncsgs.synthesis.store import tables\n"
             f"from ncsgs.codegen.generate import generate\n"
             f"m = Model(get_plant('{plant}')); t1 = time.perf_counter()\n"
             f"derivation(m); t2 = time.perf_counter()\n"
@@ -441,20 +441,27 @@ def certify_seconds() -> dict:
     return out
 
 
+def toolchain() -> dict:
+    """What an instruction count depends on besides the generated code: the compiler that
+    built the loop and the C library whose libm it calls."""
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    return {"gcc": gcc, "libc": " ".join(platform.libc_ver()).strip()}
+
+
 def machine() -> dict:
     cpu = ""
     try:
         cpu = re.search(r"model name\s*:\s*(.*)", Path("/proc/cpuinfo").read_text()).group(1)
     except (OSError, AttributeError):
         pass
-    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    tc = toolchain()
     vg = subprocess.run(["valgrind", "--version"], capture_output=True, text=True).stdout.strip()
     import casadi
     import control
     import scipy
     import sympy
     return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count(),
-            "python": platform.python_version(), "gcc": gcc, "valgrind": vg,
+            "python": platform.python_version(), **tc, "valgrind": vg,
             "numpy": np.__version__, "scipy": scipy.__version__, "sympy": sympy.__version__,
             "control": control.__version__, "casadi": casadi.__version__}
 

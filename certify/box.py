@@ -38,6 +38,7 @@ import numpy as np
 
 from ncsgs.errors import CertifyError
 from ncsgs.symbolic import designs as registry
+from ncsgs.synthesis.enclosure import delay_parallelogram
 
 from .certificate import (Options, alpha_points, checked_tau, loop_for, lower_bound,
                           upper_bound)
@@ -275,7 +276,6 @@ class BoxLoop(PredictionLoop):
         return float(self.model.linearisation(a)[3])
 
     def plant_vertices(self, a, lo, hi):
-        from .enclosure import delay_parallelogram
         q = self.q_box(a)
         out = []
         ends = (sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .sdp import SDP, T, bmat
+from ncsgs.synthesis.sdp import SDP, T, bmat
 
 #: condition-number bound of every Lyapunov matrix: I <= P_i <= KAPPA I
 KAPPA = 1e8

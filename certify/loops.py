@@ -39,7 +39,7 @@ import numpy as np
 
 from ncsgs.symbolic.designs import Design, Split
 
-from .enclosure import Dual, centred, delay_parallelogram, delay_slope_box
+from ncsgs.synthesis.enclosure import Dual, centred, delay_parallelogram, delay_slope_box
 
 N_STATE = 7
 #: error bounds of the C's design functions, relative (Phi, H, closed-form gains) or relative

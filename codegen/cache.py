@@ -14,6 +14,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from ncsgs.paths import cache_dir
+
 from .generate import generate, source_key, write
 
 
@@ -24,7 +26,6 @@ def generated_for(model) -> Path:
     compiling), so one folder serves double and float builds.
     """
     from ncsgs.errors import MissingGeneratedError
-    from ncsgs.runtime.build import cache_dir
     from ncsgs.runtime.capi import generated_dir, load_card
     key = source_key(model)
     shipped = generated_dir()

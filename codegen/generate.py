@@ -23,7 +23,6 @@ Files for plant ``p``:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from pathlib import Path
@@ -34,6 +33,7 @@ from sympy.printing.numpy import NumPyPrinter
 
 from ncsgs import __version__
 from ncsgs.errors import GenerateError
+from ncsgs.provenance import digest
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
@@ -61,17 +61,12 @@ MATH = (("EXP", "exp"), ("EXPM1", "expm1"), ("SQRT", "sqrt"), ("SIN", "sin"), ("
 C_SERIES_THRESHOLD = {"double": 0.001, "float": 0.25}
 
 
-#: the modules whose code the generated text depends on (hashed into ``source_key``)
-GENERATOR_MODULES = tuple(f"ncsgs.codegen.{m}" for m in ("capi", "cprinter", "generate", "kernels")) \
-    + tuple(f"ncsgs.symbolic.{m}" for m in ("canonical", "designs", "discretise", "model", "numeric",
-                                            "plant", "shaping", "spec", "supervision"))
-
-
 def source_key(model: Model) -> str:
-    """A hash of everything the generated text depends on (plant, design, generator)."""
+    """A hash of everything the generated text depends on: the plant and design, the
+    templates, and the code of every ncsgs module ``generate`` reaches through its imports
+    (``provenance``: computed, so a cached library never outlives a change of any of them)."""
     plant, spec = model.plant, model.spec
-    h = hashlib.sha256()
-    h.update(json.dumps({
+    data = json.dumps({
         "version": __version__, "plant": plant.name, "description": plant.description,
         "f": str(plant.f), "h": str(plant.h),
         "parameters": sorted((p.name, p.value) for p in plant.parameters),
@@ -79,16 +74,8 @@ def source_key(model: Model) -> str:
         "u_range": [float(v) for v in plant.u_range],
         "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
         "spec": spec.as_dict(), "supervision": supervision(plant).as_dict()},
-        sort_keys=True).encode())
-    # the generator itself: its templates and the modules that derive and print the C (a
-    # cached library must never outlive a change of either); named, so that a stray file
-    # beside them cannot move the key
-    import importlib.util
-    modules = [Path(importlib.util.find_spec(m).origin) for m in GENERATOR_MODULES]
-    for path in [*sorted(TEMPLATES.rglob("*.j2")), *modules]:
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:20]
+        sort_keys=True).encode()
+    return digest([__name__], files=sorted(TEMPLATES.rglob("*.j2")), data=data)[:20]
 
 
 def lin_assignments(model: Model):
@@ -169,14 +156,14 @@ def _environment() -> jinja2.Environment:
     return env
 
 
-def context(model: Model, real: str) -> dict:
-    """Everything the templates need (see ``templates/``)."""
+def context(model: Model, real: str, tables: dict | None = None) -> dict:
+    """Everything the templates need (see ``templates/``); ``tables`` as ``generate``'s."""
     plant, spec = model.plant, model.spec
     prefix = f"ncsgs_{plant.name}"
     kernels, offset = [], 0
     designs = registry.for_spec(spec)
     for d in designs:
-        k = kernel(model, d, prefix, offset)
+        k = kernel(model, d, prefix, offset, tables)
         offset += k.cache_size
         kernels.append(k)
     layout, nop = op_layout(offset)
@@ -243,17 +230,20 @@ def _landing(prefix, kernels) -> str:
     return _select(prefix, kernels, value)
 
 
-def generate(model: Model, real: str = "double", check: bool = True) -> dict:
+def generate(model: Model, real: str = "double", check: bool = True,
+             tables: dict | None = None) -> dict:
     """Return ``{filename: text}`` of the C library for ``model`` (see module doc).
 
     With ``check`` (the default) the design is verified first and the text checked
     after (``checks``): a design that fails raises ``GenerateError`` and nothing is made.
+    ``tables`` ({synthesis name: tables of ``ncsgs.synthesis.store.tables``}) gives the
+    gains of table designs instead of the committed, cached or solved ones.
     """
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
     if check:
         checks.check_model(model)
-    ctx = context(model, real)
+    ctx = context(model, real, tables)
     if check:
         checks.check_constants({"T": model.spec.T, **{f"supervision {k}": v for k, v in
                                                       ctx["sup"].as_dict().items()}})

@@ -16,6 +16,7 @@ import sympy as sp
 from ncsgs.symbolic import canonical as cf
 from ncsgs.symbolic import discretise as dz
 from ncsgs.symbolic.designs import Design, Split
+from ncsgs.synthesis.store import tables
 
 from .cprinter import count_ops, cse_block, split_cse_block
 
@@ -181,7 +182,7 @@ class Kernel:
 
 @dataclass
 class TableKernel(Kernel):
-    """Gains from the tables of a switched synthesis (``certify.synthesis``); the observer's
+    """Gains from the tables of a switched synthesis (``ncsgs.synthesis``); the observer's
     closed form is the ``prep`` function (alpha only)."""
 
     nodes: int = 0
@@ -220,15 +221,16 @@ def _table_text(L, per_cell=True) -> str:
                       for node in L)
 
 
-def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> TableKernel:
-    """The gains of ``design`` from its synthesis' tables, the observer in closed form.
+def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0,
+                 tab: dict | None = None) -> TableKernel:
+    """The gains of ``design`` from its synthesis' tables (``tab``, default: ``store.tables``),
+    the observer in closed form.
 
     A gain per cell of tau (the controller is told tau: ``table_tau``), or one per
     operating point for every delay (``table_alpha``, cached like closed-form gains).
     """
-    from ncsgs.certify.synthesis import tables
     synthesis = design.synthesis(model.spec)
-    tab = tables(model, synthesis)
+    tab = tab if tab is not None else tables(model, synthesis)
     obs = [(t, e) for t, e in gain_assignments(model, design) if t.startswith("H")]
     body = cse_block(obs)
     groups = list(ALPHA_ONLY)
@@ -241,16 +243,17 @@ def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> T
                        nodes=synthesis.alpha_nodes, cells=synthesis.gain_cells,
                        table=_table_text(tab["L"], per_cell), rho=tab["rho"],
                        alpha_range=tuple(float(v) for v in model.plant.alpha_range), T=model.spec.T,
-                       data={"key": tab["key"], "method": tab["method"], "alpha": tab["alpha"],
-                             "edges": tab["edges"], "L": tab["L"], "rho": tab["rho"],
-                             "rho_best": tab["rho_best"]})
+                       data={k: tab[k] for k in ("key", "alpha", "edges", "L", "rho", "rho_best")})
 
 
-def kernel(model, design: Design, prefix: str, cache_offset: int = 0) -> Kernel:
-    """The gain kernel of ``design`` for ``model``: tables of its switched synthesis, or
-    closed forms through Tc and To."""
+def kernel(model, design: Design, prefix: str, cache_offset: int = 0,
+           tables_of: dict | None = None) -> Kernel:
+    """The gain kernel of ``design`` for ``model``: tables of its switched synthesis
+    (``tables_of[synthesis name]`` if given, else solved or looked up), or closed forms
+    through Tc and To."""
     if design.tabulated(model.spec):
-        return table_kernel(model, design, prefix, cache_offset)
+        tab = (tables_of or {}).get(design.synthesis(model.spec).name)
+        return table_kernel(model, design, prefix, cache_offset, tab)
     assign = gain_assignments(model, design)
     groups = _groups(design.structure.entries)
     outs = [f"ncsgs_real K[{design.nk}]", f"ncsgs_real H[{design.nh}]"]

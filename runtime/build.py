@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from ncsgs.errors import CompileError, CompilerNotFoundError, NcsgsValueError
+from ncsgs.paths import cache_dir
 
 DEFAULT_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
 
@@ -27,14 +28,6 @@ def find_compiler(cc=None) -> str:
             return shutil.which(cand)
     raise CompilerNotFoundError("no C compiler found: set CC or install gcc or clang "
                                 "(Debian: apt-get install gcc)")
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("NCSGS_CACHE")
-    if root:
-        return Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return Path(xdg) / "ncsgs" if xdg else Path.home() / ".cache" / "ncsgs"
 
 
 def build_shared(sources, real="double", flags=DEFAULT_FLAGS, extra=(), cc=None) -> Path:

@@ -88,7 +88,7 @@ def derivation(model: Model) -> str:
             syn = d.syntheses[0]
             lines += [f"### {eq['K']} state feedback gain", "",
                       f"No closed form: {syn.title}. The gains are tables over alpha from a "
-                      "semidefinite program (`ncsgs.certify.synthesis`), certified by "
+                      "semidefinite program (`ncsgs.synthesis`), certified by "
                       "`ncsgs certify`.", ""]
             lines += _observer_items(st, eq)
             continue

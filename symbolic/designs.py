@@ -51,7 +51,7 @@ class Synthesis:
 
     ``POLES``: the thesis's pole placement (closed forms, for each frozen alpha
     and tau).  ``SWITCHED``: one state-feedback gain per cell of tau from a
-    switched Lyapunov function (``certify.synthesis``), stable for every delay
+    switched Lyapunov function (``ncsgs.synthesis``), stable for every delay
     sequence; the gains are tables over ``alpha_nodes`` operating points,
     interpolated linearly in alpha, paired with a current estimator (``estimator``:
     it tolerates plant errors the thesis's prediction observer does not, docs/rig.md).  ``COMMON``: the same LMIs with one gain for

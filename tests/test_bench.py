@@ -9,9 +9,27 @@ from helpers import ROOT
 
 from ncsgs.bench import suite
 
-#: callgrind counts are repeatable for one binary; a few percent absorbs compiler updates.
-MARGIN = 1.05
-MEASURED = json.loads((ROOT / "benchmarks.json").read_text())["c"]
+RECORDED = json.loads((ROOT / "benchmarks.json").read_text())
+MEASURED = RECORDED["c"]
+
+
+def margin() -> float:
+    """How far above the recorded count a step may go.
+
+    callgrind counts instructions exactly for one binary and one libm: with the toolchain
+    that recorded benchmarks.json (gcc and the C library, ``suite.toolchain``) the count may
+    grow by 5 % (a change of the generated C that costs more has to re-record it).  Another
+    compiler or libm is another binary, whose count nobody recorded: there only a gross
+    regression (50 %) fails, and the test says which bound it used.
+    """
+    tc = suite.toolchain()
+    rec = RECORDED["machine"]
+    libc = rec.get("libc") or " ".join(rec["platform"].rpartition("-with-")[2].partition("glibc")[1:])
+    same = rec["gcc"] == tc["gcc"] and libc.replace(" ", "") == tc["libc"].replace(" ", "")
+    return 1.05 if same else 1.5
+
+
+MARGIN = margin()
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +47,7 @@ def test_instructions_per_step_not_above_the_recorded_benchmark(loops, design, r
     """Instructions per step no more than benchmarks.json records (make bench), + MARGIN, with
     r moving (the plan at work) and r constant (the plan at rest: cheaper)."""
     n = suite.callgrind_instructions(loops[real], design, n=3000, period=period)
-    assert 50 < n <= MARGIN * MEASURED[real][design][key], n
+    assert 50 < n <= MARGIN * MEASURED[real][design][key], (n, f"bound {MARGIN}x the recorded")
     if period == suite.FIXED:
         assert n < MEASURED[real][design]["instructions"]
 

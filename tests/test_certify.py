@@ -10,7 +10,7 @@ import pytest
 
 from ncsgs.certify import check, search
 from ncsgs.certify.certificate import Options, certify, certify_alpha, loop_for, verify_designs
-from ncsgs.certify.enclosure import delay_parallelogram
+from ncsgs.synthesis.enclosure import delay_parallelogram
 from ncsgs.certify.known import KNOWN_FAILURES
 from ncsgs.runtime import Library
 from ncsgs.symbolic.designs import DIGITAL, NDC, TV

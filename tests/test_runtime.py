@@ -90,7 +90,7 @@ def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
     """The shipped tv: its C gains are the certified tables (to 1e-12 at the nodes, cell by cell)
     and agree with the NumPy backend's interpolation everywhere; the observer is the current
     estimator the switched synthesis pairs with (Design.resolved)."""
-    from ncsgs.certify.synthesis import tables
+    from ncsgs.synthesis.store import tables
     from ncsgs.symbolic.designs import TV
     tab = tables(ce152_model, TV.synthesis(ce152_model.spec))
     L = np.array(tab["L"])
@@ -117,17 +117,64 @@ def test_switched_tv_gains_are_the_synthesis_tables(lib, ref, ce152_model):
 
 
 @pytest.mark.slow
-def test_synthesis_reproduces_the_shipped_tables(ce152_model, lib):
-    """Re-solving every SDP from scratch gives the committed tables (to solver accuracy: the
-    last digits of an interior-point solution may differ between machines, so generated/ is
-    regenerated from the committed tables, ``synthesis.tables``)."""
-    from ncsgs.certify.synthesis import tables
-    from ncsgs.symbolic.designs import TV
-    shipped = lib.card["designs"]["tv"]["table"]
-    fresh = tables(ce152_model, TV.synthesis(ce152_model.spec), fresh=True)
-    assert fresh["key"] == shipped["key"] and fresh["alpha"] == shipped["alpha"]
-    np.testing.assert_allclose(fresh["L"], shipped["L"], rtol=1e-5, atol=1e-8)
-    np.testing.assert_allclose(fresh["rho"], shipped["rho"], atol=1e-6)
+@pytest.mark.parametrize("design", ["tv", "robust"])
+def test_synthesis_from_scratch_is_certified(ce152_model, lib, design, tmp_path):
+    """Tables solved from scratch on this machine are certified, not equal digit for digit.
+
+    An interior-point solver promises a feasible point to its tolerance, not the digits of
+    another machine's (BLAS kernels and the order of reductions differ by CPU), so this
+    checks what the synthesis promises:
+
+    * the state feedback of every node decays at the rate the table claims (``rho``),
+      proved outside the solver (``certify.feedback``), for the fresh and the committed
+      tables alike;
+    * the fastest rate found is the committed one to within the bisection's resolution:
+      where two solvers disagree on the feasibility of a rate, that rate lies within
+      ``RHO_TOL`` of the feasibility boundary of each, so their answers differ by less
+      than ``2 RHO_TOL``;
+    * the whole loop of the C generated from the fresh tables (the observer, the
+      interpolation in alpha, rounding) is certified for every delay sequence of the
+      design's range, no more than 0.02 per sample slower than the shipped C.
+    """
+    from ncsgs.certify.certificate import certify
+    from ncsgs.certify.feedback import feedback_decay
+    from ncsgs.codegen.generate import generate, write
+    from ncsgs.symbolic.designs import get
+    from ncsgs.synthesis.problem import problem
+    from ncsgs.synthesis.store import tables
+    from ncsgs.synthesis.switched import RHO_TOL
+    d = get(design)
+    syn = d.synthesis(ce152_model.spec)
+    prob = problem(ce152_model, syn)
+    committed = lib.card["designs"][design]["table"]
+    fresh = tables(ce152_model, syn, fresh=True)
+    assert fresh["key"] == committed["key"] == prob.key and fresh["alpha"] == committed["alpha"]
+    for tab in (fresh, committed):
+        proved = feedback_decay(prob, tab)
+        assert np.all(proved <= np.array(tab["rho"])), (proved, tab["rho"])
+    np.testing.assert_allclose(fresh["rho_best"], committed["rho_best"], atol=2 * RHO_TOL)
+    write(generate(ce152_model, tables={syn.name: fresh}), tmp_path)
+    T = ce152_model.spec.T
+    tau = (d.delays[0] * T, d.delays[1] * T)
+    shipped = certify(ce152_model, d, tau, 3, dense=False)
+    mine = certify(ce152_model, d, tau, 3, dense=False, source_dir=tmp_path)
+    assert shipped.certified and mine.certified, mine.table()
+    worst = max(r.rho_upper for r in shipped.results)
+    assert max(r.rho_upper for r in mine.results) <= worst + 0.02
+
+
+def test_committed_tables_keep_their_promise(ce152_model, lib):
+    """The committed tables' state feedback decays at the rate each claims (three nodes of
+    each table design: the ends and the middle; the slow test above checks every node)."""
+    from ncsgs.certify.feedback import node_decay
+    from ncsgs.symbolic.designs import get
+    from ncsgs.synthesis.problem import problem
+    for design in ("tv", "robust"):
+        tab = lib.card["designs"][design]["table"]
+        prob = problem(ce152_model, get(design).synthesis(ce152_model.spec))
+        assert tab["key"] == prob.key
+        for i in (0, len(prob.nodes) // 2, len(prob.nodes) - 1):
+            assert node_decay(prob.nodes[i], prob, tab["L"][i], tab["rho"][i]) <= tab["rho"][i]
 
 
 def test_placed_eigenvalues_from_c_gains(poles_lib, ref):

@@ -19,12 +19,22 @@ off-diagonal entries (``svec``).
 
 from __future__ import annotations
 
+import clarabel
 import numpy as np
 import scipy.sparse as sps
 
-from ncsgs.errors import SolverError
-
 SQRT2 = np.sqrt(2.0)
+
+#: Clarabel's settings, pinned (the defaults of clarabel 0.11 where not changed): a newer
+#: release with other defaults solves the same problem the same way.  One thread (the
+#: default, 0, uses every core, and a parallel reduction's order moves the last digits) and
+#: the QDLDL factorisation (``auto`` may pick another one where it is installed).
+SETTINGS = {"verbose": False, "max_threads": 1, "direct_solve_method": "qdldl",
+            "max_iter": 200, "presolve_enable": True, "equilibrate_enable": True,
+            "equilibrate_max_iter": 10, "chordal_decomposition_enable": True,
+            "static_regularization_enable": True, "dynamic_regularization_enable": True,
+            "iterative_refinement_enable": True, "tol_infeas_abs": 1e-8, "tol_infeas_rel": 1e-8,
+            "tol_ktratio": 1e-6, "max_step_fraction": 0.99}
 
 
 def svec_index(n):
@@ -126,10 +136,6 @@ class SDP:
     # -- solving ---------------------------------------------------------------
     def solve(self, tol=1e-9):
         """The variable vector at the solution, or None (infeasible or failed)."""
-        try:
-            import clarabel
-        except ImportError:
-            raise SolverError("the SDP solver Clarabel is not installed (pip install clarabel)") from None
         A = sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
                             np.concatenate(self._cols))), shape=(self._m, self.n))
         q = np.zeros(self.n)
@@ -137,8 +143,9 @@ class SDP:
             for v, coef in self.c.items():
                 q[v.idx] += coef
         st = clarabel.DefaultSettings()
-        st.verbose = False
-        st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = tol
+        for name, value in {**SETTINGS, "tol_gap_abs": tol, "tol_gap_rel": tol,
+                            "tol_feas": tol}.items():
+            setattr(st, name, value)
         solver = clarabel.DefaultSolver(sps.csc_matrix((self.n, self.n)), q, A,
                                         np.concatenate(self._b),
                                         [clarabel.PSDTriangleConeT(k) for k in self._cones], st)
