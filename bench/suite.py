@@ -32,9 +32,9 @@ from ncsgs.symbolic import designs as registry
 
 HERE = Path(__file__).resolve().parent
 #: the per-sample controllers measured (step_loop.c's design argument), headline first
-DESIGNS = tuple(d.name for d in sorted((d for d in registry.REGISTRY if d.has_step),
-                                       key=lambda d: not d.needs_tau))
 HEADLINE = registry.TV.name
+DESIGNS = tuple(d.name for d in sorted((d for d in registry.REGISTRY if d.has_step),
+                                       key=lambda d: d.name != HEADLINE))
 
 
 def poles_model():
@@ -198,7 +198,7 @@ def ctypes_step_ns(lib, design, n=200_000):
     taus = rng.uniform(0, lib.T, 1024).tolist()
     state = {"k": 0}
     step = c.raw()
-    extra = bool(c.design.knows)
+    extra = bool(c.design.told)
 
     def one():
         k = state["k"] = state["k"] + 1
@@ -211,12 +211,14 @@ def ctypes_step_ns(lib, design, n=200_000):
 
 def controller_api_ns(lib, design, n=100_000):
     c = lib.controller(design, 0.3, 0.3)
-    return _per_call(lambda: c.step(0.3, 0.35, 0.004), n) * 1e9
+    told = 0.004 if c.design.told else None
+    return _per_call(lambda: c.step(0.3, 0.35, told), n) * 1e9
 
 
 def reference_step_ns(ref, design, n=2000):
     c = ref.controller(design, 0.3, 0.3)
-    return _per_call(lambda: c.step(0.3, 0.35, 0.004), n) * 1e9
+    told = 0.004 if c.design.told else None
+    return _per_call(lambda: c.step(0.3, 0.35, told), n) * 1e9
 
 
 def naive_tv_step_ns(n=200):

@@ -287,19 +287,19 @@ class BoxLoop(PredictionLoop):
         return out
 
     def plant_margin(self, a, L, H):
-        return _interpolation_margin(self.q_box(a), self.T, L, H, self.design.current)
+        q = self.q_box(a)
+        return self.carried(_interpolation_margin(q, self.T, L), H, max(abs(v) for v in q["c1"]))
 
     def matrix(self, a, tau):
         raise CertifyError("a box has no single loop matrix: its corner plants have")
 
 
-def _interpolation_margin(q, T, L, H, current):
+def _interpolation_margin(q, T, L):
     """Entrywise bound (7, 7) on the loop's distance from the multilinear interpolation of its
     values at the corners of the (a1, a2) box (see the module docstring)."""
     a1m = max(abs(v) for v in q["a1"])
     a2m = max(abs(v) for v in q["a2"])
     b2m = max(abs(v) for v in q["b2"])
-    c1m = max(abs(v) for v in q["c1"])
     w = np.sqrt(max(a2m, a1m ** 2, 1.0))
     s = np.array([1.0, 1.0 / w, max(b2m, 1e-300) / (w * w)])      # S M S^-1 balanced
     Ms = np.array([[0.0, w, 0.0], [a2m / w, a1m, w], [0.0, 0.0, 0.0]])   # |entries| bound
@@ -315,8 +315,6 @@ def _interpolation_margin(q, T, L, H, current):
     E[0:2, 0:2] += rPhi
     E[0:2, 2] += 2.0 * rGam                                       # Gamma - Gd0
     E[0:2] += np.outer(rGam, k)                                   # Gd0 u
-    if current:                                                   # H c1 x1+ carries row 0
-        E[3:5] += np.outer(np.abs(H[:2]) * c1m, E[0])
     return E
 
 

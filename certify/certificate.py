@@ -233,7 +233,7 @@ def lower_bound(loop, a, tau_range, opts: Options):
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
         worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst,
-                                        scale=_scale(loop.model, a, loop._controller(a, lo)[3]),
+                                        scale=_scale(loop.model, a, loop.controller(a, lo)[3]),
                                         max_nodes=opts.bnb_nodes)
     return rho_frozen, worst, max(worst.growth, rho_frozen)
 
@@ -246,11 +246,11 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
         return None, 0
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
-    scale = _scale(loop.model, a, loop._controller(a, lo)[3])
+    scale = _scale(loop.model, a, loop.controller(a, lo)[3])
     solves = 0
     lyapunov = opts.lyapunov
     if lyapunov == "auto":          # switched where the loop moves with the delay it is told
-        lyapunov = "switched" if loop.design.split is registry.Split.SCHEDULED else "common"
+        lyapunov = "switched" if loop.design.depends_on_tau else "common"
     for sol, W in _lyapunov(cells, scale, lyapunov, rho_lower):
         solves = sol.solves
         rho = check.proved(sol.P, vertices, rounding, W)

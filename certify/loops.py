@@ -158,7 +158,7 @@ class PredictionLoop:
         """The delay the plant sees when the network delays the command by ``tau``."""
         return self.T if self.design.split is Split.BUFFERED else tau
 
-    def _controller(self, a, tau):
+    def controller(self, a, tau):
         """(Phi^, D0, D1, L (4,), H (3,)) as the C computes them for a command of delay ``tau``
         (a current estimator is told it one sample late)."""
         b = self.backend
@@ -180,7 +180,7 @@ class PredictionLoop:
         """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
-        return loop_matrix(Phi, G0p, c1, *self._controller(a, tau), Gam,
+        return loop_matrix(Phi, G0p, c1, *self.controller(a, tau), Gam,
                            current=self.design.current, c1c=self.controller_c1(a))
 
     def controller_c1(self, a):
@@ -207,6 +207,16 @@ class PredictionLoop:
         its vertices enclose the plant exactly)."""
         return 0.0
 
+    def carried(self, E, H, c1):
+        """``E`` (7, 7), an entrywise bound on the error of the plant's rows (0, 1), with what
+        the controller's rows inherit of it: a current estimator's correction H c1 x1+ reads
+        the plant's next x1 (``|c1|`` bounds the plant's c1)."""
+        if not self.design.current:
+            return E
+        E = np.array(E, float)
+        E[3:5] += np.outer(np.abs(H[:2]) * abs(c1), E[0])
+        return E
+
     def cells(self, a, edges, max_split=4):
         """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin.
 
@@ -221,7 +231,7 @@ class PredictionLoop:
         while todo:
             lo, hi, depth = todo.pop(0)
             mid = 0.5 * (lo + hi)
-            Phi_c, D0c, D1c, L0, H = self._controller(a, mid)
+            Phi_c, D0c, D1c, L0, H = self.controller(a, mid)
             gains = [None] if self.time_invariant else self._gain_vertices(a, lo, hi)
             elo, ehi = lo, hi
             if self.per_cell and not self.time_invariant:   # the delays the C may give these gains

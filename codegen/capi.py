@@ -58,6 +58,13 @@ class Function:
         lines.append(line)
         return "\n".join(lines)
 
+    @property
+    def told(self) -> tuple:
+        """A step function's arguments about the network, between (c, y, r) and (flags, u)."""
+        names = [a.name for a in self.args]
+        return tuple(n for n in names[3:] if n not in ("flags", "u")) \
+            if self.name.startswith("step_") else ()
+
     def card(self) -> dict:
         return {"name": self.name, "ret": self.ret, "doc": self.doc, "group": self.group,
                 "args": [[a.type, a.name] for a in self.args]}
@@ -84,14 +91,15 @@ def api(designs) -> list:
                      "Put the controller at the equilibrium of alpha = clamp(r0), consistent with y0.")]
     step = [d for d in designs if d.has_step]
     for d in step:
-        fns.append(Function(f"step_{d.name}", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows), Arg("real*", "u")),
+        fns.append(Function(f"step_{d.name}", (Arg("ctrl*", "c"), *_real("y", "r", *d.step_args),
+                                               Arg("real*", "u")),
                             "int", f"One sample of the {d.name} controller: the command u for y(kT) and r."))
     for d in step:
-        fns.append(Function(f"step_{d.name}_ex", (Arg("ctrl*", "c"), *_real("y", "r", *d.knows),
+        flags = ("NO_MEASUREMENT", "COMMAND_LOST", *d.step_flags)
+        fns.append(Function(f"step_{d.name}_ex", (Arg("ctrl*", "c"), *_real("y", "r", *d.step_args),
                                                  Arg("unsigned", "flags"), Arg("real*", "u")),
-                            "int", f"step_{d.name} with fault flags (NCSGS_NO_MEASUREMENT, "
-                                   "NCSGS_COMMAND_LOST" + (", NCSGS_NO_ACK" if d.acknowledged else "")
-                                   + ")."))
+                            "int", f"step_{d.name} with fault flags ("
+                                   + ", ".join(f"NCSGS_{f}" for f in flags) + ")."))
     fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
                         "The last command never reached the actuator: correct the observer."))
     return fns

@@ -32,6 +32,7 @@ import numpy as np
 from sympy.printing.numpy import NumPyPrinter
 
 from ncsgs import __version__
+from ncsgs.codes import FLAGS, STATUS
 from ncsgs.errors import GenerateError
 from ncsgs.provenance import digest
 from ncsgs.symbolic import designs as registry
@@ -40,6 +41,7 @@ from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic import shaping
 from ncsgs.symbolic.plant import alpha
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
+from ncsgs.symbolic.traits import STEP_TRAITS
 
 from . import checks
 from .capi import STATE_FIELDS, api, op_layout
@@ -172,7 +174,6 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
     width = max(len(d.name) for d in designs)
 
     step = [k for k in kernels if k.design.has_step]
-    no_delay = [k for k in step if k.design.split is registry.Split.NO_DELAY]
     return dict(
         prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
         units=plant.units, alpha_range=[float(v) for v in plant.alpha_range],
@@ -181,53 +182,28 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         sig={f.name: f.prototype(prefix)[:-1] for f in fns}, state_fields=[
             (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
-        tau_kernels=[k for k in step if k.design.needs_tau],
-        la_moves_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
-        no_delay_test=_any_of(prefix, no_delay),
-        current_test=_any_of(prefix, [k for k in step if k.design.current]),
-        ack_test=_any_of(prefix, [k for k in step if k.design.acknowledged]),
-        tau_guess=_select(prefix, [k for k in step if k.design.acknowledged],
-                          lambda k: f"{prefix.upper()}_{k.NAME}_TAU_GUESS"),
+        tau_kernels=[k for k in step if k.step_macro],
+        told={f.name[5:]: (f.told or (None,))[0] for f in fns if f.name.startswith("step_")},
+        trait_fields=[(n, *C_TRAIT_TYPES[t], doc) for n, t, doc in STEP_TRAITS],
+        traits=[{n: _c_value(v) for n, v in k.design.step_traits(spec).items()} for k in step],
+        status_codes=STATUS, flag_codes=FLAGS, observer_forms=registry.observer_forms(designs),
+        acknowledged=[d for d in designs if "NO_ACK" in d.step_flags],
         f=cse_block([("f", shaping.dynamics(plant))]), plan_substeps=shaping.PLAN_SUBSTEPS,
         plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
-        landing=_landing(prefix, step), hold_test=_any_of(prefix, [k for k in step if k.design.needs_tau]),
-        hold_mid=_select(prefix, [k for k in step if k.design.needs_tau],
-                         lambda k: f"NCSGS_LIT({k.design.mid_delay(spec.T)!r})"),
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
         regenerate=regenerate_command(model), source_key=source_key(model),
         parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
 
 
-def _any_of(prefix, kernels) -> str:
-    """C test: the step core runs one of ``kernels``' designs."""
-    if not kernels:
-        return "0"
-    return "(" + " || ".join(f"design == {prefix.upper()}_{k.NAME}" for k in kernels) + ")"
+#: C type and array dimension of the ``STEP_TRAITS`` kinds
+C_TRAIT_TYPES = {"real": ("ncsgs_real", ""), "int": ("int", ""), "real[2]": ("ncsgs_real", "[2]")}
 
 
-def _select(prefix, kernels, value) -> str:
-    """C expression: ``value(k)`` (C text) for the design the step core runs, among
-    ``kernels``; 0 for the others (and where ``value`` gives None)."""
-    out = "NCSGS_LIT(0.0)"
-    for k in reversed(kernels):
-        v = value(k)
-        if v is not None:
-            out = f"(design == {prefix.upper()}_{k.NAME} ? {v} : {out})"
-    return out
-
-
-def _landing(prefix, kernels) -> str:
-    """C expression: the delay with which this step's command lands, as the plan models it
-    (no delay 0, buffered T, told tau, a current estimator's guess)."""
-    P = prefix.upper()
-
-    def value(k):
-        d = k.design
-        if d.split is registry.Split.NO_DELAY:
-            return None
-        return (f"{P}_TS" if d.split is registry.Split.BUFFERED else
-                "tau" if d.needs_tau else f"{P}_{k.NAME}_TAU_GUESS")
-    return _select(prefix, kernels, value)
+def _c_value(v) -> str:
+    """A trait's value as a C initialiser (a real as NCSGS_LIT, an array in braces)."""
+    if isinstance(v, (list, tuple)):
+        return "{" + ", ".join(_c_value(x) for x in v) + "}"
+    return str(v) if isinstance(v, int) else f"NCSGS_LIT({float(v)!r})"
 
 
 def generate(model: Model, real: str = "double", check: bool = True,
@@ -289,16 +265,12 @@ def model_card(model: Model, ctx: dict) -> str:
         "design": spec.as_dict(),
         "designs": {k.design.name: {
             "nk": k.nk, "nh": k.nh, "gain_args": list(k.design.gain_args),
-            "step": k.design.has_step, "knows": list(k.knows),
-            "split": k.design.split.value if k.design.split else "analog",
-            "delay_state": k.design.delay_state,
+            "step": k.design.has_step, "told": list(k.design.step_args),
+            "flags": list(k.design.step_flags),
             "slots": [list(s) for s in k.design.slots()],
             "synthesis": k.design.synthesis(spec).name,
             "table": getattr(k, "data", None) or None,
-            "estimator": k.design.estimator.value,
-            "tau_guess": k.design.mid_delay(spec.T) if k.design.acknowledged else 0.0,
-            "shaping": [float(v) for v in k.design.shaping_poles(spec)],
-            "hold_mid": k.design.mid_delay(spec.T) if k.design.needs_tau else 0.0,
+            "traits": k.design.step_traits(spec) if k.design.has_step else None,
             "poles": {"feedback": poles(k.design.feedback_poles(spec)) if k.design.placed else [],
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},

@@ -15,7 +15,7 @@ import sympy as sp
 
 from ncsgs.symbolic import canonical as cf
 from ncsgs.symbolic import discretise as dz
-from ncsgs.symbolic.designs import Design, Split
+from ncsgs.symbolic.designs import Design
 from ncsgs.synthesis.store import tables
 
 from .cprinter import count_ops, cse_block, split_cse_block
@@ -115,10 +115,6 @@ class Kernel:
         return self.design.nh
 
     @property
-    def knows(self):
-        return self.design.knows
-
-    @property
     def P(self):
         return self.prefix.upper()
 
@@ -142,7 +138,7 @@ class Kernel:
         """Kernel arguments from the operating point (``op``) or the linearisation (``m``)."""
         if self.from_lin:
             return ", ".join(f"m.{g}" for g in self.groups)
-        if self.design.needs_tau:
+        if self.step_macro:
             return lambda d0, d1: ", ".join(self._arg(g, d0, d1) for g in self.groups)
         return ", ".join(self._arg(g) for g in self.groups)
 
@@ -156,12 +152,10 @@ class Kernel:
         return f"op + {self.P}_OP_A{off}"
 
     @property
-    def tau_arg(self) -> str:
-        """The delay the common step core is given: the one its step function is told
-        (tau, or tau_prev for a current estimator), else the one its design models."""
-        if self.design.knows:
-            return self.design.knows[0]
-        return {Split.NO_DELAY: "NCSGS_LIT(0.0)", Split.BUFFERED: f"{self.P}_TS"}[self.design.split]
+    def step_macro(self) -> bool:
+        """The gains depend on the delay tau: the template's ``step`` macro picks them every
+        step (from the cell of tau, or the closed form at tau)."""
+        return self.design.gains_in_tau
 
     # -- where K and H go in the step law -------------------------------------
     @property
@@ -234,7 +228,7 @@ def table_kernel(model, design: Design, prefix: str, cache_offset: int = 0,
     obs = [(t, e) for t, e in gain_assignments(model, design) if t.startswith("H")]
     body = cse_block(obs)
     groups = list(ALPHA_ONLY)
-    per_cell = design.needs_tau
+    per_cell = design.gains_in_tau
     return TableKernel(design, f"kernels/table_{'tau' if per_cell else 'alpha'}.c.j2", prefix,
                        "", "", [], groups, count_ops(obs),
                        cache_size=4 * synthesis.gain_cells if per_cell else 0,
@@ -258,7 +252,7 @@ def kernel(model, design: Design, prefix: str, cache_offset: int = 0,
     groups = _groups(design.structure.entries)
     outs = [f"ncsgs_real K[{design.nk}]", f"ncsgs_real H[{design.nh}]"]
     ops = count_ops(assign)
-    if not design.needs_tau:
+    if not design.gains_in_tau:
         body = cse_block(assign)
         return Kernel(design, "kernels/closed_alpha.c.j2", prefix, _params(groups, outs), body,
                       _unused(groups, body), groups, ops)

@@ -24,13 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs.codes import Flag
 from ncsgs.errors import MissingGeneratedError, NcsgsValueError, UnknownDesignError
 
 from .build import build_shared
 from .status import check, warn_clamped
-
-#: flags of the step_*_ex functions
-NO_MEASUREMENT, NO_ACK, COMMAND_LOST, UNSHAPED = 0x1, 0x2, 0x4, 0x8
 
 
 def generated_dir() -> Path:
@@ -50,24 +48,46 @@ def load_card(source_dir, plant: str) -> dict:
 
 @dataclass(frozen=True)
 class DesignInfo:
-    """A design as the runtime sees it (from the model card)."""
+    """A design as the runtime sees it: its model card entry.
+
+    Attributes
+    ----------
+    name : str
+    nk, nh : int
+        Sizes of the gains K/L and H.
+    gain_args : tuple of str
+        Arguments of ``gains_<name>``.
+    step : bool
+        It has a per-sample controller (``step_<name>``); without one it is the analog design.
+    told : tuple of str
+        What ``step_<name>`` is told about the network, after y and r (``()``, ``("tau",)``
+        or ``("tau_prev",)``).
+    flags : tuple of str
+        Flags its ``step_<name>_ex`` accepts beyond every design's (``("NO_ACK",)``).
+    slots : tuple
+        Where K and H go in the step law (``Design.slots``).
+    poles : dict
+        'feedback' and 'observer' desired poles (complex arrays).
+    synthesis : str
+    table : dict or None
+        A table synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}.
+    traits : dict or None
+        The step core's design row (``symbolic.traits.STEP_TRAITS``), which the NumPy twin
+        reads as the C reads its design table.
+    """
 
     name: str
     nk: int
     nh: int
     gain_args: tuple
     step: bool
-    knows: tuple
-    split: str
-    delay_state: bool
+    told: tuple
+    flags: tuple
     slots: tuple
     poles: dict
     synthesis: str = "poles"
-    table: dict | None = None        # switched synthesis: {'alpha', 'edges', 'L' (nodes, cells, 4)}
-    estimator: str = "prediction"    # or "current" (x^ from y(k), completed with tau_{k-1})
-    tau_guess: float = 0.0           # acknowledged designs: the delay assumed without one
-    shaping: tuple = ()              # the reference plan's poles -s [rad/s]
-    hold_mid: float = 0.0            # told-tau designs: the delay expected for the next command
+    table: dict | None = None
+    traits: dict | None = None
 
     @classmethod
     def from_card(cls, name, d):
@@ -76,24 +96,19 @@ class DesignInfo:
         if table:
             table = {"alpha": np.array(table["alpha"]), "edges": np.array(table["edges"]),
                      "L": np.array(table["L"])}
-        return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["knows"]),
-                   d["split"], d["delay_state"], tuple(tuple(s) for s in d["slots"]), poles,
-                   d.get("synthesis", "poles"), table, d.get("estimator", "prediction"),
-                   d.get("tau_guess", 0.0), tuple(d.get("shaping", ())),
-                   d.get("hold_mid", 0.0))
-
-    @property
-    def current(self) -> bool:
-        return self.estimator == "current"
-
-    @property
-    def acknowledged(self) -> bool:
-        """Told the previous command's delay one sample late (which may be missing)."""
-        return "tau_prev" in self.knows
+        return cls(name, d["nk"], d["nh"], tuple(d["gain_args"]), d["step"], tuple(d["told"]),
+                   tuple(d["flags"]), tuple(tuple(s) for s in d["slots"]), poles,
+                   d.get("synthesis", "poles"), table, d.get("traits"))
 
 
-class _Backend:
-    """What ``Controller`` needs from a backend; see Library and ReferenceLibrary."""
+class Backend:
+    """A backend of the generated C API: the compiled library (``Library``) or its NumPy twin
+    (``reference.ReferenceLibrary``), both read from a model card.
+
+    What ``Controller`` uses of it: ``new_state()`` (a zeroed struct), ``init(state, y0,
+    r0)``, ``stepper(info)`` (a closure stepping one design), ``command_lost(state)``,
+    ``state_values(state)``, ``state_bytes(state)`` and ``load_state(state, values)``.
+    """
 
     def _read_card(self, card):
         self.card = card
@@ -125,12 +140,13 @@ class _Backend:
         return Controller(self, self.design(design), y0, r0, warn, shaped)
 
     def _gain_inputs(self, info, alpha, tau):
-        ins = {"alpha": alpha}
-        if "tau" in info.gain_args:
-            if tau is None:
-                raise NcsgsValueError(f"gains({info.name!r}, alpha, tau): tau is required")
-            ins["tau"] = tau
-        return ins
+        """The arguments of ``gains_<name>`` (the card's ``gain_args``) by name."""
+        given = {"alpha": alpha, "tau": tau}
+        missing = [a for a in info.gain_args if given[a] is None]
+        if missing:
+            raise NcsgsValueError(f"gains({info.name!r}, {', '.join(info.gain_args)}): "
+                                  f"{', '.join(missing)} is required")
+        return {a: given[a] for a in info.gain_args}
 
     def state_view(self, values) -> dict:
         """{field: value or array} of a flat state vector, in the struct's order."""
@@ -145,7 +161,7 @@ _CTYPES = {"unsigned": ctypes.c_uint, "int": ctypes.c_int, "size_t": ctypes.c_si
            "ctrl*": ctypes.c_void_p}
 
 
-class Library(_Backend):
+class Library(Backend):
     """The generated C library of ``plant``, compiled (cached) and loaded with ctypes.
 
     Parameters
@@ -172,7 +188,8 @@ class Library(_Backend):
         self.path = build_shared([c_file], real=real, cc=cc, extra=extra_flags)
         self._lib = ctypes.CDLL(str(self.path))
         self._R = ctypes.c_float if real == "float" else ctypes.c_double
-        self._dtype = np.float32 if real == "float" else np.float64
+        #: the NumPy dtype of ``ncsgs_real`` in this build
+        self.dtype = np.float32 if real == "float" else np.float64
         self.functions = {f["name"]: self._declare(f) for f in self.card["api"]}
         self.ctrl_size = int(self.functions["ctrl_size"]())
 
@@ -195,7 +212,7 @@ class Library(_Backend):
         outs = [(self._R * n)() for n in nout]
         st = self.functions[name](*ins.values(), *outs)
         check(st, f"{self.prefix}_{name}", ins, self.limits)
-        return [np.frombuffer(o, dtype=self._dtype).astype(float) for o in outs]
+        return [np.frombuffer(o, dtype=self.dtype).astype(float) for o in outs]
 
     # -- design functions (shapes as in the C API) --------------------------
     def zoh(self, alpha):
@@ -213,39 +230,46 @@ class Library(_Backend):
         return tuple(self._call(f"gains_{info.name}", self._gain_inputs(info, alpha, tau),
                                 (info.nk, info.nh)))
 
-    # -- controller hooks ------------------------------------------------------
-    def _new_state(self):
+    # -- the backend protocol of Controller (ReferenceLibrary implements the same) ----------
+    def new_state(self):
+        """A zeroed controller struct (the handle every per-sample function takes)."""
         return ctypes.create_string_buffer(self.ctrl_size)
 
-    def _ctrl_init(self, state, y0, r0):
+    def init(self, state, y0, r0) -> int:
         return self.functions["init"](state, y0, r0)
 
-    def _command_lost(self, state):
+    def command_lost(self, state) -> int:
         return self.functions["command_lost"](state)
 
-    def _stepper(self, info):
-        """A fast closure ``(state, y, r, extra, flags) -> (status, u)`` for ``info``."""
+    def stepper(self, info):
+        """A fast closure ``(state, y, r, told, flags) -> (status, u)`` for ``info``."""
         u = self._R()
         ref = ctypes.byref(u)
         fn, fx = self.functions[f"step_{info.name}"], self.functions[f"step_{info.name}_ex"]
-        if not info.knows:
-            def step(state, y, r, extra=(), flags=0):
+        if not info.told:
+            def step(state, y, r, told=(), flags=0):
                 if flags:
                     return fx(state, y, r, flags, ref), u.value
                 return fn(state, y, r, ref), u.value
         else:
-            def step(state, y, r, extra, flags=0):
+            def step(state, y, r, told, flags=0):
                 if flags:
-                    return fx(state, y, r, *extra, flags, ref), u.value
-                return fn(state, y, r, *extra, ref), u.value
+                    return fx(state, y, r, *told, flags, ref), u.value
+                return fn(state, y, r, *told, ref), u.value
         return step
 
-    def _state_bytes(self, state):
+    def state_bytes(self, state) -> bytes:
         return bytes(state.raw)
 
-    def _state_values(self, state):
+    def state_values(self, state) -> np.ndarray:
         n = sum(c for _, c in self.state_fields)
-        return np.frombuffer(state.raw, dtype=self._dtype)[:n].astype(float)
+        return np.frombuffer(state.raw, dtype=self.dtype)[:n].astype(float)
+
+    def load_state(self, state, values):
+        """Write the state fields ``values`` (flat, struct order) into ``state``."""
+        n = sum(c for _, c in self.state_fields)
+        view = np.frombuffer(state, dtype=self.dtype, count=n)
+        view[:] = np.asarray(values, float)
 
 
 class Controller:
@@ -270,51 +294,67 @@ class Controller:
             raise UnknownDesignError(f"design {design.name!r} has no per-sample controller; "
                                      f"choose one of {', '.join(n for n, d in backend.designs.items() if d.step)}")
         self.backend, self.design, self.warn = backend, design, warn
-        self._base_flags = 0 if shaped else UNSHAPED
-        self._state = backend._new_state()
-        self._step = backend._stepper(design)
+        self._base_flags = 0 if shaped else Flag.UNSHAPED
+        #: the state the backend's functions take (the C struct's buffer, or its NumPy twin)
+        self.handle = backend.new_state()
+        self._step = backend.stepper(design)
         self._what = f"{backend.prefix}_step_{design.name}"
-        st = backend._ctrl_init(self._state, y0, r0)
+        st = backend.init(self.handle, y0, r0)
         check(st, f"{backend.prefix}_init", {"y0": y0, "r0": r0}, backend.limits)
         self.status = st
 
-    def step(self, y, r, tau=None, measured=True, *, tau_prev=None, lost=False):
+    def step(self, y, r, told=None, measured=True, *, lost=False, **by_name):
         """One sample: the command u for measurement ``y`` and reference ``r``.
 
         Parameters
         ----------
         y, r : float
-        tau : float, optional
-            The delay this command will see (``step_tv``); others ignore it.
+        told : float, optional
+            What the design is told about the network (``DesignInfo.told``): tv the delay
+            this command will see (``tau``, required), robust the delay the previous one
+            saw, as the actuator acknowledged it (``tau_prev``; None: no acknowledgement,
+            NCSGS_NO_ACK).  A design that is told nothing refuses a value.
         measured : bool
             False when no sample arrived (``y`` is ignored, the observer
             predicts; ``status`` then has the NCSGS_PREDICTED bit).
-        tau_prev : float, optional
-            The delay the previous command saw, as the actuator acknowledged it
-            (``step_robust``); None when no acknowledgement came (NCSGS_NO_ACK).
         lost : bool
             The previous command never reached the actuator (NCSGS_COMMAND_LOST).
+        **by_name : float
+            ``told`` by its name in the C API (``tau=...`` or ``tau_prev=...``); a name the
+            design is not told is refused.
 
         Returns
         -------
         float
         """
-        told = {"tau": tau, "tau_prev": tau_prev}
-        flags = (self._base_flags | (0 if measured else NO_MEASUREMENT)
-                 | (COMMAND_LOST if lost else 0))
+        names = self.design.told
+        given = {k: v for k, v in by_name.items() if v is not None}
+        wrong = sorted(set(by_name) - set(names))
+        if wrong or (given and told is not None):
+            what = ", ".join(names) or "nothing about the network"
+            raise NcsgsValueError(f"step_{self.design.name} is told {what}; got "
+                                  + ", ".join(f"{k}={v!r}" for k, v in
+                                              ({"told": told, **given} if told is not None
+                                               else given).items()))
+        if given:
+            told = given[names[0]]
+        flags = (self._base_flags | (0 if measured else Flag.NO_MEASUREMENT)
+                 | (Flag.COMMAND_LOST if lost else 0))
         extra = ()
-        for name in self.design.knows:
-            v = told[name]
-            if v is None:
-                if name != "tau_prev":
-                    raise NcsgsValueError(f"step_{self.design.name} needs tau, the forward "
-                                          "delay of this command")
-                flags |= NO_ACK
-                v = float("nan")
-            extra += (v,)
-        st, u = self._step(self._state, y, r, extra, flags)
+        if names:
+            if told is None:
+                if "NO_ACK" not in self.design.flags:
+                    raise NcsgsValueError(f"step_{self.design.name} needs {names[0]}, the "
+                                          "forward delay of this command")
+                flags |= Flag.NO_ACK
+                told = float("nan")
+            extra = (told,)
+        elif told is not None:
+            raise NcsgsValueError(f"step_{self.design.name} is told nothing about the network; "
+                                  f"got told={told!r}")
+        st, u = self._step(self.handle, y, r, extra, int(flags))
         if st < 0:
-            args = {"y": y, "r": r, **dict(zip(self.design.knows, extra))}
+            args = {"y": y, "r": r, **dict(zip(names, extra))}
             check(st, self._what, args, self.backend.limits)
         self.status = st
         if self.warn:
@@ -322,20 +362,28 @@ class Controller:
         return u
 
     def raw(self):
-        """The unchecked step ``(y, r, *extra) -> (status, u)`` (benchmarks, tight loops)."""
-        step, state, flags = self._step, self._state, self._base_flags
+        """The unchecked step ``(y, r, *told) -> (status, u)`` (benchmarks, tight loops)."""
+        step, state, flags = self._step, self.handle, int(self._base_flags)
         return lambda y, r, *extra: step(state, y, r, extra, flags)
 
     def command_lost(self):
         """Tell the controller its last command never reached the actuator."""
-        st = self.backend._command_lost(self._state)
+        st = self.backend.command_lost(self.handle)
         check(st, f"{self.backend.prefix}_command_lost", {}, self.backend.limits)
 
     def state_bytes(self) -> bytes:
         """The raw controller state (byte-for-byte comparisons)."""
-        return self.backend._state_bytes(self._state)
+        return self.backend.state_bytes(self.handle)
 
     @property
     def state(self) -> dict:
         """The state fields of the struct by name (``dev``, ``w``, ``plan``, ...)."""
-        return self.backend.state_view(self.backend._state_values(self._state))
+        return self.backend.state_view(self.backend.state_values(self.handle))
+
+    def load_state(self, fields: dict):
+        """Overwrite the state fields (``state``'s names; the alpha-only cache is kept, so only
+        a state this design's own steps could reach, at the same alpha, is meaningful)."""
+        now = self.state
+        now.update(fields)
+        self.backend.load_state(self.handle, np.concatenate(
+            [np.ravel(now[name]) for name, _ in self.backend.state_fields]))

@@ -14,11 +14,13 @@ import numpy as np
 
 from ncsgs.linalg import acker, zoh_block
 
-from .capi import _Backend, load_card
-from .status import CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_TAU, OK, PREDICTED, REJECTED, check
+from ncsgs.codes import Flag, Status
+
+from .capi import Backend, load_card
+from .status import check
 
 
-class ReferenceLibrary(_Backend):
+class ReferenceLibrary(Backend):
     """NumPy twin of ``Library(plant)`` (see module doc)."""
 
     def __init__(self, plant="ce152", source_dir=None):
@@ -38,12 +40,12 @@ class ReferenceLibrary(_Backend):
     def _check_alpha(self, what, a, **extra):
         args = {"alpha": a, **extra}
         if not all(np.isfinite(v) for v in args.values()):
-            check(E_NONFINITE, what, args, self.limits)
+            check(Status.E_NONFINITE, what, args, self.limits)
         lo, hi = self.alpha_range
         if not lo <= a <= hi:
-            check(E_ALPHA, what, args, self.limits)
+            check(Status.E_ALPHA, what, args, self.limits)
         if "tau" in extra and not 0.0 <= extra["tau"] <= self.T:
-            check(E_TAU, what, args, self.limits)
+            check(Status.E_TAU, what, args, self.limits)
 
     def _block(self, m, t):
         return zoh_block(m["a1"], m["a2"], m["b2"], t)
@@ -69,29 +71,28 @@ class ReferenceLibrary(_Backend):
         return self._gains(info, self.lin(alpha), tau)
 
     def _split(self, info, m, tau):
-        """(g0, g1): the command's effect at once and one sample late, as the design models it."""
+        """(Phi, g0, g1): the command's effect at once and one sample late, as the design
+        models it (at the delay it is told, at once, or one sample late)."""
         Phi, Gam = self._block(m, self.T)
-        if info.split == "no_delay":
-            return Phi, Gam, np.zeros(2)
-        if info.split == "buffered":
-            return Phi, np.zeros(2), Gam
-        return (Phi, *self._delay(m, tau))
+        if info.traits["told_tau"]:
+            return (Phi, *self._delay(m, tau))
+        return (Phi, Gam, np.zeros(2)) if info.traits["gamma_at_once"] else (Phi, np.zeros(2), Gam)
 
     def _gains(self, info, m, tau=None):
         a1, a2, b2, c1 = m["a1"], m["a2"], m["b2"], m["c1"]
         fb, ob = info.poles["feedback"], info.poles["observer"]
-        if info.split == "analog":
+        if not info.step:              # the analog design
             A = np.array([[0, 1, 0], [-a2, -a1, 0], [c1, 0, 0]])
             K = acker(A, [0, b2, 0], fb)
             return K, acker(A[:2, :2].T, [c1, 0], ob)
         Phi, Gam = self._block(m, self.T)
-        if info.current:               # observer of x alone, with the output c1 x1 one step on
+        if info.traits["current"]:     # observer of x alone, with the output c1 x1 one step on
             H = acker(Phi.T, c1 * Phi[0], info.poles["observer"])
             return self._table_row(info, m["alpha"], tau), np.r_[H, 0.0][:info.nh]
         Phi, g0, g1 = self._split(info, m, tau)
         if info.table is not None:     # switched synthesis: the cell's row, linear in alpha
             return self._table_row(info, m["alpha"], tau), self._delay_observer(info, Phi, c1)
-        if not info.delay_state:
+        if info.nk == 3:               # no delay state
             A = np.zeros((3, 3)); A[:2, :2] = Phi; A[2, 0] = c1; A[2, 2] = 1
             return acker(A, np.r_[g0, 0], fb), acker(Phi.T, [c1, 0], ob)
         A = np.zeros((4, 4)); A[:2, :2] = Phi; A[:2, 2] = g1; A[3, 0] = c1; A[3, 3] = 1
@@ -118,16 +119,14 @@ class ReferenceLibrary(_Backend):
         low = tab["L"][i, j]
         return low + th * (tab["L"][i + 1, j] - low)
 
-    # -- controller hooks (same equations as the generated C) -----------------
-    def _new_state(self):
-        return {"dev": np.zeros(3), "w": 0.0, "alpha": 0.0, "x1ss": 0.0, "uss": 0.0,
-                "g0": np.zeros(2), "u_last": 0.0, "u_held": 0.0, "la": 0.0, "rejects": 0.0,
-                "envelope": 0.0, "plan": np.zeros(2), "plan_u": 0.0, "plan_held": 0.0,
-                "plan_tau": 0.0, "plan_rest": 1.0, "tau_last": 0.0}
+    # -- the backend protocol of Controller (same equations as the generated C) ----------
+    def new_state(self) -> dict:
+        """The struct's state fields (the card's ``state_fields``), zero."""
+        return {name: (0.0 if n == 1 else np.zeros(n)) for name, n in self.state_fields}
 
-    def _ctrl_init(self, s, y0, r0):
+    def init(self, s, y0, r0):
         if not (np.isfinite(y0) and np.isfinite(r0)):
-            return E_NONFINITE
+            return Status.E_NONFINITE
         lo, hi = self.alpha_range
         a = min(max(r0, lo), hi)
         m = self.lin(a)
@@ -136,16 +135,12 @@ class ReferenceLibrary(_Backend):
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
                  plan_tau=0.0, plan_rest=1.0, tau_last=0.0)
-        return CLAMPED if a != r0 else OK
+        return Status.CLAMPED if a != r0 else Status.OK
 
-    def _stepper(self, info):
-        def step(s, y, r, extra=(), flags=0):
-            tau = extra[0] if extra else (self.T if info.split == "buffered" else 0.0)
-            return self._step(s, info, y, r, tau, flags)
+    def stepper(self, info):
+        def step(s, y, r, told=(), flags=0):
+            return self._step(s, info, y, r, told[0] if told else 0.0, flags)
         return step
-
-    #: flags of the step_*_ex functions
-    NO_MEASUREMENT, NO_ACK, COMMAND_LOST, UNSHAPED = 0x1, 0x2, 0x4, 0x8
 
     @staticmethod
     def _held_back(s):
@@ -154,9 +149,9 @@ class ReferenceLibrary(_Backend):
         d = (s["u_held"] - s["u_last"]) - (s["plan_held"] - s["plan_u"])
         return s["dev"] + np.r_[s["g0"] * d, d], s["u_held"], s["plan_held"]
 
-    def _command_lost(self, s):
+    def command_lost(self, s):
         s["dev"], s["u_last"], s["plan_u"] = self._held_back(s)
-        return OK
+        return Status.OK
 
     # -- the reference plan (symbolic/shaping.py) -------------------------------
     def _plan_advance(self, z, u, t):
@@ -193,38 +188,39 @@ class ReferenceLibrary(_Backend):
         return acker(Phi, Gam, np.exp(-np.asarray(poles) * h))
 
     def _step(self, s, info, y, r, tau, flags=0):
-        measured = not flags & self.NO_MEASUREMENT
-        told = not flags & self.NO_ACK
-        shaped = not flags & self.UNSHAPED
-        allowed = (self.NO_MEASUREMENT | self.COMMAND_LOST | self.UNSHAPED
-                   | (self.NO_ACK if info.acknowledged else 0))
+        tr = info.traits                 # the C's design row
+        measured = not flags & Flag.NO_MEASUREMENT
+        told = not flags & Flag.NO_ACK
+        shaped = not flags & Flag.UNSHAPED
+        allowed = (Flag.NO_MEASUREMENT | Flag.COMMAND_LOST | Flag.UNSHAPED
+                   | (Flag.NO_ACK if tr["told_prev"] else 0))
         if flags & ~allowed:
-            return E_FLAGS, 0.0
+            return Status.E_FLAGS, 0.0
         if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
-            return E_NONFINITE, 0.0
+            return Status.E_NONFINITE, 0.0
         if told and not 0.0 <= tau <= self.T:
-            return E_TAU, 0.0
+            return Status.E_TAU, 0.0
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
-        status = (CLAMPED if a != r else OK) | (0 if measured else PREDICTED)
-        if flags & self.COMMAND_LOST:      # as command_lost: the actuator kept the one before
+        status = (Status.CLAMPED if a != r else Status.OK) | (0 if measured else Status.PREDICTED)
+        if flags & Flag.COMMAND_LOST:      # as command_lost: the actuator kept the one before
             dv, ul, zu = self._held_back(s)
         else:
             dv, ul, zu = s["dev"].copy(), s["u_last"], s["plan_u"]
         # the plan at kT, advanced with the delay its last command landed with
         z, zh = s["plan"].copy(), s["plan_held"]
-        tl = (tau if told else info.tau_guess) if info.acknowledged else s["plan_tau"]
+        tl = (tau if told else tr["assumed"]) if tr["told_prev"] else s["plan_tau"]
         resting = a == s["alpha"] and s["plan_rest"] != 0.0
         if shaped and not resting:
             z = self._plan_advance(self._plan_advance(z, zh, tl), zu, self.T - tl)
         m = self.lin(a)
         sup_range = (self.supervision["y_min"], self.supervision["y_max"])
-        if info.current:
+        if tr["current"]:
             Phi, Gam = self._block(m, self.T)
             D0 = D1 = np.zeros(2)
         else:
             Phi, D0, D1 = self._split(info, m, tau)
-        K, H = self._gains(info, m, None if info.acknowledged else tau)
+        K, H = self._gains(info, m, None if tr["told_prev"] else tau)
         L, Hs = np.zeros(4), np.zeros(3)
         L[list(info.slots[0])] = K
         Hs[list(info.slots[1])] = H
@@ -233,8 +229,8 @@ class ReferenceLibrary(_Backend):
             y_plan = a + m["c1"] * (z[0] - m["x1ss"])
             if not (np.isfinite(z[1]) and sup_range[0] <= y_plan <= sup_range[1]):
                 z, shaped = s["plan"].copy(), False
-        if info.current:       # complete x(k) with the delay u(k-1) saw
-            g0p = self._delay(m, tl if info.acknowledged else s["tau_last"])[0]
+        if tr["current"]:      # complete x(k) with the delay u(k-1) saw
+            g0p = self._delay(m, tl if tr["told_prev"] else s["tau_last"])[0]
             dv[:2] += g0p * ((ul - zu) - (s["u_held"] - zh))
             dv[2] = ul - zu
         if not shaped:         # the plan is the equilibrium of alpha: dev absorbs its move
@@ -242,7 +238,7 @@ class ReferenceLibrary(_Backend):
             z, zu = np.array([m["x1ss"], 0.0]), m["uss"]
         if not shaped and a != s["alpha"]:   # bumpless: the reference acts through w only
             w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
-        elif "tau" in info.knows and a == s["alpha"] and La != s["la"] and s["la"] != 0.0:
+        elif tr["told_tau"] and a == s["alpha"] and La != s["la"] and s["la"] != 0.0:
             w = s["w"] * (La / s["la"])      # a new cell's La: x_a = -w / La carries over
         else:
             w = s["w"]
@@ -259,31 +255,30 @@ class ReferenceLibrary(_Backend):
             else:
                 rejects, envelope = 0.0, max(envelope, abs(e))
             if not measured:
-                e, status = 0.0, status | REJECTED | PREDICTED
+                e, status = 0.0, status | Status.REJECTED | Status.PREDICTED
         elif rejects < sup["reacquire"]:   # a missing sample: the prediction drifts as well
             rejects += 1.0
-        if info.current:       # correct with y(k)
+        if tr["current"]:      # correct with y(k)
             dv[:2] += Hs[:2] * e
         # the plan's command, for the instant it lands
         ulo, uhi = self.u_range
         u_p, tl = m["uss"], 0.0
         if shaped and not resting:
-            tl = {"no_delay": 0.0, "buffered": self.T}.get(
-                info.split, info.tau_guess if info.acknowledged else tau)
+            tl = tau if tr["told_tau"] else tr["assumed"]
             zl = self._plan_advance(z, zu, tl)
-            hold = self.T - tl + info.hold_mid if "tau" in info.knows else self.T
-            F = self._plan_gain(m, hold, info.shaping)
+            hold = self.T - tl + tr["hold_mid"] if tr["told_tau"] else self.T
+            F = self._plan_gain(m, hold, tr["shaping"])
             u_p = m["uss"] - F[0] * (zl[0] - m["x1ss"]) - F[1] * zl[1]
             u_p = min(max(u_p, ulo), uhi) if np.isfinite(u_p) else m["uss"]
         u_raw = u_p - L1 * dv[0] - L2 * dv[1] - Ld * dv[2] + w
         u = min(max(u_raw, ulo), uhi)
         if u != u_raw:
-            status |= CLAMPED
+            status |= Status.CLAMPED
         inc = -La * (y - yp) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
         w = min(max(w + inc, -sup["w_max"]), sup["w_max"])
-        if info.current:       # the prediction as far as it is known before tau_k is
+        if tr["current"]:      # the prediction as far as it is known before tau_k is
             dn = np.r_[Phi @ dv[:2] + Gam * dv[2], u - u_p]
         else:
             dn = np.r_[Phi @ dv[:2] + D1 * dv[2] + D0 * (u - u_p) + Hs[:2] * e,
@@ -300,14 +295,18 @@ class ReferenceLibrary(_Backend):
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
                  envelope=envelope,
-                 tau_last=tau if info.current and not info.acknowledged else s["tau_last"])
+                 tau_last=tau if tr["current"] and not tr["told_prev"] else s["tau_last"])
         return status, u
 
-    def _state_values(self, s):
+    def state_values(self, s) -> np.ndarray:
         return np.concatenate([np.ravel(s[name]) for name, _ in self.state_fields])
 
-    def _state_bytes(self, s):
-        return self._state_values(s).tobytes()
+    def state_bytes(self, s) -> bytes:
+        return self.state_values(s).tobytes()
+
+    def load_state(self, s, values):
+        s.update({k: (v.copy() if isinstance(v, np.ndarray) else float(v))
+                  for k, v in self.state_view(np.asarray(values, float)).items()})
 
 
 __all__ = ["ReferenceLibrary"]

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import warnings
 
+from ncsgs.codes import Status
 from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, NcsgsStatusError,
                           NonFiniteError, NullPointerError, TauRangeError)
-
-OK, CLAMPED, PREDICTED, REJECTED = 0, 1, 2, 4
-E_NONFINITE, E_TAU, E_ALPHA, E_NULL, E_FLAGS = -1, -2, -3, -4, -5
 
 _ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,
                                  FlagsError)}
@@ -23,20 +21,20 @@ def check(status: int, what: str, args: dict, limits: dict) -> int:
     if status >= 0:
         return status
     cls = _ERRORS.get(status, NcsgsStatusError)
-    if status == E_NONFINITE:
+    if status == Status.E_NONFINITE:
         bad = [k for k, v in args.items() if v != v or v in (float("inf"), float("-inf"))]
         msg = f"{what}: {', '.join(bad) or 'an argument'} must be finite (got " + \
               ", ".join(f"{k}={args[k]!r}" for k in bad or args) + ")"
-    elif status == E_TAU:
+    elif status == Status.E_TAU:
         lo, hi = limits["tau"]
         name = next((k for k in args if k.startswith("tau")), "tau")
         msg = f"{what}: {name} must be in [{lo:g}, {hi:g}], got {args.get(name)!r}"
-    elif status == E_ALPHA:
+    elif status == Status.E_ALPHA:
         lo, hi = limits["alpha"]
         msg = f"{what}: alpha must be in [{lo:g}, {hi:g}], got {args.get('alpha')!r}"
-    elif status == E_NULL:
+    elif status == Status.E_NULL:
         msg = f"{what}: NULL pointer"
-    elif status == E_FLAGS:
+    elif status == Status.E_FLAGS:
         msg = f"{what}: unknown bits in flags"
     else:
         msg = f"{what}: unknown status {status}"
@@ -44,6 +42,6 @@ def check(status: int, what: str, args: dict, limits: dict) -> int:
 
 
 def warn_clamped(status: int, what: str):
-    if status > 0 and status & CLAMPED:
+    if status > 0 and status & Status.CLAMPED:
         warnings.warn(f"{what}: reference clamped to the design range or command saturated",
                       ClampedWarning, stacklevel=3)

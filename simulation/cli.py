@@ -106,23 +106,20 @@ def register(sub, add_design_args, make_model, out_dir):
     def run_udp(args):
         from .closed_loop import simulate
         from .faults import Faults
-        from .network import NDCBuffer, parse_network
+        from .network import parse_network
         from .scenarios import scenario
         from .udp_loop import replay, run_loop, write_outputs
 
         model = make_model(args)
         design = registry.get(args.controller)
         net = parse_network(args.network, model.spec.T, args.seed)
-        if isinstance(net, NDCBuffer):
-            net = net.inner
-        if design.split is registry.Split.BUFFERED:
-            net = NDCBuffer(net)
         ref = scenario(args.scenario, model.plant.alpha_range)
         duration = args.duration or ref.duration
         if not duration > 0:
             raise UsageError(f"duration must be > 0, got {duration!r}")
         out = out_dir(args.out)
-        print(f"{design.name} over UDP on {net.describe()}: {duration:g} s in real time ...")
+        print(f"{design.name} over UDP on {net.describe()} (the plant node "
+              f"{design.actuator.describe()}): {duration:g} s in real time ...")
         lib = _library(args, model)
         run = run_loop(model, design, ref, duration, net, args.loss, args.seed, library=lib)
         ideal = simulate(model, design, ref, duration, net, library=lib,
@@ -238,13 +235,12 @@ def _warn_fit(design, net):
     """One line on stderr for options that do not fit together (the run still goes)."""
     import sys
 
-    from .network import NDCBuffer, NoDelay
+    from .network import NoDelay
     msg = None
-    if design.split is registry.Split.BUFFERED and not isinstance(net, NDCBuffer):
-        msg = f"{design.name} assumes the actuator buffers every command to T (--network ndc:...)"
-    elif design.continuous and net is not None and not isinstance(net, NoDelay):
+    delayed = net is not None and not isinstance(net, NoDelay)
+    if not design.has_step and delayed:
         msg = "the continuous controller is simulated without a network; --network is ignored"
-    elif design.split is registry.Split.NO_DELAY and net is not None and not isinstance(net, NoDelay):
+    elif delayed and not design.compensates_delay:
         msg = f"{design.name} compensates no delay; expect the loss of performance of fig. 6.9"
     if msg:
         print(f"ncsgs: warning: {msg}", file=sys.stderr)

@@ -3,7 +3,9 @@
 Discrete controllers are the generated C (``step_digital``, ``step_ndc``,
 ``step_tv``) through ``ncsgs.runtime``: at t = kT the sample y(kT) goes to
 the controller, whose command u(k) reaches the actuator after tau_k; the
-actuator holds u(k-1) on [kT, kT + tau_k) and u(k) on [kT + tau_k, (k+1)T).
+actuator node does what the design needs (``Design.actuator``): it applies the
+command on arrival (or, behind the NDC buffer, at kT + T), the newest by sequence
+number winning, so it holds u(k-1) on [kT, kT + tau_k) and u(k) after.
 The continuous controller of chapter 2 is simulated as analog dynamics
 integrated together with the plant.
 """
@@ -18,7 +20,7 @@ from ncsgs.errors import FaultError, NcsgsValueError
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
-from .network import NDCBuffer, Network, NoDelay
+from .network import Network, NoDelay
 from .plant import NonlinearPlant, rk4_step
 
 
@@ -30,7 +32,7 @@ class Result:
     r: np.ndarray
     y: np.ndarray
     u: np.ndarray
-    tau: np.ndarray
+    tau: np.ndarray              # the delay with which each command was applied (NaN: never)
     design: str                  # the design's name
     network: str
     status: np.ndarray = field(default=None)
@@ -84,7 +86,7 @@ class LinearisationCache:
 
 def simulate(model: Model, design, reference, duration: float, network: Network = None,
              library=None, plant: NonlinearPlant = None, x0=None, progress=None,
-             faults=None, shaped: bool = True) -> Result:
+             faults=None, shaped: bool = True, node=None) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
 
     Parameters
@@ -98,7 +100,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     duration : float
         Simulated time in seconds (rounded to whole samples).
     network : Network
-        Forward channel (default: no delay).
+        Forward channel (default: no delay); the actuator node applies what arrives as the
+        design needs (``Design.actuator``: on arrival, or buffered to T for the NDC).
     library : runtime backend, optional
         ``ncsgs.runtime.Library`` (default: the C generated for ``model``, from the
         content-keyed cache unless it is the shipped one).
@@ -111,6 +114,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     shaped : bool
         The controllers plan every change of r (default); False: r acts as a step
         (the thesis's controllers, NCSGS_UNSHAPED).
+    node : symbolic.traits.Actuator, optional
+        What the actuator does with a command that arrived (default: what the design needs,
+        ``Design.actuator``; a replay of a recorded run applies each when it was applied).
 
     Returns
     -------
@@ -139,9 +145,10 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
             raise FaultError("faults apply to the discrete designs: "
                              f"{', '.join(registry.names(step_only=True))}")
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
+    node = node or design.actuator
     actual, known = network.delays(n, T)
     if faults is not None:
-        f = faults.draw(n, T, actual, known, buffered=isinstance(network, NDCBuffer))
+        f = faults.draw(n, T, actual, known, buffer=node.buffer)
         delay, told, sensor_lost, noise, failed, ack_lost, glitch = (
             f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"],
             f["glitch"])
@@ -152,18 +159,17 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         failed = np.zeros(n, bool)
         ack_lost = np.zeros(n, bool)
         glitch = np.zeros(n)
-    # the actuator acknowledges a command it applied within the sample, with its delay
-    acked = np.isfinite(delay) & (delay <= T) & ~ack_lost
+    applied = np.full(n, np.nan)  # the delay with which each command was applied
     y = np.empty(n)
     u = np.empty(n)
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0], shaped=shaped)
-    told_now = "tau" in design.knows          # told the delay of this command (a schedule)
-    told_after = "tau_prev" in design.knows   # told the previous one's (an acknowledgement)
-    applied = lin(a0)[5]          # the command the actuator holds
+    held = lin(a0)[5]             # the command the actuator holds
     newest = -1                   # sequence number of that command
-    pending = []                  # (arrival time, seq, value) still in flight
+    pending = []                  # (time it is applied, seq, value) still in flight
+    acked = False                 # the last command was applied within its sample and the
+                                  # acknowledgement of its delay rides on this sample
     stops = plant.stops
     notify = faults is not None and faults.notify
     for k in range(n):
@@ -172,29 +178,29 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         lost = notify and k > 0 and bool(failed[k - 1])
         measured = not sensor_lost[k]
         yk = y[k] + glitch[k] if measured else float("nan")
-        tau_prev = None
-        if told_after:
-            tau_prev = 0.0 if k == 0 else (float(told[k - 1]) if acked[k - 1] else None)
-        u[k] = ctrl.step(yk, r[k], told[k] if told_now else None, measured, tau_prev=tau_prev,
-                         lost=lost)
+        tau_prev = 0.0 if k == 0 else (float(told[k - 1]) if acked else None)
+        u[k] = ctrl.step(yk, r[k], design.told(told[k], tau_prev), measured, lost=lost)
         status[k] = ctrl.status
-        if np.isfinite(delay[k]):
-            pending.append((t0 + delay[k], k, u[k]))
+        at = node.apply_at(t0, t0 + delay[k], T) if np.isfinite(delay[k]) else np.inf
+        acked = at <= t0 + T and not ack_lost[k]
+        if np.isfinite(at):
+            pending.append((at, k, u[k]))
+            applied[k] = at - t0
         # integrate the sample interval, switching at each arrival inside it
         pending.sort()
         now = t0
         while pending and pending[0][0] < t0 + T:
             ta, seq, val = pending.pop(0)
-            x = plant.advance(x, applied, ta - now)
+            x = plant.advance(x, held, ta - now)
             now = ta
             if seq > newest:          # the actuator ignores commands older than the one it holds
-                applied, newest = val, seq
-        x = plant.advance(x, applied, t0 + T - now)
+                held, newest = val, seq
+        x = plant.advance(x, held, t0 + T - now)
         on_stop[k] = stops is not None and x[1] == 0.0 and (x[0] in stops)
         if progress is not None:
             progress(1)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
-    return Result(t, r, y, u, actual, design.name, net, status, on_stop, kind)
+    return Result(t, r, y, u, applied, design.name, net, status, on_stop, kind)
 
 
 def _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind):

@@ -80,13 +80,13 @@ class Faults:
             lost[s:s + length] = True
         return lost
 
-    def draw(self, n, T, actual, known, buffered=False):
+    def draw(self, n, T, actual, known, buffer=0):
         """dict of arrays: delay (inf = never arrives), told tau, sample lost, noise."""
         rng = np.random.default_rng(self.seed)
         lost = self._events(rng, n, self.loss, self.burst)
         late = rng.random(n) < self.late
         delay = np.where(late, T + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
-        if self.late_policy == "drop" or buffered:   # an NDC buffer cannot apply it at T
+        if self.late_policy == "drop" or buffer:     # an NDC buffer cannot apply it at T
             dropped = late
         else:
             dropped = np.zeros(n, bool)

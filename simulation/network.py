@@ -3,13 +3,14 @@
 Each model gives, for samples k = 0..n-1, the delay ``actual[k]`` after which
 command u(k) reaches the actuator (0 <= tau_k <= T, so commands never
 overtake each other) and the delay ``known[k]`` the time-varying controller is
-told (from a time stamp or the schedule).  The NDC buffer holds every
-command until exactly T after it was sent.
+told (from a time stamp or the schedule).  What the actuator does with a command
+that arrived (apply it at once, or buffer it to T as the NDC design needs) is the
+design's node (``Design.actuator``), not the network's.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, ClassVar
 
 import numpy as np
@@ -117,26 +118,10 @@ class CyclicSchedule(Network):
         return f"cyclic schedule [{s}] ms" + (f", jitter {self.jitter * 1e3:g} ms" if self.jitter else "")
 
 
-@dataclass
-class NDCBuffer(Network):
-    """Network delay compensator at the actuator: every command applied exactly T late.
-
-    ``inner`` is the network behind the buffer (its delays must be <= T).
-    """
-
-    inner: Network = field(default_factory=lambda: RandomDelay())
-    name: ClassVar[str] = "ndc"
-
-    def delays(self, n, T):
-        self.inner.delays(n, T)          # validates the inner network
-        return np.full(n, T), np.full(n, T)
-
-    def describe(self):
-        return f"NDC buffer (applied at T) over {self.inner.describe()}"
-
-
 def parse_network(spec: str, T: float, seed: int = 0) -> Network:
-    """Network from a CLI string: none | constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX].
+    """Network from a CLI string: none | constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER] |
+    ndc[:MIN:MAX] (the random delays in [MIN, MAX], default [0, T], behind an NDC buffer: the
+    buffer is the NDC design's node, so this is random:MIN:MAX by another name).
 
     Delays are in seconds.
     """
@@ -153,8 +138,7 @@ def parse_network(spec: str, T: float, seed: int = 0) -> Network:
             return CyclicSchedule(tuple(float(v) for v in args[0].split(",")),
                                   float(args[1]) if len(args) == 2 else 0.0, seed)
         if kind == "ndc" and len(args) in (0, 2):
-            inner = RandomDelay(float(args[0]), float(args[1]), seed) if args else RandomDelay(0, T, seed)
-            return NDCBuffer(inner)
+            return RandomDelay(float(args[0]), float(args[1]), seed) if args else RandomDelay(0, T, seed)
     except ValueError:
         pass
     raise NetworkError(f"network must be none | constant:TAU | random:MIN:MAX | "

@@ -179,13 +179,13 @@ def latency_runs(model, lib, T, seed, progress=None):
     """{label: (Result, latency text)}: the staircase over one random delay trace in [0, T/2]
     for the NDC (buffered to T), the time-varying (told tau_k before sending) and the robust
     design (told tau_{k-1} by the acknowledgement)."""
-    from .network import NDCBuffer, RandomDelay
+    from .network import RandomDelay
     ref = scenario("steps", model.plant.alpha_range)
     trace = RandomDelay(0.0, 0.5 * T, seed)
     mean = float(np.mean(trace.delays(int(round(ref.duration / T)), T)[0]))
     out = {}
     for label, design, net, lat in (
-            ("NDC (buffered)", NDC, NDCBuffer(trace), f"T = {T * 1e3:g} ms"),
+            ("NDC (buffered)", NDC, trace, f"T = {T * 1e3:g} ms"),
             ("tv (told tau_k)", TV, trace, f"tau_k, mean {mean * 1e3:.2g} ms"),
             ("robust (told tau_k-1)", ROBUST, trace, f"tau_k, mean {mean * 1e3:.2g} ms")):
         out[label] = (simulate(model, design, ref, ref.duration, net, library=lib,

@@ -16,11 +16,11 @@ from typing import Callable
 
 import numpy as np
 
-from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV, Design, Split
+from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV, Design
 
 from .closed_loop import Variants, simulate
 from .faults import Faults
-from .network import CyclicSchedule, NDCBuffer, NoDelay, RandomDelay
+from .network import CyclicSchedule, NoDelay, RandomDelay
 from .plant import NonlinearPlant
 from .scenarios import scenario, summary
 
@@ -40,7 +40,7 @@ class Contender:
 
 CONTROLLERS = (
     Contender("digital (no delay)", DIGITAL, lambda T, s: NoDelay()),
-    Contender("NDC (random delay <= T)", NDC, lambda T, s: NDCBuffer(RandomDelay(0.0, T, s))),
+    Contender("NDC (random delay <= T)", NDC, lambda T, s: RandomDelay(0.0, T, s)),
     Contender("time-varying, certified (known delay <= 0.9T)", TV,
               lambda T, s: RandomDelay(0.0, 0.9 * T, s), "switched"),
     Contender("time-varying, thesis (known delay <= 0.9T)", TV,
@@ -218,10 +218,9 @@ def schedules(T, counterexample=None):
 
 
 def network_for(design, inner):
-    """The network ``design`` meets on a link with ``inner``'s delays (None: no such link)."""
-    if design.split is Split.BUFFERED:
-        return NDCBuffer(inner)
-    return inner if design.knows else None
+    """``inner`` if ``design`` is made for a link that delays (its node, buffer or not, is
+    the design's), else None (no such link for it)."""
+    return inner if design.compensates_delay else None
 
 
 def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=None):

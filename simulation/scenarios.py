@@ -16,7 +16,7 @@ import numpy as np
 
 from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, ROBUST, TV, Design
 
-from .network import NDCBuffer, Network, NoDelay, RandomDelay
+from .network import Network, NoDelay, RandomDelay
 
 
 def staircase(start=0.1, stop=0.9, step=0.1, hold=0.5):
@@ -140,7 +140,7 @@ def chapter6_cases(T, seed=1, alpha_range=(0.0, 1.0)):
     """The cases of figures 6.2-6.15; compensated runs use seeded random delays.  The
     references are scaled to ``alpha_range`` (``scenario``; CE152's is [0, 1])."""
     stair, rmp, sq = (scenario(n, alpha_range) for n in ("steps", "ramp", "square"))
-    ndc_net = NDCBuffer(RandomDelay(0.0, T, seed))
+    ndc_net = RandomDelay(0.0, T, seed)             # behind the NDC design's buffer
     tv_net = RandomDelay(0.0, 0.9 * T, seed)
     return [
         Case("fig6_2", "Continuous controller: sequence of steps", CONTINUOUS, stair, NoDelay(), "6.2"),

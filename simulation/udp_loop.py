@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs.codes import Flag
 from ncsgs.errors import LoopError, NetworkError
 from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic.traits import Actuator
 
 from .closed_loop import LinearisationCache, Result, simulate
-from .network import ConstantDelay, CyclicSchedule, NDCBuffer, NoDelay
+from .network import ConstantDelay, CyclicSchedule, NoDelay
 from .plant import NonlinearPlant
 from .udp_nodes import controller_node, plant_node, relay_node
 
@@ -92,10 +94,9 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     if n < 2:
         raise NetworkError(f"duration must be at least 2 T = {2 * T:g} s, got {duration!r}")
     network = network or NoDelay()
-    inner = network.inner if isinstance(network, NDCBuffer) else network
-    buffered = design.split is registry.Split.BUFFERED
-    tau, _ = inner.delays(n, T)
-    if "tau" in design.knows and not isinstance(inner, CyclicSchedule | ConstantDelay | NoDelay):
+    node = design.actuator
+    tau, _ = network.delays(n, T)
+    if design.needs_schedule and not isinstance(network, CyclicSchedule | ConstantDelay | NoDelay):
         raise NetworkError(f"{design.name} is told each delay before it sends: give it a "
                            "cyclic schedule (--network cyclic:...), whose slots are known")
     t = np.arange(n) * T
@@ -109,9 +110,9 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
         from ncsgs.codegen.cache import library_for
         library = library_for(model)
     # what every process needs (passed by fork: the plant, the loaded C)
-    cfg = {"T": T, "n": n, "plant": model.plant, "buffered": buffered, "tau": tau.tolist(),
+    cfg = {"T": T, "n": n, "plant": model.plant, "actuator": node, "tau": tau.tolist(),
            "x0": x0, "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss,
-           "seed": seed, "design": design.name, "library": library}
+           "seed": seed, "design": design, "library": library}
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
         logs = _run_processes(cfg, Path(tmp))
     plant, relay, ctrl = (logs[role] for role in ("plant", "relay", "controller"))
@@ -120,7 +121,7 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
                  f"UDP, {network.describe()}" + (f", loss {loss:g}" if loss else ""),
                  ctrl["status"], _on_stop(model, plant["y"]), getattr(reference, "kind", "steps"))
-    return LoopRun(res, tau if not buffered else np.full(n, T), plant["sent_at"] - t,
+    return LoopRun(res, tau if not node.buffer else np.full(n, node.buffer * T), plant["sent_at"] - t,
                    ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())))
 
@@ -187,19 +188,18 @@ class _TraceFaults:
     def __init__(self, run: LoopRun):
         self.run = run
 
-    def draw(self, n, T, actual, known, buffered=False):
-        from ncsgs.runtime.capi import COMMAND_LOST
+    def draw(self, n, T, actual, known, buffer=0):
         run = self.run
         told = np.nan_to_num(run.told)
         ack_lost = np.ones(n, bool)
-        if "tau_prev" in registry.get(run.result.design).knows:
+        if registry.get(run.result.design).actuator.acknowledges:
             # the acknowledgement of command k is what step k + 1 was told
             told = np.r_[told[1:], 0.0]
             ack_lost = np.r_[~np.isfinite(run.told[1:]), True]
         return {"delay": np.where(run.command_lost, np.inf, run.result.tau), "told": told,
                 "sensor_lost": run.sensor_lost.copy(), "noise": np.zeros(n),
                 # simulate notifies the step after a failed command: as the controller was
-                "failed": np.r_[(run.flags[1:] & COMMAND_LOST) > 0, False],
+                "failed": np.r_[(run.flags[1:] & Flag.COMMAND_LOST) > 0, False],
                 "ack_lost": ack_lost, "glitch": np.zeros(n)}
 
     def describe(self):
@@ -210,9 +210,9 @@ def replay(model, run: LoopRun, reference, library=None) -> Result:
     """The offline simulation of ``run``'s delay trace, lost samples and commands."""
     design = registry.get(run.result.design)
     T = model.spec.T
-    net = NDCBuffer(NoDelay()) if design.split is registry.Split.BUFFERED else NoDelay()
-    return simulate(model, design, reference, len(run.result.t) * T, net, library=library,
-                    faults=_TraceFaults(run))
+    # the trace records when each command was applied: the replay's node applies it then
+    return simulate(model, design, reference, len(run.result.t) * T, NoDelay(), library=library,
+                    faults=_TraceFaults(run), node=Actuator(0, design.actuator.acknowledges))
 
 
 def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict:

@@ -32,6 +32,8 @@ import time
 
 import numpy as np
 
+from ncsgs.codes import Flag
+
 SAMPLE = struct.Struct("<cIddid")
 COMMAND = struct.Struct("<cIdd")
 #: the controller steps without a measurement when the sample is this late (fraction of T)
@@ -52,7 +54,7 @@ def plant_node(cfg, sock, relay_addr, stop, out):
     """Advance the plant in real time, sample every T, apply commands as they arrive."""
     from ncsgs.simulation.plant import NonlinearPlant
     child_setup()
-    T, n, t0, buffered = cfg["T"], cfg["n"], cfg["t0"], cfg["buffered"]
+    T, n, t0, node = cfg["T"], cfg["n"], cfg["t0"], cfg["actuator"]
     plant = NonlinearPlant(cfg["plant"], T, param_scale=cfg.get("scale"))
     x = np.array(cfg["x0"], float)
     u, newest, now = cfg["u0"], -1, 0.0           # now: plant time (s after t0)
@@ -95,7 +97,9 @@ def plant_node(cfg, sock, relay_addr, stop, out):
             _, seq, tk_cmd, value = COMMAND.unpack(data)
             # through the heap even when applied on arrival: one that came just after t_k
             # waits until the sample of t_k is taken
-            heapq.heappush(pending, (tk_cmd + T if buffered else arrived, seq, value, tk_cmd))
+            at = node.apply_at(tk_cmd, arrived, T)
+            if at != float("inf"):
+                heapq.heappush(pending, (at, seq, value, tk_cmd))
         if stop.is_set() or k == n:
             break
         x = plant.advance(x, u, t_k - now)
@@ -142,13 +146,12 @@ def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
 
 def controller_node(cfg, sock, relay_addr, stop, out):
     """The generated C through the runtime: one step per sample, or per deadline without."""
-    from ncsgs.runtime.capi import COMMAND_LOST, NO_ACK, NO_MEASUREMENT
     child_setup()
     T, n, t0 = cfg["T"], cfg["n"], cfg["t0"]
     r, tau = np.asarray(cfg["r"], float), np.asarray(cfg["tau"], float)
     lib = cfg["library"]
     ctrl = lib.controller(cfg["design"], cfg["y0"], r[0])
-    knows = lib.design(cfg["design"]).knows
+    design = cfg["design"]
     u = np.full(n, np.nan)
     y = np.full(n, np.nan)
     status = np.zeros(n, int)
@@ -173,12 +176,12 @@ def controller_node(cfg, sock, relay_addr, stop, out):
         y[k] = got[3] if measured else np.nan
         ack_seq, ack_delay = (got[4], got[5]) if measured else (-1, 0.0)
         tau_prev = ack_delay if measured and ack_seq == k - 1 else None
-        lost = measured and k > 0 and ack_seq < k - 1 and not cfg["buffered"]
-        told[k] = tau[k] if "tau" in knows else (tau_prev if tau_prev is not None else np.nan)
-        u[k] = ctrl.step(y[k] if measured else float("nan"), r[k], tau[k] if "tau" in knows else None,
-                         measured, tau_prev=0.0 if k == 0 else tau_prev, lost=lost)
+        lost = measured and k > 0 and ack_seq < k - 1 and not cfg["actuator"].buffer
+        said = design.told(tau[k], 0.0 if k == 0 else tau_prev)
+        told[k] = np.nan if said is None else said
+        u[k] = ctrl.step(y[k] if measured else float("nan"), r[k], said, measured, lost=lost)
         status[k] = ctrl.status
-        flags[k] = ((0 if measured else NO_MEASUREMENT) | (COMMAND_LOST if lost else 0)
-                    | (NO_ACK if "tau_prev" in knows and tau_prev is None and k > 0 else 0))
+        flags[k] = ((0 if measured else Flag.NO_MEASUREMENT) | (Flag.COMMAND_LOST if lost else 0)
+                    | (Flag.NO_ACK if "NO_ACK" in design.step_flags and said is None else 0))
         sock.sendto(COMMAND.pack(b"C", k, k * T, u[k]), relay_addr)
     np.savez(out, u=u, y=y, status=status, flags=flags, told=told)

@@ -6,25 +6,25 @@ A ``Design`` says everything the layers need to know about a controller:
 * its augmented model, canonical forms and pole-placement gains, in SymPy
   (``structure``), and where its desired poles come from (``feedback_poles``,
   ``observer_poles``);
-* how the command of one sample splits over the sample in its design model
-  (``split``: ``NO_DELAY`` Gamma all at once, ``BUFFERED`` all one sample
-  late, ``SCHEDULED`` Gd0(tau) then Gd1(tau)), which is also how the
-  generated step function's observer predicts;
-* what the per-sample controller needs to be told about the network
-  (``knows``: nothing, or the delay ``tau`` of this command);
+* its traits (``traits``): how the command of one sample splits over the sample in
+  its design model (``split``), what the per-sample controller is told about the
+  network (``knows``), when its observer takes the measurement (``estimator``) and
+  what the node at the plant must do for the model to hold (``actuator``);
 * the sizes of its gains and the slots they fill in the common step law
   u = u_ss - L1 dx1 - L2 dx2 - Ld du(k-1) + w, w -= La (y - alpha).
 
 ``REGISTRY`` lists the designs; ``get`` looks one up by name (the command
 line's choices).  Code generation, the runtime's model card, the simulator
-and the benchmarks iterate over ``REGISTRY`` instead of naming designs.
+and the benchmarks iterate over ``REGISTRY`` instead of naming designs, and ask a
+design (never test its traits) for what they need: the C's design table and the model
+card (``step_traits``), the step's arguments (``step_args``, ``told``), the node
+(``actuator``), the observer's equations (``observer_forms``).
 Adding a pole-placement design is one more ``Design`` here; a design with a
 new kind of gain law adds its kernel template in ``codegen``.
 """
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -36,13 +36,7 @@ from ncsgs.errors import NcsgsValueError, UnknownDesignError
 from . import discretise as dz
 from .canonical import (D01, D02, D11, D12, G1, G2, P11, P12, P21, P22, Observer,
                         StateFeedback, d1, d2, d3, d4, p1, p2, p3)
-
-
-class Estimator(enum.Enum):
-    """When the observer takes the measurement y(k)."""
-
-    PREDICTION = "prediction"    # x^(k+1) from y(k) and u(k) (the thesis's observers)
-    CURRENT = "current"          # x^(k) from y(k), completing the prediction with tau_{k-1}
+from .traits import STEP_TRAITS, Actuator, Estimator, Knows, Split
 
 
 @dataclass(frozen=True)
@@ -86,14 +80,6 @@ COMMON = Synthesis("common", "one gain for every delay of [0, T/2] (the controll
 SYNTHESES = {s.name: s for s in (SWITCHED, POLES, COMMON)}
 
 
-class Split(enum.Enum):
-    """How the command u(k) acts over [kT, (k+1)T) in a design's model."""
-
-    NO_DELAY = "no_delay"        # all of Gamma at once: x+ = Phi x + Gamma u(k)
-    BUFFERED = "buffered"        # one sample late (NDC): x+ = Phi x + Gamma u(k-1)
-    SCHEDULED = "scheduled"      # after tau_k: x+ = Phi x + Gd1(tau) u(k-1) + Gd0(tau) u(k)
-
-
 @dataclass(frozen=True)
 class Structure:
     """A design's augmented model with its pole placement, in entry symbols."""
@@ -127,8 +113,8 @@ class Design:
         One line for humans.
     split : Split or None
         The command's split over a sample in the design model (None: continuous).
-    knows : tuple of str
-        Arguments the step function takes about the network, after y and r.
+    knows : Knows
+        What the step function is told about the network, after y and r.
     law : str
         What the gains mean (one line of the generated header).
     delays : (float, float) or None
@@ -153,7 +139,7 @@ class Design:
     name: str
     title: str
     split: Split | None
-    knows: tuple = ()
+    knows: Knows = Knows.NOTHING
     law: str = ""
     delays: tuple | None = None
     syntheses: tuple = (POLES,)
@@ -170,24 +156,78 @@ class Design:
     @property
     def delay_state(self) -> bool:
         """Augmented with the command in force at kT, u(k-1) (NDC and time-varying)."""
-        return self.split in (Split.BUFFERED, Split.SCHEDULED)
+        return self.split is not None and self.split.delay_state
 
     @property
     def needs_tau(self) -> bool:
         """The gains depend on the delay tau of this command (the controller is told it)."""
-        return self.split is Split.SCHEDULED and "tau" in self.knows
+        return self.split is Split.SCHEDULED and self.knows is Knows.DELAY
 
     @property
     def current(self) -> bool:
         """A current estimator: the observer state is x^(k) (from y(k)) and the command
         u(k-1) is known exactly, not estimated."""
-        return self.estimator is Estimator.CURRENT
+        return self.estimator.current
 
     @property
     def acknowledged(self) -> bool:
         """Told the delay of the previous command one sample late (``tau_prev``), which may
         be missing (``NCSGS_NO_ACK``)."""
-        return "tau_prev" in self.knows
+        return self.knows.acknowledged
+
+    @property
+    def step_args(self) -> tuple:
+        """Arguments of ``step_<name>`` about the network, after y and r."""
+        return self.knows.args
+
+    @property
+    def step_flags(self) -> tuple:
+        """Flags its ``step_<name>_ex`` accepts beyond every design's (names)."""
+        return self.knows.flags
+
+    def told(self, tau, tau_prev=None):
+        """What the step is told at a sample whose command will see ``tau`` when the previous
+        command saw ``tau_prev`` (None: not acknowledged); None when it is told nothing."""
+        return self.knows.told(tau, tau_prev)
+
+    @property
+    def needs_schedule(self) -> bool:
+        """Told each command's delay before it is sent: the network must know it in advance
+        (a cyclic-service schedule)."""
+        return self.knows is Knows.DELAY
+
+    @property
+    def actuator(self) -> Actuator:
+        """What the node at the plant must do with the commands for this design's model."""
+        return Actuator(self.split.buffer if self.split else 0, self.knows.acknowledged)
+
+    @property
+    def compensates_delay(self) -> bool:
+        """Designed for a link that delays the commands (not the digital or analog design)."""
+        return self.split is not None and self.split.compensates_delay
+
+    @property
+    def depends_on_tau(self) -> bool:
+        """Its model's matrices depend on the delay tau (told or not)."""
+        return self.split is not None and self.split.depends_on_tau
+
+    def step_traits(self, spec) -> dict:
+        """The values of ``traits.STEP_TRAITS`` for this design's step (a design with one):
+        what the C's design table, the model card and the NumPy twin read."""
+        land = self.split.landing(spec.T)
+        values = {"shaping": [float(v) for v in self.shaping_poles(spec)],
+                  "assumed": self.mid_delay(spec.T) if land is None else land,
+                  "hold_mid": self.mid_delay(spec.T) if self.needs_tau else 0.0,
+                  "current": int(self.current), "told_prev": int(self.acknowledged),
+                  "told_tau": int(self.needs_tau),
+                  "gamma_at_once": int(self.split is Split.NO_DELAY)}
+        return {name: values[name] for name, _, _ in STEP_TRAITS}
+
+    def observer_form(self) -> str:
+        """Which of ``OBSERVER_FORMS`` its step's observer runs."""
+        if self.current:
+            return "current"
+        return "delay" if self.delay_state else "plain"
 
     def resolved(self, spec) -> "Design":
         """The design as ``spec`` generates it: with the estimator of its synthesis."""
@@ -224,6 +264,12 @@ class Design:
     def gain_args(self) -> tuple:
         """Arguments of ``gains_<name>``."""
         return ("alpha", "tau") if self.needs_tau else ("alpha",)
+
+    @property
+    def gains_in_tau(self) -> bool:
+        """Its gains are functions of alpha and the delay tau it is told (a kernel that picks
+        them every step), not of alpha alone."""
+        return self.needs_tau
 
     def slots(self):
         """Where K and H go in the step law's L = [L1, L2, Ld, La], H = [H1, H2, Hd].
@@ -286,14 +332,6 @@ class Design:
         return m
 
     # -- symbolic structure -------------------------------------------------
-    def _input_split(self):
-        """(g0, g1): the parts of the command acting at once and one sample late."""
-        if self.split is Split.NO_DELAY:
-            return sp.Matrix([G1, G2]), sp.zeros(2, 1)
-        if self.split is Split.BUFFERED:     # delay buffered to tau = T: Gd0 = 0, Gd1 = Gamma (4.17)
-            return sp.zeros(2, 1), sp.Matrix([G1, G2])
-        return sp.Matrix([D01, D02]), sp.Matrix([D11, D12])
-
     @cached_property
     def structure(self) -> Structure:
         """Augmented model, CCF state feedback and OCF observer, (2.36)-(4.69)."""
@@ -304,7 +342,7 @@ class Design:
             ob = Observer.place(A, C, [p1, p2])
             return Structure(Aa, fb.B, C.row_join(sp.zeros(1, 1)), fb, ob, (dz.a1, dz.a2, dz.b2, dz.c1))
         Phi, Cx = sp.Matrix([[P11, P12], [P21, P22]]), sp.Matrix([[dz.c1, 0]])
-        g0, g1 = self._input_split()
+        g0, g1 = self.split.input_split()
         entries = (P11, P12, P21, P22) + tuple(s for s in (*g0, *g1) if s != 0) + (dz.c1,)
         if not self.delay_state:
             Aa = sp.Matrix(sp.BlockMatrix([[Phi, sp.zeros(2, 1)], [Cx, sp.ones(1, 1)]]))  # (3.27)
@@ -399,7 +437,7 @@ NDC = Design(
     equations=dict(model="(4.23), (4.31)-(4.32)", Tc="(4.39)-(4.46)", To="(4.53)-(4.56)",
                    K="(4.50)-(4.51)", H="(4.57)-(4.61)", poly="(4.35)", obs_poly="(4.38)"))
 TV = Design(
-    "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=("tau",),
+    "tv", "Time-varying design in the known delay tau (4.8)", Split.SCHEDULED, knows=Knows.DELAY,
     delays=(0.0, 0.9), syntheses=(SWITCHED, POLES),
     observer_delay_pole_at_zero=True, shaping=(1.125, 3.75),
     law="u = -L(alpha, tau) [x1^, x2^, u(k-1), xa]; switched synthesis (default): L constant "
@@ -417,12 +455,36 @@ CURRENT_EQUATIONS = dict(To="(3.44)-(3.48) on (Phi, C Phi)",
 
 ROBUST = Design(
     "robust", "Robust design for random-access networks: tau_k unknown, tau_{k-1} acknowledged",
-    Split.SCHEDULED, knows=("tau_prev",), delays=COMMON.delays, syntheses=(COMMON,),
+    Split.SCHEDULED, knows=Knows.PREVIOUS_DELAY, delays=COMMON.delays, syntheses=(COMMON,),
     estimator=Estimator.CURRENT, shaping=(0.875, 3.75),
     law="u = -L(alpha) [x1^, x2^, u(k-1), xa], one gain for every delay in [0, T/2] (tables "
         "over alpha, certified for every delay sequence); x^ = x(k) from y(k), the prediction "
         "completed with the delay tau_prev of u(k-1), acknowledged by the actuator",
     equations=dict(model="(4.16)", Tc="—", K="robust SDP", poly="—", **CURRENT_EQUATIONS))
+
+#: The step's observer equations of each ``Design.observer_form`` (the generated header),
+#: on the deviation d from the plan, e = y - y_p - c1 d1.
+OBSERVER_FORMS = {
+    "plain": ("d+ = Phi d + Gamma (u - u_p) + H e",),
+    "delay": ("d+ = Phi d + Gd1 d3 + Gd0 (u - u_p) + H[0..1] e,",
+              "d3+ = u - u_p + H[2] e      (ndc: Gd0 = 0, Gd1 = Gamma)"),
+    "current": ("before the law: d += Gd0(tau') (the change of u - u_p; tau' the delay",
+                "u(k-1) saw: robust's tau_prev, tv's tau of the last step), d += H e",
+                "(e from this y), d3 = u(k-1) - u_p(k-1) exactly; after the law",
+                "d+ = Phi d + Gamma d3, completed at the next step"),
+}
+
+
+def observer_forms(designs) -> list:
+    """[(names, lines)]: the designs of each observer form among ``designs`` (those with a
+    step, registry order) and its equations (``OBSERVER_FORMS``)."""
+    out = []
+    for form, lines in OBSERVER_FORMS.items():
+        names = [d.name for d in designs if d.has_step and d.observer_form() == form]
+        if names:
+            out.append(("/".join(names), lines))
+    return out
+
 
 #: designs with another synthesis' estimator (``Design.resolved``), made once
 _RESOLVED: dict = {}

@@ -121,11 +121,10 @@ class Model:
         return d.structure.K.subs(cm), d.structure.H.subs(cm)
 
     def _gain_f(self, d):
-        key = (d.name, d.estimator)
-        if key not in self._gain_fs:
+        if d not in self._gain_fs:          # a Design is one object per variant (resolved)
             K, H = self.gain_expressions(d)
-            self._gain_fs[key] = lambdify(list(d.structure.entries), [list(K), list(H)])
-        return self._gain_fs[key]
+            self._gain_fs[d] = lambdify(list(d.structure.entries), [list(K), list(H)])
+        return self._gain_fs[d]
 
     def entries(self, design, a, t=None):
         """Values of the entry symbols of ``design`` (in ``structure.entries`` order)."""

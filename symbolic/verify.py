@@ -29,6 +29,7 @@ import sympy as sp
 from ncsgs.linalg import acker, charpoly
 
 from . import designs
+from .canonical import D01, D02, D11, D12
 from .model import Model
 from .numeric import lambdify
 
@@ -167,9 +168,11 @@ def run(model: Model) -> list:
     variants = [d for d in designs.for_spec(spec) if d not in designs.REGISTRY]
     for d in (*designs.REGISTRY, *variants):
         st = d.structure
-        scheduled = d.split is designs.Split.SCHEDULED      # the model depends on tau
+        scheduled = d.depends_on_tau                  # the model depends on tau
         taus = t_grid if scheduled else [None]
         grid = grid_at if scheduled else grid_a
+        # the observer's model in tau (a prediction observer of a told delay: To(alpha, tau))
+        observer_in_tau = bool(st.observer.A.free_symbols & {D01, D02, D11, D12})
         e_aug = e_tc = e_to = e_k = e_h = e_cl = e_ol = cond_tc = 0.0
         A_fun = _lambdify_matrix(st.A, st.entries)
         B_fun = _lambdify_matrix(st.B, st.entries)
@@ -199,7 +202,7 @@ def run(model: Model) -> list:
                     e_tc = max(e_tc, _abs_rel(Abar, ccf), _abs_rel(Bbar, np.eye(n)[0]),
                                _abs_rel(Tci_fun(vals) @ Tc, np.eye(n)))
                 m = Ao_r.shape[0]
-                if d.needs_tau and t < 1e-2 * spec.T:
+                if observer_in_tau and t < 1e-2 * spec.T:
                     # To(alpha, tau) does not exist where u(k-1) is unobservable
                     # (tau = 0) and cond(To) grows like (T/tau)^2 next to it; the
                     # gain is checked there below, through its finite limit.
@@ -228,13 +231,13 @@ def run(model: Model) -> list:
                 e_h = max(e_h, relerr(H, H_ref))
                 want_ob = np.real(np.poly(ob_poles))[1:]
                 e_ol = max(e_ol, _abs_rel(charpoly(Ao_r - np.outer(H, Co_r)), want_ob))
-        eq, name = d.equations, d.name + (f" ({d.estimator.value} estimator)" if d in variants else "")
+        eq, name = d.equations, d.name + (f" ({d.observer_form()} estimator)" if d in variants else "")
         rows.append(Check(f"{name}: augmented model vs expm construction", eq["model"], grid, e_aug))
         if placed:
             rows.append(Check(f"{name}: Tc^-1 A Tc = CCF, Tc^-1 B = e1, Tc^-1 Tc = I", eq["Tc"], grid,
                               e_tc, 1e-9, f"max cond(Tc) = {cond_tc:.1e}"))
         rows.append(Check(f"{name}: To^-1 A To = OCF, C To = e1, To^-1 To = I", eq["To"], grid, e_to, 1e-9,
-                          "tau >= T/100: To does not exist at tau = 0" if d.needs_tau else ""))
+                          "tau >= T/100: To does not exist at tau = 0" if observer_in_tau else ""))
         if placed:
             rows.append(Check(f"{name}: state feedback gain vs Ackermann", eq["K"], grid, e_k, 1e-9))
         rows.append(Check(f"{name}: observer gain vs Ackermann", eq["H"], grid, e_h, 1e-9))

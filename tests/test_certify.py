@@ -114,7 +114,7 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
     r = certify_alpha(loop, 0.5, (0.45 * T, 0.47 * T), Options(lyapunov="common"))
     assert r.rho_upper < 0.7
     from ncsgs.certify.certificate import _lyapunov, _scale
-    sol, W = next(_lyapunov(cells, _scale(ce152_model, 0.5, loop._controller(0.5, 0.46 * T)[3]),
+    sol, W = next(_lyapunov(cells, _scale(ce152_model, 0.5, loop.controller(0.5, 0.46 * T)[3]),
                             "common", r.rho_lower))
     good = check.proved(sol.P, verts, E, W)
     planted = [p + 0.5 * np.outer(np.eye(7)[0], np.eye(7)[0]) * np.max(p) for p in sol.P]
@@ -198,8 +198,9 @@ def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_mode
     assert q["a1"][0] <= a1 / 1.1 and q["a1"][1] >= a1 / 0.9 and q["a1"][1] < 1.001 * a1 / 0.9
     assert q["b2"][0] <= b2 * (0.9 / 1.1) ** 0.5 and q["b2"][1] >= b2 * (1.1 / 0.9) ** 0.5
     loop = loop_for(ce152_model, Library("ce152"), TV)
-    L, H = loop._controller(0.5, 0.3 * T)[3:]
-    E, M = _interpolation_margin(q, T, L, H, True), np.abs(loop.matrix(0.5, 0.3 * T))
+    L, H = loop.controller(0.5, 0.3 * T)[3:]
+    E = loop.carried(_interpolation_margin(q, T, L), H, max(abs(v) for v in q["c1"]))
+    M = np.abs(loop.matrix(0.5, 0.3 * T))
     assert not E[M == 0].any() and 0 < np.max(E[M > 0] / M[M > 0]) < 3e-4   # a1 nonlinearity
     c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [0.0],
                     splits=1, workers=1)

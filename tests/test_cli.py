@@ -76,9 +76,12 @@ def test_simulate_faults_plant_errors_and_exit_status(tmp_path):
             "--scale", "m_k=0.9", "--noise", "0.0005", "--glitch", "0.02", "--out", out)
     assert r.returncode == 0, r.stderr
     assert "noise 0.0005, glitches 0.02" in r.stdout and "overshoot" in r.stdout and " %\n" in r.stdout
-    r = run("simulate", "steps", "--controller", "ndc", "--network", "random:0:0.005", "--out", out)
+    r = run("simulate", "steps", "--controller", "digital", "--network", "random:0.005:0.01",
+            "--out", out)
     assert r.returncode == 1 and "diverged      yes" in r.stdout
-    assert "ncsgs: warning: ndc assumes the actuator buffers" in r.stderr
+    assert "ncsgs: warning: digital compensates no delay" in r.stderr
+    r = run("simulate", "steps", "--controller", "ndc", "--network", "random:0:0.005", "--out", out)
+    assert r.returncode == 0 and "diverged      no" in r.stdout     # its node buffers to T
     for args, msg in ((["--scale", "q=2"], "has no parameter 'q'"),
                       (["--scale", "m_k=-1"], "must be a positive number"),
                       (["--loss", "2"], "loss must be a probability")):

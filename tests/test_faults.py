@@ -14,15 +14,17 @@ from helpers import GENERATED, ROOT, cc, require
 
 from ncsgs.runtime import Library, ReferenceLibrary
 from ncsgs.errors import FaultError
-from ncsgs.runtime.status import (CLAMPED, E_ALPHA, E_FLAGS, E_NONFINITE, E_NULL, E_TAU, OK,
-                                  PREDICTED, REJECTED)
+from ncsgs.codes import Status
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.faults import Faults
-from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
+from ncsgs.simulation.network import NoDelay, RandomDelay
 from ncsgs.simulation.plant import NonlinearPlant
 from ncsgs.simulation.robustness import sweeps, tolerated
 from ncsgs.simulation.scenarios import staircase, summary
 
+OK, CLAMPED, PREDICTED, REJECTED = Status.OK, Status.CLAMPED, Status.PREDICTED, Status.REJECTED
+E_NONFINITE, E_TAU, E_ALPHA, E_NULL, E_FLAGS = (Status.E_NONFINITE, Status.E_TAU, Status.E_ALPHA,
+                                                Status.E_NULL, Status.E_FLAGS)
 T = 0.01
 BAD_REALS = (float("nan"), float("inf"), float("-inf"))
 
@@ -83,10 +85,15 @@ def test_design_functions_contract(lib, name):
         assert call(vals, [_arr(lib, n) for n in outs]) == OK
 
 
+def told(design, tau, tau_prev):
+    """What ``design``'s step is told: tv this command's delay, robust the previous one's."""
+    return {"tv": tau, "robust": tau_prev}.get(design)
+
+
 def _ctrl(lib, design="tv"):
     c = lib.controller(design, 0.4, 0.4)
-    c.step(0.4, 0.5, 0.003, tau_prev=0.002)
-    c.step(0.41, 0.5, 0.005, tau_prev=0.003)
+    c.step(0.4, 0.5, told(design, 0.003, 0.002))
+    c.step(0.41, 0.5, told(design, 0.005, 0.003))
     return c
 
 
@@ -112,13 +119,13 @@ def test_step_functions_contract(lib, design):
         for bad, code in bads:
             vals = [valid[a] for a in names]
             vals[i] = bad
-            assert fn(c._state, *vals, ctypes.byref(u)) == code, (design, arg, bad)
+            assert fn(c.handle, *vals, ctypes.byref(u)) == code, (design, arg, bad)
             assert u.value == -7777.0 and c.state_bytes() == before
     vals = [valid[a] for a in names]
     assert fn(None, *vals, ctypes.byref(u)) == E_NULL
-    assert fn(c._state, *vals, None) == E_NULL
+    assert fn(c.handle, *vals, None) == E_NULL
     for bad in (0x10, 0x20, 0x2 if design != "robust" else 0x40):
-        assert fx(c._state, *vals, bad, ctypes.byref(u)) == E_FLAGS
+        assert fx(c.handle, *vals, bad, ctypes.byref(u)) == E_FLAGS
     assert c.state_bytes() == before and u.value == -7777.0
     # the next valid call behaves exactly as if the bad calls never happened
     twin = _ctrl(lib, design)
@@ -132,7 +139,7 @@ def test_reference_out_of_range_is_clamped_and_u_stays_in_range(lib):
     for design in STEPS:
         c = lib.controller(design, 0.5, 0.5)
         for r in (-5.0, 3.0, 1.3174044156, -1e30, 1e30):
-            u = c.step(0.5, r, 0.004)
+            u = c.step(0.5, r, told(design, 0.004, 0.003))
             assert c.status & CLAMPED and lib.u_range[0] <= u <= lib.u_range[1]
             assert lib.alpha_range[0] <= c.state["alpha"] <= lib.alpha_range[1]
 
@@ -147,7 +154,7 @@ def test_no_windup_while_saturated(lib):
         seen = set()
         for k in range(3000):
             w0 = c.state["w"]
-            u = c.step(0.5 + 0.3 * rng.standard_normal(), 0.5, 0.004)
+            u = c.step(0.5 + 0.3 * rng.standard_normal(), 0.5, told(design, 0.004, 0.003))
             w1 = c.state["w"]
             if u == hi:
                 assert w1 <= w0, (design, k)
@@ -235,9 +242,9 @@ def test_notifying_lost_commands_helps(ce152_model):
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 6, 8),
     ("digital", lambda s: NoDelay(), "command loss, i.i.d. (probability)", 0.3, 0.5),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.001, 0.002),   # current estimator
-    ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "ball mass m_k error", 5, 10),
+    ("ndc", lambda s: RandomDelay(0, T, s), "ball mass m_k error", 5, 10),
     ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
-    ("ndc", lambda s: NDCBuffer(RandomDelay(0, T, s)), "sensor noise (std)", 0.0002, 0.0005),
+    ("ndc", lambda s: RandomDelay(0, T, s), "sensor noise (std)", 0.0002, 0.0005),
 ])
 def test_robustness_figures(ce152_model, design, net, sweep, ok_level, fail_level):
     [sw] = [s for s in sweeps(T) if s.name == sweep]
@@ -324,7 +331,7 @@ def test_status_contract_for_any_inputs(dlib, calls):
         extra = (tau,) if len(STEPS[design]) == 3 else ()
         u = ctypes.c_double(-7777.0)
         before = c.state_bytes()
-        st_ = fx(c._state, y, r, *extra, flags, ctypes.byref(u))
+        st_ = fx(c.handle, y, r, *extra, flags, ctypes.byref(u))
         if st_ < 0:
             assert c.state_bytes() == before and u.value == -7777.0, (design, y, r, tau, flags)
         else:
@@ -341,7 +348,7 @@ def test_status_contract_for_any_inputs(dlib, calls):
 # -- impossible samples: the sensor's range, the innovation gate, the bounded integral ----------
 
 #: each design on the network it is made for
-NETWORKS = {"digital": lambda s: NoDelay(), "ndc": lambda s: NDCBuffer(RandomDelay(0, T, s)),
+NETWORKS = {"digital": lambda s: NoDelay(), "ndc": lambda s: RandomDelay(0, T, s),
             "tv": lambda s: RandomDelay(0, 0.9 * T, s), "robust": lambda s: RandomDelay(0, 0.5 * T, s)}
 
 
@@ -411,12 +418,12 @@ def test_integral_action_is_bounded(lib):
             for r in (0.25, 0.75):          # one of the two moves pushes w outwards
                 c = lib.controller(design, 0.5, 0.5, shaped=False)   # the bumpless moves of w
                 mid = c.state
-                view = np.frombuffer(c._state, dtype=lib._dtype)
+                view = np.frombuffer(c.handle, dtype=lib.dtype)
                 for _ in range(50):
                     for name in ("alpha", "x1ss", "uss"):   # every step moves the operating point
                         view[at[name]] = mid[name]
                     view[at["w"]] = sign * (sup["w_max"] - 1e-3)
-                    u = c.step(r, r, 0.004, tau_prev=0.003)
+                    u = c.step(r, r, told(design, 0.004, 0.003))
                     assert abs(c.state["w"]) <= sup["w_max"] and math.isfinite(u), design
                 final.append(abs(c.state["w"]))
             assert max(final) == pytest.approx(sup["w_max"], rel=1e-6), (design, sign, final)
@@ -428,7 +435,7 @@ def test_out_of_range_sample_holds_the_integral(lib):
         c = _ctrl(lib, design)
         w = c.state["w"]
         for y in (1000.0, 1e30, -0.5, 2.0):
-            c.step(y, 0.5, 0.005, tau_prev=0.003)        # the delays of _ctrl: La does not move
+            c.step(y, 0.5, told(design, 0.005, 0.003))   # the delays of _ctrl: La does not move
             assert c.status & (REJECTED | PREDICTED) == REJECTED | PREDICTED
             assert c.state["w"] == w
 

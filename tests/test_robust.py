@@ -7,7 +7,7 @@ import pytest
 
 from ncsgs.certify.certificate import certify
 from ncsgs.runtime import Library, ReferenceLibrary
-from ncsgs.runtime.capi import COMMAND_LOST, NO_ACK
+from ncsgs.codes import Flag
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.faults import Faults
 from ncsgs.simulation.network import CyclicSchedule, RandomDelay
@@ -63,26 +63,27 @@ def test_flags_mean_what_the_header_says(lib):
     """NO_ACK = the design's guess of the delay (the middle of its range); COMMAND_LOST =
     command_lost() before the step: byte for byte."""
     fx = lib.functions["step_robust_ex"]
-    guess = lib.designs["robust"].tau_guess
+    guess = lib.designs["robust"].traits["assumed"]
     assert guess == pytest.approx(0.25 * T)
     for design in ("digital", "ndc", "tv", "robust"):
         a, b = lib.controller(design, 0.4, 0.4), lib.controller(design, 0.4, 0.4)
+        told = {"tv": (0.003, 0.004, 0.002), "robust": (0.002, 0.003, 0.001)}.get(design,
+                                                                                 (None,) * 3)
         for ctl in (a, b):
-            ctl.step(0.4, 0.5, 0.003, tau_prev=0.002)
-            ctl.step(0.41, 0.5, 0.004, tau_prev=0.003)
+            ctl.step(0.4, 0.5, told[0])
+            ctl.step(0.41, 0.5, told[1])
         b.command_lost()
-        assert a.step(0.42, 0.5, 0.002, tau_prev=0.001, lost=True) == \
-            b.step(0.42, 0.5, 0.002, tau_prev=0.001)
+        assert a.step(0.42, 0.5, told[2], lost=True) == b.step(0.42, 0.5, told[2])
         assert a.state_bytes() == b.state_bytes(), design
     a, b = lib.controller("robust", 0.4, 0.4), lib.controller("robust", 0.4, 0.4)
     u = ctypes.c_double()
     for ctl in (a, b):
         ctl.step(0.4, 0.5, tau_prev=0.0)
-    assert fx(a._state, 0.41, 0.5, float("nan"), NO_ACK, ctypes.byref(u)) == 0
+    assert fx(a.handle, 0.41, 0.5, float("nan"), Flag.NO_ACK, ctypes.byref(u)) == 0
     ua = u.value
-    assert fx(b._state, 0.41, 0.5, guess, 0, ctypes.byref(u)) == 0
+    assert fx(b.handle, 0.41, 0.5, guess, 0, ctypes.byref(u)) == 0
     assert ua == u.value and a.state_bytes() == b.state_bytes()
-    assert fx(a._state, 0.41, 0.5, float("nan"), NO_ACK | COMMAND_LOST, ctypes.byref(u)) == 0
+    assert fx(a.handle, 0.41, 0.5, float("nan"), Flag.NO_ACK | Flag.COMMAND_LOST, ctypes.byref(u)) == 0
 
 
 def test_certified_on_its_range_and_not_beyond(ce152_model):

@@ -233,7 +233,8 @@ def test_same_steps_as_reference_backend(lib, ref):
             rr = 0.2 + 0.1 * (k >= 50) + 0.3 * (k >= 200)
             tau = rng.uniform(0, lib.T / 2)
             y = plant.output(x) + 1e-3 * rng.standard_normal() + offsets.get(k, 0.0)
-            uc, ur = c.step(y, rr, tau, tau_prev=tau), r.step(y, rr, tau, tau_prev=tau)
+            told = tau if c.design.told else None
+            uc, ur = c.step(y, rr, told), r.step(y, rr, told)
             assert uc == pytest.approx(ur, rel=1e-10, abs=1e-12), (design, k)
             assert c.status == r.status, (design, k)
             cs, rs = c.state, r.state
@@ -242,7 +243,7 @@ def test_same_steps_as_reference_backend(lib, ref):
                                            err_msg=f"{design} {k} {name}")
             # the controller alone may be unstable (the plant is): resynchronise, so that
             # each step is compared from the same state
-            r._state.update({n: np.array(v) if np.ndim(v) else float(v) for n, v in cs.items()})
+            r.load_state(cs)
             seen.add(c.status & 4)
             x = plant.advance(x, uc, lib.T)
         assert seen == {0, 4}, design
@@ -367,8 +368,9 @@ def test_runtime_reads_the_model_card(lib, tmp_path):
     assert lib.T == lib.card["T"] == 0.01 and lib.alpha_range == (0.0, 1.0)
     assert set(lib.functions) == {f["name"] for f in lib.card["api"]}
     assert {n for n, d in lib.designs.items() if d.step} == {"digital", "ndc", "tv", "robust"}
-    assert lib.designs["tv"].knows == ("tau",) and lib.designs["ndc"].knows == ()
-    assert lib.designs["robust"].knows == ("tau_prev",) and lib.designs["robust"].current
+    assert lib.designs["tv"].told == ("tau",) and lib.designs["ndc"].told == ()
+    assert lib.designs["robust"].told == ("tau_prev",) and lib.designs["robust"].traits["current"]
+    assert lib.designs["robust"].flags == ("NO_ACK",) and lib.designs["tv"].flags == ()
     with pytest.raises(MissingGeneratedError, match="no generated C for plant 'x'"):
         Library("x", source_dir=tmp_path)
     with pytest.raises(ValueError, match="has no per-sample controller"):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ncsgs.simulation.closed_loop import simulate
-from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NDCBuffer, NetworkError,
+from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NetworkError,
                                       NoDelay, RandomDelay, parse_network)
 from ncsgs.simulation.plant import NonlinearPlant
 from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary, top_step
@@ -63,7 +63,6 @@ def test_network_models():
     a, k = CyclicSchedule((0.001, 0.004, 0.009), jitter=0.0005, seed=2).delays(9, T)
     assert np.array_equal(k, [0.001, 0.004, 0.009] * 3)
     assert np.all(np.abs(a - k) <= 0.0005) and not np.array_equal(a, k)
-    assert np.all(NDCBuffer(RandomDelay(0, T, 1)).delays(10, T)[0] == T)
     assert np.all(ConstantDelay(0.003).delays(4, T)[0] == 0.003)
     assert np.all(NoDelay().delays(4, T)[0] == 0)
     with pytest.raises(NetworkError, match=r"tau_max must be in \[0, T\]"):
@@ -81,7 +80,7 @@ def test_network_models():
 #: one: 15.8 % / 0.20 s).
 @pytest.mark.parametrize("design,net,os_range,max_ts", [
     ("digital", NoDelay(), (5.0, 14.0), 0.13),
-    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), (5.0, 23.0), 0.21),
+    ("ndc", RandomDelay(0.0, T, 1), (5.0, 23.0), 0.21),
     ("tv", RandomDelay(0.0, 0.9 * T, 1), (0.0, 2.0), 0.17),
 ])
 def test_staircase_unshaped_as_the_thesis(ce152_model, lib, design, net, os_range, max_ts):
@@ -100,7 +99,7 @@ def test_staircase_unshaped_as_the_thesis(ce152_model, lib, design, net, os_rang
 #: (it does not know tau_k when it sends); the continuous controller has no plan (analog).
 @pytest.mark.parametrize("design,net,max_os,max_ts", [
     ("digital", NoDelay(), 0.05, 0.10),
-    ("ndc", NDCBuffer(RandomDelay(0.0, T, 1)), 0.05, 0.11),
+    ("ndc", RandomDelay(0.0, T, 1), 0.05, 0.11),
     ("tv", RandomDelay(0.0, 0.9 * T, 1), 0.05, 0.11),
     ("robust", RandomDelay(0.0, 0.5 * T, 1), 0.05, 0.15),
     ("continuous", NoDelay(), 5.5, 0.12),
@@ -120,7 +119,7 @@ def test_staircase_tracked_at_every_step(ce152_model, lib, design, net, max_os, 
 #: one step 0.1 -> 0.9 without a stop (1.4 %, 1.4 %, 2.2 %, 1.5 %), the ramp of slope 0.1
 #: within 0.005 after its first second (0.0035, 0.0045, 0.0042, 0.0043).
 @pytest.mark.parametrize("design,net", [
-    ("digital", NoDelay()), ("ndc", NDCBuffer(RandomDelay(0.0, T, 1))),
+    ("digital", NoDelay()), ("ndc", RandomDelay(0.0, T, 1)),
     ("tv", RandomDelay(0.0, 0.9 * T, 1)), ("robust", RandomDelay(0.0, 0.5 * T, 1))])
 def test_top_step_large_step_and_ramp(ce152_model, lib, design, net):
     top = summary(run(ce152_model, lib, design, top_step(), net))
@@ -158,7 +157,8 @@ def test_plan_does_not_touch_the_loop_at_a_constant_reference(lib, design):
     b = lib.controller(design, 0.42, 0.5, shaped=False)
     for _ in range(40):
         y, tau = 0.5 + 0.003 * rng.standard_normal(), float(rng.uniform(0, 0.5 * T))
-        assert a.step(y, 0.5, tau, tau_prev=tau) == b.step(y, 0.5, tau, tau_prev=tau)
+        told = tau if a.design.told else None
+        assert a.step(y, 0.5, told) == b.step(y, 0.5, told)
     assert a.state_bytes() == b.state_bytes()
 
 
@@ -177,7 +177,7 @@ def test_compensated_close_to_no_delay_digital(ce152_model, lib):
     """The delay costs at most 10 points of overshoot and 0.09 s of settling per step."""
     ref = staircase()
     base = step_metrics(run(ce152_model, lib, "digital", ref))
-    for design, net in (("ndc", NDCBuffer(RandomDelay(0.0, T, 2))), ("tv", RandomDelay(0.0, 0.9 * T, 2))):
+    for design, net in (("ndc", RandomDelay(0.0, T, 2)), ("tv", RandomDelay(0.0, 0.9 * T, 2))):
         comp = step_metrics(run(ce152_model, lib, design, ref, net))
         for b, c in zip(base, comp):
             assert c["overshoot"] - b["overshoot"] < 10.0
@@ -195,7 +195,7 @@ def test_uncompensated_digital_with_delay_fails(ce152_model, lib, net):
 #: smaller (La 0.04-0.09 against the pole placement's 0.13).
 @pytest.mark.parametrize("design,net,max_lag", [
     ("digital", NoDelay(), 0.006), ("continuous", NoDelay(), 0.006),
-    ("ndc", NDCBuffer(RandomDelay(0, T, 1)), 0.006),
+    ("ndc", RandomDelay(0, T, 1), 0.006),
     ("tv", RandomDelay(0, 0.9 * T, 1), 0.011),
     ("tv", CyclicSchedule((0.002, 0.006, 0.009), 0.0002, 3), 0.011)])
 def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net, max_lag):
@@ -250,7 +250,7 @@ def test_cli_simulate_unshaped_is_the_thesis():
 
 
 @pytest.mark.parametrize("design,net", [
-    ("digital", NoDelay()), ("ndc", NDCBuffer(RandomDelay(0.0, T, 1))),
+    ("digital", NoDelay()), ("ndc", RandomDelay(0.0, T, 1)),
     ("tv", RandomDelay(0.0, 0.9 * T, 1)), ("robust", RandomDelay(0.0, 0.5 * T, 1))])
 def test_random_reference_every_fifth_of_a_second(ce152_model, lib, design, net):
     """A new random level in [0.1, 0.9] every 0.2 s for 3 s: the planned controllers never

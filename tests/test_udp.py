@@ -10,7 +10,7 @@ import pytest
 
 from ncsgs.errors import NetworkError
 from ncsgs.runtime import Library
-from ncsgs.simulation.network import CyclicSchedule, NDCBuffer, RandomDelay
+from ncsgs.simulation.network import CyclicSchedule, RandomDelay
 from ncsgs.simulation.scenarios import staircase
 from ncsgs.simulation.udp_loop import metrics, replay, run_loop
 
@@ -21,7 +21,7 @@ NCSGS = str(Path(sys.executable).with_name("ncsgs"))
 @pytest.mark.parametrize("design,network", [
     ("robust", RandomDelay(0.0, 0.5 * T, 1)),
     ("tv", CyclicSchedule((0.1 * T, 0.9 * T))),
-    ("ndc", NDCBuffer(RandomDelay(0.0, 0.9 * T, 1))),
+    ("ndc", RandomDelay(0.0, 0.9 * T, 1)),
 ])
 def test_real_time_loop_tracks_and_its_replay_agrees(ce152_model, design, network):
     """2.5 s of the staircase: tracked (end error < 0.01 MU), the measured delays within 1 ms

@@ -9,6 +9,8 @@ match the messages, which always name the offending argument.
 
 from __future__ import annotations
 
+from .codes import Status
+
 
 class NcsgsError(Exception):
     """Root of every ncsgs exception."""
@@ -93,23 +95,23 @@ class NcsgsStatusError(NcsgsValueError):
 
 
 class NonFiniteError(NcsgsStatusError):
-    status = -1
+    status = Status.E_NONFINITE
 
 
 class TauRangeError(NcsgsStatusError):
-    status = -2
+    status = Status.E_TAU
 
 
 class AlphaRangeError(NcsgsStatusError):
-    status = -3
+    status = Status.E_ALPHA
 
 
 class NullPointerError(NcsgsStatusError):
-    status = -4
+    status = Status.E_NULL
 
 
 class FlagsError(NcsgsStatusError):
-    status = -5
+    status = Status.E_FLAGS
 
 
 class ClampedWarning(UserWarning):

@@ -76,10 +76,10 @@ def closed_loop(model, design, alpha, tau=None, library=None):
     from ncsgs.symbolic import designs as registry
     ct = _control()
     design = registry.get(design)
-    if design.continuous:
+    if not design.has_step:
         raise NcsgsValueError("closed_loop is the sampled loop: choose a discrete design")
     if tau is None:
-        if design.knows:
+        if design.depends_on_tau:
             raise NcsgsValueError(f"closed_loop({design.name!r}): tau is required")
         tau = 0.0
     if library is None:

@@ -98,7 +98,7 @@ def make_sequence(path: Path, src: Source, n: int = 300, n_replay: int = 25,
     range of alpha) with Gd0, Gd1 per step."""
     from ncsgs.runtime import Library
     from ncsgs.simulation.closed_loop import simulate
-    from ncsgs.simulation.network import NDCBuffer, NoDelay, RandomDelay
+    from ncsgs.simulation.network import NoDelay, RandomDelay
     from ncsgs.simulation.scenarios import staircase
 
     model = src.model
@@ -107,7 +107,7 @@ def make_sequence(path: Path, src: Source, n: int = 300, n_replay: int = 25,
     span = hi - lo
     alpha0 = lo + alpha0 * span
     ref = staircase(lo + 0.3 * span, lo + 0.4 * span, 0.1 * span, 5 * T)   # a step after 5 samples
-    nets = {"digital": NoDelay(), "ndc": NDCBuffer(RandomDelay(0.0, T, seed)),
+    nets = {"digital": NoDelay(), "ndc": RandomDelay(0.0, T, seed),
             "tv": RandomDelay(0.0, 0.9 * T, seed), "robust": RandomDelay(0.0, 0.5 * T, seed)}
     lib = Library(model.plant.name, source_dir=src.dir)
     runs = {d: simulate(model, d, ref, n_replay * T, net, library=lib) for d, net in nets.items()}

@@ -1,0 +1,44 @@
+"""The status codes and flags of the generated C API, as one table.
+
+The header renders its ``#define NCSGS_<NAME>`` lines from ``STATUS`` and ``FLAGS``
+(``codegen/templates/header.h.j2``); the runtime, its NumPy twin and the exception module
+take their values from ``Status`` and ``Flag``: a code is written once.
+
+Statuses: 0 ok; > 0 ok with warnings (bits, OR-ed); < 0 an error after which nothing was
+written and no state changed.  Flags: the ``flags`` argument of the ``step_*_ex`` functions.
+"""
+
+from __future__ import annotations
+
+import enum
+
+#: (name, value, what it means): the header's comment and the documentation's.
+STATUS = (
+    ("OK", 0, "ok"),
+    ("CLAMPED", 1, "warning bit: r clamped into the design range or u saturated"),
+    ("PREDICTED", 2, "warning bit: no measurement, the observer predicted"),
+    ("REJECTED", 4, "warning bit: y outside the sensor's range or failed the innovation gate; "
+                    "treated as no measurement (always with NCSGS_PREDICTED)"),
+    ("E_NONFINITE", -1, "an argument is NaN or infinite"),
+    ("E_TAU", -2, "tau outside [0, T]"),
+    ("E_ALPHA", -3, "alpha outside the design range"),
+    ("E_NULL", -4, "a NULL pointer"),
+    ("E_FLAGS", -5, "unknown bits in flags"),
+)
+
+#: (name, value, what it means)
+FLAGS = (
+    ("NO_MEASUREMENT", 0x1, "no sample this period (lost, or sensor fault): y is ignored"),
+    ("NO_ACK", 0x2, "step_robust: no acknowledgement of the last command, its delay is "
+                    "unknown (tau_prev is ignored, may be NaN)"),
+    ("COMMAND_LOST", 0x4, "the last command never reached the actuator (as command_lost)"),
+    ("UNSHAPED", 0x8, "no reference plan: r acts as a step (the thesis's controllers)"),
+)
+
+Status = enum.IntEnum("Status", [(n, v) for n, v, _ in STATUS])
+Status.__doc__ = "The return values of the C API (``STATUS``)."
+Flag = enum.IntFlag("Flag", [(n, v) for n, v, _ in FLAGS])
+Flag.__doc__ = "The flags of the ``step_*_ex`` functions (``FLAGS``)."
+
+#: what each code and flag means, by name
+MEANING = {n: doc for n, _, doc in STATUS + FLAGS}
