@@ -48,8 +48,12 @@ class Synthesis:
     switched Lyapunov function (``ncsgs.synthesis``), stable for every delay
     sequence; the gains are tables over ``alpha_nodes`` operating points,
     interpolated linearly in alpha, paired with a current estimator (``estimator``:
-    it tolerates plant errors the thesis's prediction observer does not, docs/rig.md).  ``COMMON``: the same LMIs with one gain for
-    every cell (a controller that is not told the delay).
+    it tolerates plant errors the thesis's prediction observer does not, docs/rig.md).
+    ``COMMON``: the same LMIs with one gain for every cell (a controller that is not told
+    the delay).  ``lyapunov_cells`` Lyapunov matrices switch over the cells (each shared by
+    ``cells / lyapunov_cells`` neighbouring cells of the gains): measured on CE152, 4 of them
+    give the tv's gains the same fastest decay as 8 (to the bisection's resolution) at a
+    quarter of the LMIs, and one common matrix the robust design's its same decay.
     """
 
     name: str
@@ -59,6 +63,7 @@ class Synthesis:
     delays: tuple = (0.0, 1.0)   # the delays it is made for, in sampling periods
     common_gain: bool = False    # one gain for every cell (the controller is not told tau)
     estimator: Estimator | None = None   # the observer it pairs with (None: the design's own)
+    lyapunov_cells: int = 0      # Lyapunov matrices over the cells (a divisor of cells)
 
     def edges(self, T) -> np.ndarray:
         """The cells of tau (of the Lyapunov function, and of the gains unless common)."""
@@ -73,10 +78,10 @@ class Synthesis:
 POLES = Synthesis("poles", "pole placement for each frozen delay (the thesis)")
 SWITCHED = Synthesis("switched", "a gain per cell of tau, switched Lyapunov function, with a "
                                  "current estimator (certified)", cells=8, alpha_nodes=21,
-                     estimator=Estimator.CURRENT)
+                     estimator=Estimator.CURRENT, lyapunov_cells=4)
 COMMON = Synthesis("common", "one gain for every delay of [0, T/2] (the controller is not told "
-                             "tau), switched Lyapunov function (certified)", cells=8,
-                   alpha_nodes=21, delays=(0.0, 0.5), common_gain=True)
+                             "tau), common Lyapunov function (certified)", cells=8,
+                   alpha_nodes=21, delays=(0.0, 0.5), common_gain=True, lyapunov_cells=1)
 SYNTHESES = {s.name: s for s in (SWITCHED, POLES, COMMON)}
 
 

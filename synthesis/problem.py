@@ -64,6 +64,8 @@ class Problem:
         The cells of tau [s] (of the Lyapunov function; of the gains unless ``common``).
     common : bool
         One gain for every cell (a controller that is not told tau).
+    lyapunov_cells : int
+        Lyapunov matrices over the cells, each shared by ``cells / lyapunov_cells`` of them.
     nodes : tuple of Node
     digits : int
         Significant digits of the solver's inputs (``INPUT_DIGITS``).
@@ -74,13 +76,15 @@ class Problem:
     floor: float
     edges: tuple
     common: bool
+    lyapunov_cells: int
     nodes: tuple
     digits: int = INPUT_DIGITS
 
     def data(self) -> dict:
         """Everything the solver is given, as JSON-able numbers."""
         return {"T": self.T, "floor": self.floor, "edges": list(self.edges),
-                "common": self.common, "digits": self.digits,
+                "common": self.common, "lyapunov_cells": self.lyapunov_cells,
+                "digits": self.digits,
                 "nodes": [n.as_list() for n in self.nodes]}
 
     @property
@@ -105,7 +109,7 @@ def problem(model, synthesis) -> Problem:
     return Problem(model.plant.name, float(model.spec.T),
                    float(rounded(np.exp(-model.spec.sigma * model.spec.T), d)),
                    tuple(float(v) for v in rounded(synthesis.edges(model.spec.T), d)),
-                   bool(synthesis.common_gain), tuple(nodes), d)
+                   bool(synthesis.common_gain), int(synthesis.lyapunov_cells), tuple(nodes), d)
 
 
 __all__ = ["Node", "Problem", "problem", "INPUT_DIGITS"]

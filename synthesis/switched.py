@@ -9,13 +9,14 @@ gets one gain L_i per cell of tau and a switched Lyapunov function
 V = xi^T Q_{c(tau_k)}^-1 xi.  With slack matrices G_i and Y_i = L_i G_i
 (Daafouz & Bernussou, Syst. Control Lett. 2001), for every cell i, every
 vertex (A_v, B_v) of the cell's enclosure (``enclosure.delay_parallelogram``:
-A and B are affine in Gd0) and every successor cell j:
+A and B are affine in Gd0) and every successor cell j (neighbouring cells may share
+their Lyapunov matrix: ``Problem.lyapunov_cells``):
 
     [[rho^2 (G_i + G_i^T - Q_i), (A_v G_i - B_v Y_i)^T], [A_v G_i - B_v Y_i, Q_j]] >= 0
 
 implies (A_v - B_v L_i)^T Q_j^-1 (A_v - B_v L_i) <= rho^2 Q_i^-1: the decay rate rho
-for every delay sequence.  ``switched_gains`` bisects on rho for the fastest
-certified decay, then solves once more a little slower (``RHO_MARGIN``): an
+for every delay sequence.  ``switched_gains`` searches rho for the fastest
+certified decay (``fastest``), then solves once more a little slower (``RHO_MARGIN``): an
 interior-point solution of a strictly feasible problem sits at its analytic
 centre, away from the boundary, so its gains are moderate and vary gently
 between cells and operating points.
@@ -40,8 +41,8 @@ from .sdp import SDP, T, bmat
 RHO_MARGIN = 0.01
 #: bound on the Lyapunov matrices' condition (Q_i between I and KAPPA I, scaled coordinates)
 KAPPA = 1e6
-#: the bisection's resolution on rho
-RHO_TOL = 5e-3
+#: the search's resolution on rho
+RHO_TOL = 2.5e-3
 #: the slowest decay looked for
 RHO_MAX = 0.999
 #: significant digits of the gains kept (the certificate proves the rounded gains)
@@ -91,15 +92,18 @@ def coordinates(node, digits):
     return rounded(np.linalg.cholesky(P / np.max(np.diag(P))).T, digits)
 
 
-def _lmis(cells, rho, common=False):
+def _lmis(cells, rho, common=False, lyapunov_cells=None):
     """The gains L_i of a feasible point of the LMIs at ``rho``, or None.
 
-    ``common``: one gain for every cell (G_i = G, Y_i = Y; the Lyapunov matrices Q_i
-    still switch with the cell), for a controller that is not told the delay.
+    ``common``: one gain for every cell (G_i = G, Y_i = Y), for a controller that is not
+    told the delay.  ``lyapunov_cells``: Lyapunov matrices Q over the cells (default one
+    per cell), each shared by neighbouring cells; every successor is one of them.
     """
     n, N = 4, len(cells)
+    groups = lyapunov_cells or N
     sdp = SDP()
-    Q = [sdp.symmetric(n) for _ in range(N)]
+    Qs = [sdp.symmetric(n) for _ in range(groups)]
+    Q = [Qs[i * groups // N] for i in range(N)]          # the Lyapunov matrix of cell i
     if common:
         G, Y = [sdp.matrix(n, n)] * N, [sdp.matrix(1, n)] * N
     else:
@@ -107,16 +111,17 @@ def _lmis(cells, rho, common=False):
         Y = [sdp.matrix(1, n) for _ in range(N)]
     eye = np.eye(n)
     r2 = rho * rho
+    for q in Qs:
+        sdp.lmi(lambda x, q=q: q(x) - eye, [q])
+        sdp.lmi(lambda x, q=q: KAPPA * eye - q(x), [q])
     for i in range(N):
-        sdp.lmi(lambda x, i=i: Q[i](x) - eye, [Q[i]])
-        sdp.lmi(lambda x, i=i: KAPPA * eye - Q[i](x), [Q[i]])
         for A, B in cells[i]:
-            for j in range(N):
-                def F(x, i=i, j=j, A=A, B=B):
+            for q in Qs:                                 # every successor's matrix
+                def F(x, i=i, q=q, A=A, B=B):
                     Gi = G[i](x)
                     AG = A @ Gi - B[:, None] * Y[i](x)          # B (n,) times Y (..., 1, n)
-                    return bmat([[r2 * (Gi + T(Gi) - Q[i](x)), T(AG)], [AG, Q[j](x)]])
-                sdp.lmi(F, [Q[i], G[i], Y[i]] + ([] if j == i else [Q[j]]))
+                    return bmat([[r2 * (Gi + T(Gi) - Q[i](x)), T(AG)], [AG, q(x)]])
+                sdp.lmi(F, [Q[i], G[i], Y[i]] + ([] if q is Q[i] else [q]))
     x = sdp.solve()
     if x is None:
         return None
@@ -124,14 +129,63 @@ def _lmis(cells, rho, common=False):
             for i in range(1 if common else N)]
 
 
+def fastest(feasible, floor, guess=None):
+    """The fastest rate in [floor, RHO_MAX] at which ``feasible`` holds, to ``RHO_TOL``
+    (None if none): the smallest known-feasible rate of a bracket [infeasible, feasible]
+    no wider than RHO_TOL, or the floor itself when feasible (no faster than the spec asks).
+
+    With a ``guess`` (a neighbouring operating point's answer) it walks down while feasible
+    or up while not, doubling its step from RHO_TOL, then bisects: a good guess costs two
+    problems.  Without one it brackets [floor, 0.92] (or up to RHO_MAX) and bisects.
+    Deterministic: the same answers give the same path.
+    """
+    if guess is None:
+        if feasible(floor):
+            return floor
+        lo, hi = floor, min(max(0.92, floor + RHO_TOL), RHO_MAX)
+        if not feasible(hi):
+            lo, hi = hi, RHO_MAX
+            if not feasible(hi):
+                return None
+    else:
+        x = min(max(floor, guess), RHO_MAX)
+        lo = hi = None                   # known infeasible / known feasible
+        step = RHO_TOL
+        if feasible(x):
+            hi = x
+            while hi > floor:
+                y = max(hi - step, floor)
+                if not feasible(y):
+                    lo = y
+                    break
+                hi, step = y, 2 * step
+            if lo is None:
+                return hi                # feasible at the floor
+        else:
+            lo = x
+            while hi is None:
+                if lo >= RHO_MAX:
+                    return None
+                y = min(lo + step, RHO_MAX)
+                if feasible(y):
+                    hi = y
+                else:
+                    lo, step = y, 2 * step
+    while hi - lo > RHO_TOL:
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def switched_gains(node, problem, guess=None) -> CellGains | None:
     """Gains per cell at ``node`` for the fastest certifiable decay (+ margin), or None.
 
     The LMIs are posed in coordinates W xi (``coordinates``); the gains returned act on
-    the plain state.  No faster than the design spec asks: the bisection starts at the decay
-    of its dominant pair (``problem.floor``) and looks up to 0.92 first, up to ``RHO_MAX``
-    when that is infeasible; ``guess`` (a neighbouring operating point's rate) narrows it
-    first.
+    the plain state.  No faster than the design spec asks (``problem.floor``, the decay of
+    its dominant pair); ``guess`` (a neighbouring operating point's rate) starts the search.
     """
     W = coordinates(node, problem.digits)
     Wi = np.linalg.inv(W)
@@ -140,46 +194,28 @@ def switched_gains(node, problem, guess=None) -> CellGains | None:
               for A, B in cell] for cell in cell_vertices(node, problem.T, edges)]
 
     def solve(rho):
-        return _lmis(cells, rho, problem.common)
+        return _lmis(cells, rho, problem.common, problem.lyapunov_cells)
 
-    floor = problem.floor
-    lo, hi = floor, min(max(0.92, floor + 0.05), RHO_MAX)
-    lo_known = hi_known = False            # lo known infeasible, hi known feasible
-    if guess is not None and floor < guess - 0.02 and guess + 0.02 < hi:
-        if solve(guess + 0.02) is not None:
-            hi, hi_known = guess + 0.02, True
-            if solve(guess - 0.02) is None:
-                lo, lo_known = guess - 0.02, True
-            else:
-                hi = guess - 0.02
-    if not lo_known:
-        if solve(lo) is not None:       # as fast as the spec asks
-            hi = lo
-        elif not hi_known and solve(hi) is None:
-            lo, hi = hi, RHO_MAX
-            if solve(hi) is None:
-                return None
-    while hi - lo > RHO_TOL:
-        mid = 0.5 * (lo + hi)
-        if solve(mid) is None:
-            lo = mid
-        else:
-            hi = mid
-    rho = min(hi + RHO_MARGIN, RHO_MAX)
+    best = fastest(lambda rho: solve(rho) is not None, problem.floor, guess)
+    if best is None:
+        return None
+    rho = min(best + RHO_MARGIN, RHO_MAX)
     L = solve(rho)
     if L is None:
-        L, rho = solve(hi), hi
-    return CellGains(edges, rounded(np.array(L) @ W, OUTPUT_DIGITS), rho, hi)
+        L, rho = solve(best), best
+    return CellGains(edges, rounded(np.array(L) @ W, OUTPUT_DIGITS), rho, best)
 
 
 def solve_run(args):
     """A contiguous run of alpha nodes, each bisection narrowed by its neighbour's rate:
     [{'L', 'rho', 'rho_best'} or None per node]."""
     problem, nodes = args
-    out, guess = [], None
+    out, found = [], []
     for node in nodes:
+        # the next node's rate extrapolated from the last two (their trend in alpha)
+        guess = (2 * found[-1] - found[-2]) if len(found) > 1 else (found[-1] if found else None)
         g = switched_gains(node, problem, guess=guess)
         out.append(None if g is None else {"L": g.L.tolist(), "rho": g.rho,
                                            "rho_best": g.rho_best})
-        guess = None if g is None else g.rho_best
+        found = [] if g is None else found + [g.rho_best]
     return out
