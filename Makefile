@@ -1,7 +1,7 @@
 # ncsgs: two commands from a fresh clone.
 #   make demo   set everything up, then derive, verify, generate and simulate
 #   make test   set everything up, then run the whole test suite
-# Development: make dev (editable install), then .venv/bin/pytest -m "not slow" for a quick loop.
+# Development: make dev (editable install), then make test-fast for a quick loop.
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
@@ -54,12 +54,16 @@ system-deps:
 demo-deps:
 	$(call deb,gcc,gcc)
 
+# Two cores at once (pytest-xdist), then the real-time tests on their own: the UDP loop runs
+# against the wall clock and must not share the cores with a synthesis.
 test: system-deps $(STAMP)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n auto -m "not realtime"
+	$(BIN)/pytest -q -m realtime
 
 # The quick loop: everything but the slow checks (no system packages needed beyond a C compiler).
 test-fast: $(STAMP)
-	$(BIN)/pytest -q -m "not slow"
+	$(BIN)/pytest -q -n auto -m "not slow and not realtime"
+	$(BIN)/pytest -q -m "realtime and not slow"
 
 demo: demo-deps $(STAMP)
 	$(BIN)/ncsgs derive --out build/derivation

@@ -29,15 +29,21 @@ of the *nominal* generated C closed around *every* plant of a box of parameters
 from __future__ import annotations
 
 import itertools
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
+import json
 from dataclasses import dataclass
 
+import mpmath
 import numpy as np
+import sympy as sp
 
 from ncsgs.errors import CertifyError
+from ncsgs.pool import WorkerPool
+from ncsgs.runtime import Library
 from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plant import alpha
+from ncsgs.symbolic.plant_file import with_parameters
+from ncsgs.symbolic.walk import Target, evaluate
 from ncsgs.synthesis.enclosure import delay_parallelogram
 
 from .certificate import (Options, alpha_points, checked_tau, loop_for, lower_bound,
@@ -79,7 +85,6 @@ def box_points(box: dict) -> list:
 def scaled_plant(plant, factors: dict):
     """``plant`` with each parameter of ``factors`` multiplied by its factor (derived
     parameters recomputed)."""
-    from ncsgs.symbolic.plant_file import with_parameters
     names = {p.name for p in plant.parameters}
     bad = sorted(set(factors) - names)
     if bad:
@@ -127,7 +132,6 @@ class BoxCertificate:
                           "each) and every delay sequence; rho_lower at the listed plants"}
 
     def to_json(self, path):
-        import json
         with open(path, "w") as fh:
             json.dump(self.to_dict(), fh, indent=2)
             fh.write("\n")
@@ -157,49 +161,31 @@ class BoxCertificate:
 
 # -- the linearisation over the box: interval arithmetic on the closed forms ----------
 
-def _iv(expr, env):
-    """``expr`` (SymPy) in mpmath interval arithmetic, symbols from ``env``."""
-    import mpmath
-    import sympy as sp
+def _interval_number(e):
+    """A SymPy number as the narrowest interval that contains it."""
     iv = mpmath.iv
-    if expr in env:
-        return env[expr]
-    if expr.is_Integer:
-        return iv.mpf(int(expr))
-    if expr.is_Rational:
-        return iv.mpf(int(expr.p)) / iv.mpf(int(expr.q))
-    if expr.is_Float:
-        return iv.mpf(mpmath.mpf(expr._mpf_))
-    if expr is sp.pi:
+    if e is sp.pi:
         return iv.pi
-    if expr is sp.E:
+    if e is sp.E:
         return iv.e
-    args = [_iv(a, env) for a in expr.args]
-    if expr.is_Add:
-        out = args[0]
-        for v in args[1:]:
-            out = out + v
-        return out
-    if expr.is_Mul:
-        out = args[0]
-        for v in args[1:]:
-            out = out * v
-        return out
-    if expr.is_Pow:
-        base, e = args[0], expr.args[1]
-        if e.is_Integer:
-            return base ** int(e)
-        if e == sp.Rational(1, 2):
-            return iv.sqrt(base)
-        if e == -sp.Rational(1, 2):
-            return 1 / iv.sqrt(base)
-        return iv.exp(args[1] * iv.log(base))
-    funcs = {sp.exp: iv.exp, sp.log: iv.log, sp.sin: iv.sin, sp.cos: iv.cos, sp.tan: iv.tan,
-             sp.sinh: iv.sinh, sp.cosh: iv.cosh, sp.tanh: iv.tanh, sp.atan: iv.atan,
-             sp.Abs: abs}
-    if expr.func in funcs:
-        return funcs[expr.func](*args)
-    raise CertifyError(f"--param-box: cannot bound {expr.func.__name__} in interval arithmetic")
+    if e.is_Rational:
+        return iv.mpf(int(e.p)) / iv.mpf(int(e.q))
+    return iv.mpf(mpmath.mpf(e))             # a Float: its binary value exactly
+
+
+def _monotone(f):
+    """An increasing function ``f`` (mpmath, point arguments) on intervals."""
+    return lambda x: mpmath.iv.mpf([f(x.a), f(x.b)])
+
+
+#: mpmath's interval arithmetic as a target of ``symbolic.walk`` (sinh, tanh and atan are
+#: increasing; cosh through e^x, which encloses it)
+INTERVAL = Target("--param-box interval arithmetic", _interval_number, {
+    "exp": mpmath.iv.exp, "log": mpmath.iv.log, "sin": mpmath.iv.sin, "cos": mpmath.iv.cos,
+    "tan": mpmath.iv.tan, "Abs": abs, "sqrt": mpmath.iv.sqrt, "atan": _monotone(mpmath.atan),
+    "sinh": _monotone(mpmath.sinh), "tanh": _monotone(mpmath.tanh),
+    "cosh": lambda x: (mpmath.iv.exp(x) + mpmath.iv.exp(-x)) / 2,
+    "pow": lambda b, x: mpmath.iv.exp(x * mpmath.iv.log(b))})
 
 
 #: sub-boxes per parameter for the interval hull of the linearisation
@@ -210,10 +196,7 @@ def linearisation_box(plant, a, box: dict) -> dict:
     """{'a1', 'a2', 'b2', 'c1': (lo, hi)} at alpha ``a`` for every plant of ``box``
     ({name: (lowest factor, highest factor)} of the parameter's value; derived parameters
     follow their formula), rounded outwards."""
-    import mpmath
-    import sympy as sp
 
-    from ncsgs.symbolic.plant import alpha
     # as with_parameters: a derived parameter follows its formula where that depends,
     # transitively, on a boxed one; the others keep their values
     moved = {plant.symbol(n) for n in box}
@@ -251,7 +234,7 @@ def linearisation_box(plant, a, box: dict) -> dict:
                 w = (hi - lo) / SPLITS
                 env[plant.symbol(n)] = iv.mpf([lo + i * w, lo + (i + 1) * w if i < SPLITS - 1 else hi])
             for k, e in exprs.items():
-                r = _iv(e, env)
+                r = evaluate(e, env, INTERVAL)
                 out[k][0] = min(out[k][0], float(mpmath.mpf(r.a)))
                 out[k][1] = max(out[k][1], float(mpmath.mpf(r.b)))
     return {**{k: (v, v) for k, v in fixed.items()},
@@ -329,8 +312,6 @@ def _init(plant, spec, source_dir, real, design_name):
 def _loop(key, factors=None):
     """The loop of corner plant ``key`` (``factors``), or of the nominal C ("nominal")."""
     if key not in _LOOPS:
-        from ncsgs.runtime import Library
-        from ncsgs.symbolic.model import Model
         plant, spec, source_dir, real, name = _LOOPS["args"]
         lib = Library(plant.name, source_dir=source_dir, real=real)
         model = Model(plant if factors is None else scaled_plant(plant, factors), spec)
@@ -348,20 +329,6 @@ def _box_job(args):
     nominal = _loop("nominal")
     loop = BoxLoop(nominal.model, nominal.backend, nominal.design, sub, opts.real)
     return a, upper_bound(loop, a, tau_range, opts, rho_lower)[0]
-
-
-class _InProcess:
-    """``ex.map`` in this process (one worker)."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        _LOOPS.clear()
-
-    @staticmethod
-    def map(f, jobs, chunksize=1):
-        return map(f, jobs)
 
 
 def sub_boxes(box: dict, splits: int) -> list:
@@ -396,6 +363,10 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
         Sub-boxes per parameter.
     source_dir : path, optional
         The generated C (default: the installed ``ncsgs.generated``).
+    opts : Options, optional
+        The search's knobs (``certificate.Options``).
+    workers : int, optional
+        Processes (default: every core; 1 runs in this process).
     progress : callable, optional
         Called with 1 after each corner plant's search and each sub-box's proof.
 
@@ -416,14 +387,8 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     up = np.full(len(alphas), np.nan)
     subs = sub_boxes(box, int(splits))
     init = (model.plant, model.spec, source_dir, opts.real, design.name)
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        _init(*init)
-        ex = _InProcess()
-    else:          # spawned: a forked worker can inherit a lock some thread of the caller held
-        ex = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_init, initargs=init)
-    with ex:
+    # spawned: a forked worker can inherit a lock some thread of the caller held
+    with WorkerPool(workers, _init, init, start="spawn") as ex:
         jobs = [(i, f, a, (lo, hi), opts) for i, (_, f) in enumerate(points) for a in alphas]
         for i, a, r in ex.map(_corner_job, jobs, chunksize=len(alphas)):
             low[i, alphas.index(a)] = r

@@ -19,16 +19,19 @@ with its own Lyapunov function) supports the claim for the whole range.
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg as sl
 
 from ncsgs.errors import CertifyError
+from ncsgs.pool import WorkerPool, cores
+from ncsgs.runtime import Library
 from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic.model import Model
 
 from . import check, lmi, search
+from .known import KNOWN_FAILURES
 from .loops import PredictionLoop
 
 
@@ -151,7 +154,6 @@ def normaliser(M, scale):
     """W with W M W^-1 well conditioned for Lyapunov matrices: the Cholesky factor of the
     Lyapunov matrix of M at a rate halfway between its spectral radius and 1 (in ``scale``'s
     units first), so that the SDP's matrices stay near the identity."""
-    import scipy.linalg as sl
     S = np.diag(scale)
     Ms = S @ M @ np.linalg.inv(S)
     rho = min(0.5 * (search.spectral_radius(Ms) + 1.0), 0.995)
@@ -274,8 +276,6 @@ _WORKER: dict = {}
 
 
 def _init_worker(plant, spec, source_dir, real, design_name):
-    from ncsgs.runtime import Library
-    from ncsgs.symbolic.model import Model
     model = Model(plant, spec)
     lib = Library(plant.name, source_dir=source_dir, real=real)
     _WORKER["loop"] = loop_for(model, lib, registry.get(design_name), real)
@@ -295,7 +295,6 @@ def loop_for(model, backend, design, real="double"):
                            "analog dynamics)")
     built = getattr(backend, "design", None)
     if built is not None and built(design.name).synthesis != design.synthesis(model.spec).name:
-        from ncsgs.symbolic.model import Model
         model = Model(model.plant, model.spec.replace(synthesis=built(design.name).synthesis))
     return PredictionLoop(model, backend, design.resolved(model.spec), real)
 
@@ -353,21 +352,13 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     alphas = alpha_points(model, alpha_grid)
     mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
     jobs = [(a, (lo, hi), opts) for a in alphas + mids]
-    workers = workers or min(os.cpu_count() or 1, len(jobs))
     init = (model.plant, model.spec, source_dir, opts.real, design.name)
     results = []
-    if workers == 1:
-        _init_worker(*init)
-        for job in jobs:
-            results.append(_run_one(job))
+    with WorkerPool(min(workers or cores(), len(jobs)), _init_worker, init) as pool:
+        for r in pool.map(_run_one, jobs):
+            results.append(r)
             if progress:
                 progress(1)
-    else:
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=init) as ex:
-            for r in ex.map(_run_one, jobs):
-                results.append(r)
-                if progress:
-                    progress(1)
     return Certificate(design.name, design.synthesis(model.spec).name, (lo, hi),
                        results[:len(alphas)], results[len(alphas):])
 
@@ -396,9 +387,24 @@ def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress
                    designs=None) -> list:
     """Certify every design with a sampled loop on its documented range (``Design.delays``).
 
-    ``designs`` restricts the check (default: the whole registry).
+    Parameters
+    ----------
+    model : Model
+    source_dir : path, optional
+        The generated C (default: the installed ``ncsgs.generated``).
+    alpha_grid : int or sequence of float
+        As ``certify``'s.
+    workers : int, optional
+    progress : callable, optional
+        Called with 1 after each alpha.
+    designs : sequence of Design, optional
+        The designs to certify (default: the whole registry).
+
+    Returns
+    -------
+    list of DesignVerdict
+        One per design: certified, or a recorded failure that still fails (``known``).
     """
-    from .known import KNOWN_FAILURES
     rows = []
     for d in designs or registry.REGISTRY:
         if d.delays is None or not d.has_step:
@@ -460,10 +466,9 @@ def region(model, design, alphas, fractions, source_dir=None, workers=None, prog
     opts = opts or Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
     jobs = [(float(a), float(f) * model.spec.T, opts) for a in alphas for f in fractions]
     init = (model.plant, model.spec, source_dir, opts.real, design.name)
-    with ProcessPoolExecutor(workers or os.cpu_count(), initializer=_init_worker,
-                             initargs=init) as ex:
-        states = []
-        for s in ex.map(_region_job, jobs):
+    states = []
+    with WorkerPool(workers, _init_worker, init) as pool:
+        for s in pool.map(_region_job, jobs):
             states.append(s)
             if progress:
                 progress(1)

@@ -1,11 +1,19 @@
-"""``ncsgs certify``: the switching-stability certificate of a design over a delay range."""
+"""``ncsgs verify`` and ``ncsgs certify``: the formula checks and the switching-stability
+certificate of a design over a delay range."""
 
 from __future__ import annotations
 
 import time
 
+from ncsgs.cliargs import add_design_args, model_from_args
+from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import UsageError
+from ncsgs.progress import progress_bar
 from ncsgs.symbolic import designs as registry
+
+from .box import box_points, certify_box, parse_box
+from .certificate import Options, certify
+from .verification import verification
 
 
 def parse_tau(text: str, T: float) -> tuple:
@@ -23,9 +31,31 @@ def parse_tau(text: str, T: float) -> tuple:
     return one(parts[0]), one(parts[1])
 
 
-def register(sub, add_design_args, make_model, out_dir):
-    p = sub.add_parser("certify", help="prove a decay rate for every delay sequence, or find one "
-                                       "that breaks the loop")
+def add_parser(sub, name, help_):
+    {"verify": _verify_parser, "certify": _certify_parser}[name](sub.add_parser(name, help=help_))
+
+
+def _verify_parser(p):
+    add_design_args(p)
+    p.add_argument("--thesis", action="store_true",
+                   help="also compare with the thesis's printed numbers and formulas")
+    p.add_argument("--no-certify", action="store_true",
+                   help="skip the switching-stability certificates of the generated C")
+    p.set_defaults(func=run_verify)
+
+
+def run_verify(args):
+    t0 = time.perf_counter()
+    model = model_from_args(args)
+    bar = progress_bar(None, desc="ncsgs verify", unit="alpha")
+    v = verification(model, args.thesis, not args.no_certify, progress=bar)
+    bar.close()
+    print(v.text())
+    print(f"\n{len(v.checks)} checks, {len(v.failed)} failed, {time.perf_counter() - t0:.1f} s")
+    return 1 if v.failed else 0
+
+
+def _certify_parser(p):
     p.add_argument("--controller", required=True, choices=registry.names(step_only=True),
                    help="the design whose generated C is certified")
     p.add_argument("--tau", required=True, metavar="MIN:MAX",
@@ -47,42 +77,32 @@ def register(sub, add_design_args, make_model, out_dir):
                    help="with --param-box: sub-boxes per parameter, each proved with its own "
                         "Lyapunov function (default 2)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
+    p.set_defaults(func=run_certify)
 
-    def run(args):
-        from ncsgs.codegen.cache import generated_for
-        from ncsgs.progress import progress_bar
 
-        from .certificate import Options, certify
-        model = make_model(args)
-        lo, hi = parse_tau(args.tau, model.spec.T)
-        if args.cells < 1:
-            raise UsageError(f"--cells must be >= 1, got {args.cells}")
-        if args.alpha_grid < 1:
-            raise UsageError(f"--alpha-grid must be >= 1, got {args.alpha_grid}")
-        t0 = time.perf_counter()
-        opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
-        if args.param_box:
-            from .box import box_points, certify_box, parse_box
-            box = parse_box(args.param_box)
-            if args.box_splits < 1:
-                raise UsageError(f"--box-splits must be >= 1, got {args.box_splits}")
-            n = (len(box_points(box)) + args.box_splits ** len(box)) * args.alpha_grid
-            bar = progress_bar(n, desc="ncsgs certify", unit="job")
-            cert = certify_box(model, args.controller, (lo, hi), box, args.alpha_grid,
-                               splits=args.box_splits, source_dir=generated_for(model),
-                               workers=args.workers, progress=bar, opts=opts)
-        else:
-            n = args.alpha_grid + max(args.alpha_grid - 1, 0)
-            bar = progress_bar(n, desc="ncsgs certify", unit="alpha")
-            cert = certify(model, args.controller, (lo, hi), args.alpha_grid,
-                           source_dir=generated_for(model), workers=args.workers, progress=bar,
-                           opts=opts)
-        bar.close()
-        print(cert.table())
-        print(f"({time.perf_counter() - t0:.1f} s)")
-        if args.json:
-            cert.to_json(args.json)
-            print(f"wrote {args.json}")
-        return 0 if cert.certified else 1
-
-    p.set_defaults(func=run)
+def run_certify(args):
+    model = model_from_args(args)
+    tau = parse_tau(args.tau, model.spec.T)
+    for flag, value in (("--cells", args.cells), ("--alpha-grid", args.alpha_grid),
+                        ("--box-splits", args.box_splits)):
+        if value < 1:
+            raise UsageError(f"{flag} must be >= 1, got {value}")
+    t0 = time.perf_counter()
+    opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
+    common = dict(source_dir=generated_for(model), workers=args.workers, opts=opts)
+    if args.param_box:
+        box = parse_box(args.param_box)
+        n = (len(box_points(box)) + args.box_splits ** len(box)) * args.alpha_grid
+        bar = progress_bar(n, desc="ncsgs certify", unit="job")
+        cert = certify_box(model, args.controller, tau, box, args.alpha_grid,
+                           splits=args.box_splits, progress=bar, **common)
+    else:
+        bar = progress_bar(2 * args.alpha_grid - 1, desc="ncsgs certify", unit="alpha")
+        cert = certify(model, args.controller, tau, args.alpha_grid, progress=bar, **common)
+    bar.close()
+    print(cert.table())
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    if args.json:
+        cert.to_json(args.json)
+        print(f"wrote {args.json}")
+    return 0 if cert.certified else 1

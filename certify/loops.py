@@ -35,7 +35,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mpmath
 import numpy as np
+import sympy as sp
 
 from ncsgs.symbolic.designs import Design, Split
 
@@ -316,7 +318,6 @@ class PredictionLoop:
     def _gain_evaluator(self):
         """f(entries as Duals) -> K as Duals, through K = Kx adj(Tc) / det(Tc) (as the C does)."""
         if self._sym is None:
-            import sympy as sp
             st = self.design.structure
             n = st.feedback.Tc.rows
             Tc_f = sp.lambdify(list(st.entries), st.feedback.Tc.tolist(), "math")
@@ -337,7 +338,6 @@ class PredictionLoop:
 
     def _gain_box(self, a, lo, hi):
         """[lo, hi] of the tau-dependent gain over the cell: centred form, then the C's rounding."""
-        import mpmath
         f = self._gain_evaluator()
         entries = self.design.structure.entries
         a1, a2, b2, c1 = (float(v) for v in self.model.linearisation(a))

@@ -15,6 +15,9 @@ import tempfile
 from pathlib import Path
 
 from ncsgs.paths import cache_dir
+from ncsgs.errors import MissingGeneratedError
+from ncsgs.runtime import Library
+from ncsgs.runtime.capi import generated_dir, load_card
 
 from .generate import generate, source_key, write
 
@@ -24,9 +27,17 @@ def generated_for(model) -> Path:
 
     The text does not depend on the precision (``-DNCSGS_REAL`` picks it when
     compiling), so one folder serves double and float builds.
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    Path
+        The installed ``ncsgs.generated`` if its content key is ``model``'s, else a folder of
+        the cache (generated there once).
     """
-    from ncsgs.errors import MissingGeneratedError
-    from ncsgs.runtime.capi import generated_dir, load_card
     key = source_key(model)
     shipped = generated_dir()
     try:
@@ -47,6 +58,16 @@ def generated_for(model) -> Path:
 
 
 def library_for(model, real: str = "double"):
-    """The runtime ``Library`` of the C generated for ``model`` (``generated_for``)."""
-    from ncsgs.runtime import Library
+    """The runtime ``Library`` of the C generated for ``model`` (``generated_for``).
+
+    Parameters
+    ----------
+    model : Model
+    real : {'double', 'float'}
+        The precision it is compiled in.
+
+    Returns
+    -------
+    Library
+    """
     return Library(model.plant.name, source_dir=generated_for(model), real=real)

@@ -20,6 +20,7 @@ import re
 import numpy as np
 
 from ncsgs.errors import GenerateError
+from ncsgs.symbolic import verify
 
 #: smallest normal and largest finite float32
 FLT_MIN, FLT_MAX = 2.0 ** -126, (2.0 - 2.0 ** -23) * 2.0 ** 127
@@ -52,7 +53,6 @@ def why(model) -> str:
 
 def check_model(model):
     """Raise ``GenerateError`` unless every family of ``model`` passes verification."""
-    from ncsgs.symbolic import verify
     try:
         with np.errstate(all="ignore"):
             rows = verify.run(model)

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import fields
 from pathlib import Path
 
 import jinja2
 import numpy as np
+import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
 from ncsgs import __version__
@@ -40,6 +42,8 @@ from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic import shaping
 from ncsgs.symbolic.plant import alpha
+from ncsgs.symbolic.plants import PLANTS
+from ncsgs.symbolic.spec import DesignSpec
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 from ncsgs.symbolic.traits import STEP_TRAITS
 
@@ -82,7 +86,6 @@ def source_key(model: Model) -> str:
 
 def lin_assignments(model: Model):
     """[(C target, expression)] of the linearisation family and operating point at ``a``."""
-    import sympy as sp
     lin = model.plant.linearisation_numeric
     x1s, us = model.plant.equilibrium_numeric
     a = sp.Symbol("a")
@@ -94,10 +97,7 @@ def lin_assignments(model: Model):
 def regenerate_command(model: Model) -> str:
     """The ``ncsgs generate`` command line that makes this text again: the plant (built-in
     name or plant file), its parameter overrides and every design value off its default."""
-    from dataclasses import fields
 
-    from ncsgs.symbolic.plants import PLANTS
-    from ncsgs.symbolic.spec import DesignSpec
     plant, spec = model.plant, model.spec
     parts = ["ncsgs generate"]
     if plant.name in PLANTS:
@@ -208,12 +208,30 @@ def _c_value(v) -> str:
 
 def generate(model: Model, real: str = "double", check: bool = True,
              tables: dict | None = None) -> dict:
-    """Return ``{filename: text}`` of the C library for ``model`` (see module doc).
+    """The C library of ``model``, as text (see the module docstring): nothing is written.
 
-    With ``check`` (the default) the design is verified first and the text checked
-    after (``checks``): a design that fails raises ``GenerateError`` and nothing is made.
-    ``tables`` ({synthesis name: tables of ``ncsgs.synthesis.store.tables``}) gives the
-    gains of table designs instead of the committed, cached or solved ones.
+    Parameters
+    ----------
+    model : Model
+        The plant and the design spec.
+    real : {'double', 'float'}
+        The default precision of ``ncsgs_real`` (``-DNCSGS_REAL`` overrides it).
+    check : bool
+        Verify the design first and check the text after (``checks``; default).
+    tables : dict, optional
+        {synthesis name: tables of ``ncsgs.synthesis.store.tables``}: the gains of table
+        designs, instead of the committed, cached or solved ones.
+
+    Returns
+    -------
+    dict
+        {filename: text}: ``ncsgs_<plant>.h``, ``.c``, ``_model.json``, ``_api.md``.
+
+    Raises
+    ------
+    GenerateError
+        If the design fails its verification, a constant is not finite or a literal is not
+        a normal float; nothing is made.
     """
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
@@ -287,7 +305,24 @@ def model_card(model: Model, ctx: dict) -> str:
 
 
 def write(files: dict, out_dir) -> list:
-    """Write ``files`` into ``out_dir`` (created if needed); return the paths."""
+    """Write ``files`` into ``out_dir`` (created if needed).
+
+    Parameters
+    ----------
+    files : dict
+        {filename: text}, as ``generate`` returns.
+    out_dir : path
+
+    Returns
+    -------
+    list of Path
+        The files written, sorted by name.
+
+    Raises
+    ------
+    GenerateError
+        If the folder cannot be written.
+    """
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ in the templates.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import re
 
 import sympy as sp
 
@@ -74,7 +75,6 @@ def _params(groups, extra) -> str:
 
 def _unused(groups, body) -> list:
     """Parameters the CSE'd body never reads (they are marked ``(void)``)."""
-    import re
     used = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", body))
     return [g for g in groups if g not in used]
 

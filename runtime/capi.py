@@ -135,8 +135,24 @@ class Backend:
                                      f"got {design!r}") from None
 
     def controller(self, design, y0: float, r0: float, warn: bool = False, shaped: bool = True):
-        """A new per-sample controller of ``design`` (one with a step function); with
-        ``shaped=False`` it runs without the reference plan (NCSGS_UNSHAPED: the thesis's)."""
+        """A new per-sample controller of ``design``, at the equilibrium of ``r0`` (``init``).
+
+        Parameters
+        ----------
+        design : str, Design or DesignInfo
+            A design with a step function.
+        y0, r0 : float
+            The first measurement and reference.
+        warn : bool
+            A ``ClampedWarning`` whenever a status has ``NCSGS_CLAMPED``.
+        shaped : bool
+            Plan every change of r (default); False: r acts as a step (NCSGS_UNSHAPED, the
+            thesis's controllers).
+
+        Returns
+        -------
+        Controller
+        """
         return Controller(self, self.design(design), y0, r0, warn, shaped)
 
     def _gain_inputs(self, info, alpha, tau):
@@ -216,16 +232,52 @@ class Library(Backend):
 
     # -- design functions (shapes as in the C API) --------------------------
     def zoh(self, alpha):
-        """Phi (2, 2) and Gamma (2,) at ``alpha``."""
+        """``zoh`` of the C.
+
+        Parameters
+        ----------
+        alpha : float
+
+        Returns
+        -------
+        Phi : ndarray, shape (2, 2)
+        Gamma : ndarray, shape (2,)
+        """
         Phi, Gam = self._call("zoh", {"alpha": alpha}, (4, 2))
         return Phi.reshape(2, 2), Gam
 
     def delay_input(self, alpha, tau):
-        """Gd0 (2,) and Gd1 (2,) at ``alpha``, ``tau``."""
+        """``delay_input`` of the C.
+
+        Parameters
+        ----------
+        alpha : float
+        tau : float
+            In [0, T].
+
+        Returns
+        -------
+        Gd0, Gd1 : ndarray, shape (2,)
+        """
         return tuple(self._call("delay_input", {"alpha": alpha, "tau": tau}, (2, 2)))
 
     def gains(self, design, alpha, tau=None):
-        """(K, H) of ``design``: shapes (nk,), (nh,) of the model card."""
+        """``gains_<design>`` of the C.
+
+        Parameters
+        ----------
+        design : str, Design or DesignInfo
+        alpha : float
+        tau : float, optional
+            For a design whose gains depend on it (``DesignInfo.gain_args``).
+
+        Returns
+        -------
+        K : ndarray, shape (nk,)
+            State feedback (L of the sampled designs).
+        H : ndarray, shape (nh,)
+            Observer gain.
+        """
         info = self.design(design)
         return tuple(self._call(f"gains_{info.name}", self._gain_inputs(info, alpha, tau),
                                 (info.nk, info.nh)))

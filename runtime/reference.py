@@ -21,7 +21,15 @@ from .status import check
 
 
 class ReferenceLibrary(Backend):
-    """NumPy twin of ``Library(plant)`` (see module doc)."""
+    """NumPy twin of ``Library(plant)`` (see module doc): the same methods.
+
+    Parameters
+    ----------
+    plant : str
+        Plant name (``ncsgs_<plant>_model.json``).
+    source_dir : path, optional
+        Folder of the model card (default: the installed ``ncsgs.generated``).
+    """
 
     def __init__(self, plant="ce152", source_dir=None):
         self._read_card(load_card(source_dir, plant))

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ncsgs.codegen.cache import library_for
 from ncsgs.errors import FaultError, NcsgsValueError
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
@@ -61,10 +62,20 @@ class Variants:
     def __call__(self, synthesis=None):
         key = synthesis or self._model.spec.synthesis
         if key not in self._made:
-            from ncsgs.codegen.cache import library_for
             other = Model(self._model.plant, self._model.spec.replace(synthesis=key))
             self._made[key] = (other, library_for(other))
         return self._made[key]
+
+
+def misfit(design, network) -> str | None:
+    """One line when ``design`` and ``network`` do not fit together (the run still makes
+    sense: the analog design has no network; an uncompensated design meets a delay)."""
+    delayed = network is not None and not isinstance(network, NoDelay)
+    if not design.has_step and delayed:
+        return "the continuous controller is simulated without a network; --network is ignored"
+    if delayed and not design.compensates_delay:
+        return f"{design.name} compensates no delay; expect the loss of performance of fig. 6.9"
+    return None
 
 
 class LinearisationCache:
@@ -109,6 +120,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         Plant simulator (default: RK4, 40 steps per sample).
     x0 : (2,), optional
         Initial plant state (default: the equilibrium of r(0)).
+    progress : callable, optional
+        Called with 1 after each sample.
     faults : simulation.faults.Faults, optional
         Losses, late commands, lost samples, noise, tau errors, glitches (discrete designs).
     shaped : bool
@@ -138,7 +151,6 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     a0 = min(max(r[0], lo), hi)
     x = np.array([lin(a0)[4], 0.0]) if x0 is None else np.asarray(x0, float)
     if library is None:                      # the C generated for exactly this model
-        from ncsgs.codegen.cache import library_for
         library = library_for(model)
     if design.continuous:
         if faults is not None:

@@ -6,12 +6,12 @@ never switches the global backend of the caller's matplotlib.
 
 from __future__ import annotations
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-
 
 def new_figure(**kw):
     """A ``Figure`` with its own Agg canvas (no pyplot state)."""
+    # matplotlib takes most of a second to import: only the commands that draw pay for it
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     fig = Figure(**kw)
     FigureCanvasAgg(fig)
     return fig

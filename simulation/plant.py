@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
 
 from ncsgs.errors import NcsgsValueError
 from ncsgs.symbolic.plant import Plant, u as U, x1 as X1, x2 as X2
@@ -119,6 +118,7 @@ class NonlinearPlant:
         return np.array([z.real, z.imag])
 
     def _advance_dop853(self, x1, x2, u, duration):
+        from scipy.integrate import solve_ivp     # the reference integrator only (start-up)
         f = self.f
         events = []
         if self.stops is not None:

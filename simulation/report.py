@@ -15,15 +15,18 @@ import numpy as np
 
 from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, ROBUST, TV
 from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plants import ce152
+from ncsgs.codegen.cache import library_for
 
 from ncsgs.progress import progress_bar
 
 from .closed_loop import Variants, simulate
 from .figures import plot
 from . import tracking
-from .network import NoDelay
+from .network import NoDelay, RandomDelay
 from .plant import NonlinearPlant
-from .scenarios import chapter6_cases, scenario, summary
+from .scenarios import Case, chapter6_cases, scenario, summary
+from .stability import section
 
 
 def _fmt(v, unit="", digits=3):
@@ -41,8 +44,6 @@ def run_case(model, case, library=None, progress=None):
 
 def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True) -> Path:
     """Run all cases and write the report; return the path of index.md."""
-    from ncsgs.codegen.cache import library_for
-    from ncsgs.symbolic.plants import ce152
 
     model = model or Model(ce152())
     out = Path(out_dir)
@@ -70,7 +71,6 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar) for c in thesis_cases}
     latency = latency_runs(model, lib, T, seed, bar)
     # comparisons with the no-delay digital system (fig 6.14, 6.15)
-    from .scenarios import Case
     ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar)
     ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar)
     tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar)
@@ -156,7 +156,6 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     lines += tracking.table(tracked, _fmt)
     lines += ["", "![One step of 0.1 zoomed](tracking_step.png)", "",
               "![The top step and the coil stop](tracking_top.png)", ""]
-    from .stability import section
     stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir)
     figs += [("—", title, png) for title, png in stab_figs]
     lines += ["With r as a step, the design's 5 % overshoot (ζ = 0.690) and 0.1 s hold on small "
@@ -179,7 +178,6 @@ def latency_runs(model, lib, T, seed, progress=None):
     """{label: (Result, latency text)}: the staircase over one random delay trace in [0, T/2]
     for the NDC (buffered to T), the time-varying (told tau_k before sending) and the robust
     design (told tau_{k-1} by the acknowledgement)."""
-    from .network import RandomDelay
     ref = scenario("steps", model.plant.alpha_range)
     trace = RandomDelay(0.0, 0.5 * T, seed)
     mean = float(np.mean(trace.delays(int(round(ref.duration / T)), T)[0]))

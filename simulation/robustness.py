@@ -11,11 +11,14 @@ reports the largest tolerated level of its grid (levels are increasing).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from ncsgs.certify.certificate import certify
 from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV, Design
 
 from .closed_loop import Variants, simulate
@@ -266,3 +269,31 @@ def format_schedules(result) -> str:
             return f"tracks (overshoot {os_:.1f} %)" if ok else "**fails**"
         lines.append(f"| {name} | " + " | ".join(cell(row[c]) for c in names) + " |")
     return "\n".join(lines)
+
+
+def write_report(model, lib, out, progress=None) -> tuple:
+    """``ncsgs robustness``: the fault sweeps and the delay schedules (with the counterexample
+    that breaks the thesis's tv, searched at 90 % of the design range) on ``lib``'s C, written
+    to ``out``/robustness.md; (sweeps table, schedules table, path)."""
+    t0 = time.perf_counter()
+    table = format_table(study(model, lib, progress=progress))
+    poles_model, poles_lib = Variants(model, lib)("poles")
+    lo, hi = (float(v) for v in model.plant.alpha_range)
+    cert = certify(poles_model, TV, (0.0, 0.9 * model.spec.T), [lo + 0.9 * (hi - lo)],
+                   dense=False, source_dir=poles_lib.source_dir)
+    cx = cert.counterexample["taus"] if cert.counterexample else None
+    sched = format_schedules(schedule_study(model, lib, cx, progress=progress))
+    unit = model.plant.units.get("y", "")
+    path = Path(out) / "robustness.md"
+    path.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
+                    f"Staircase {lo + 0.1 * (hi - lo):g} -> {lo + 0.9 * (hi - lo):g} {unit} "
+                    f"on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
+                    "tolerated when no run touches a stop and on every step the mean |y - r| "
+                    f"over the last 40 % of the hold stays below "
+                    f"{TRACKING_TOLERANCE * (hi - lo):g} {unit}. "
+                    "Grids are swept upwards and stop at the first failure.\n\n"
+                    + table + "\n\n## Delay schedules: i.i.d. and adversarial\n\n"
+                    "The same staircase with the delays of a cyclic-service network (the "
+                    "time-varying controller is told each delay; the NDC buffers it to T):\n\n"
+                    + sched + f"\n\n({time.perf_counter() - t0:.0f} s)\n")
+    return table, sched, path

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncsgs.errors import NcsgsValueError
 from ncsgs.symbolic.designs import CONTINUOUS, DIGITAL, NDC, ROBUST, TV, Design
 
 from .network import Network, NoDelay, RandomDelay
@@ -160,3 +161,35 @@ def chapter6_cases(T, seed=1, alpha_range=(0.0, 1.0)):
              "after): steps", ROBUST, stair, RandomDelay(0.0, 0.5 * T, seed), "—"),
         Case("robust_ramp", "Robust: slow ramp", ROBUST, rmp, RandomDelay(0.0, 0.5 * T, seed), "—"),
     ]
+
+
+#: the references ``simulate`` runs by name besides the chapter-6 cases
+SCENARIOS = ("steps", "ramp", "square", "top-step")
+
+
+def resolve(name, T, seed=1, alpha_range=(0.0, 1.0)) -> Case:
+    """The chapter-6 case ``name`` (``fig6_2`` ... ``robust_ramp``), or one of ``SCENARIOS``
+    with the time-varying design and no network (the caller's options replace them)."""
+    cases = {c.key: c for c in chapter6_cases(T, seed, alpha_range)}
+    if name in cases:
+        return cases[name]
+    if name in SCENARIOS:
+        return Case(name, name, TV, scenario(name, alpha_range), None, "—")
+    raise NcsgsValueError(f"unknown scenario {name!r}; choose one of "
+                       f"{', '.join(SCENARIOS + tuple(cases))}")
+
+
+def format_metric(key, value, y_unit="") -> str:
+    """A metric of ``summary`` as a user reads it: overshoot in %, times in s, errors in the
+    output's unit, yes/no."""
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float) and not np.isfinite(value):
+        return "did not settle" if key == "settling" else "n/a"
+    if key == "overshoot":
+        return f"{value:.2f} %"           # summary gives it in per cent
+    if key in ("settling", "contact_time"):
+        return f"{value:.3f} s"
+    if key == "iae":
+        return f"{value:.4g} {y_unit} s"
+    return f"{value:.4g} {y_unit}"

@@ -26,7 +26,7 @@ REGION_FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
 
 def region_figure(regions, path):
     """One panel per design: certified (green), refuted (red), open (grey) over (alpha, tau_max)."""
-    from matplotlib.colors import ListedColormap
+    from matplotlib.colors import ListedColormap     # (figures.new_figure: start-up)
     fig = new_figure(figsize=(3.2 * len(regions), 3.4))
     axes = np.atleast_1d(fig.subplots(1, len(regions), sharey=True))
     cmap = ListedColormap(["#d62728", "#bbbbbb", "#2ca02c"])

@@ -11,6 +11,7 @@ what the real-time effects cost.
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import socket
 import tempfile
@@ -20,14 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs.codegen.cache import library_for
 from ncsgs.codes import Flag
 from ncsgs.errors import LoopError, NetworkError
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.traits import Actuator
 
 from .closed_loop import LinearisationCache, Result, simulate
+from .faults import Faults
+from .figures import new_figure
 from .network import ConstantDelay, CyclicSchedule, NoDelay
 from .plant import NonlinearPlant
+from .scenarios import summary
 from .udp_nodes import controller_node, plant_node, relay_node
 
 #: the processes start this long after they are spawned (the C is loaded before)
@@ -107,7 +112,6 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     x0 = [float(lin(a0)[4]), 0.0]
     y0 = NonlinearPlant(model.plant, T).output(x0)
     if library is None:
-        from ncsgs.codegen.cache import library_for
         library = library_for(model)
     # what every process needs (passed by fork: the plant, the loaded C)
     cfg = {"T": T, "n": n, "plant": model.plant, "actuator": node, "tau": tau.tolist(),
@@ -174,7 +178,6 @@ def _run_processes(cfg, work) -> dict:
 def _on_stop(model, y):
     if not model.plant.x1_range:
         return np.zeros(len(y), bool)
-    from .plant import NonlinearPlant
     p = NonlinearPlant(model.plant, model.spec.T)
     stops = [p.output([v, 0.0]) for v in model.plant.x1_range]
     return np.isin(y, stops)
@@ -218,7 +221,6 @@ def replay(model, run: LoopRun, reference, library=None) -> Result:
 def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict:
     """What a run measured: tracking, delays against the configuration, jitter, the replay
     of the measured trace and (``ideal``) the simulation of the configured network."""
-    from .scenarios import summary
     res = run.result
     T = res.t[1] - res.t[0]
     s = summary(res)
@@ -247,9 +249,6 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
 
 def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=None) -> dict:
     """udp_loop.csv, udp_loop_metrics.json, udp_loop.png (and the replay's CSV) in ``out``."""
-    import json
-
-    from .figures import new_figure
     res = run.result
     data = np.column_stack([res.t, res.r, res.y, res.u, res.tau, run.flags, res.status])
     np.savetxt(out / "udp_loop.csv", data, delimiter=",", fmt="%.10g",
@@ -279,3 +278,15 @@ def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=N
     fig.tight_layout()
     fig.savefig(out / "udp_loop.png", dpi=110)
     return m
+
+
+def study(model, design, reference, duration, network, out, loss=0.0, seed=1,
+          library=None) -> dict:
+    """``ncsgs udp-loop``: the real-time run, its offline replay and the simulation of the
+    configured network, written into ``out`` (``write_outputs``); the metrics."""
+    library = library or library_for(model)
+    run = run_loop(model, design, reference, duration, network, loss, seed, library=library)
+    ideal = simulate(model, design, reference, duration, network, library=library,
+                     faults=Faults(loss=loss, seed=seed) if loss else None)
+    return write_outputs(run, replay(model, run, reference, library=library), Path(out),
+                         model.plant.units, ideal)

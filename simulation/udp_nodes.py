@@ -34,6 +34,8 @@ import numpy as np
 
 from ncsgs.codes import Flag
 
+from .plant import NonlinearPlant
+
 SAMPLE = struct.Struct("<cIddid")
 COMMAND = struct.Struct("<cIdd")
 #: the controller steps without a measurement when the sample is this late (fraction of T)
@@ -52,7 +54,6 @@ def child_setup():
 
 def plant_node(cfg, sock, relay_addr, stop, out):
     """Advance the plant in real time, sample every T, apply commands as they arrive."""
-    from ncsgs.simulation.plant import NonlinearPlant
     child_setup()
     T, n, t0, node = cfg["T"], cfg["n"], cfg["t0"], cfg["actuator"]
     plant = NonlinearPlant(cfg["plant"], T, param_scale=cfg.get("scale"))

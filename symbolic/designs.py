@@ -106,7 +106,7 @@ class Structure:
         return self.observer.H
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Design:
     """One controller design (see the module docstring).
 
@@ -153,6 +153,9 @@ class Design:
     estimator: Estimator = Estimator.PREDICTION
     shaping: tuple = (1.75, 1.75)
 
+    def __repr__(self):
+        return f"Design({self.name!r}, {self.estimator.value} estimator)"
+
     # -- what the layers ask ----------------------------------------------
     @property
     def continuous(self) -> bool:
@@ -191,8 +194,21 @@ class Design:
         return self.knows.flags
 
     def told(self, tau, tau_prev=None):
-        """What the step is told at a sample whose command will see ``tau`` when the previous
-        command saw ``tau_prev`` (None: not acknowledged); None when it is told nothing."""
+        """What the step is told at a sample (the argument after y and r of ``step_<name>``).
+
+        Parameters
+        ----------
+        tau : float
+            The delay this sample's command will see (a schedule knows it before sending).
+        tau_prev : float or None
+            The delay the previous command saw, as the actuator acknowledged it (None: no
+            acknowledgement came).
+
+        Returns
+        -------
+        float or None
+            ``tau`` (tv), ``tau_prev`` (robust), or None (a design told nothing).
+        """
         return self.knows.told(tau, tau_prev)
 
     @property
@@ -217,8 +233,18 @@ class Design:
         return self.split is not None and self.split.depends_on_tau
 
     def step_traits(self, spec) -> dict:
-        """The values of ``traits.STEP_TRAITS`` for this design's step (a design with one):
-        what the C's design table, the model card and the NumPy twin read."""
+        """This design's row of the step core's design table (a design with a step).
+
+        Parameters
+        ----------
+        spec : DesignSpec
+
+        Returns
+        -------
+        dict
+            {name: value} of ``traits.STEP_TRAITS``, in its order: what the generated C's
+            design table, the model card and the NumPy twin read.
+        """
         land = self.split.landing(spec.T)
         values = {"shaping": [float(v) for v in self.shaping_poles(spec)],
                   "assumed": self.mid_delay(spec.T) if land is None else land,
@@ -301,14 +327,35 @@ class Design:
 
     # -- desired poles ------------------------------------------------------
     def feedback_poles(self, spec) -> np.ndarray:
-        """Desired closed-loop poles of the state feedback (s-plane if continuous, else z)."""
+        """Desired closed-loop poles of the state feedback.
+
+        Parameters
+        ----------
+        spec : DesignSpec
+
+        Returns
+        -------
+        ndarray, shape (nk,), complex
+            s-plane poles for the continuous design, z-plane otherwise.
+        """
         s = [*spec.pair, spec.real_pole(spec.beta1)]
         if self.delay_state:
             s.append(spec.real_pole(spec.beta2))
         return np.asarray(s) if self.continuous else spec.to_z(s)
 
     def observer_poles(self, spec) -> np.ndarray:
-        """Desired observer poles (s-plane if continuous, else z)."""
+        """Desired observer poles.
+
+        Parameters
+        ----------
+        spec : DesignSpec
+
+        Returns
+        -------
+        ndarray, complex
+            s-plane poles for the continuous design, z-plane otherwise (z = 0 for a delay
+            pole at infinity).
+        """
         if self.current:                 # the error of x alone: e+ = (I - H C) Phi e
             return spec.to_z(spec.beta3 * spec.pair)
         if not self.delay_state:
@@ -505,7 +552,22 @@ def for_spec(spec) -> tuple:
 
 
 def get(design) -> Design:
-    """The registered design ``design`` (a ``Design`` is returned as it is)."""
+    """The registered design of a name.
+
+    Parameters
+    ----------
+    design : str or Design
+        A name of ``names()`` (a ``Design`` is returned as it is).
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    UnknownDesignError
+        If no design has that name.
+    """
     if isinstance(design, Design):
         return design
     try:

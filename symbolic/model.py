@@ -26,7 +26,23 @@ from .spec import DesignSpec
 
 
 class Model:
-    """Closed forms of every registered design for one plant and one design spec."""
+    """Closed forms of every registered design for one plant and one design spec.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (``plants.get_plant``: built in, a plant file, with overrides).
+    spec : DesignSpec, optional
+        Overshoot, settling time, T, the beta factors, the synthesis (default: the thesis's).
+
+    Raises
+    ------
+    PlantError
+        If the linearisation loses controllability (b2 = 0) or observability (c1 = 0) in
+        the design range.
+    DesignSpecError
+        If T is too long for the plant's damping (the ZOH series is not guaranteed).
+    """
 
     def __init__(self, plant: Plant, spec: DesignSpec | None = None):
         self.plant = plant
@@ -58,12 +74,35 @@ class Model:
         return t
 
     def linearisation(self, a):
-        """(a1, a2, b2, c1) at alpha ``a`` (scalar or array)."""
+        """The linearisation about the equilibrium of ``a``: A = [[0, 1], [-a2, -a1]],
+        B = [0, b2]^T, C = [c1, 0].
+
+        Parameters
+        ----------
+        a : float or array
+            alpha, in the design range.
+
+        Returns
+        -------
+        a1, a2, b2, c1 : ndarray
+            Each of the shape of ``a``.
+        """
         a = self.check_alpha(a)
         return tuple(np.broadcast_to(np.asarray(v, float), a.shape) for v in self._lin_f(a))
 
     def equilibrium(self, a):
-        """(x1_ss, u_ss) at alpha ``a``."""
+        """The operating point of ``a``.
+
+        Parameters
+        ----------
+        a : float or array
+            alpha, in the design range.
+
+        Returns
+        -------
+        x1_ss, u_ss : ndarray
+            Each of the shape of ``a``.
+        """
         a = self.check_alpha(a)
         f = self._eq_f
         return tuple(np.broadcast_to(np.asarray(v, float), a.shape) for v in f(a))
@@ -88,20 +127,56 @@ class Model:
         return lambdify([dz.a1, dz.a2, dz.b2, dz.T, dz.tau], [list(Gd0), list(Gd1)])
 
     def zoh(self, a):
-        """Phi (..., 2, 2) and Gamma (..., 2) at alpha ``a``, (3.8)-(3.9)."""
+        """The ZOH model at ``a``, (3.8)-(3.9).
+
+        Parameters
+        ----------
+        a : float or array
+            alpha, in the design range.
+
+        Returns
+        -------
+        Phi : ndarray, shape (..., 2, 2)
+        Gamma : ndarray, shape (..., 2)
+        """
         a1v, a2v, b2v, _ = self.linearisation(a)
         return self.zoh_of(a1v, a2v, b2v)
 
     def zoh_of(self, a1, a2, b2):
-        """Phi (..., 2, 2) and Gamma (..., 2) of the linearisation (a1, a2, b2) itself (a plant
-        near this one: ``certify.box``)."""
+        """The ZOH model of the linearisation (a1, a2, b2) itself (a plant near this one:
+        ``certify.box``), with this model's T.
+
+        Parameters
+        ----------
+        a1, a2, b2 : float or array
+
+        Returns
+        -------
+        Phi : ndarray, shape (..., 2, 2)
+        Gamma : ndarray, shape (..., 2)
+        """
         Phi, Gam = self._zoh_f(a1, a2, b2, self.spec.T)
         Phi = np.moveaxis(np.array(np.broadcast_arrays(*Phi), float), 0, -1)
         Gam = np.moveaxis(np.array(np.broadcast_arrays(*Gam), float), 0, -1)
         return Phi.reshape(Phi.shape[:-1] + (2, 2)), Gam
 
     def delay_input(self, a, t):
-        """Gd0 (..., 2) and Gd1 (..., 2) at alpha ``a``, tau ``t``, (4.11)-(4.12)."""
+        """The split of a command delayed by ``t`` over the sample, (4.11)-(4.12).
+
+        Parameters
+        ----------
+        a : float or array
+            alpha, in the design range.
+        t : float or array
+            The delay tau, in [0, T].
+
+        Returns
+        -------
+        Gd0 : ndarray, shape (..., 2)
+            int_0^(T-t) e^(A s) ds B: the part after the command arrives.
+        Gd1 : ndarray, shape (..., 2)
+            int_(T-t)^T e^(A s) ds B: the part of the command before it.
+        """
         a1v, a2v, b2v, _ = self.linearisation(a)
         t = self.check_tau(t)
         Gd0, Gd1 = self._delay_f(a1v, a2v, b2v, self.spec.T, t)
@@ -131,7 +206,23 @@ class Model:
         return designs.get(design).entry_values(self, a, t)
 
     def gains(self, design, a, t=None):
-        """(K, H) of ``design`` at alpha ``a`` (and tau ``t`` where the gains need it)."""
+        """The pole-placement gains of ``design`` in closed form (the C's ``gains_<name>``).
+
+        Parameters
+        ----------
+        design : Design or str
+        a : float or array
+            alpha, in the design range.
+        t : float or array, optional
+            tau, for a design whose gains depend on it (``Design.gain_args``).
+
+        Returns
+        -------
+        K : ndarray, shape (..., design.nk)
+            The state feedback (an empty row for a design whose gains are tables).
+        H : ndarray, shape (..., design.nh)
+            The observer gain.
+        """
         d = designs.get(design)
         vals = d.entry_values(self, a, t)
         K, H = self._gain_f(d)(*vals)

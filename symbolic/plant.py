@@ -12,7 +12,7 @@ linearisation (2.35) is A = [[0, 1], [-a2, -a1]], B = [0, b2]^T, C = [c1, 0].
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import sympy as sp
 
@@ -20,6 +20,19 @@ from ncsgs.errors import PlantError
 
 x1, x2, u = sp.symbols("x1 x2 u", real=True)
 alpha = sp.Symbol("alpha", real=True)
+
+
+@lru_cache(maxsize=256)
+def _solve(equation, var) -> tuple:
+    """The roots of ``equation`` in ``var`` (SymPy), once per expression: the plants of a
+    parameter box or an override share their symbolic f and h."""
+    return tuple(sp.solve(equation, var))
+
+
+@lru_cache(maxsize=1024)
+def _simplify(expr):
+    """``sympy.simplify``, once per expression (as ``_solve``)."""
+    return sp.simplify(expr)
 
 
 @dataclass(frozen=True)
@@ -151,11 +164,11 @@ class Plant:
         is chosen; it is then checked at both ends of the range.
         """
         mid = sum(sp.Rational(str(a)) for a in self.alpha_range) / 2
-        x1_roots = sp.solve(sp.Eq(self.h, alpha), x1)
+        x1_roots = _solve(sp.Eq(self.h, alpha), x1)
         x1_ss = self._pick(x1_roots, mid, self._x1_ok, "h(x1) = alpha")
-        u_roots = sp.solve(sp.Eq(self.f.subs({x1: x1_ss, x2: 0}), 0), u)
+        u_roots = _solve(sp.Eq(self.f.subs({x1: x1_ss, x2: 0}), 0), u)
         u_ss = self._pick(u_roots, mid, self._u_ok, "f(x1_ss, 0, u) = 0")
-        return sp.simplify(x1_ss), sp.simplify(u_ss)
+        return _simplify(x1_ss), _simplify(u_ss)
 
     def _x1_ok(self, v):
         return self.x1_range is None or self.x1_range[0] - 1e-12 <= v <= self.x1_range[1] + 1e-12
@@ -181,10 +194,10 @@ class Plant:
         x1_ss, u_ss = self.equilibrium
         at = {x1: x1_ss, x2: 0, u: u_ss}
         return {
-            "a1": sp.simplify(-sp.diff(self.f, x2).subs(at)),
-            "a2": sp.simplify(-sp.diff(self.f, x1).subs(at)),
-            "b2": sp.simplify(sp.diff(self.f, u).subs(at)),
-            "c1": sp.simplify(sp.diff(self.h, x1).subs({x1: x1_ss})),
+            "a1": _simplify(-sp.diff(self.f, x2).subs(at)),
+            "a2": _simplify(-sp.diff(self.f, x1).subs(at)),
+            "b2": _simplify(sp.diff(self.f, u).subs(at)),
+            "c1": _simplify(sp.diff(self.h, x1).subs({x1: x1_ss})),
         }
 
     @cached_property

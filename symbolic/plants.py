@@ -6,6 +6,7 @@ import sympy as sp
 
 from ncsgs.errors import UnknownPlantError
 from .plant import Parameter, Plant, x1, x2, u
+from .plant_file import load_plant, with_parameters
 
 
 def _params(*rows):
@@ -110,7 +111,6 @@ PLANTS = {"ce152": ce152, "pendulum": pendulum}
 def get_plant(name: str, overrides: dict | None = None) -> Plant:
     """The registered plant ``name`` (see ``PLANTS``) or the plant file ``name`` (a path
     ending in .toml, ``plant_file``), with parameter ``overrides`` ({name: value})."""
-    from .plant_file import load_plant, with_parameters
     if str(name).endswith(".toml"):
         plant = load_plant(name)
     else:

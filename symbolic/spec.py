@@ -15,6 +15,7 @@ import numpy as np
 from ncsgs.errors import DesignSpecError, check_finite_range
 
 from . import tomlfile
+from .designs import TV
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,6 @@ class DesignSpec:
     synthesis: str = "switched"
 
     def __post_init__(self):
-        from .designs import TV
         E = DesignSpecError
         choices = [s.name for s in TV.syntheses]
         if self.synthesis not in choices:

@@ -36,6 +36,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .numeric import lambdify
+from .plant import x1
+
 #: widening of the sensor's range on each side, as a fraction of its span
 SENSOR_MARGIN = 0.05
 #: innovation gate in quiet operation, as a fraction of the sensor span
@@ -90,8 +93,6 @@ def sensor_range(plant, n: int = 257) -> tuple:
     """
     if plant.x1_range is None:
         return tuple(float(v) for v in plant.alpha_range)
-    from .numeric import lambdify
-    from .plant import x1
     h = lambdify([x1], plant.h.subs(plant.values))
     lo, hi = (float(v) for v in plant.x1_range)
     y = np.broadcast_to(np.asarray(h(np.linspace(lo, hi, n)), float), (n,))

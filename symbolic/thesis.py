@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncsgs.linalg import charpoly, zoh_block
+
 from .designs import CONTINUOUS, DIGITAL, NDC, TV
 from .model import Model
 
@@ -261,14 +263,13 @@ def printed_formulas(model: Model) -> list:
     add("(3.65)", "digital observer gain", [hx[0] / c1, (hx[1] + P22 * hx[0]) / (c1 * P12)], Hd)
     # (4.12) Gd1 second entry printed with + instead of -
     Gd0, Gd1 = model.delay_input(a, tau)
-    PhiR = model._zoh_f(a1, a2, b2, T - tau)[0]
+    PhiR = zoh_block(a1, a2, b2, T - tau)[0].ravel()
     add("(4.11)", "Gd0 = b2 [(1 - Phi11(T-tau))/a2, Phi12(T-tau)]",
         [b2 * (1 - PhiR[0]) / a2, b2 * PhiR[1]], Gd0)
     add("(4.12)", "Gd1 = b2 [(Phi11(T-tau) - Phi11(T))/a2, Phi12(T) + Phi12(T-tau)]",
         [b2 * (PhiR[0] - P11) / a2, b2 * (P12 + PhiR[1])], Gd1, "4.12")
     # (4.15)/(4.16)/(4.20)/(4.23)/(4.63): x_a row printed [C 0 0]: no integrator
     Aint = np.zeros((4, 4)); Aint[:2, :2] = Phi; Aint[:2, 2] = Gam; Aint[3, 0] = c1
-    from ncsgs.linalg import charpoly
     add("(4.16), (4.23)", "char. polynomial of the augmented NDC model",
         charpoly(Aint), np.r_[-(tr + 1), tr + det, -det, 0.0], "4.16")
     # (4.40): z coefficient printed with a minus sign

@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sl
-import scipy.signal as sg
 import sympy as sp
 
 from ncsgs.linalg import acker, charpoly
@@ -32,6 +31,7 @@ from . import designs
 from .canonical import D01, D02, D11, D12
 from .model import Model
 from .numeric import lambdify
+from .plant import u as U, x1 as X1, x2 as X2
 
 RTOL = 1e-9
 
@@ -113,7 +113,6 @@ def run(model: Model) -> list:
     rows = []
 
     # -- equilibrium and linearisation vs finite differences -------------------
-    from .plant import u as U, x1 as X1, x2 as X2
     f_num = lambdify([X1, X2, U], plant.f.subs(plant.values))
     h_num = lambdify([X1], plant.h.subs(plant.values))
     e_eq = e_lin = 0.0
@@ -134,6 +133,7 @@ def run(model: Model) -> list:
                       grid_a, e_lin, 1e-6, "central differences: O(h^2) truncation"))
 
     # -- ZOH, fractional delay, transfer function ------------------------------
+    import scipy.signal as sg        # a second to import: only here (every command's start-up)
     e_phi = e_gam = e_tf = 0.0
     for a in A_grid:
         Phi, Gam = model.zoh(a)

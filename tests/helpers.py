@@ -22,3 +22,34 @@ def cc(*args, compiler="gcc", cwd=None):
                        cwd=cwd)
     assert r.returncode == 0, r.stderr
     return r
+
+
+class Ran:
+    """What a command printed and returned (``returncode``, ``stdout``, ``stderr``), as
+    ``subprocess.CompletedProcess`` has them."""
+
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def ncsgs(*args, cwd=None):
+    """``ncsgs ARGS`` in this process (the same ``main`` the console script calls, without a
+    second of interpreter start-up each time); argparse's exits become return codes."""
+    import contextlib
+    import io
+    import os
+
+    from ncsgs.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    finally:
+        os.chdir(here)
+    return Ran(code, out.getvalue(), err.getvalue())

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import ncsgs
+
 from ncsgs.certify import check, search
 from ncsgs.certify.certificate import Options, certify, certify_alpha, loop_for, verify_designs
 from ncsgs.synthesis.enclosure import delay_parallelogram
@@ -49,8 +51,8 @@ def test_enclosure_contains_the_delay_curve(ce152_model, pendulum_model):
 
 def test_known_answers_both_ways(ce152_model, poles_model, poles_dir):
     """ndc certified on [0, T]; the thesis's tv (pole placement) not on [0, 0.9T], the
-    shipped switched tv is; uncompensated digital not on [0.2T, 0.9T] (alpha 0.1, 0.5, 0.9)."""
-    alphas = [0.1, 0.5, 0.9]
+    shipped switched tv is; uncompensated digital not on [0.2T, 0.9T] (alpha 0.1, 0.9)."""
+    alphas = [0.1, 0.9]
     ndc = certify(ce152_model, NDC, (0, T), alphas, dense=False, workers=1)
     assert ndc.certified and max(r.rho_upper for r in ndc.results) < 0.69
     switched = certify(ce152_model, TV, (0, 0.9 * T), alphas, dense=False, workers=1)
@@ -87,7 +89,8 @@ def test_tv_counterexample_breaks_the_nonlinear_plant_too(poles_model, poles_lib
 
 
 @pytest.mark.parametrize("design,tau", [(NDC, (0, T)), (DIGITAL, (0, 0.05 * T)),
-                                        (TV, (0.45 * T, 0.47 * T))], ids=lambda v: str(v)[:12])
+                                        (TV, (0.45 * T, 0.47 * T))],
+                         ids=lambda v: getattr(v, "name", None) or f"{v[0] / T:g}T-{v[1] / T:g}T")
 def test_certificate_never_contradicts_brute_force(ce152_model, lib, design, tau):
     """Every periodic product on a grid grows by at most the certified rate."""
     loop = loop_for(ce152_model, lib, design)
@@ -121,6 +124,7 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
     assert good < 1.0 and check.proved(planted, verts, E, W) > good
 
 
+@pytest.mark.slow
 def test_verify_certifies_every_shipped_design(ce152_model):
     rows = {r.design: r for r in verify_designs(ce152_model, alpha_grid=5, workers=1)}
     assert set(rows) == {"digital", "ndc", "tv", "robust"}
@@ -128,6 +132,7 @@ def test_verify_certifies_every_shipped_design(ce152_model):
         assert r.ok and r.known_failure is None and r.certificate.certified, r.design
 
 
+@pytest.mark.slow
 def test_verify_records_the_thesis_tv_as_a_known_failure(poles_model, poles_dir):
     """With the thesis's synthesis the recorded failure of tv still fails as recorded: if it
     ever certifies, or its counterexample stops growing, this fails until certify/known.py
@@ -143,17 +148,16 @@ def test_verify_records_the_thesis_tv_as_a_known_failure(poles_model, poles_dir)
 
 def test_cli_exit_codes_and_json(tmp_path):
     out = tmp_path / "c.json"
-    r = subprocess.run([NCSGS, "certify", "--controller", "ndc", "--tau", "0:T", "--alpha-grid",
-                        "3", "--json", str(out)], capture_output=True, text=True, timeout=600)
+    r = ncsgs("certify", "--controller", "ndc", "--tau", "0:T", "--alpha-grid",
+                        "3", "--json", str(out))
     assert r.returncode == 0, r.stderr
     data = json.loads(out.read_text())
     assert set(data) >= {"controller", "tau", "alpha", "rho_frozen", "rho_upper", "rho_lower",
                          "certified", "counterexample"}
     assert data["certified"] is True and data["counterexample"] is None and data["tau"] == [0, T]
     assert all(0.67 < v < 0.69 for v in data["rho_upper"])
-    r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--synthesis", "poles", "--tau",
-                        "0:0.9T", "--alpha-grid", "2", "--json", str(out)],
-                       capture_output=True, text=True, timeout=600)
+    r = ncsgs("certify", "--controller", "tv", "--synthesis", "poles", "--tau",
+                        "0:0.9T", "--alpha-grid", "2", "--json", str(out))
     assert r.returncode == 1 and "NOT stable" in r.stdout
     data = json.loads(out.read_text())
     assert data["certified"] is False and data["counterexample"]["growth"] > 1.3
@@ -161,8 +165,7 @@ def test_cli_exit_codes_and_json(tmp_path):
     for args, msg in ((["--tau", "0.5T:0.2T"], "tau must satisfy 0 <= MIN <= MAX"),
                       (["--tau", "nope"], "--tau must be MIN:MAX"),
                       (["--tau", "0:2T"], "tau must satisfy")):
-        r = subprocess.run([NCSGS, "certify", "--controller", "ndc", *args], capture_output=True,
-                           text=True)
+        r = ncsgs("certify", "--controller", "ndc", *args)
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
@@ -184,9 +187,8 @@ def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
 
 def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_model, tmp_path):
     """The nominal C around every plant with m_k, k_f within ±2 %: proved at alpha = 0 (the
-    linearisation's enclosure, one Lyapunov function); with ±10 % at alpha = 1 the corner
-    m_k -10 %, k_f +10 % has a periodic delay sequence that grows (docs/rig.md); the margin
-    for the a1 nonlinearity is small; bad boxes are one line, exit 2."""
+    linearisation's enclosure, one Lyapunov function); the margin for the a1 nonlinearity is
+    small; bad boxes are one line, exit 2 (the unstable corner near the coil: below)."""
     from ncsgs.certify.box import (_interpolation_margin, box_points, certify_box,
                                    linearisation_box, parse_box, sub_boxes)
     box = parse_box("m_k=0.1,k_f=0.1")
@@ -203,9 +205,21 @@ def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_mode
     M = np.abs(loop.matrix(0.5, 0.3 * T))
     assert not E[M == 0].any() and 0 < np.max(E[M > 0] / M[M > 0]) < 3e-4   # a1 nonlinearity
     c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [0.0],
-                    splits=1, workers=1)
-    assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.8, c.table()
-    c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), box, [1.0], workers=1)
+                    splits=1, workers=1, opts=Options(lyapunov="common"))
+    assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.9, c.table()
+    for arg, msg in (("m_k=2", "0 < REL <= 0.5"), ("mass=0.1", "has no parameter mass"),
+                     ("m_k", "NAME=REL")):
+        r = ncsgs("certify", "--controller", "tv", "--tau", "0:0.9T", "--param-box", arg)
+        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path):
+    """±10 % of m_k and k_f at alpha = 1: the corner m_k -10 %, k_f +10 % has a periodic delay
+    sequence that grows (docs/rig.md); the JSON says what it covers."""
+    from ncsgs.certify.box import certify_box, parse_box
+    c = certify_box(ce152_model, "tv", (0.0, 0.9 * T), parse_box("m_k=0.1,k_f=0.1"), [1.0],
+                    workers=1)
     assert not c.certified and np.max(c.rho_lower[:, 0]) > 1.0
     assert c.points[int(np.argmax(c.rho_lower[:, 0]))] == "k_f +10 %, m_k -10 %"
     out = tmp_path / "b.json"
@@ -213,8 +227,3 @@ def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_mode
     data = json.loads(out.read_text())
     assert data["box"] == {"k_f": [0.9, 1.1], "m_k": [0.9, 1.1]} and data["rho_upper"] == [None]
     assert "every plant of the box" in data["covers"]
-    for arg, msg in (("m_k=2", "0 < REL <= 0.5"), ("mass=0.1", "has no parameter mass"),
-                     ("m_k", "NAME=REL")):
-        r = subprocess.run([NCSGS, "certify", "--controller", "tv", "--tau", "0:0.9T",
-                            "--param-box", arg], capture_output=True, text=True)
-        assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1

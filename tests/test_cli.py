@@ -6,17 +6,34 @@ from pathlib import Path
 
 import pytest
 
+from helpers import ncsgs as run
+
 from ncsgs.cli import main
 
 
 NCSGS = Path(sys.executable).with_name("ncsgs")     # the installed console script
 
 
-def run(*args, cwd=None):
-    return subprocess.run([str(NCSGS), *args], capture_output=True, text=True, timeout=600,
-                          cwd=cwd)
+def test_the_console_script_runs_and_fails_in_one_line():
+    """The installed ``ncsgs``: its version, and a bad argument is one line, exit 2, no
+    traceback (the other tests call the same ``main`` in process)."""
+    r = subprocess.run([str(NCSGS), "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.startswith("ncsgs ")
+    r = subprocess.run([str(NCSGS), "verify", "--plant", "nope"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "unknown plant 'nope'" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
 
 
+def test_verify_thesis_without_certificates():
+    """The formula checks and the thesis's numbers: every DISAGREES row has its erratum."""
+    r = run("verify", "--thesis", "--no-certify")
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr
+    assert "0 failed" in r.stdout and "DISAGREES  (ERRATA 4.12)" in r.stdout
+    assert "each explained by its ERRATA.md entry" in r.stdout
+
+
+@pytest.mark.slow
 def test_verify_thesis_exits_zero():
     r = run("verify", "--thesis")
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import GENERATED, STRICT, cc, require
+from helpers import GENERATED, STRICT, cc, ncsgs, require
 
 from ncsgs.codegen.capi import api
 from ncsgs.codegen.generate import generate
@@ -103,7 +103,9 @@ def test_no_recursion(tmp_path):
 
 
 def test_other_plant_and_design_generate_and_compile(tmp_path):
-    files = generate(Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3)), real="float")
+    # the thesis's tv (closed forms; CE152's tests cover the tables): no tv synthesis to solve
+    files = generate(Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3, synthesis="poles")),
+                     real="float")
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     assert "ncsgs_pendulum_step_tv" in files["ncsgs_pendulum.h"]
@@ -116,28 +118,24 @@ def test_other_plant_and_design_generate_and_compile(tmp_path):
 
 
 def test_generate_cli_errors(tmp_path):
-    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
     bad = tmp_path / "d.toml"
     bad.write_text("settling_time = -1\n")
     for args, msg in ((["--design", str(bad)], "settling_time must be in (0, inf]"),
                       (["--plant", "x"], "unknown plant 'x'"),
                       (["--beta1", "0.5"], "beta1 must be in (1, 1000]")):
-        r = subprocess.run([ncsgs, "generate", "--out", str(tmp_path / "o"), *args],
-                           capture_output=True, text=True)
+        r = ncsgs("generate", "--out", str(tmp_path / "o"), *args)
         assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_generate_refuses_designs_that_fail_verification(tmp_path):
     """Degenerate designs: nothing is written, one line says what failed and why, exit 2."""
-    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
     out = tmp_path / "o"
     for args, msg in ((["--T", "1e-5"], "sampling this fast cancels"),
                       (["--T", "1e-9"], "sampling this fast cancels"),
                       (["--T", "1e-300"], "refusing to generate"),
                       (["--T", "0.5", "--settling-time", "20"], "T is too long for this plant"),
                       (["--T", "1", "--settling-time", "20"], "the sampling period is too long")):
-        r = subprocess.run([ncsgs, "generate", "--out", str(out), *args], capture_output=True,
-                           text=True)
+        r = ncsgs("generate", "--out", str(out), *args)
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1 and not out.exists(), (args, r.stderr)
 

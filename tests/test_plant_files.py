@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import ROOT, STRICT, cc
+from helpers import ROOT, STRICT, cc, ncsgs
 
 from ncsgs.codegen.cache import generated_for
 from ncsgs.codegen.generate import generate
@@ -122,15 +122,14 @@ def _write(tmp_path, change, i):
 def test_bad_plant_files_one_line_exit_2(tmp_path):
     for i, (change, msg) in enumerate(BAD_FILES.items()):
         path = _write(tmp_path, change, i)
-        r = subprocess.run([NCSGS, "verify", "--no-certify", "--plant", str(path)],
-                           capture_output=True, text=True, timeout=120)
+        r = ncsgs("verify", "--no-certify", "--plant", str(path))
         assert r.returncode == 2 and msg in r.stderr, (change, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     missing = tmp_path / "missing.toml"
     missing.write_text('[plant]\nname = "a"\nf = "u"\n')
-    r = subprocess.run([NCSGS, "verify", "--plant", str(missing)], capture_output=True, text=True)
+    r = ncsgs("verify", "--plant", str(missing))
     assert r.returncode == 2 and "missing key plant.h" in r.stderr
-    r = subprocess.run([NCSGS, "verify", "--param", "m_k"], capture_output=True, text=True)
+    r = ncsgs("verify", "--param", "m_k")
     assert r.returncode == 2 and "expected NAME=VALUE, got 'm_k'" in r.stderr
 
 
@@ -139,11 +138,11 @@ def test_header_and_card_record_the_plant_and_the_command():
     m = Model(get_plant("ce152", {"m_k": "0.0086"}), DesignSpec(T=0.005))
     from ncsgs.codegen.generate import regenerate_command
     assert regenerate_command(m) == "ncsgs generate --plant ce152 --param m_k=0.0086 --T 0.005"
-    files = generate(Model(ce152()))
-    h = files["ncsgs_ce152.h"]
+    # the shipped files are what generate(Model(ce152())) writes (test_codegen holds them equal)
+    h = (ROOT / "generated" / "ncsgs_ce152.h").read_text()
     assert "Regenerate with:  ncsgs generate --plant ce152\n" in h
     assert "m_k = 0.0084 kg" in h and "Content key:" in h
-    card = json.loads(files["ncsgs_ce152_model.json"])
+    card = json.loads((ROOT / "generated" / "ncsgs_ce152_model.json").read_text())
     assert card["regenerate"] == "ncsgs generate --plant ce152"
     assert {"name": "m_k", "value": "0.0084", "unit": "kg", "description": "ball mass"} in card["parameters"]
 

@@ -1,11 +1,9 @@
 """Closed loop on the nonlinear CE152 over the network: chapter 6 reproduced."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+
+from helpers import ncsgs
 
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NetworkError,
@@ -209,14 +207,12 @@ def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net, max_lag)
 
 @pytest.mark.slow
 def test_cli_simulate_and_report(tmp_path):
-    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
-    r = subprocess.run([ncsgs, "simulate", "steps", "--controller", "ndc", "--network", "ndc",
-                        "--out", str(tmp_path / "s")], capture_output=True, text=True)
+    r = ncsgs("simulate", "steps", "--controller", "ndc", "--network", "ndc",
+              "--out", str(tmp_path / "s"))
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "s" / "steps_ndc.png").stat().st_size > 10000
     assert "t_s,r,y,u,tau_s,on_stop" in (tmp_path / "s" / "steps_ndc.csv").read_text()
-    r = subprocess.run([ncsgs, "report", "--no-progress", "--out", str(tmp_path / "rep")],
-                       capture_output=True, text=True, timeout=600)
+    r = ncsgs("report", "--no-progress", "--out", str(tmp_path / "rep"))
     assert r.returncode == 0, r.stderr
     index = (tmp_path / "rep" / "index.md").read_text()
     for fig in ("6.2", "6.3", "6.4", "6.6", "6.7", "6.9", "6.12", "6.13", "6.14", "6.15"):
@@ -231,18 +227,16 @@ def test_cli_simulate_and_report(tmp_path):
                                 "tracking_step.png", "tracking_top.png"} <= pngs
     assert "planned (shipped)" in index and "r as a step (as in the thesis)" in index
     assert "Switching stability" in index and "known failure" in index
-    r = subprocess.run([ncsgs, "simulate", "steps", "--network", "random:0:0.5"],
-                       capture_output=True, text=True)
+    r = ncsgs("simulate", "steps", "--network", "random:0:0.5")
     assert r.returncode == 2 and "tau_max must be in" in r.stderr
 
 
 def test_cli_simulate_unshaped_is_the_thesis():
     """--unshaped: r as a step (12.7 % on the staircase); by default every change is planned."""
-    ncsgs = str(Path(sys.executable).with_name("ncsgs"))
     out = {}
     for flag in ([], ["--unshaped"]):
-        r = subprocess.run([ncsgs, "simulate", "steps", "--controller", "digital", *flag,
-                            "--out", "build/test-simulate"], capture_output=True, text=True)
+        r = ncsgs("simulate", "steps", "--controller", "digital", *flag, "--out",
+                  "build/test-simulate")
         assert r.returncode == 0, r.stderr
         line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("overshoot"))
         out[bool(flag)] = float(line.split()[1])

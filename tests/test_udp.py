@@ -1,12 +1,11 @@
 """ncsgs udp-loop: three processes over localhost UDP in real time (short runs)."""
 
 import multiprocessing as mp
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from helpers import ncsgs
 
 from ncsgs.errors import NetworkError
 from ncsgs.runtime import Library
@@ -14,8 +13,10 @@ from ncsgs.simulation.network import CyclicSchedule, RandomDelay
 from ncsgs.simulation.scenarios import staircase
 from ncsgs.simulation.udp_loop import metrics, replay, run_loop
 
+#: every test here runs against the wall clock: make test runs them on their own
+pytestmark = pytest.mark.realtime
+
 T = 0.01
-NCSGS = str(Path(sys.executable).with_name("ncsgs"))
 
 
 @pytest.mark.parametrize("design,network", [
@@ -54,9 +55,8 @@ def test_lost_datagrams_go_through_the_fault_api(ce152_model):
 
 def test_cli_exit_codes_and_files(tmp_path):
     out = tmp_path / "o"
-    r = subprocess.run([NCSGS, "udp-loop", "--controller", "robust", "--network", "random:0:0.004",
-                        "--duration", "0.9", "--out", str(out)], capture_output=True, text=True,
-                       timeout=120)
+    r = ncsgs("udp-loop", "--controller", "robust", "--network", "random:0:0.004",
+                        "--duration", "0.9", "--out", str(out))
     assert r.returncode == 0, r.stdout + r.stderr
     header = (out / "udp_loop.csv").read_text().splitlines()[0]
     assert header == "t_s,r,y,u,tau_measured_s,flags,status"
@@ -64,8 +64,7 @@ def test_cli_exit_codes_and_files(tmp_path):
     for args, msg in ((["--controller", "tv", "--network", "random:0:0.005"], "cyclic schedule"),
                       (["--controller", "robust", "--loss", "1.5"], "loss must be a probability"),
                       (["--controller", "robust", "--duration", "0.01"], "duration must be")):
-        r = subprocess.run([NCSGS, "udp-loop", *args, "--out", str(out)], capture_output=True,
-                           text=True, timeout=60)
+        r = ncsgs("udp-loop", *args, "--out", str(out))
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1
 

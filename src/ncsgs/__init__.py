@@ -1,6 +1,6 @@
 """ncsgs: gain-scheduled networked control, from symbolic derivation to generated C.
 
-Layers (see DESIGN.md): ``ncsgs.symbolic`` derives and verifies,
+Layers (docs/architecture.md): ``ncsgs.symbolic`` derives and verifies,
 ``ncsgs.codegen`` emits C into ``ncsgs.generated``, ``ncsgs.runtime`` compiles
 and loads it with ctypes, ``ncsgs.simulation`` closes the loop over a network.
 """

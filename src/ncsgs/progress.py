@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from tqdm import tqdm
+
 
 class _NullBar:
     def update(self, n=1):
@@ -18,7 +20,6 @@ def progress_bar(total, enabled=True, desc="ncsgs", unit="step"):
     """A callable bar: ``bar(n)`` advances it, ``bar.close()`` ends it (stderr, tty only)."""
     if not enabled:
         return _NullBar()
-    from tqdm import tqdm
     bar = tqdm(total=total, unit=unit, desc=desc, leave=False, disable=None)
 
     class _Bar(_NullBar):

@@ -29,13 +29,20 @@ import shutil
 import struct
 import subprocess
 import sys
-from pathlib import Path
-
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from ncsgs.cliargs import add_design_args, model_from_args
+from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import NcsgsError
+from ncsgs.runtime import Library
+from ncsgs.simulation.closed_loop import simulate
+from ncsgs.simulation.network import NoDelay, RandomDelay
+from ncsgs.simulation.scenarios import staircase
+from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plants import ce152
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
@@ -70,7 +77,6 @@ class Source:
     @classmethod
     def of(cls, model):
         """The C of ``model``, generated into the content-keyed cache (``ncsgs.codegen.cache``)."""
-        from ncsgs.codegen.cache import generated_for
         return cls(Path(generated_for(model)).resolve(), model)
 
 
@@ -96,10 +102,6 @@ def make_sequence(path: Path, src: Source, n: int = 300, n_replay: int = 25,
     buffered random delay, tv: known random delay, robust: random delay in [0, T/2] told
     one sample late), and the linearised plant at ``alpha0`` (a fraction of the design
     range of alpha) with Gd0, Gd1 per step."""
-    from ncsgs.runtime import Library
-    from ncsgs.simulation.closed_loop import simulate
-    from ncsgs.simulation.network import NoDelay, RandomDelay
-    from ncsgs.simulation.scenarios import staircase
 
     model = src.model
     T = model.spec.T
@@ -350,13 +352,10 @@ def check(rep) -> bool:
 
 
 def _default_model():
-    from ncsgs.symbolic.model import Model
-    from ncsgs.symbolic.plants import ce152
     return Model(ce152())
 
 
 def main(argv=None):
-    from ncsgs.cli import add_design_args, model_from_args
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "build" / "firmware"))
     add_design_args(ap)

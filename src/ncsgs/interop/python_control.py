@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ncsgs.certify.loops import N_STATE, PredictionLoop
+from ncsgs.codegen.cache import library_for
 from ncsgs.errors import NcsgsValueError
+from ncsgs.symbolic import designs as registry
 
 
 def _control():
@@ -32,15 +35,39 @@ def _control():
 
 
 def plant(model, alpha):
-    """The continuous linearisation at ``alpha``: A (2, 2), B (2, 1), C (1, 2)."""
+    """The continuous linearisation at ``alpha``.
+
+    Parameters
+    ----------
+    model : Model
+    alpha : float
+
+    Returns
+    -------
+    control.StateSpace
+        A (2, 2), B (2, 1), C (1, 2): the deviations about the operating point, y = c1 x1.
+    """
     ct = _control()
     a1, a2, b2, c1 = (float(v) for v in model.linearisation(alpha))
     return ct.ss([[0.0, 1.0], [-a2, -a1]], [[0.0], [b2]], [[c1, 0.0]], [[0.0]])
 
 
 def discrete(model, alpha, tau=None):
-    """The ZOH model at ``alpha`` (2 states), or with ``tau`` the delayed-input model of
-    [x, u(k-1)] (3 states): x+ = Phi x + Gd1 u(k-1) + Gd0 u(k); dt = T."""
+    """The sampled model at ``alpha``.
+
+    Parameters
+    ----------
+    model : Model
+    alpha : float
+    tau : float, optional
+        A delay in [0, T]: the delayed-input model instead.
+
+    Returns
+    -------
+    control.StateSpace
+        The ZOH model (2 states), or with ``tau`` the model of [x, u(k-1)] (3 states):
+        x+ = Phi x + Gd1 u(k-1) + Gd0 u(k); dt = T.
+    """
     ct = _control()
     T = model.spec.T
     c1 = float(model.linearisation(alpha)[3])
@@ -72,8 +99,6 @@ def closed_loop(model, design, alpha, tau=None, library=None):
     control.StateSpace
         7 states, input the reference step about alpha, output y - alpha, dt = T.
     """
-    from ncsgs.certify.loops import N_STATE, PredictionLoop
-    from ncsgs.symbolic import designs as registry
     ct = _control()
     design = registry.get(design)
     if not design.has_step:
@@ -83,7 +108,6 @@ def closed_loop(model, design, alpha, tau=None, library=None):
             raise NcsgsValueError(f"closed_loop({design.name!r}): tau is required")
         tau = 0.0
     if library is None:
-        from ncsgs.codegen.cache import library_for
         library = library_for(model)
     loop = PredictionLoop(model, library, design.resolved(model.spec))
     A = loop.matrix(alpha, tau)
