@@ -17,7 +17,11 @@ from dataclasses import dataclass
 
 #: C spelling of the table's types; ``{p}`` is the plant prefix.
 C_TYPES = {"real": "ncsgs_real", "real*": "ncsgs_real *", "ctrl*": "{p}_ctrl *",
-           "unsigned": "unsigned", "int": "int", "size_t": "size_t"}
+           "unsigned": "unsigned", "int": "int", "size_t": "size_t", "node*": "{p}_node *",
+           "const node*": "const {p}_node *", "link*": "{p}_link *", "const link*": "const {p}_link *",
+           "frame*": "{p}_frame *", "const frame*": "const {p}_frame *",
+           "bytes": "const uint8_t *", "frame_out": "uint8_t *", "uint32": "uint32_t",
+           "uint64": "uint64_t", "uint64*": "uint64_t *", "uint32*": "uint32_t *", "counts": "uint32_t *"}
 
 
 @dataclass(frozen=True)
@@ -102,7 +106,52 @@ def api(designs) -> list:
                                    + ", ".join(f"NCSGS_{f}" for f in flags) + ")."))
     fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
                         "The last command never reached the actuator: correct the observer."))
-    return fns
+    return fns + NODE_API
+
+
+#: The two ends of the wire (``ncsgs_<p>_node.h``): the node at the plant, the controller's link,
+#: the frame codec.  ``key`` is 16 bytes; NULL only with the UNAUTHENTICATED option.
+NODE_API = [
+    Function("node_size", (), "size_t", "sizeof the node struct (for bindings).", "node"),
+    Function("node_init", (Arg("node*", "n"), Arg("int", "design"), Arg("bytes", "key"),
+                           Arg("real", "u0"), Arg("uint32", "safe_after"),
+                           Arg("unsigned", "options")), "int",
+             "Start the node of a design (NODE_<NAME>) applying u0; safe_after samples without "
+             "a valid command engage the safe command (0: never).", "node"),
+    Function("node_sample", (Arg("node*", "n"), Arg("uint64", "t_us"), Arg("real", "y"),
+                             Arg("frame_out", "frame")), "int",
+             "Take the sample y at t_us (applying every command due by then): its frame, with "
+             "the acknowledgement of the newest command applied.", "node"),
+    Function("node_receive", (Arg("node*", "n"), Arg("bytes", "data"), Arg("size_t", "len"),
+                              Arg("uint64", "t_us")), "int",
+             "A datagram arrived at t_us: accept its command (applied on arrival, or due at "
+             "t_k + buffer T) or refuse it with the reason (counted); commands due by t_us "
+             "are applied first.", "node"),
+    Function("node_command", (Arg("node*", "n"), Arg("uint64", "t_us"), Arg("real*", "u")), "int",
+             "The command in force at t_us, applying every accepted command due by then "
+             "(NCSGS_SAFE: the safe command).", "node"),
+    Function("node_due", (Arg("const node*", "n"), Arg("uint64*", "t_us")), "int",
+             "1 and the instant the next buffered command is due, or 0: none.", "node"),
+    Function("node_applied", (Arg("const node*", "n"), Arg("uint32*", "seq"),
+                              Arg("uint32*", "delay_us")), "int",
+             "1 and the sequence number and delay of the command in force, or 0: u0 or the "
+             "safe command.", "node"),
+    Function("node_rejected", (Arg("const node*", "n"), Arg("counts", "counts")), "int",
+             "The refused frames by reason (counts[NCSGS_FRAME_REASONS], in the order of "
+             "the E_FRAME_ codes from -10 down).", "node"),
+    Function("link_size", (), "size_t", "sizeof the link struct (for bindings).", "link"),
+    Function("link_init", (Arg("link*", "l"), Arg("bytes", "key"), Arg("unsigned", "options")),
+             "int", "Start the controller's end of the wire.", "link"),
+    Function("link_receive", (Arg("link*", "l"), Arg("bytes", "data"), Arg("size_t", "len"),
+                              Arg("frame*", "sample")), "int",
+             "A datagram arrived: the sample frame in it, newer than every one accepted, or "
+             "the reason it is refused (counted).", "link"),
+    Function("link_command", (Arg("const link*", "l"), Arg("const frame*", "sample"),
+                              Arg("real", "u"), Arg("frame_out", "frame")), "int",
+             "The command frame answering sample with u.", "link"),
+    Function("link_rejected", (Arg("const link*", "l"), Arg("counts", "counts")), "int",
+             "The refused frames by reason, as node_rejected.", "link"),
+]
 
 
 #: The controller struct's state, in order (all ncsgs_real): (name, count, comment).

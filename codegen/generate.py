@@ -15,6 +15,8 @@ Files for plant ``p``:
 * ``ncsgs_p.h``  -- the C API (types, status codes, size and range
   constants, the controller struct, prototypes, documented equations);
 * ``ncsgs_p.c``  -- design functions and per-sample controllers;
+* ``ncsgs_p_node.h``, ``ncsgs_p_node.c`` -- both ends of the wire: the node at the plant,
+  the controller's link and the authenticated frame (``ncsgs.wire``);
 * ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
   designs and what the NumPy reference backend needs;
 * ``ncsgs_p_api.md`` -- the API reference;
@@ -33,8 +35,8 @@ import numpy as np
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from ncsgs import __version__
-from ncsgs.codes import FLAGS, STATUS
+from ncsgs import __version__, wire
+from ncsgs.codes import FLAGS, REASONS, STATUS
 from ncsgs.errors import GenerateError
 from ncsgs.provenance import digest
 from ncsgs.symbolic import designs as registry
@@ -149,6 +151,37 @@ def series_context(model: Model) -> dict:
             "c3": lits(lambda k: 1.0 / (k + 3))}
 
 
+#: the node's default safe_after [samples], and the samples a command may answer
+SAFE_AFTER = 20
+NODE_HISTORY = 16
+
+
+def node_context(model: Model, designs) -> dict:
+    """The node's constants and its design table (``templates/node.*.j2``, the model card)."""
+    T = model.spec.T
+    period_us = round(T * 1e6)
+    if abs(T * 1e6 - period_us) > 1e-6 * max(T * 1e6, 1.0) or period_us < 1:
+        raise GenerateError(f"T must be a whole number of microseconds for the node's clock, "
+                            f"got {T!r} s")
+    rows = []
+    for i, d in enumerate(d for d in designs if d.has_step):
+        act = d.actuator
+        rows.append({"name": d.name, "index": i, "buffer": act.buffer,
+                     "deadline_us": round(act.deadline(T) * 1e6),
+                     "acknowledges": act.acknowledges})
+    return {"period_us": period_us, "safe_u": model.plant.safe_command, "safe_after": SAFE_AFTER,
+            "history": NODE_HISTORY, "pending": max(r["buffer"] for r in rows) + 1,
+            "designs": rows, "width": max(len(r["name"]) for r in rows)}
+
+
+def wire_context(key: str) -> dict:
+    """The frame's constants (``ncsgs.wire``) and this build's ``build`` field."""
+    return {"size": wire.SIZE, "signed": wire.SIGNED, "version": wire.VERSION,
+            "sample": wire.SAMPLE, "command": wire.COMMAND, "ack": wire.ACK, "safe": wire.SAFE,
+            "key_size": wire.KEY_SIZE, "reasons": len(REASONS), "build": wire.build_of(key),
+            "value_exponent": wire.VALUE_EXPONENT}
+
+
 def _environment() -> jinja2.Environment:
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), trim_blocks=True,
                              lstrip_blocks=True, keep_trailing_newline=True,
@@ -174,6 +207,7 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
     width = max(len(d.name) for d in designs)
 
     step = [k for k in kernels if k.design.has_step]
+    key = source_key(model)
     return dict(
         prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
         units=plant.units, alpha_range=[float(v) for v in plant.alpha_range],
@@ -191,7 +225,8 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         f=cse_block([("f", shaping.dynamics(plant))]), plan_substeps=shaping.PLAN_SUBSTEPS,
         plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
-        regenerate=regenerate_command(model), source_key=source_key(model),
+        regenerate=regenerate_command(model), source_key=key, node=node_context(model, designs),
+        wire=wire_context(key), wire_fields=wire.offsets(),
         parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
 
 
@@ -225,7 +260,8 @@ def generate(model: Model, real: str = "double", check: bool = True,
     Returns
     -------
     dict
-        {filename: text}: ``ncsgs_<plant>.h``, ``.c``, ``_model.json``, ``_api.md``.
+        {filename: text}: ``ncsgs_<plant>.h``, ``.c``, ``_node.h``, ``_node.c``,
+        ``_model.json``, ``_api.md``.
 
     Raises
     ------
@@ -254,6 +290,8 @@ def _render(model, ctx) -> dict:
         "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
         f"{prefix}.h": env.get_template("header.h.j2").render(ctx),
         f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
+        f"{prefix}_node.h": env.get_template("node.h.j2").render(ctx),
+        f"{prefix}_node.c": env.get_template("node.c.j2").render(ctx),
         f"{prefix}_api.md": env.get_template("api.md.j2").render(ctx),
         f"{prefix}_model.json": model_card(model, ctx),
     }
@@ -293,6 +331,8 @@ def model_card(model: Model, ctx: dict) -> str:
                       "observer": poles(k.design.observer_poles(spec))}}
             for k in ctx["kernels"]},
         "supervision": ctx["sup"].as_dict(),
+        "node": {**{k: v for k, v in ctx["node"].items() if k != "width"},
+                 "build": ctx["wire"]["build"]},
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "plan": {"substeps": ctx["plan_substeps"], "snap": ctx["plan_snap"],

@@ -28,6 +28,7 @@ from ncsgs.codes import Flag
 from ncsgs.errors import MissingGeneratedError, NcsgsValueError, UnknownDesignError
 
 from .build import build_shared
+from .node import Link, Node
 from .status import check, warn_clamped
 
 
@@ -174,7 +175,12 @@ class Backend:
 
 
 _CTYPES = {"unsigned": ctypes.c_uint, "int": ctypes.c_int, "size_t": ctypes.c_size_t,
-           "ctrl*": ctypes.c_void_p}
+           "ctrl*": ctypes.c_void_p, "node*": ctypes.c_void_p, "const node*": ctypes.c_void_p,
+           "link*": ctypes.c_void_p, "const link*": ctypes.c_void_p, "frame*": ctypes.c_void_p,
+           "const frame*": ctypes.c_void_p, "bytes": ctypes.c_char_p, "frame_out": ctypes.c_void_p,
+           "uint32": ctypes.c_uint32, "uint64": ctypes.c_uint64,
+           "uint64*": ctypes.POINTER(ctypes.c_uint64),
+           "uint32*": ctypes.POINTER(ctypes.c_uint32), "counts": ctypes.POINTER(ctypes.c_uint32)}
 
 
 class Library(Backend):
@@ -197,13 +203,17 @@ class Library(Backend):
     def __init__(self, plant="ce152", source_dir=None, real="double", cc=None, extra_flags=()):
         src = Path(source_dir) if source_dir is not None else generated_dir()
         self._read_card(load_card(src, plant))
-        c_file = src / f"{self.prefix}.c"
-        if not c_file.exists() or not (src / f"{self.prefix}.h").exists():
-            raise MissingGeneratedError(f"no generated C for plant {plant!r} in {src}")
+        sources = [src / f"{self.prefix}{part}" for part in (".c", "_node.c")]
+        headers = [src / f"{self.prefix}{part}" for part in (".h", "_node.h")]
+        if not all(p.exists() for p in sources + headers):
+            raise MissingGeneratedError(f"no generated C for plant {plant!r} in {src} "
+                                        f"(write it with: ncsgs generate --plant {plant} --out DIR)")
         self.real, self.source_dir = real, src
-        self.path = build_shared([c_file], real=real, cc=cc, extra=extra_flags)
+        self.path = build_shared(sources, real=real, cc=cc, extra=extra_flags)
         self._lib = ctypes.CDLL(str(self.path))
         self._R = ctypes.c_float if real == "float" else ctypes.c_double
+        #: the ctypes type of ``ncsgs_real`` in this build
+        self.real_ctype = self._R
         #: the NumPy dtype of ``ncsgs_real`` in this build
         self.dtype = np.float32 if real == "float" else np.float64
         self.functions = {f["name"]: self._declare(f) for f in self.card["api"]}
@@ -281,6 +291,44 @@ class Library(Backend):
         info = self.design(design)
         return tuple(self._call(f"gains_{info.name}", self._gain_inputs(info, alpha, tau),
                                 (info.nk, info.nh)))
+
+    # -- both ends of the wire (runtime.node) ---------------------------------------------
+    def node(self, design, u0, key=None, safe_after=None, unauthenticated=False):
+        """The generated node at the plant for ``design`` (``runtime.node.Node``).
+
+        Parameters
+        ----------
+        design : str or Design
+        u0 : float
+            The command in force until the first is applied.
+        key : bytes, optional
+            The 16-byte pre-shared key; required unless ``unauthenticated``.
+        safe_after : int, optional
+            Samples without a valid command before the safe command (0: never; default the
+            generated NODE_SAFE_AFTER).
+        unauthenticated : bool
+            Frames without a MAC: only on a link that is trusted.
+
+        Returns
+        -------
+        Node
+        """
+        return Node(self, design, u0, key, safe_after, unauthenticated)
+
+    def link(self, key=None, unauthenticated=False):
+        """The controller's end of the wire (``runtime.node.Link``).
+
+        Parameters
+        ----------
+        key : bytes, optional
+            The 16-byte pre-shared key; required unless ``unauthenticated``.
+        unauthenticated : bool
+
+        Returns
+        -------
+        Link
+        """
+        return Link(self, key, unauthenticated)
 
     # -- the backend protocol of Controller (ReferenceLibrary implements the same) ----------
     def new_state(self):
@@ -412,6 +460,18 @@ class Controller:
         if self.warn:
             warn_clamped(st, self._what)
         return u
+
+    def reset(self, y0, r0):
+        """Start over at the equilibrium of ``r0``, consistent with ``y0`` (``init``): after the
+        plant ran on something else than this controller's commands (the node's safe command).
+
+        Parameters
+        ----------
+        y0, r0 : float
+        """
+        st = self.backend.init(self.handle, y0, r0)
+        check(st, f"{self.backend.prefix}_init", {"y0": y0, "r0": r0}, self.backend.limits)
+        self.status = st
 
     def raw(self):
         """The unchecked step ``(y, r, *told) -> (status, u)`` (benchmarks, tight loops)."""

@@ -5,11 +5,12 @@ from __future__ import annotations
 import warnings
 
 from ncsgs.codes import Status
-from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, NcsgsStatusError,
-                          NonFiniteError, NullPointerError, TauRangeError)
+from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, FrameRejected,
+                          NcsgsStatusError, NodeDesignError, NonFiniteError, NullPointerError,
+                          TauRangeError, TimeError)
 
 _ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,
-                                 FlagsError)}
+                                 FlagsError, TimeError, NodeDesignError)}
 
 
 def check(status: int, what: str, args: dict, limits: dict) -> int:
@@ -36,6 +37,13 @@ def check(status: int, what: str, args: dict, limits: dict) -> int:
         msg = f"{what}: NULL pointer"
     elif status == Status.E_FLAGS:
         msg = f"{what}: unknown bits in flags"
+    elif status == Status.E_TIME:
+        msg = f"{what}: t_us = {args.get('t_us')!r} is before the node's last time stamp " \
+              f"{args.get('t_last', '')}".rstrip()
+    elif status == Status.E_DESIGN:
+        msg = f"{what}: not a design of this build"
+    elif Status.E_FRAME_LATE <= status <= Status.E_FRAME_SIZE:
+        raise FrameRejected(status, f"{what}: {Status(status).name}")
     else:
         msg = f"{what}: unknown status {status}"
     raise cls(msg)

@@ -11,6 +11,7 @@ import json
 import sys
 import time
 
+from ncsgs import wire
 from ncsgs.cliargs import add_design_args, model_from_args, out_dir
 from ncsgs.codegen.cache import library_for
 from ncsgs.errors import UsageError
@@ -143,6 +144,15 @@ def _udp_parser(p):
     p.add_argument("--scenario", choices=("steps", "ramp"), default="steps")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", default="build/udp-loop", help="output folder")
+    keys = p.add_mutually_exclusive_group()
+    keys.add_argument("--key-file", metavar="FILE",
+                      help="the frames' pre-shared key: 16 bytes, or 32 hex digits (default: a "
+                           "fresh random key for this run)")
+    keys.add_argument("--unauthenticated", action="store_true",
+                      help="frames without a MAC: anyone on this machine can command the plant")
+    p.add_argument("--safe-after", type=int, metavar="N",
+                   help="samples without a valid command before the node applies the plant's "
+                        "safe command (0: never; default the generated NODE_SAFE_AFTER)")
     add_design_args(p)
     _add_generated_arg(p)
     p.set_defaults(func=run_udp)
@@ -156,15 +166,24 @@ def run_udp(args):
     duration = args.duration or ref.duration
     if not duration > 0:
         raise UsageError(f"duration must be > 0, got {duration!r}")
+    if args.safe_after is not None and args.safe_after < 0:
+        raise UsageError(f"--safe-after must be >= 0 samples, got {args.safe_after}")
+    key = wire.read_key(args.key_file) if args.key_file else None
     out = out_dir(args.out)
     print(f"{design.name} over UDP on {net.describe()} (the plant node "
-          f"{design.actuator.describe()}): {duration:g} s in real time ...")
+          f"{design.actuator.describe()}; frames "
+          f"{'UNAUTHENTICATED' if args.unauthenticated else 'authenticated'}): "
+          f"{duration:g} s in real time ...")
     m = udp_loop.study(model, design, ref, duration, net, out, args.loss, args.seed,
-                       library(args, model))
+                       library(args, model), key=key, unauthenticated=args.unauthenticated,
+                       safe_after=args.safe_after)
     for k in ("tracked", "end_error", "overshoot", "settling", "samples_lost", "commands_lost",
-              "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
+              "safe_samples", "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
               "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference"):
         print(f"  {k:22s} {m[k]}")
+    refused = {role: {r: c for r, c in v.items() if c} if isinstance(v, dict) else v
+               for role, v in m["rejected"].items()}
+    print(f"  {'rejected':22s} {refused}")
     print(f"wrote {out}/udp_loop.csv, udp_loop_metrics.json, udp_loop.png, udp_loop_replay.csv")
     return 0 if m["tracked"] else 1
 

@@ -1,23 +1,29 @@
 """Closed loop: nonlinear plant, network, and a controller in the loop.
 
 Discrete controllers are the generated C (``step_digital``, ``step_ndc``,
-``step_tv``) through ``ncsgs.runtime``: at t = kT the sample y(kT) goes to
-the controller, whose command u(k) reaches the actuator after tau_k; the
-actuator node does what the design needs (``Design.actuator``): it applies the
-command on arrival (or, behind the NDC buffer, at kT + T), the newest by sequence
-number winning, so it holds u(k-1) on [kT, kT + tau_k) and u(k) after.
+``step_tv``) through ``ncsgs.runtime``: at t = kT the node at the plant takes the
+sample y(kT) and its frame goes to the controller, whose command frame u(k) reaches
+the node after tau_k.  The node is the twin of the generated node C
+(``runtime.node.NodeTwin``), doing what the design needs (``Design.actuator``): it
+applies the command on arrival (or, behind the NDC buffer, at kT + T), the newest by
+sequence number winning, so it holds u(k-1) on [kT, kT + tau_k) and u(k) after; it
+acknowledges the delay each saw with the next sample, and applies the plant's safe
+command when the commands stop.  Time on the node is whole microseconds.
 The continuous controller of chapter 2 is simulated as analog dynamics
 integrated together with the plant.
 """
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ncsgs import wire
 from ncsgs.codegen.cache import library_for
 from ncsgs.errors import FaultError, NcsgsValueError
+from ncsgs.runtime.node import NodeCard, NodeTwin
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
@@ -39,6 +45,7 @@ class Result:
     status: np.ndarray = field(default=None)
     on_stop: np.ndarray = field(default=None)
     kind: str = "steps"          # the reference's kind: "steps" or "ramp" (selects the metrics)
+    safe: np.ndarray = field(default=None)   # samples the node held the plant's safe command
 
     def to_csv(self, path):
         data = np.column_stack([self.t, self.r, self.y, self.u, self.tau,
@@ -97,7 +104,7 @@ class LinearisationCache:
 
 def simulate(model: Model, design, reference, duration: float, network: Network = None,
              library=None, plant: NonlinearPlant = None, x0=None, progress=None,
-             faults=None, shaped: bool = True, node=None) -> Result:
+             faults=None, shaped: bool = True, node=None, safe_after=None) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
 
     Parameters
@@ -130,6 +137,10 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     node : symbolic.traits.Actuator, optional
         What the actuator does with a command that arrived (default: what the design needs,
         ``Design.actuator``; a replay of a recorded run applies each when it was applied).
+        The node is the twin of the generated node C (``runtime.node.NodeTwin``).
+    safe_after : int, optional
+        Samples without an accepted command before the node applies the plant's safe command
+        (0: never; default the generated NODE_SAFE_AFTER).
 
     Returns
     -------
@@ -157,13 +168,15 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
             raise FaultError("faults apply to the discrete designs: "
                              f"{', '.join(registry.names(step_only=True))}")
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
-    node = node or design.actuator
+    actuator = node or design.actuator
     actual, known = network.delays(n, T)
+    deadline = None
     if faults is not None:
-        f = faults.draw(n, T, actual, known, buffer=node.buffer)
+        f = faults.draw(n, T, actual, known, buffer=actuator.buffer)
         delay, told, sensor_lost, noise, failed, ack_lost, glitch = (
             f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"],
             f["glitch"])
+        deadline = f.get("deadline")
     else:
         delay, told = actual, known
         sensor_lost = np.zeros(n, bool)
@@ -171,48 +184,67 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         failed = np.zeros(n, bool)
         ack_lost = np.zeros(n, bool)
         glitch = np.zeros(n)
-    applied = np.full(n, np.nan)  # the delay with which each command was applied
+    # the error of what a design is told beyond what the node measured (Faults' tau_error)
+    told_error = told - known
     y = np.empty(n)
     u = np.empty(n)
     status = np.empty(n, int)
     on_stop = np.zeros(n, bool)
+    safe = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0], shaped=shaped)
-    held = lin(a0)[5]             # the command the actuator holds
-    newest = -1                   # sequence number of that command
-    pending = []                  # (time it is applied, seq, value) still in flight
-    acked = False                 # the last command was applied within its sample and the
-                                  # acknowledgement of its delay rides on this sample
+    # the node at the plant: the generated node's twin, on a link the simulation trusts
+    card = NodeCard(library.card)
+    period = card.period_us
+    twin = NodeTwin(card, design, lin(a0)[5], safe_after=safe_after, unauthenticated=True,
+                    buffer=actuator.buffer,
+                    deadline_us=None if deadline is None else round(deadline * 1e6))
+    held = twin.u                 # the command in force
+    applied = np.full(n, np.nan)  # the delay with which each command was applied
+    in_flight = []                # (arrival [us], seq, frame)
     stops = plant.stops
     notify = faults is not None and faults.notify
     for k in range(n):
-        t0 = k * T
+        t_k = k * period
         y[k] = plant.output(x) + noise[k]
-        lost = notify and k > 0 and bool(failed[k - 1])
+        _, frame = twin.sample(t_k, y[k])
+        held = twin.u
         measured = not sensor_lost[k]
-        yk = y[k] + glitch[k] if measured else float("nan")
-        tau_prev = 0.0 if k == 0 else (float(told[k - 1]) if acked else None)
+        sample = wire.decode(None, frame, card.build, wire.SAMPLE)   # what the controller gets
+        safe[k] = bool(sample.flags & wire.SAFE)
+        if measured and sample.flags & wire.SAFE:
+            ctrl.reset(sample.value, r[k])     # the plant ran on the safe command: start over
+        acked = (measured and k > 0 and bool(sample.flags & wire.ACK)
+                 and sample.ack_seq == k - 1 and not ack_lost[k - 1])
+        tau_prev = 0.0 if k == 0 else (
+            min(max(sample.ack_delay_us * 1e-6 + told_error[k - 1], 0.0), T) if acked else None)
+        lost = notify and k > 0 and bool(failed[k - 1])
+        yk = sample.value + glitch[k] if measured else float("nan")
         u[k] = ctrl.step(yk, r[k], design.told(told[k], tau_prev), measured, lost=lost)
         status[k] = ctrl.status
-        at = node.apply_at(t0, t0 + delay[k], T) if np.isfinite(delay[k]) else np.inf
-        acked = at <= t0 + T and not ack_lost[k]
-        if np.isfinite(at):
-            pending.append((at, k, u[k]))
-            applied[k] = at - t0
-        # integrate the sample interval, switching at each arrival inside it
-        pending.sort()
-        now = t0
-        while pending and pending[0][0] < t0 + T:
-            ta, seq, val = pending.pop(0)
-            x = plant.advance(x, held, ta - now)
-            now = ta
-            if seq > newest:          # the actuator ignores commands older than the one it holds
-                held, newest = val, seq
-        x = plant.advance(x, held, t0 + T - now)
+        if np.isfinite(delay[k]):
+            heapq.heappush(in_flight, (t_k + round(delay[k] * 1e6), k, wire.encode(
+                None, wire.COMMAND, card.build, k, t_k, u[k])))
+        # the sample interval, switching at each arrival or due command up to t_(k+1)
+        now, end = t_k, t_k + period
+        while True:
+            due = twin.due()
+            t_ev = min(in_flight[0][0] if in_flight else end + 1, end + 1 if due is None else due)
+            if t_ev > end:
+                break
+            x = plant.advance(x, held, (t_ev - now) * 1e-6)
+            now = t_ev
+            if in_flight and in_flight[0][0] == t_ev:
+                twin.receive(heapq.heappop(in_flight)[2], t_ev)
+            _, held = twin.command(t_ev)
+            now_applied = twin.applied()
+            if now_applied is not None and np.isnan(applied[now_applied[0]]):
+                applied[now_applied[0]] = now_applied[1] * 1e-6
+        x = plant.advance(x, held, (end - now) * 1e-6)
         on_stop[k] = stops is not None and x[1] == 0.0 and (x[0] in stops)
         if progress is not None:
             progress(1)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
-    return Result(t, r, y, u, applied, design.name, net, status, on_stop, kind)
+    return Result(t, r, y, u, applied, design.name, net, status, on_stop, kind, safe)
 
 
 def _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind):

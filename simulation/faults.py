@@ -81,7 +81,8 @@ class Faults:
         return lost
 
     def draw(self, n, T, actual, known, buffer=0):
-        """dict of arrays: delay (inf = never arrives), told tau, sample lost, noise."""
+        """dict of arrays: delay (inf = never arrives), told tau, sample lost, noise, ...; and
+        the node's deadline [s] (None: the design's)."""
         rng = np.random.default_rng(self.seed)
         lost = self._events(rng, n, self.loss, self.burst)
         late = rng.random(n) < self.late
@@ -104,7 +105,9 @@ class Faults:
         at = [int(k) for k in self.glitch_at if k < n]
         glitch[at] = self.glitch_size
         return {"delay": delay, "told": told, "sensor_lost": sensor_lost, "noise": noise,
-                "failed": lost | dropped, "ack_lost": ack_lost, "glitch": glitch}
+                "failed": lost | dropped, "ack_lost": ack_lost, "glitch": glitch,
+                # 'apply': an actuator that applies what comes up to 2 T late (not the design's)
+                "deadline": 2 * T if self.late_policy == "apply" and not buffer else None}
 
     def describe(self):
         parts = []

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import socket
 import tempfile
 import time
@@ -21,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ncsgs import wire
 from ncsgs.codegen.cache import library_for
 from ncsgs.codes import Flag
 from ncsgs.errors import LoopError, NetworkError
 from ncsgs.symbolic import designs as registry
+from ncsgs.runtime.node import counts_by_reason
 from ncsgs.symbolic.traits import Actuator
 
 from .closed_loop import LinearisationCache, Result, simulate
@@ -54,6 +57,9 @@ class LoopRun:
     told: np.ndarray                # (n,) the delay the controller was told at step k (tv: tau_k,
                                     # robust: tau_(k-1) acknowledged; NaN: none)
     dropped: tuple = (0, 0)         # samples and commands the relay dropped (--loss)
+    rejected: dict = None           # frames refused: {"plant": {reason: n}, "controller": {...},
+                                    # "relay": n not frames at all}
+    restarts: int = 0               # the controller restarted after the node's safe command
 
 
 def _socket():
@@ -63,7 +69,8 @@ def _socket():
 
 
 def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
-             library=None) -> LoopRun:
+             library=None, key=None, unauthenticated=False, safe_after=None,
+             on_start=None) -> LoopRun:
     """Run ``design`` against the plant of ``model`` over real UDP for ``duration`` s.
 
     Parameters
@@ -82,8 +89,17 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     seed : int
         Seed of the relay's losses (the network's delays have their own).
     library : Library, optional
-        The generated C the controller runs (default: the C generated for ``model``);
-        loaded here, so that the forked controller starts at once.
+        The generated C the node and the controller run (default: the C generated for
+        ``model``); loaded here, so that the forked processes start at once.
+    key : bytes, optional
+        The 16-byte pre-shared key of the frames (default: a fresh random one, this run's).
+    unauthenticated : bool
+        Frames without a MAC (anyone on the machine can then command the plant).
+    safe_after : int, optional
+        Samples without a valid command before the node applies the safe command (0: never;
+        default the generated NODE_SAFE_AFTER).
+    on_start : callable, optional
+        Called with {role: (host, port)} of the three sockets once the processes run.
 
     Returns
     -------
@@ -113,24 +129,34 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     y0 = NonlinearPlant(model.plant, T).output(x0)
     if library is None:
         library = library_for(model)
-    # what every process needs (passed by fork: the plant, the loaded C)
-    cfg = {"T": T, "n": n, "plant": model.plant, "actuator": node, "tau": tau.tolist(),
-           "x0": x0, "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss,
-           "seed": seed, "design": design, "library": library}
+    if unauthenticated and key is not None:
+        raise NetworkError("an unauthenticated run takes no key")
+    key = None if unauthenticated else (os.urandom(wire.KEY_SIZE) if key is None
+                                        else wire.check_key(key))
+    # what every process needs (passed by fork: the plant, the loaded C, the key)
+    cfg = {"T": T, "n": n, "plant": model.plant, "tau": tau.tolist(), "x0": x0,
+           "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
+           "design": design, "library": library, "key": key, "safe_after": safe_after,
+           "parent": os.getpid()}
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
-        logs = _run_processes(cfg, Path(tmp))
+        logs = _run_processes(cfg, Path(tmp), on_start)
     plant, relay, ctrl = (logs[role] for role in ("plant", "relay", "controller"))
     applied = plant["applied_at"]
     measured = applied - t                       # the delay each command saw, by the plant's clock
     res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
                  f"UDP, {network.describe()}" + (f", loss {loss:g}" if loss else ""),
-                 ctrl["status"], _on_stop(model, plant["y"]), getattr(reference, "kind", "steps"))
+                 ctrl["status"], _on_stop(model, plant["y"]), getattr(reference, "kind", "steps"),
+                 plant["safe"].astype(bool))
+    rejected = {"plant": counts_by_reason(plant["rejected"]),
+                "controller": counts_by_reason(ctrl["rejected"]),
+                "relay": int(relay["unroutable"])}
     return LoopRun(res, tau if not node.buffer else np.full(n, node.buffer * T), plant["sent_at"] - t,
                    ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
-                   (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())))
+                   (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
+                   rejected, int(ctrl["restarts"]))
 
 
-def _run_processes(cfg, work) -> dict:
+def _run_processes(cfg, work, on_start=None) -> dict:
     """Start plant, relay and controller on fresh sockets, wait for them, return their logs
     ({role: arrays}); any failure or the deadline stops all three."""
     n, T = cfg["n"], cfg["T"]
@@ -150,6 +176,8 @@ def _run_processes(cfg, work) -> dict:
     try:
         for p in procs:
             p.start()
+        if on_start is not None:
+            on_start(dict(addr))
         deadline = cfg["t0"] + n * T + GRACE
         while any(p.is_alive() for p in procs):
             failed = [p for p in procs if p.exitcode not in (None, 0)]
@@ -196,8 +224,9 @@ class _TraceFaults:
         told = np.nan_to_num(run.told)
         ack_lost = np.ones(n, bool)
         if registry.get(run.result.design).actuator.acknowledges:
-            # the acknowledgement of command k is what step k + 1 was told
-            told = np.r_[told[1:], 0.0]
+            # the replay's node acknowledges what the run's did (each command's recorded
+            # delay): no error on top; step k + 1 was told command k's unless it was lost
+            told = np.zeros(n)
             ack_lost = np.r_[~np.isfinite(run.told[1:]), True]
         return {"delay": np.where(run.command_lost, np.inf, run.result.tau), "told": told,
                 "sensor_lost": run.sensor_lost.copy(), "noise": np.zeros(n),
@@ -236,6 +265,8 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "samples": len(res.t), "samples_lost": int(run.sensor_lost.sum()),
         "commands_lost": int(run.command_lost.sum()),
         "dropped_by_relay": {"samples": run.dropped[0], "commands": run.dropped[1]},
+        "rejected": run.rejected, "safe_samples": int(run.result.safe.sum()),
+        "controller_restarts": run.restarts,
         "tau_measured_mean_s": float(np.mean(res.tau[ok])) if ok.any() else None,
         "tau_configured_mean_s": float(np.mean(run.tau_configured[ok])) if ok.any() else None,
         "tau_error_mean_s": float(np.mean(err)) if ok.any() else None,
@@ -281,11 +312,12 @@ def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=N
 
 
 def study(model, design, reference, duration, network, out, loss=0.0, seed=1,
-          library=None) -> dict:
+          library=None, key=None, unauthenticated=False, safe_after=None) -> dict:
     """``ncsgs udp-loop``: the real-time run, its offline replay and the simulation of the
     configured network, written into ``out`` (``write_outputs``); the metrics."""
     library = library or library_for(model)
-    run = run_loop(model, design, reference, duration, network, loss, seed, library=library)
+    run = run_loop(model, design, reference, duration, network, loss, seed, library=library,
+                   key=key, unauthenticated=unauthenticated, safe_after=safe_after)
     ideal = simulate(model, design, reference, duration, network, library=library,
                      faults=Faults(loss=loss, seed=seed) if loss else None)
     return write_outputs(run, replay(model, run, reference, library=library), Path(out),

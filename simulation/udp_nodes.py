@@ -1,188 +1,219 @@
 """The three processes of ``ncsgs udp-loop``: plant, relay and controller over UDP.
 
-Datagrams (little-endian ``struct``; times on CLOCK_MONOTONIC, which every process of
-the machine shares):
+Every datagram is one frame of ``ncsgs.wire`` (authenticated with the run's key unless the
+run is explicitly unauthenticated); times are CLOCK_MONOTONIC, which every process of the
+machine shares, in microseconds after the run's start.
 
-* sample, plant -> relay -> controller: ``b"S"``, k, the nominal sampling instant t_k,
-  y(t_k), and the acknowledgement of the newest command the actuator applied (its
-  sequence number, -1 for none, and the delay it saw from its own sampling instant):
-  the acknowledgement rides on the next sample, so a lost sample loses it too;
-* command, controller -> relay -> plant: ``b"C"``, k, t_k, u(k).
+* The **plant** process is the generated node C (``runtime.node.Node``, through ctypes) in
+  front of the simulation layer's nonlinear model, integrated between events: it samples at
+  the nominal instants t_k (a hardware-clocked A/D converter), hands every datagram to the
+  node, which refuses what is not a fresh, authentic command of this build and applies the
+  rest as the design needs (on arrival, or from the NDC's buffer at t_k + T), and sends the
+  node's sample frames, which acknowledge the newest command applied.
+* The **relay** is the network: it reads a frame's clear-text kind and sequence number
+  (``wire.peek``) and delays each command to t_k + tau_k (tau_k from the network model),
+  dropping samples and commands with probability ``loss`` (drawn per sequence number up
+  front, so that a stranger's datagrams cannot move the genuine ones' fate).
+* The **controller** process is the generated controller and the controller's end of the
+  wire (``runtime.node.Link``): one step per accepted sample (or, when none came by
+  t_k + T/2, with ``NCSGS_NO_MEASUREMENT``), its command frame sent at once.  A sample that
+  says the node applies its safe command restarts the controller from that sample
+  (``Controller.reset``): the plant ran on something else than its commands.
 
-The plant is the simulation layer's nonlinear model, integrated between events: it
-is exact at the nominal instants t_k (a hardware-clocked A/D converter), and applies
-each command at the instant it arrives (NDC: at t_k + T, from its buffer) unless a
-newer one came first.  The relay delays each command to t_k + tau_k (tau_k from the
-network model) and drops samples and commands with probability ``loss``.  The
-controller steps once per sample (or, when none came by t_k + T/2, with
-``NCSGS_NO_MEASUREMENT``) and sends u(k) at once.
-
-Each process writes its log (``<role>.npz``) into the run's folder and exits; an
-error in any of them sets ``stop``, which ends the others.
+Each process writes its log (``<role>.npz``), with the frames it refused by reason, into the
+run's folder and exits; an error in any of them sets ``stop``, which ends the others.  A
+datagram never ends a process: every one is read whole (up to ``RECV_MAX`` bytes) and either
+carried or refused.
 """
 
 from __future__ import annotations
 
-import ctypes
 import heapq
 import select
 import signal
-import struct
 import time
 
 import numpy as np
 
-from ncsgs.codes import Flag
+from ncsgs import wire
+from ncsgs.codes import Flag, Status
+from ncsgs.errors import FrameRejected
+from ncsgs.pool import die_with_parent
 
 from .plant import NonlinearPlant
 
-SAMPLE = struct.Struct("<cIddid")
-COMMAND = struct.Struct("<cIdd")
 #: the controller steps without a measurement when the sample is this late (fraction of T)
 SAMPLE_DEADLINE = 0.5
+#: the largest datagram read whole (a larger one is truncated, and refused for its size)
+RECV_MAX = 2048
 
 
-def child_setup():
-    """Leave Ctrl-C to the parent (it stops every process) and ask Linux to end this one
-    when the parent dies, even by kill -9 (no orphans)."""
+def child_setup(parent_pid):
+    """Leave Ctrl-C to the parent (it stops every process) and end with the parent, even when
+    it dies by kill -9 (no orphans)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
-    except OSError:             # not Linux: the parent's terminate() still ends us
-        pass
+    die_with_parent(parent_pid, signal.SIGTERM)
+
+
+def _clock(t0):
+    """Microseconds since t0 on CLOCK_MONOTONIC."""
+    return lambda: int((time.monotonic() - t0) * 1e6)
 
 
 def plant_node(cfg, sock, relay_addr, stop, out):
-    """Advance the plant in real time, sample every T, apply commands as they arrive."""
-    child_setup()
-    T, n, t0, node = cfg["T"], cfg["n"], cfg["t0"], cfg["actuator"]
-    plant = NonlinearPlant(cfg["plant"], T, param_scale=cfg.get("scale"))
+    """The generated node in front of the plant: sample every T, hand it every datagram."""
+    child_setup(cfg["parent"])
+    n, clock = cfg["n"], _clock(cfg["t0"])
+    node = cfg["library"].node(cfg["design"], cfg["u0"], cfg["key"], cfg["safe_after"],
+                               unauthenticated=cfg["key"] is None)
+    period = node.card.period_us
+    plant = NonlinearPlant(cfg["plant"], cfg["T"], param_scale=cfg.get("scale"))
     x = np.array(cfg["x0"], float)
-    u, newest, now = cfg["u0"], -1, 0.0           # now: plant time (s after t0)
-    ack_seq, ack_delay = -1, 0.0
+    held, now = cfg["u0"], 0                      # now: plant time [us]
     y = np.full(n, np.nan)
     sent_at = np.full(n, np.nan)
     applied_at = np.full(n, np.nan)
-    pending = []                                  # (apply time, seq, u, t_k); NDC: its buffer
+    safe = np.zeros(n, bool)
+    inbox = []                                    # (arrived [us], datagram) not yet handed over
     sock.setblocking(False)
 
-    def apply(seq, value, t_k, at):
-        nonlocal x, u, newest, now, ack_seq, ack_delay
-        at = max(at, now)
-        x = plant.advance(x, u, at - now)
-        now = at
-        if seq > newest:
-            u, newest = value, seq
-            ack_seq, ack_delay = seq, at - t_k
-            applied_at[seq] = at
+    def run_to(t):
+        """Integrate the plant to t, switching at every buffered command due before."""
+        nonlocal x, held, now
+        while (due := node.due()) is not None and due <= t:
+            x, now = plant.advance(x, held, (due - now) * 1e-6), due
+            held = node.command(due)[1]
+            note_applied()
+        x, now = plant.advance(x, held, (t - now) * 1e-6), t
+
+    def note_applied():
+        got = node.applied()
+        if got is not None and got[0] < n and np.isnan(applied_at[got[0]]):
+            applied_at[got[0]] = (got[0] * period + got[1]) * 1e-6
 
     for k in range(n + 1):           # the last command is applied before t_n, not sampled
-        t_k = k * T
-        # until the sampling instant: commands as they arrive (NDC: when their buffer is due)
+        t_k = k * period
         while not stop.is_set():
-            clock = time.monotonic() - t0
-            if pending and pending[0][0] <= min(clock, t_k):
-                at, seq, value, tk_cmd = heapq.heappop(pending)
-                apply(seq, value, tk_cmd, at)
+            if inbox and inbox[0][0] <= t_k:
+                at, data = inbox.pop(0)
+                run_to(at)
+                node.receive(data, at)
+                held = node.command(at)[1]
+                note_applied()
                 continue
-            if clock >= t_k:
+            if inbox:                 # what came after t_k waits until the sample is taken
                 break
-            wake = min(t_k, pending[0][0]) if pending else t_k
-            ready, _, _ = select.select([sock], [], [], wake - clock)
-            if not ready:
+            t, due = clock(), node.due()
+            if due is not None and due <= min(t, t_k):
+                run_to(due)
                 continue
-            data = sock.recv(64)
-            arrived = time.monotonic() - t0
-            if len(data) != COMMAND.size or data[:1] != b"C":
-                continue
-            _, seq, tk_cmd, value = COMMAND.unpack(data)
-            # through the heap even when applied on arrival: one that came just after t_k
-            # waits until the sample of t_k is taken
-            at = node.apply_at(tk_cmd, arrived, T)
-            if at != float("inf"):
-                heapq.heappush(pending, (at, seq, value, tk_cmd))
+            if t >= t_k:
+                break
+            wake = t_k if due is None else min(due, t_k)
+            ready, _, _ = select.select([sock], [], [], (wake - t) * 1e-6)
+            if ready:
+                data = sock.recv(RECV_MAX)
+                inbox.append((max(clock(), now), data))
         if stop.is_set() or k == n:
             break
-        x = plant.advance(x, u, t_k - now)
-        now = t_k
+        run_to(t_k)
         y[k] = plant.output(x)
-        sock.sendto(SAMPLE.pack(b"S", k, t_k, y[k], ack_seq, ack_delay), relay_addr)
-        sent_at[k] = time.monotonic() - t0
-    np.savez(out, y=y, sent_at=sent_at, applied_at=applied_at)
+        st, frame = node.sample(t_k, y[k])
+        held = node.command(t_k)[1]
+        safe[k] = bool(st & Status.SAFE)
+        sock.sendto(frame, relay_addr)
+        sent_at[k] = clock() * 1e-6
+    np.savez(out, y=y, sent_at=sent_at, applied_at=applied_at, safe=safe,
+             rejected=list(node.rejected.values()))
 
 
 def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
     """Forward samples at once and commands at t_k + tau_k; drop either with ``loss``."""
-    child_setup()
-    T, n, t0, loss = cfg["T"], cfg["n"], cfg["t0"], cfg["loss"]
-    tau = np.asarray(cfg["tau"], float)
+    child_setup(cfg["parent"])
+    T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
+    tau_us = np.round(np.asarray(cfg["tau"], float) * 1e6).astype(np.int64)
+    period = round(T * 1e6)
     rng = np.random.default_rng(cfg["seed"])
-    dropped_samples = np.zeros(n, bool)
-    dropped_commands = np.zeros(n, bool)
-    queue = []                                   # (deliver at, seq, datagram)
-    end = n * T + 0.1
-    while not stop.is_set() and time.monotonic() - t0 < end:
-        timeout = 0.05 if not queue else max(queue[0][0] - (time.monotonic() - t0), 0.0)
+    lose = {wire.SAMPLE: rng.random(n) < cfg["loss"], wire.COMMAND: rng.random(n) < cfg["loss"]}
+    dropped = {kind: np.zeros(n, bool) for kind in lose}
+    unroutable = 0
+    queue = []                                   # (deliver at [us], arrival order, datagram)
+    order = 0
+    end = n * period + 100_000
+    while not stop.is_set() and clock() < end:
+        timeout = 0.05 if not queue else max(queue[0][0] - clock(), 0) * 1e-6
         ready, _, _ = select.select([sock], [], [], timeout)
-        while queue and queue[0][0] <= time.monotonic() - t0:
-            _, _, data = heapq.heappop(queue)
-            sock.sendto(data, plant_addr)
+        while queue and queue[0][0] <= clock():
+            sock.sendto(heapq.heappop(queue)[2], plant_addr)
         if not ready:
             continue
-        data = sock.recv(64)
-        if data[:1] == b"S" and len(data) == SAMPLE.size:
-            k = SAMPLE.unpack(data)[1]
-            if rng.random() < loss:
-                dropped_samples[min(k, n - 1)] = True
-            else:
-                sock.sendto(data, ctrl_addr)
-        elif data[:1] == b"C" and len(data) == COMMAND.size:
-            _, k, t_k, _ = COMMAND.unpack(data)
-            if k < n and rng.random() < loss:
-                dropped_commands[k] = True
-            elif k < n:
-                heapq.heappush(queue, (t_k + tau[k], k, data))
-    np.savez(out, dropped_samples=dropped_samples, dropped_commands=dropped_commands)
+        data = sock.recv(RECV_MAX)
+        head = wire.peek(data)
+        if head is None or head[0] not in lose:
+            unroutable += 1                      # not a frame: nowhere to carry it
+            continue
+        kind, k = head
+        if k < n and lose[kind][k]:
+            dropped[kind][k] = True
+        elif kind == wire.SAMPLE:
+            sock.sendto(data, ctrl_addr)
+        else:                                    # a command: at t_k + tau_k (a stranger's: now)
+            order += 1
+            at = k * period + tau_us[k] if k < n else clock()
+            heapq.heappush(queue, (at, order, data))
+    np.savez(out, dropped_samples=dropped[wire.SAMPLE], dropped_commands=dropped[wire.COMMAND],
+             unroutable=unroutable)
 
 
 def controller_node(cfg, sock, relay_addr, stop, out):
-    """The generated C through the runtime: one step per sample, or per deadline without."""
-    child_setup()
-    T, n, t0 = cfg["T"], cfg["n"], cfg["t0"]
+    """The generated controller and link: one step per sample, or per deadline without."""
+    child_setup(cfg["parent"])
+    T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
+    period = round(T * 1e6)
     r, tau = np.asarray(cfg["r"], float), np.asarray(cfg["tau"], float)
-    lib = cfg["library"]
-    ctrl = lib.controller(cfg["design"], cfg["y0"], r[0])
-    design = cfg["design"]
+    lib, design = cfg["library"], cfg["design"]
+    link = lib.link(cfg["key"], unauthenticated=cfg["key"] is None)
+    build = wire.build_of(lib.card["source_key"])
+    ctrl = lib.controller(design, cfg["y0"], r[0])
     u = np.full(n, np.nan)
     y = np.full(n, np.nan)
     status = np.zeros(n, int)
     flags = np.zeros(n, int)
     told = np.full(n, np.nan)
+    restarts = 0
     sock.setblocking(False)
     got = None
     for k in range(n):
-        deadline = k * T + SAMPLE_DEADLINE * T
-        while (got is None or got[1] < k) and not stop.is_set():
-            left = deadline - (time.monotonic() - t0)
+        deadline = k * period + round(SAMPLE_DEADLINE * period)
+        while (got is None or got.seq < k) and not stop.is_set():
+            left = deadline - clock()
             if left <= 0:
                 break
-            ready, _, _ = select.select([sock], [], [], left)
+            ready, _, _ = select.select([sock], [], [], left * 1e-6)
             if ready:
-                data = sock.recv(64)
-                if len(data) == SAMPLE.size and data[:1] == b"S":
-                    got = SAMPLE.unpack(data)
+                try:
+                    got = link.receive(sock.recv(RECV_MAX))
+                except FrameRejected:
+                    pass                         # counted by the link
         if stop.is_set():
             break
-        measured = got is not None and got[1] == k
-        y[k] = got[3] if measured else np.nan
-        ack_seq, ack_delay = (got[4], got[5]) if measured else (-1, 0.0)
-        tau_prev = ack_delay if measured and ack_seq == k - 1 else None
-        lost = measured and k > 0 and ack_seq < k - 1 and not cfg["actuator"].buffer
+        measured = got is not None and got.seq == k
+        acked = measured and bool(got.flags & wire.ACK) and got.ack_seq == k - 1
+        if measured and got.flags & wire.SAFE:
+            ctrl.reset(got.value, r[k])
+            restarts += 1
+        y[k] = got.value if measured else np.nan
+        tau_prev = got.ack_delay_us * 1e-6 if acked else None
+        # the node applied nothing newer than u(k-2) by t_k: u(k-1) was lost (or came late)
+        lost = measured and k > 0 and not acked
         said = design.told(tau[k], 0.0 if k == 0 else tau_prev)
         told[k] = np.nan if said is None else said
         u[k] = ctrl.step(y[k] if measured else float("nan"), r[k], said, measured, lost=lost)
         status[k] = ctrl.status
         flags[k] = ((0 if measured else Flag.NO_MEASUREMENT) | (Flag.COMMAND_LOST if lost else 0)
                     | (Flag.NO_ACK if "NO_ACK" in design.step_flags and said is None else 0))
-        sock.sendto(COMMAND.pack(b"C", k, k * T, u[k]), relay_addr)
-    np.savez(out, u=u, y=y, status=status, flags=flags, told=told)
+        # answer the sample (none came: the one it would have been, by the node's nominal clock)
+        sample = got if measured else wire.Frame(wire.SAMPLE, 0, build, k, 0, k * period, 0, 0.0)
+        sock.sendto(link.command(sample, u[k]), relay_addr)
+    np.savez(out, u=u, y=y, status=status, flags=flags, told=told, restarts=restarts,
+             rejected=list(link.rejected.values()))

@@ -92,6 +92,9 @@ class Plant:
         Actuator range [U_MIN, U_MAX] of the plant input.
     x1_range : (float, float) or None
         Mechanical stops of the position x1 (used by the simulator).
+    safe_u : float, optional
+        The command the node at the plant applies when no valid command came for its
+        ``safe_after`` samples (default: 0 clamped into ``u_range``, the actuator off).
     units : dict
         Units of ``x1``, ``x2``, ``u``, ``y``, ``t``.
     """
@@ -106,6 +109,7 @@ class Plant:
     x1_range: tuple | None = None
     units: dict = field(default_factory=dict)
     source: str = ""
+    safe_u: float | None = None
 
     def __post_init__(self):
         lo, hi = self.alpha_range
@@ -113,11 +117,20 @@ class Plant:
             raise PlantError(f"alpha_range must be increasing, got {self.alpha_range}")
         if not self.u_range[0] < self.u_range[1]:
             raise PlantError(f"u_range must be increasing, got {self.u_range}")
+        if self.safe_u is not None and not self.u_range[0] <= self.safe_u <= self.u_range[1]:
+            raise PlantError(f"safe_u must be in u_range {list(self.u_range)}, got {self.safe_u!r}")
         free = (self.f.free_symbols | self.h.free_symbols) - {x1, x2, u}
         known = {p.symbol for p in self.parameters}
         missing = free - known
         if missing:
             raise PlantError(f"plant {self.name}: unknown symbols {sorted(map(str, missing))}")
+
+    @property
+    def safe_command(self) -> float:
+        """The node's safe command: ``safe_u``, else 0 clamped into ``u_range``."""
+        if self.safe_u is not None:
+            return float(self.safe_u)
+        return min(max(0.0, float(self.u_range[0])), float(self.u_range[1]))
 
     # -- parameters --------------------------------------------------------
     def parameter(self, name: str) -> Parameter:

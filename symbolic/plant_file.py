@@ -10,6 +10,7 @@ A plant file (``--plant FILE.toml`` on every command)::
     alpha_range = [0.0, 1.0]
     u_range = [0.0, 0.5]
     x1_range = [0.0, 0.0063]        # optional: the mechanical stops
+    safe_u = 0.0                    # optional: the node's safe command (default 0 in u_range)
     units = { x1 = "m", x2 = "m/s", u = "MU", y = "MU", t = "s" }      # optional
 
     [parameters]
@@ -65,6 +66,14 @@ def _range(where, v, optional=False):
     return (float(v[0]), float(v[1]))
 
 
+def _number_or_none(where, v):
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        raise PlantError(f"{where} must be a finite number, got {v!r}")
+    return float(v)
+
+
 def _expr(where, text, names):
     if not isinstance(text, str) or not text.strip():
         raise PlantError(f"{where} must be an expression in SymPy syntax, got {text!r}")
@@ -97,7 +106,7 @@ def _plant(data, source) -> Plant:
         if key not in top:
             raise PlantError(f"missing key plant.{key}")
     unknown = set(top) - {"name", "description", "f", "h", "alpha_range", "u_range", "x1_range",
-                          "units", "source"}
+                          "units", "source", "safe_u"}
     if unknown or set(data) - {"plant", "parameters"}:
         extra = sorted(unknown) + sorted(set(data) - {"plant", "parameters"})
         raise PlantError(f"unknown key(s) {', '.join(extra)}")
@@ -130,7 +139,8 @@ def _plant(data, source) -> Plant:
                   f=f, h=h, alpha_range=_range("plant.alpha_range", top["alpha_range"]),
                   u_range=_range("plant.u_range", top["u_range"]),
                   x1_range=_range("plant.x1_range", top.get("x1_range"), optional=True),
-                  units={k: str(v) for k, v in units.items()}, source=str(top.get("source", source)))
+                  units={k: str(v) for k, v in units.items()}, source=str(top.get("source", source)),
+                  safe_u=_number_or_none("plant.safe_u", top.get("safe_u")))
     return checked(plant)
 
 

@@ -69,6 +69,7 @@ def ce152() -> Plant:
         alpha_range=(0.0, 1.0),          # thesis 6.3.1, from [25]
         u_range=(0.0, 0.5),              # U_DAm / k_DA: the D/A converter's 5 V
         x1_range=(0.0, 0.0063),          # ball on the bottom .. ball at the coil (L)
+        safe_u=0.0,                      # the coil off: the ball rests on the bottom stop
         units={"x1": "m", "x2": "m/s", "u": "MU", "y": "MU", "t": "s"},
         source="thesis (5.1)-(5.6), Table 5.1",
     )

@@ -108,27 +108,26 @@ class Estimator(enum.Enum):
 
 @dataclass(frozen=True)
 class Actuator:
-    """What the node at the plant does with the commands, as the design's model assumes.
+    """What the node at the plant does with the commands, as the design's model assumes (the
+    generated node C, ``ncsgs_<p>_node_*``, and its twin ``runtime.node`` do exactly this).
 
     Attributes
     ----------
     buffer : int
-        0: every command is applied when it arrives (unless a newer one came first);
-        d > 0: it is applied at t_k + d T, from a buffer (the NDC), and one later than that
-        is dropped.
+        0: every command is applied when it arrives; d > 0: at t_k + d T, from a buffer (the
+        NDC).  Either way a command not newer than the newest accepted is dropped.
     acknowledges : bool
-        The node reports the delay each applied command saw (with the next sample).
+        The design is told the delay each applied command saw (the node acknowledges every
+        command with the next sample; this design needs it).
     """
 
     buffer: int = 0
     acknowledges: bool = False
 
-    def apply_at(self, sent: float, arrived: float, T: float) -> float:
-        """When a command sent at ``sent`` that arrived at ``arrived`` is applied (inf: never)."""
-        if self.buffer == 0:
-            return arrived
-        due = sent + self.buffer * T
-        return due if arrived <= due else float("inf")
+    def deadline(self, T: float) -> float:
+        """The latest delay a command may arrive with and still be applied [s]: the buffer's
+        d T, else T (the step functions' range of tau); a later one is dropped."""
+        return max(self.buffer, 1) * T
 
     def describe(self) -> str:
         what = "applies each command on arrival" if self.buffer == 0 else \

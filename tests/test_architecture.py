@@ -71,7 +71,7 @@ def test_the_c_template_reads_the_design_table_not_python_traits():
 # -- the layers ------------------------------------------------------------------------------
 
 #: the modules of the package's root that every layer may use
-BASE = {"ncsgs", "ncsgs.errors", "ncsgs.codes", "ncsgs.linalg", "ncsgs.paths", "ncsgs.pool",
+BASE = {"ncsgs", "ncsgs.errors", "ncsgs.codes", "ncsgs.wire", "ncsgs.linalg", "ncsgs.paths", "ncsgs.pool",
         "ncsgs.provenance", "ncsgs.progress"}
 
 

@@ -209,13 +209,16 @@ def test_faults_validation():
     assert lost.mean() == pytest.approx(1 - (1 - 0.1) ** 3, abs=0.05) and runs.min() >= 3
 
 
-def test_all_commands_lost_holds_the_last_one(ce152_model):
-    """Every command lost: the actuator keeps the equilibrium input of 0.3 whatever the
-    controller sends; the open-loop unstable ball creeps off it and hits a stop."""
+def test_all_commands_lost_the_node_falls_back_to_the_safe_command(ce152_model):
+    """Every command lost: the node holds the equilibrium input of 0.3 for SAFE_AFTER samples,
+    then applies the plant's safe command (coil off), says so in every sample frame, and the
+    ball rests on the bottom stop."""
+    from ncsgs.codegen.generate import SAFE_AFTER
     ref = staircase(0.3, 0.4, 0.1, 0.25)
     res = simulate(ce152_model, "tv", ref, 1.5, RandomDelay(0, 0.5 * T, 1), faults=Faults(loss=1.0))
-    assert np.max(np.abs(res.y[:30] - 0.3)) < 1e-6          # held input = u_ss(0.3)
-    assert np.ptp(res.u) > 0.01 and summary(res)["hit_stop"]
+    assert np.max(np.abs(res.y[:SAFE_AFTER] - 0.3)) < 1e-6     # held input = u_ss(0.3)
+    assert np.flatnonzero(res.safe)[0] == SAFE_AFTER and res.safe[SAFE_AFTER:].all()
+    assert np.all(res.y[-50:] == 0.0) and res.on_stop[-50:].all()
 
 
 @pytest.mark.slow
@@ -238,13 +241,15 @@ def test_notifying_lost_commands_helps(ce152_model):
 #: The main figures of the robustness table (README), pinned at their grid level and the next.
 @pytest.mark.parametrize("design,net,sweep,ok_level,fail_level", [
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss, i.i.d. (probability)", 0.1, 0.2),
-    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 3, 4),
+    ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", 4, 6),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "command loss bursts (length, 2 % of samples start one)", 6, 8),
     ("digital", lambda s: NoDelay(), "command loss, i.i.d. (probability)", 0.3, 0.5),
     ("tv", lambda s: RandomDelay(0, 0.9 * T, s), "sensor noise (std)", 0.001, 0.002),   # current estimator
     ("ndc", lambda s: RandomDelay(0, T, s), "ball mass m_k error", 5, 10),
     ("digital", lambda s: NoDelay(), "ball mass m_k error", 20, 30),
     ("ndc", lambda s: RandomDelay(0, T, s), "sensor noise (std)", 0.0002, 0.0005),
+    # the acknowledgement rides in the sample frame: a lost sample loses it too
+    ("robust", lambda s: RandomDelay(0, 0.5 * T, s), "sensor sample loss, i.i.d. (probability)", 0.1, 0.2),
 ])
 def test_robustness_figures(ce152_model, design, net, sweep, ok_level, fail_level):
     [sw] = [s for s in sweeps(T) if s.name == sweep]
@@ -265,14 +270,18 @@ def test_robustness_figures(ce152_model, design, net, sweep, ok_level, fail_leve
 
 @pytest.mark.slow
 @pytest.mark.parametrize("real", ["double", "float"])
-def test_libfuzzer_under_sanitizers(tmp_path, real):
+@pytest.mark.parametrize("harness,source,runs", [
+    ("fuzz_api.c", "ncsgs_ce152.c", 500_000),          # the controller's API
+    ("fuzz_frame.c", "ncsgs_ce152_node.c", 1_000_000),  # both ends of the wire (issue 24: 1e6)
+])
+def test_libfuzzer_under_sanitizers(tmp_path, real, harness, source, runs):
     exe = tmp_path / "fuzz"
     cc("-std=c99", "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
-       f"-DNCSGS_REAL={real}", f"-I{GENERATED}", ROOT / "tests" / "c" / "fuzz_api.c",
-       GENERATED / "ncsgs_ce152.c", "-lm", "-o", exe, compiler="clang")
+       f"-DNCSGS_REAL={real}", f"-I{GENERATED}", ROOT / "tests" / "c" / harness,
+       GENERATED / source, "-lm", "-o", exe, compiler="clang")
     corpus = tmp_path / "corpus"
     corpus.mkdir()
-    runs = int(os.environ.get("NCSGS_FUZZ_RUNS", "500000"))
+    runs = int(os.environ.get("NCSGS_FUZZ_RUNS", runs))
     r = subprocess.run([str(exe), f"-runs={runs}", "-max_len=2000", "-seed=1", "-print_final_stats=1",
                         str(corpus)], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -284,15 +293,17 @@ def test_libfuzzer_under_sanitizers(tmp_path, real):
 def test_cppcheck_and_clang_tidy_are_clean():
     r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
                         "--std=c99", "--error-exitcode=1", "--inline-suppr", "--quiet",
-                        f"-I{GENERATED}", str(GENERATED / "ncsgs_ce152.c")],
+                        f"-I{GENERATED}", str(GENERATED / "ncsgs_ce152.c"),
+                        str(GENERATED / "ncsgs_ce152_node.c")],
                        capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
     for real in ("double", "float"):
-        r = subprocess.run([require("clang-tidy"), "-header-filter=.*ncsgs_.*",
-                            str(GENERATED / "ncsgs_ce152.c"), "--", "-std=c99",
-                            f"-DNCSGS_REAL={real}", f"-I{GENERATED}"],
-                           capture_output=True, text=True, cwd=ROOT)
-        assert r.returncode == 0 and "warning:" not in r.stdout, r.stdout[-3000:]
+        for source in ("ncsgs_ce152.c", "ncsgs_ce152_node.c"):
+            r = subprocess.run([require("clang-tidy"), "-header-filter=.*ncsgs_.*",
+                                str(GENERATED / source), "--", "-std=c99",
+                                f"-DNCSGS_REAL={real}", f"-I{GENERATED}"],
+                               capture_output=True, text=True, cwd=ROOT)
+            assert r.returncode == 0 and "warning:" not in r.stdout, (source, r.stdout[-3000:])
 
 
 def test_cli_missing_compiler(tmp_path):

@@ -1,13 +1,19 @@
 """ncsgs udp-loop: three processes over localhost UDP in real time (short runs)."""
 
 import multiprocessing as mp
+import os
+import socket
+import struct
+import threading
+import time
 
 import numpy as np
 import pytest
 
 from helpers import ncsgs
 
-from ncsgs.errors import NetworkError
+from ncsgs import wire
+from ncsgs.errors import FrameRejected, NetworkError
 from ncsgs.runtime import Library
 from ncsgs.simulation.network import CyclicSchedule, RandomDelay
 from ncsgs.simulation.scenarios import staircase
@@ -75,3 +81,139 @@ def test_bad_arguments_raise_before_any_process_starts(ce152_model):
     with pytest.raises(NetworkError, match="discrete designs"):
         run_loop(ce152_model, "continuous", staircase(), 1.0)
     assert mp.active_children() == []
+
+
+KEY = bytes(range(0x40, 0x50))
+
+
+class Attacker(threading.Thread):
+    """A process on the same host that sprays all three ports while the loop runs: the datagram
+    that used to kill the plant (``struct.pack("<cIdd", ...)``), random bytes of every size up
+    to 4000, frames under another key, and frames under the loop's own key that are wrong in
+    one field each (build, version, kind, a NaN, a command far ahead) to reach the checks behind
+    the MAC.  As root it also sends them from the relay's address (a raw socket writing its own
+    IP and UDP headers) and sniffs the loopback (AF_PACKET) to replay the genuine frames it saw,
+    a few samples late."""
+
+    def __init__(self, build):
+        super().__init__(daemon=True)
+        self.build, self.stop, self.sent, self.replayed = build, threading.Event(), 0, 0
+        self.spoofed_sent = 0
+        self.addr, self.ports = {}, set()
+
+    def start_on(self, addr):
+        self.addr, self.ports = addr, {port for _, port in addr.values()}
+        self.start()
+
+    def genuine(self, data):
+        """A frame of the loop's (the harness knows the key; the replays need not)."""
+        for kind in (wire.SAMPLE, wire.COMMAND):
+            try:
+                return wire.decode(KEY, data, self.build, kind) is not None
+            except FrameRejected:
+                pass
+        return False
+
+    def spoofed(self, raw, data, src_port, dst_port):
+        """``data`` from 127.0.0.1:src_port (the kernel fills in the IP checksum and length)."""
+        udp = struct.pack("!HHHH", src_port, dst_port, 8 + len(data), 0)
+        ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 0, 0, 0, 64, socket.IPPROTO_UDP, 0,
+                         socket.inet_aton("127.0.0.1"), socket.inet_aton("127.0.0.1"))
+        raw.sendto(ip + udp + data, ("127.0.0.1", 0))
+
+    def forged(self, rng, k):
+        yield struct.pack("<cIdd", b"C", 0xFFFFFFF0, 0.0, 0.0)
+        yield rng.bytes(int(rng.integers(0, 4000)))
+        yield rng.bytes(wire.SIZE)
+        yield wire.encode(KEY, wire.COMMAND, self.build, 0xFFFFFFF0, 0, 0.5)     # future
+        for kind in (wire.SAMPLE, wire.COMMAND):
+            yield wire.encode(bytes(16), kind, self.build, k, 0, 0.5)           # mac
+            yield wire.encode(KEY, kind, self.build ^ 1, k, 0, 0.5)             # build
+            yield wire.encode(KEY, kind, self.build, k, 0, float("nan"))        # value
+            yield wire.encode(KEY, 7, self.build, k, 0, 0.5)                    # kind
+            bad = bytearray(wire.encode(KEY, kind, self.build, k, 0, 0.5))
+            bad[1] = wire.VERSION + 1                                           # version
+            yield bytes(bad)
+
+    def run(self):
+        rng = np.random.default_rng(7)
+        out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sniff = raw = None
+        if os.geteuid() == 0:
+            raw = socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
+            sniff = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0800))
+            sniff.bind(("lo", 0))
+            sniff.setblocking(False)
+        seen = []
+        k = 0
+        while not self.stop.is_set():
+            k += 1
+            for port in sorted(self.ports):
+                for data in self.forged(rng, 5 * k):
+                    out.sendto(data, ("127.0.0.1", port))
+                    self.sent += 1
+                    if raw is not None and port != self.addr["relay"][1]:
+                        self.spoofed(raw, data, self.addr["relay"][1], port)
+                        self.spoofed_sent += 1
+            while sniff is not None:
+                try:
+                    pkt = sniff.recv(65535)
+                except BlockingIOError:
+                    break
+                ip = pkt[14:]
+                head = (ip[0] & 0xF) * 4
+                port = struct.unpack("!H", ip[head + 2:head + 4])[0]
+                if ip[9] == 17 and port in self.ports and self.genuine(ip[head + 8:]):
+                    seen.append((port, ip[head + 8:]))
+            if len(seen) > 30:                     # replay what was genuine 3 samples ago
+                for port, data in seen[:10]:
+                    out.sendto(data, ("127.0.0.1", port))
+                    self.replayed += 1
+                del seen[:10]
+            time.sleep(0.004)
+
+
+def test_hostile_datagrams_are_refused_counted_and_the_loop_tracks(ce152_model):
+    """Issue 24: 2.5 s of the staircase under an attacker on every port: nothing crashes or
+    freezes, the loop tracks as without it, and the plant's node and the controller's link
+    count the refusals by reason (size, MAC, build, value, version, kind; future commands;
+    stale replays, which need root to sniff)."""
+    lib = Library("ce152")
+    attacker = Attacker(wire.build_of(lib.card["source_key"]))
+    try:
+        run = run_loop(ce152_model, "robust", staircase(), 2.5, RandomDelay(0.0, 0.5 * T, 1),
+                       library=lib, key=KEY, on_start=attacker.start_on)
+    finally:
+        attacker.stop.set()
+        attacker.join()
+    m = metrics(run, replay(ce152_model, run, staircase(), library=lib))
+    assert m["tracked"] and m["end_error"] < 0.01, m
+    assert attacker.sent > 5000 and not run.result.safe.any()
+    for end in ("plant", "controller"):
+        refused = run.rejected[end]
+        for why in ("size", "mac", "build", "value", "version", "kind"):
+            assert refused[why] > 0, (end, refused)
+        if os.geteuid() == 0:                    # replays of what was sniffed
+            assert refused["stale"] > 0, (end, refused)
+    assert run.rejected["plant"]["future"] > 0 and run.rejected["relay"] > 0
+    assert os.geteuid() != 0 or (attacker.replayed > 50 and attacker.spoofed_sent > 3000)
+    assert mp.active_children() == []
+
+
+def test_key_options_of_the_cli(tmp_path):
+    """--key-file reads 16 raw bytes or 32 hex digits; a bad file and --unauthenticated with a
+    key are refused in one line, before any process starts."""
+    good, hexed, bad = tmp_path / "k.bin", tmp_path / "k.hex", tmp_path / "bad"
+    good.write_bytes(KEY)
+    hexed.write_text(KEY.hex() + "\n")
+    bad.write_text("not a key")
+    for path in (good, hexed):
+        r = ncsgs("udp-loop", "--controller", "robust", "--duration", "0.5", "--key-file",
+                  str(path), "--out", str(tmp_path / "o"))
+        assert r.returncode == 0, r.stderr
+    for args, msg in ((["--key-file", str(bad)], "key"),
+                      (["--key-file", str(tmp_path / "missing")], "key"),
+                      (["--key-file", str(good), "--unauthenticated"], "not allowed with")):
+        r = ncsgs("udp-loop", "--controller", "robust", *args, "--out", str(tmp_path / "o"))
+        assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1

@@ -5,7 +5,7 @@ The header renders its ``#define NCSGS_<NAME>`` lines from ``STATUS`` and ``FLAG
 take their values from ``Status`` and ``Flag``: a code is written once.
 
 Statuses: 0 ok; > 0 ok with warnings (bits, OR-ed); < 0 an error after which nothing was
-written and no state changed.  Flags: the ``flags`` argument of the ``step_*_ex`` functions.
+written and no state changed (a refused frame: but its reason's counter).  Flags: the ``flags`` argument of the ``step_*_ex`` functions.
 """
 
 from __future__ import annotations
@@ -19,11 +19,28 @@ STATUS = (
     ("PREDICTED", 2, "warning bit: no measurement, the observer predicted"),
     ("REJECTED", 4, "warning bit: y outside the sensor's range or failed the innovation gate; "
                     "treated as no measurement (always with NCSGS_PREDICTED)"),
+    ("SAFE", 8, "warning bit, node: no valid command for the node's safe_after samples, it "
+                "applies the plant's safe command"),
     ("E_NONFINITE", -1, "an argument is NaN or infinite"),
     ("E_TAU", -2, "tau outside [0, T]"),
     ("E_ALPHA", -3, "alpha outside the design range"),
     ("E_NULL", -4, "a NULL pointer"),
     ("E_FLAGS", -5, "unknown bits in flags"),
+    ("E_TIME", -6, "node: a time stamp before the node's last one"),
+    ("E_DESIGN", -7, "node: not a design of this build"),
+    # why a node refuses a frame (counted by reason in the node's struct, ``REASONS``)
+    ("E_FRAME_SIZE", -10, "frame: not FRAME_SIZE bytes"),
+    ("E_FRAME_VERSION", -11, "frame: another version of the layout"),
+    ("E_FRAME_MAC", -12, "frame: the MAC does not verify (forged, altered, another key)"),
+    ("E_FRAME_KIND", -13, "frame: not the kind expected here"),
+    ("E_FRAME_BUILD", -14, "frame: of another build (plant, design, generator)"),
+    ("E_FRAME_VALUE", -15, "frame: a value not finite or outside its range"),
+    ("E_FRAME_STALE", -16, "frame: its sequence number is not newer than the newest accepted "
+                           "(a replay, a duplicate or overtaken)"),
+    ("E_FRAME_FUTURE", -17, "frame: it answers a sample not taken yet"),
+    ("E_FRAME_TIME", -18, "frame: its time stamp is not that of the sample it answers"),
+    ("E_FRAME_LATE", -19, "frame: it arrived after the design's deadline (dropped as the design "
+                          "assumes)"),
 )
 
 #: (name, value, what it means)
@@ -42,3 +59,5 @@ Flag.__doc__ = "The flags of the ``step_*_ex`` functions (``FLAGS``)."
 
 #: what each code and flag means, by name
 MEANING = {n: doc for n, _, doc in STATUS + FLAGS}
+#: the reasons a frame is refused, in the order of the node's ``rejected`` counters
+REASONS = tuple(Status[n] for n, _, _ in STATUS if n.startswith("E_FRAME_"))

@@ -114,6 +114,22 @@ class FlagsError(NcsgsStatusError):
     status = Status.E_FLAGS
 
 
+class TimeError(NcsgsStatusError):
+    status = Status.E_TIME
+
+
+class NodeDesignError(NcsgsStatusError):
+    status = Status.E_DESIGN
+
+
+class FrameRejected(NcsgsStatusError):
+    """A frame that is not what it claims: ``status`` is the reason (an ``E_FRAME_*``)."""
+
+    def __init__(self, status, message):
+        super().__init__(message)
+        self.status = status
+
+
 class ClampedWarning(UserWarning):
     """The reference was clamped into the design range or u saturated."""
 
