@@ -90,3 +90,33 @@ def test_another_plant_builds_and_agrees_in_double(tmp_path):
 def test_cli_plant_option_errors():
     """A bad plant is one line and exit 2 (no tools needed)."""
     assert firmware.main(["--plant", "nosuch"]) == 2
+
+
+@pytest.mark.slow
+def test_node_on_the_target_is_its_twin(report):
+    """The generated node in the firmware: a scripted session of samples, genuine and hostile
+    datagrams and command queries prints, line for line and frame for frame, what the twin
+    does in both builds, and every sample frame the target signed verifies on the host."""
+    node = report["node"]
+    assert set(node["session"]) == {f"{d} {r}" for d in firmware.NODE_DESIGNS
+                                    for r in ("double", "float")}
+    for run in node["session"].values():
+        assert run["equal_to_twin"], run["first_difference"]
+        assert run["operations"] > 300 and run["frames_decoded_on_host"] == 120
+        assert all(int(c) > 0 for c in run["rejected"].split()[1:8])     # hostile frames refused
+
+
+@pytest.mark.slow
+def test_node_embedded_cost(report):
+    """What the node costs on a Cortex-M4F (measured: float -Os 3108 B of flash, no RAM of
+    its own, 296 B struct, about 1380 instructions to check and take a command frame, 1205 to
+    sample and sign): small beside the controller, and no double routine in the float build."""
+    node = report["node"]
+    s = node["sizes"]
+    assert all(v["data"] == 0 and v["bss"] == 0 for v in s.values())
+    assert s["float -Os"]["text"] <= 3500
+    assert node["double_routines_float"] == [] and node["stack"]["float"]["libm_calls"] == []
+    assert node["sizeof_node_float"] <= 320 and node["stack"]["float"]["node_receive_bytes"] < 200
+    for real in ("float", "double"):
+        assert 800 < node["instructions"][real]["receive"] < 2000
+        assert 800 < node["instructions"][real]["sample"] < 2000

@@ -38,6 +38,7 @@ from ncsgs.cliargs import add_design_args, model_from_args
 from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import NcsgsError
 from ncsgs.runtime import Library
+from ncsgs.runtime.node import NodeCard
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.network import NoDelay, RandomDelay
 from ncsgs.simulation.scenarios import staircase
@@ -46,6 +47,9 @@ from ncsgs.symbolic.plants import ce152
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
+sys.path.insert(0, str(HERE))
+import node_session  # noqa: E402  (beside this file)
+
 GENERATED = ROOT / "generated"
 TARGET_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-ld", "arm-none-eabi-size", "arm-none-eabi-nm",
@@ -73,6 +77,10 @@ class Source:
     @property
     def c_file(self) -> Path:
         return self.dir / f"{self.prefix}.c"
+
+    @property
+    def node_file(self) -> Path:
+        return self.dir / f"{self.prefix}_node.c"
 
     @classmethod
     def of(cls, model):
@@ -155,14 +163,17 @@ def make_sequence(path: Path, src: Source, n: int = 300, n_replay: int = 25,
     return runs
 
 
-def build(out: Path, src: Source, real: str, target: bool, count_only=False) -> Path:
-    """Compile main.c with the generated controller; return the executable."""
+def build(out: Path, src: Source, real: str, target: bool, count_only=False,
+          program: str = "main.c", defines=(), name=None) -> Path:
+    """Compile ``program`` (main.c: the controllers; node_main.c: the node) with the generated
+    C it needs; return the executable."""
     out.mkdir(parents=True, exist_ok=True)
-    name = f"{'fw' if target else 'host'}-{real}{'-count' if count_only else ''}"
+    name = name or f"{'fw' if target else 'host'}-{real}{'-count' if count_only else ''}"
     exe = out / (name + (".elf" if target else ""))
     common = [f"-DNCSGS_REAL={real}", f"-I{src.dir}", f"-I{out}", "-std=c99", "-O2",
-              "-Wall", "-Wextra"] + (["-DCOUNT_ONLY"] if count_only else [])
-    srcs = [HERE / "main.c", src.c_file]
+              "-Wall", "-Wextra"] + (["-DCOUNT_ONLY"] if count_only else []) + \
+        [f"-D{d}" for d in defines]
+    srcs = [HERE / program, src.node_file if program == NODE_PROGRAM else src.c_file]
     if target:
         _run(["arm-none-eabi-gcc", *TARGET_FLAGS, *common, "-ffunction-sections",
               "-fdata-sections", "--specs=nano.specs", "--specs=rdimon.specs",
@@ -216,14 +227,15 @@ def bound_float(u_range=(0.0, 0.5)) -> float:
     return 1e-5 * max(abs(float(v)) for v in u_range)
 
 
-def sizes(out: Path, src: Source) -> dict:
-    """arm-none-eabi-size of the controller object at -Os and -O2, float and double."""
+def sizes(out: Path, src: Source, c_file=None, name="ctrl") -> dict:
+    """arm-none-eabi-size of the object of ``c_file`` (the controller's) at -Os and -O2, float
+    and double."""
     res = {}
     for real in ("float", "double"):
         for opt in ("-Os", "-O2"):
-            obj = out / f"ctrl-{real}{opt}.o"
+            obj = out / f"{name}-{real}{opt}.o"
             _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", opt, f"-DNCSGS_REAL={real}",
-                  f"-I{src.dir}", "-c", src.c_file, "-o", obj])
+                  f"-I{src.dir}", "-c", c_file or src.c_file, "-o", obj])
             line = _run(["arm-none-eabi-size", obj]).stdout.splitlines()[1].split()
             res[f"{real} {opt}"] = {"text": int(line[0]), "data": int(line[1]), "bss": int(line[2])}
     return res
@@ -249,12 +261,14 @@ def footprints(out: Path, src: Source) -> dict:
     return res
 
 
-def stack(out: Path, src: Source, real: str) -> dict:
-    """Worst-case stack of step_tv: the sum of -fstack-usage frames along the deepest path."""
-    d = out / f"su-{real}"
+def stack(out: Path, src: Source, real: str, c_file=None, roots=("step_tv",)) -> dict:
+    """Worst-case stack of each of ``roots`` (functions of ``c_file``, default the controller):
+    the sum of -fstack-usage frames along the deepest path."""
+    c_file = c_file or src.c_file
+    d = out / f"su-{real}-{c_file.stem}"
     d.mkdir(parents=True, exist_ok=True)
     _run(["arm-none-eabi-gcc", *TARGET_FLAGS, "-std=c99", "-O2", f"-DNCSGS_REAL={real}",
-          "-fstack-usage", "-fcallgraph-info", f"-I{src.dir}", "-c", src.c_file,
+          "-fstack-usage", "-fcallgraph-info", f"-I{src.dir}", "-c", c_file,
           "-o", d / "c.o"], cwd=d)
     frames = {}
     for line in (d / "c.su").read_text().splitlines():
@@ -272,16 +286,20 @@ def stack(out: Path, src: Source, real: str) -> dict:
             external.add(f)
             return 0
         return frames[f] + max([worst(g, seen + (f,)) for g in edges.get(f, ()) if g not in seen] or [0])
-    return {"step_tv_bytes": worst(f"{src.prefix}_step_tv"), "libm_calls": sorted(external)}
+    out_ = {f"{r}_bytes": worst(f"{src.prefix}_{r}") for r in roots}
+    return {**out_, "libm_calls": sorted(external)}
 
 
-def count_instructions(out: Path, src: Source, real: str) -> int:
-    """Instructions executed by one step_tv on the target (QEMU, one instruction per TB)."""
-    elf = build(out, src, real, target=True, count_only=True)
+def count_instructions(out: Path, src: Source, real: str, program="main.c", defines=(),
+                       name=None) -> int:
+    """Instructions executed between the markers (main.c: one step_tv; node_main.c: the call
+    ``defines`` select) on the target (QEMU, one instruction per TB)."""
+    elf = build(out, src, real, target=True, count_only=program == "main.c", program=program,
+                defines=defines, name=name)
     nm = _run(["arm-none-eabi-nm", elf]).stdout
     addr = {n: int(a, 16) & ~1 for a, t, n in re.findall(r"^([0-9a-f]+) (\w) (\w+)$", nm, re.M)}
     begin, end = addr["ncsgs_bench_begin"], addr["ncsgs_bench_end"]
-    log = out / f"trace-{real}.log"
+    log = out / f"trace-{elf.stem}.log"
     run_qemu(elf, ["-singlestep", "-d", "exec,nochain", "-D", log], timeout=600)
     pcs = [int(m, 16) for m in re.findall(r"Trace \d+: \w+ \[\w+/([0-9a-f]+)/", log.read_text())]
     log.unlink()
@@ -291,6 +309,54 @@ def count_instructions(out: Path, src: Source, real: str) -> int:
     # the markers' own instructions (2-3 each) are excluded below
     begin_len = next(k for k in range(i0, i1) if pcs[k + 1] < begin or pcs[k + 1] > begin + 16) - i0 + 1
     return i1 - i0 - begin_len
+
+
+#: the node's program, the designs its session runs, its safe_after and u0
+NODE_PROGRAM = "node_main.c"
+NODE_DESIGNS = ("ndc", "robust")
+NODE_SAFE_AFTER = 8
+NODE_U0 = 0.25
+
+
+def node_firmware(out: Path, src: Source, log=print) -> dict:
+    """The generated node on the target: a scripted session (node_session.py) against its twin,
+    line for line and frame for frame in double and float, the target's sample frames decoded
+    on the host; its flash, RAM, stack and instructions per frame."""
+    card = NodeCard(json.loads((src.dir / f"{src.prefix}_model.json").read_text()))
+    rep = {"session": {}}
+    for design in NODE_DESIGNS:
+        ops, frames = node_session.session(card, design)
+        node_session.write_script(out / "node_script.h", src, design, ops, frames,
+                                  NODE_SAFE_AFTER, NODE_U0)
+        for real in ("double", "float"):
+            fw = build(out, src, real, target=True, program=NODE_PROGRAM,
+                       name=f"node-{design}-{real}")
+            text = run_qemu(fw)
+            rep["sizeof_node_" + real] = int(re.search(r"sizeof_node (\d+)", text).group(1))
+            lines = [ln for ln in text.splitlines()
+                     if ln.split(" ", 1)[0] in ("sample", "receive", "command", "rejected")]
+            want = node_session.expected(card, design, ops, frames, NODE_SAFE_AFTER, NODE_U0, real)
+            first = next((i for i, (a, b) in enumerate(zip(lines, want)) if a != b),
+                         None if len(lines) == len(want) else min(len(lines), len(want)))
+            decoded = node_session.decoded(card, lines)
+            rep["session"][f"{design} {real}"] = {
+                "operations": len(ops), "equal_to_twin": first is None,
+                "first_difference": None if first is None else [lines[first:first + 1],
+                                                                 want[first:first + 1]],
+                "frames_decoded_on_host": len(decoded),
+                "rejected": lines[-1] if lines else None}
+        log(f"node {design}: {len(ops)} operations on the target, as its twin: "
+            f"{all(v['equal_to_twin'] for k, v in rep['session'].items() if k.startswith(design))}")
+    rep["sizes"] = sizes(out, src, src.node_file, "node")
+    rep["stack"] = {real: stack(out, src, real, src.node_file, ("node_receive", "node_sample",
+                                                                "node_command"))
+                    for real in ("float", "double")}
+    rep["instructions"] = {real: {
+        what: count_instructions(out, src, real, NODE_PROGRAM, (f"BENCH_{what.upper()}",),
+                                 name=f"node-count-{what}-{real}")
+        for what in ("receive", "sample")} for real in ("float", "double")}
+    rep["double_routines_float"] = link_has_double_routines(out / "node-count-receive-float.map")
+    return rep
 
 
 def link_has_double_routines(map_file: Path) -> list:
@@ -333,6 +399,7 @@ def run_all(out: Path, log=print, src: Source | None = None) -> dict:
             out / f"fw-{real}-count.map")
     undefined = _run(["arm-none-eabi-nm", "-u", out / "ctrl-float-O2.o"]).stdout.split()
     report["controller_float_undefined"] = sorted(u for u in undefined if u != "U")
+    report["node"] = node_firmware(out, src, log)
     (out / "firmware.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
 
@@ -348,7 +415,8 @@ def check(rep) -> bool:
     return (max(a["double target vs host (relative)"].values()) <= 1e-12
             and max(a["float target vs float host (relative)"].values()) <= 1e-6
             and max(loops.values()) <= rep["float_bound_MU"]
-            and not rep["double_routines_float"])
+            and not rep["double_routines_float"]
+            and all(s["equal_to_twin"] for s in rep["node"]["session"].values()))
 
 
 def _default_model():
