@@ -141,10 +141,12 @@ def _target_section(r) -> list:
             cp_["double"]["instructions_fixed"] <= 2 * fp["instructions"]),
            ("≥ 1000× faster than (d), per step", f"{r['naive_tv_ns'] / tv['ns']:.0f}×",
             r["naive_tv_ns"] >= 1000 * tv["ns"]),
-           ("simulation cost dominated by the plant, not the controller call",
+           ("the Python loop's cost is the plant and the node, not the controller call",
             f"controller {r['controller_api_ns'][HEADLINE] / 1e3:.1f} µs of "
-            f"{1e6 / r['sim'][40]['samples_per_s']:.0f} µs per sample",
-            r["controller_api_ns"][HEADLINE] < 0.2 * 1e9 / r["sim"][40]["samples_per_s"]),
+            f"{1e6 / r['sim'][40]['samples_per_s_python']:.0f} µs per sample",
+            r["controller_api_ns"][HEADLINE] < 0.2 * 1e9 / r["sim"][40]["samples_per_s_python"]),
+           ("the compiled loop ≥ 50× the Python loop (same run, 40 RK4 steps a sample)",
+            f"{r['sim'][40]['ratio']:.0f}×", r["sim"][40]["ratio"] >= 50),
            (f"{r['batch']['runs']} × 10 s random-delay runs < 60 s on {r['batch']['workers']} cores",
             f"{r['batch']['wall_s']:.1f} s", r["batch"]["wall_s"] < 60),
            ("certify one design over 21 α (and the midpoints) < 60 s",
@@ -180,10 +182,13 @@ def _certificate_section(r) -> list:
 def _simulation_section(r) -> list:
     s = r["sim"]
     return ["", "## Closed-loop simulation", "",
-              f"- nonlinear CE152 + time-varying C controller + random delay every sample: "
-              f"{s[40]['samples_per_s']:.0f} samples/s with 40 RK4 steps per sample "
-              f"({s[40]['wall_10s_s']:.2f} s for 10 simulated seconds), {s[20]['samples_per_s']:.0f} "
-              "samples/s with 20;",
+              f"- nonlinear CE152 + time-varying C controller + the node + random delay every "
+              f"sample, the compiled loop (`ncsgs_ce152_sim.c`): {s[40]['samples_per_s']:.0f} "
+              f"samples/s with 40 RK4 steps per sample ({s[40]['wall_10s_s'] * 1e3:.1f} ms for 10 "
+              f"simulated seconds), {s[20]['samples_per_s']:.0f} samples/s with 20; the Python "
+              f"reference loop on the same run: {s[40]['samples_per_s_python']:.0f} and "
+              f"{s[20]['samples_per_s_python']:.0f} samples/s ({s[40]['ratio']:.0f}× and "
+              f"{s[20]['ratio']:.0f}×, measured side by side);",
               f"- batch of {r['batch']['runs']} runs × 10 s (ramp, random delay, 20 RK4 steps per sample, "
               f"{r['batch']['workers']} worker processes): {r['batch']['wall_s']:.1f} s; largest ramp "
               f"error over the batch {r['batch']['max_ramp_error']:.4f} MU.",

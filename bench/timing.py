@@ -94,15 +94,23 @@ def run_batch(seeds, backend="process", workers=None, progress=None):
 
 
 def sim_throughput(substeps=40):
-    """Samples per second of the closed loop (nonlinear CE152, tv, random delays)."""
+    """Samples per second of the closed loop (nonlinear CE152, tv, random delays), the
+    compiled loop and the Python reference side by side on the same 10 s run."""
     m = Model(ce152())
     lib = Library("ce152")
     plant = NonlinearPlant(m.plant, m.spec.T, substeps)
-    t0 = time.perf_counter()
-    simulate(m, registry.TV, lambda t: 0.5 + 0 * t, 10.0, RandomDelay(0, 0.9 * m.spec.T, 1),
-             library=lib, plant=plant)
-    wall = time.perf_counter() - t0
-    return {"substeps": substeps, "wall_10s_s": wall, "samples_per_s": 1000 / wall}
+    out = {"substeps": substeps}
+    for backend, repeat in (("c", 20), ("python", 1)):
+        t0 = time.perf_counter()
+        for seed in range(repeat):
+            simulate(m, registry.TV, lambda t: 0.5 + 0 * t, 10.0,
+                     RandomDelay(0, 0.9 * m.spec.T, seed + 1), library=lib, plant=plant,
+                     backend=backend)
+        wall = (time.perf_counter() - t0) / repeat
+        key = "" if backend == "c" else "_python"
+        out[f"wall_10s_s{key}"], out[f"samples_per_s{key}"] = wall, 1000 / wall
+    out["ratio"] = out["samples_per_s"] / out["samples_per_s_python"]
+    return out
 
 
 def certify_seconds() -> dict:

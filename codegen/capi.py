@@ -21,7 +21,8 @@ C_TYPES = {"real": "ncsgs_real", "real*": "ncsgs_real *", "ctrl*": "{p}_ctrl *",
            "const node*": "const {p}_node *", "link*": "{p}_link *", "const link*": "const {p}_link *",
            "frame*": "{p}_frame *", "const frame*": "const {p}_frame *",
            "bytes": "const uint8_t *", "frame_out": "uint8_t *", "uint32": "uint32_t",
-           "uint64": "uint64_t", "uint64*": "uint64_t *", "uint32*": "uint32_t *", "counts": "uint32_t *"}
+           "uint64": "uint64_t", "uint64*": "uint64_t *", "uint32*": "uint32_t *", "counts": "uint32_t *",
+           "sim_run*": "{p}_sim_run *"}
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ def api(designs) -> list:
                                    + ", ".join(f"NCSGS_{f}" for f in flags) + ")."))
     fns.append(Function("command_lost", (Arg("ctrl*", "c"),), "int",
                         "The last command never reached the actuator: correct the observer."))
-    return fns + NODE_API
+    return fns + NODE_API + SIM_API
 
 
 #: The two ends of the wire (``ncsgs_<p>_node.h``): the node at the plant, the controller's link,
@@ -152,6 +153,64 @@ NODE_API = [
     Function("link_rejected", (Arg("const link*", "l"), Arg("counts", "counts")), "int",
              "The refused frames by reason, as node_rejected.", "link"),
 ]
+
+
+#: The compiled closed loop (``ncsgs_<p>_sim.h``; host only): the nonlinear plant, the node
+#: and the controller of one design, run after run.
+SIM_API = [
+    Function("sim", (Arg("sim_run*", "runs"), Arg("size_t", "count")), "int",
+             "Run count closed loops (each sim_run: its inputs, the caller's output arrays); "
+             "NCSGS_OK, or the first run's error (its result and error_k say where).", "sim"),
+]
+
+#: One run of ``sim`` (``{p}_sim_run``), in order: (name, type, meaning).  The type is a key of
+#: ``SIM_TYPES``; arrays have one element per sample (n) unless said.  The runtime builds its
+#: ctypes structure from this table through the model card.
+SIM_FIELDS = (
+    ("design", "int", "NODE_<NAME>: the design's controller and node"),
+    ("flags", "unsigned", "flags every step takes (NCSGS_UNSHAPED: r as a step)"),
+    ("n", "int32", "samples"),
+    ("substeps", "int32", "RK4 steps per sampling period (scaled to each hold interval)"),
+    ("buffer", "uint32", "the node's buffer [samples] (the design's, or a replay's 0)"),
+    ("safe_after", "uint32", "the node's safe_after (0: never)"),
+    ("deadline_us", "uint64", "the node's deadline [us]"),
+    ("x0", "double[2]", "the plant's initial state (x1, x2)"),
+    ("u0", "double", "the command in force before the first is applied"),
+    ("param", "const double*", "the plant's parameters, in SIM_PARAMETERS order"),
+    ("r", "const double*", "the reference"),
+    ("noise", "const double*", "added to y(kT) before it is sampled"),
+    ("glitch", "const double*", "added to the sample the controller gets"),
+    ("delay", "const double*", "each command's delay [s] (not finite: lost)"),
+    ("told", "const double*", "the delay a design told tau_k is told"),
+    ("told_error", "const double*", "added to the acknowledged delay a design is told"),
+    ("sensor_lost", "const uint8*", "1: the controller steps without the sample"),
+    ("ack_lost", "const uint8*", "1: the acknowledgement of command k is lost"),
+    ("lost", "const uint8*", "1: the controller is told command k-1 never arrived"),
+    ("y", "double*", "out: y(kT) with its noise"),
+    ("u", "double*", "out: the command"),
+    ("applied", "double*", "out: the delay each command was applied with [s] (NaN: never)"),
+    ("status", "int32*", "out: the step's status"),
+    ("on_stop", "uint8*", "out: 1 when the plant rests on a stop at (k+1)T"),
+    ("safe", "uint8*", "out: 1 while the node holds its safe command at kT"),
+    ("result", "int32", "out: NCSGS_OK or the error that ended the run"),
+    ("error_k", "int32", "out: the sample of that error (-1: none)"),
+)
+
+#: C spelling of the ``SIM_FIELDS`` types
+SIM_TYPES = {"int": "int", "unsigned": "unsigned", "int32": "int32_t", "uint32": "uint32_t",
+             "uint64": "uint64_t", "double": "double", "double[2]": "double",
+             "const double*": "const double *", "const uint8*": "const uint8_t *",
+             "double*": "double *", "int32*": "int32_t *", "uint8*": "uint8_t *"}
+
+
+def sim_fields() -> list:
+    """``SIM_FIELDS`` as (C declaration, meaning) for the template."""
+    out = []
+    for name, t, doc in SIM_FIELDS:
+        ctype = SIM_TYPES[t]
+        decl = f"{ctype}{name}" if ctype.endswith("*") else f"{ctype} {name}"
+        out.append((decl + ("[2]" if t == "double[2]" else "") + ";", doc))
+    return out
 
 
 #: The controller struct's state, in order (all ncsgs_real): (name, count, comment).

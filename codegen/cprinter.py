@@ -72,19 +72,40 @@ class NcsgsCPrinter(C99CodePrinter):
     def _print_Function(self, expr):
         name = type(expr).__name__
         if name in MATH:
-            return f"{MATH[name]}({', '.join(self._print(a) for a in expr.args)})"
+            return f"{self.known_functions[name]}({', '.join(self._print(a) for a in expr.args)})"
         return super()._print_Function(expr)
 
     def _print_Abs(self, expr):
-        return f"NCSGS_FABS({self._print(expr.args[0])})"
+        return f"{self.known_functions['Abs']}({self._print(expr.args[0])})"
 
 
 _printer = NcsgsCPrinter()
 
 
+class DoubleCPrinter(NcsgsCPrinter):
+    """C99 in double whatever NCSGS_REAL is (the compiled loop's plant): plain literals and
+    the double functions of <math.h>."""
+
+    def __init__(self, settings=None):
+        super().__init__(settings)
+        self.known_functions = {name: ("fabs" if name == "Abs" else name) for name in MATH}
+
+    def _lit(self, value: float) -> str:
+        txt = repr(float(value))
+        return txt + ".0" if txt.lstrip("-").isdigit() else txt
+
+    def _print_Pow(self, expr):
+        return super()._print_Pow(expr).replace("NCSGS_SQRT", "sqrt").replace("NCSGS_POW", "pow")
+
+
 def ccode(expr) -> str:
     """C text of ``expr`` (precision-neutral)."""
     return _printer.doprint(expr)
+
+
+def ccode_double(expr) -> str:
+    """C text of ``expr`` in double (``DoubleCPrinter``)."""
+    return DoubleCPrinter().doprint(expr)
 
 
 def cse_block(assignments, indent="    ", tmp_prefix="t") -> str:

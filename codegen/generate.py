@@ -17,6 +17,8 @@ Files for plant ``p``:
 * ``ncsgs_p.c``  -- design functions and per-sample controllers;
 * ``ncsgs_p_node.h``, ``ncsgs_p_node.c`` -- both ends of the wire: the node at the plant,
   the controller's link and the authenticated frame (``ncsgs.wire``);
+* ``ncsgs_p_sim.h``, ``ncsgs_p_sim.c`` -- the compiled closed loop (host only): the nonlinear
+  plant, the node and a design's controller, run after run (``simulation.closed_loop``);
 * ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
   designs and what the NumPy reference backend needs;
 * ``ncsgs_p_api.md`` -- the API reference;
@@ -50,8 +52,8 @@ from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 from ncsgs.symbolic.traits import STEP_TRAITS
 
 from . import checks
-from .capi import STATE_FIELDS, api, op_layout
-from .cprinter import cse_block
+from .capi import SIM_FIELDS, STATE_FIELDS, api, op_layout, sim_fields
+from .cprinter import ccode_double, cse_block
 from .kernels import kernel
 
 REALS = ("double", "float")
@@ -174,6 +176,24 @@ def node_context(model: Model, designs) -> dict:
             "designs": rows, "width": max(len(r["name"]) for r in rows)}
 
 
+#: commands in flight at once in the compiled loop (a run that needs more fails with E_TAU)
+SIM_IN_FLIGHT = 64
+
+
+def sim_context(model: Model, designs) -> dict:
+    """The compiled closed loop's plant (in double, its parameters an input, in the plant's
+    order) and the step of each design (``templates/sim.*.j2``)."""
+    plant = model.plant
+    p = {q.symbol: sp.Symbol(f"p[{i}]") for i, q in enumerate(plant.parameters)}
+    return {"parameters": [q.name for q in plant.parameters],
+            "f": ccode_double(plant.f.xreplace(p)), "h": ccode_double(plant.h.xreplace(p)),
+            "stops": [float(v) for v in plant.x1_range] if plant.x1_range else None,
+            "designs": [{"name": d.name, "told": list(d.step_args),
+                         "acknowledged": "NO_ACK" in d.step_flags}
+                        for d in designs if d.has_step],
+            "fields": sim_fields(), "in_flight": SIM_IN_FLIGHT}
+
+
 def wire_context(key: str) -> dict:
     """The frame's constants (``ncsgs.wire``) and this build's ``build`` field."""
     return {"size": wire.SIZE, "signed": wire.SIGNED, "version": wire.VERSION,
@@ -226,7 +246,7 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         plan_snap=shaping.PLAN_SNAP * (float(plant.alpha_range[1]) - float(plant.alpha_range[0])),
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
         regenerate=regenerate_command(model), source_key=key, node=node_context(model, designs),
-        wire=wire_context(key), wire_fields=wire.offsets(),
+        wire=wire_context(key), wire_fields=wire.offsets(), sim=sim_context(model, designs),
         parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
 
 
@@ -260,7 +280,8 @@ def generate(model: Model, real: str = "double", check: bool = True,
     Returns
     -------
     dict
-        {filename: text}: ``ncsgs_<plant>.h``, ``.c``, ``_node.h``, ``_node.c``,
+        {filename: text}: ``ncsgs_<plant>.h``, ``.c``, ``_node.h``, ``_node.c``, ``_sim.h``,
+        ``_sim.c``,
         ``_model.json``, ``_api.md``.
 
     Raises
@@ -292,6 +313,8 @@ def _render(model, ctx) -> dict:
         f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
         f"{prefix}_node.h": env.get_template("node.h.j2").render(ctx),
         f"{prefix}_node.c": env.get_template("node.c.j2").render(ctx),
+        f"{prefix}_sim.h": env.get_template("sim.h.j2").render(ctx),
+        f"{prefix}_sim.c": env.get_template("sim.c.j2").render(ctx),
         f"{prefix}_api.md": env.get_template("api.md.j2").render(ctx),
         f"{prefix}_model.json": model_card(model, ctx),
     }
@@ -333,6 +356,8 @@ def model_card(model: Model, ctx: dict) -> str:
         "supervision": ctx["sup"].as_dict(),
         "node": {**{k: v for k, v in ctx["node"].items() if k != "width"},
                  "build": ctx["wire"]["build"]},
+        "sim": {"parameters": ctx["sim"]["parameters"], "in_flight": ctx["sim"]["in_flight"],
+                "fields": [[n, t] for n, t, _ in SIM_FIELDS]},
         "api": [f.card() for f in ctx["functions"]],
         "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
         "plan": {"substeps": ctx["plan_substeps"], "snap": ctx["plan_snap"],

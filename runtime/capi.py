@@ -180,7 +180,8 @@ _CTYPES = {"unsigned": ctypes.c_uint, "int": ctypes.c_int, "size_t": ctypes.c_si
            "const frame*": ctypes.c_void_p, "bytes": ctypes.c_char_p, "frame_out": ctypes.c_void_p,
            "uint32": ctypes.c_uint32, "uint64": ctypes.c_uint64,
            "uint64*": ctypes.POINTER(ctypes.c_uint64),
-           "uint32*": ctypes.POINTER(ctypes.c_uint32), "counts": ctypes.POINTER(ctypes.c_uint32)}
+           "uint32*": ctypes.POINTER(ctypes.c_uint32), "counts": ctypes.POINTER(ctypes.c_uint32),
+           "sim_run*": ctypes.c_void_p}
 
 
 class Library(Backend):
@@ -203,8 +204,8 @@ class Library(Backend):
     def __init__(self, plant="ce152", source_dir=None, real="double", cc=None, extra_flags=()):
         src = Path(source_dir) if source_dir is not None else generated_dir()
         self._read_card(load_card(src, plant))
-        sources = [src / f"{self.prefix}{part}" for part in (".c", "_node.c")]
-        headers = [src / f"{self.prefix}{part}" for part in (".h", "_node.h")]
+        sources = [src / f"{self.prefix}{part}" for part in (".c", "_node.c", "_sim.c")]
+        headers = [src / f"{self.prefix}{part}" for part in (".h", "_node.h", "_sim.h")]
         if not all(p.exists() for p in sources + headers):
             raise MissingGeneratedError(f"no generated C for plant {plant!r} in {src} "
                                         f"(write it with: ncsgs generate --plant {plant} --out DIR)")

@@ -23,7 +23,9 @@ import numpy as np
 from ncsgs import wire
 from ncsgs.codegen.cache import library_for
 from ncsgs.errors import FaultError, NcsgsValueError
+from ncsgs.codes import Flag
 from ncsgs.runtime.node import NodeCard, NodeTwin
+from ncsgs.runtime.sim import SimRun, run as run_compiled
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
@@ -104,7 +106,8 @@ class LinearisationCache:
 
 def simulate(model: Model, design, reference, duration: float, network: Network = None,
              library=None, plant: NonlinearPlant = None, x0=None, progress=None,
-             faults=None, shaped: bool = True, node=None, safe_after=None) -> Result:
+             faults=None, shaped: bool = True, node=None, safe_after=None,
+             backend: str | None = None) -> Result:
     """Run ``design`` on the nonlinear plant of ``model`` over ``network``.
 
     Parameters
@@ -141,6 +144,11 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     safe_after : int, optional
         Samples without an accepted command before the node applies the plant's safe command
         (0: never; default the generated NODE_SAFE_AFTER).
+    backend : {'c', 'python'}, optional
+        'c': the compiled loop (``ncsgs_<p>_sim.c``: plant, node and controller in C, the
+        same operations as the Python loop, equal to it to rounding); 'python': the
+        reference loop here.  Default: 'c' for the C library and the RK4 plant, else
+        'python' (the NumPy backend, DOP853, the continuous design).
 
     Returns
     -------
@@ -148,6 +156,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         Arrays of shape (n,) with n = round(duration / T).
     """
     design = registry.get(design)
+    if backend not in (None, "c", "python"):
+        raise NcsgsValueError(f"backend must be 'c' or 'python', got {backend!r}")
     if not (np.isfinite(duration) and duration > 0):
         raise NcsgsValueError(f"duration must be > 0, got {duration!r}")
     T = model.spec.T
@@ -186,6 +196,27 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         glitch = np.zeros(n)
     # the error of what a design is told beyond what the node measured (Faults' tau_error)
     told_error = told - known
+    if _compiled(backend, library, plant):
+        notified = np.zeros(n, bool)
+        if faults is not None and faults.notify:
+            notified[1:] = np.asarray(failed[:-1], bool)
+        card = NodeCard(library.card)
+        node_design = card.design(design)
+        run = SimRun(design=node_design.index, flags=0 if shaped else int(Flag.UNSHAPED),
+                     substeps=plant.substeps, buffer=actuator.buffer,
+                     safe_after=card.safe_after if safe_after is None else int(safe_after),
+                     deadline_us=node_design.deadline_us if deadline is None
+                     else round(deadline * 1e6),
+                     x0=x, u0=lin(a0)[5], param=plant.parameter_values(), r=r, noise=noise,
+                     glitch=glitch, delay=delay, told=told, told_error=told_error,
+                     sensor_lost=sensor_lost, ack_lost=ack_lost, lost=notified)
+        run_compiled(library, [run], [design.name])
+        o = run.outputs
+        if progress is not None:
+            progress(n)
+        net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
+        return Result(t, r, o["y"], o["u"], o["applied"], design.name, net, o["status"],
+                      o["on_stop"], kind, o["safe"])
     y = np.empty(n)
     u = np.empty(n)
     status = np.empty(n, int)
@@ -245,6 +276,15 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
             progress(1)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
     return Result(t, r, y, u, applied, design.name, net, status, on_stop, kind, safe)
+
+
+def _compiled(backend, library, plant) -> bool:
+    """Whether to run the compiled loop (``simulate``'s ``backend``)."""
+    able = "sim" in getattr(library, "functions", {}) and plant.method == "rk4"
+    if backend == "c" and not able:
+        raise NcsgsValueError("backend 'c' needs the compiled library (runtime.Library with "
+                              "ncsgs_<p>_sim.c) and the RK4 plant")
+    return able and backend != "python"
 
 
 def _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind):

@@ -16,6 +16,7 @@ state stays there while the net force pushes into the stop.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
@@ -65,10 +66,29 @@ class NonlinearPlant:
         for name, k in (param_scale or {}).items():
             values[plant.symbol(name)] = values[plant.symbol(name)] * sp.Rational(str(k))
         self.plant, self.T, self.substeps, self.method = plant, T, substeps, method
-        self.f = sp.lambdify((X1, X2, U), plant.f.subs(values), "math")
-        self.h = sp.lambdify((X1,), plant.h.subs(values), "math")
+        self._values = values
         self.u_range = tuple(float(v) for v in plant.u_range)
         self.stops = tuple(float(v) for v in plant.x1_range) if plant.x1_range else None
+
+    @cached_property
+    def f(self):
+        """x2' = f(x1, x2, u) with the parameters substituted exactly (a Python function;
+        made on first use: the compiled loop takes the parameters instead)."""
+        return sp.lambdify((X1, X2, U), self.plant.f.subs(self._values), "math")
+
+    @cached_property
+    def h(self):
+        """y = h(x1), as ``f``."""
+        return sp.lambdify((X1,), self.plant.h.subs(self._values), "math")
+
+    def parameter_values(self) -> np.ndarray:
+        """The parameters in the plant's order, scaled (the compiled loop's ``param``).
+
+        Returns
+        -------
+        ndarray, shape (len(plant.parameters),)
+        """
+        return np.array([float(self._values[p.symbol]) for p in self.plant.parameters])
 
     def output(self, x) -> float:
         """y = h(x1)."""

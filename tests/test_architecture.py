@@ -167,7 +167,7 @@ def test_imports_sit_at_module_level_but_optional_dependencies():
 
 def test_no_private_reach_ins():
     """No module reads another's private names (``obj._name`` of anything but self/cls)."""
-    allowed = {"_exit", "_print_Function"}          # os._exit, SymPy's printer protocol
+    allowed = {"_exit", "_print_Function", "_print_Pow"}  # os._exit, SymPy's printer protocol
     found = []
     for path in python_files():
         for n in ast.walk(ast.parse(path.read_text())):

@@ -30,7 +30,8 @@ def test_regenerate_is_byte_for_byte_identical(tmp_path):
     assert r.returncode == 0, r.stderr
     produced = {p.name for p in tmp_path.iterdir()}
     assert produced == {"__init__.py", "ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json",
-                        "ncsgs_ce152_api.md", "ncsgs_ce152_node.c", "ncsgs_ce152_node.h"}
+                        "ncsgs_ce152_api.md", "ncsgs_ce152_node.c", "ncsgs_ce152_node.h",
+                        "ncsgs_ce152_sim.c", "ncsgs_ce152_sim.h"}
     for name in produced:
         assert (tmp_path / name).read_bytes() == (GENERATED / name).read_bytes(), name
 
@@ -153,9 +154,9 @@ def test_one_api_table_drives_header_source_card_and_reference():
     """Each prototype is written once: the table renders the header, the definitions,
     the model card (the runtime's ctypes) and the API reference."""
     fns = api(designs.REGISTRY)
-    # the controller's and the node's files, declared from the same table
-    header = H_FILE.read_text() + (GENERATED / "ncsgs_ce152_node.h").read_text()
-    source = C_FILE.read_text() + (GENERATED / "ncsgs_ce152_node.c").read_text()
+    # the controller's, the node's and the compiled loop's files, declared from the same table
+    header = "".join((GENERATED / f"ncsgs_ce152{p}.h").read_text() for p in ("", "_node", "_sim"))
+    source = "".join((GENERATED / f"ncsgs_ce152{p}.c").read_text() for p in ("", "_node", "_sim"))
     card = __import__("json").loads((GENERATED / "ncsgs_ce152_model.json").read_text())
     reference = (GENERATED / "ncsgs_ce152_api.md").read_text()
     assert [f["name"] for f in card["api"]] == [f.name for f in fns]

@@ -294,11 +294,11 @@ def test_cppcheck_and_clang_tidy_are_clean():
     r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
                         "--std=c99", "--error-exitcode=1", "--inline-suppr", "--quiet",
                         f"-I{GENERATED}", str(GENERATED / "ncsgs_ce152.c"),
-                        str(GENERATED / "ncsgs_ce152_node.c")],
+                        str(GENERATED / "ncsgs_ce152_node.c"), str(GENERATED / "ncsgs_ce152_sim.c")],
                        capture_output=True, text=True)
     assert r.returncode == 0 and not r.stderr.strip(), r.stderr
     for real in ("double", "float"):
-        for source in ("ncsgs_ce152.c", "ncsgs_ce152_node.c"):
+        for source in ("ncsgs_ce152.c", "ncsgs_ce152_node.c", "ncsgs_ce152_sim.c"):
             r = subprocess.run([require("clang-tidy"), "-header-filter=.*ncsgs_.*",
                                 str(GENERATED / source), "--", "-std=c99",
                                 f"-DNCSGS_REAL={real}", f"-I{GENERATED}"],
