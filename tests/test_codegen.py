@@ -39,8 +39,9 @@ def test_regenerate_is_byte_for_byte_identical(tmp_path):
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_strict_warnings_build(tmp_path, compiler, real):
-    cc(*STRICT, f"-DNCSGS_REAL={real}", f"-I{GENERATED}", "-c", C_FILE, "-o", tmp_path / "o.o",
-       compiler=compiler)
+    for source in (C_FILE, GENERATED / "ncsgs_ce152_sim.c"):      # the node: test_wire.py
+        cc(*STRICT, f"-DNCSGS_REAL={real}", f"-I{GENERATED}", "-c", source, "-o",
+           tmp_path / "o.o", compiler=compiler)
 
 
 def test_float_build_has_no_double_arithmetic(tmp_path):
