@@ -196,11 +196,13 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         glitch = np.zeros(n)
     # the error of what a design is told beyond what the node measured (Faults' tau_error)
     told_error = told - known
+    # the controller is told at step k that command k-1 was lost (Faults' notify)
+    notified = np.zeros(n, bool)
+    if faults is not None and faults.notify:
+        notified[1:] = np.asarray(failed[:-1], bool)
+    card = NodeCard(library.card)
+    net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
     if _compiled(backend, library, plant):
-        notified = np.zeros(n, bool)
-        if faults is not None and faults.notify:
-            notified[1:] = np.asarray(failed[:-1], bool)
-        card = NodeCard(library.card)
         node_design = card.design(design)
         run = SimRun(design=node_design.index, flags=0 if shaped else int(Flag.UNSHAPED),
                      substeps=plant.substeps, buffer=actuator.buffer,
@@ -214,7 +216,6 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         o = run.outputs
         if progress is not None:
             progress(n)
-        net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
         return Result(t, r, o["y"], o["u"], o["applied"], design.name, net, o["status"],
                       o["on_stop"], kind, o["safe"])
     y = np.empty(n)
@@ -224,7 +225,6 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     safe = np.zeros(n, bool)
     ctrl = library.controller(design, plant.output(x), r[0], shaped=shaped)
     # the node at the plant: the generated node's twin, on a link the simulation trusts
-    card = NodeCard(library.card)
     period = card.period_us
     twin = NodeTwin(card, design, lin(a0)[5], safe_after=safe_after, unauthenticated=True,
                     buffer=actuator.buffer,
@@ -233,7 +233,6 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     applied = np.full(n, np.nan)  # the delay with which each command was applied
     in_flight = []                # (arrival [us], seq, frame)
     stops = plant.stops
-    notify = faults is not None and faults.notify
     for k in range(n):
         t_k = k * period
         y[k] = plant.output(x) + noise[k]
@@ -248,9 +247,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
                  and sample.ack_seq == k - 1 and not ack_lost[k - 1])
         tau_prev = 0.0 if k == 0 else (
             min(max(sample.ack_delay_us * 1e-6 + told_error[k - 1], 0.0), T) if acked else None)
-        lost = notify and k > 0 and bool(failed[k - 1])
         yk = sample.value + glitch[k] if measured else float("nan")
-        u[k] = ctrl.step(yk, r[k], design.told(told[k], tau_prev), measured, lost=lost)
+        u[k] = ctrl.step(yk, r[k], design.told(told[k], tau_prev), measured,
+                         lost=bool(notified[k]))
         status[k] = ctrl.status
         if np.isfinite(delay[k]):
             heapq.heappush(in_flight, (t_k + round(delay[k] * 1e6), k, wire.encode(
@@ -274,7 +273,6 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         on_stop[k] = stops is not None and x[1] == 0.0 and (x[0] in stops)
         if progress is not None:
             progress(1)
-    net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
     return Result(t, r, y, u, applied, design.name, net, status, on_stop, kind, safe)
 
 
