@@ -153,6 +153,9 @@ def _udp_parser(p):
     p.add_argument("--safe-after", type=int, metavar="N",
                    help="samples without a valid command before the node applies the plant's "
                         "safe command (0: never; default the generated NODE_SAFE_AFTER)")
+    p.add_argument("--normal-priority", action="store_true",
+                   help="run the three processes at normal priority (default: SCHED_FIFO "
+                        "where the user may, as a control loop's)")
     add_design_args(p)
     _add_generated_arg(p)
     p.set_defaults(func=run_udp)
@@ -176,10 +179,11 @@ def run_udp(args):
           f"{duration:g} s in real time ...")
     m = udp_loop.study(model, design, ref, duration, net, out, args.loss, args.seed,
                        library(args, model), key=key, unauthenticated=args.unauthenticated,
-                       safe_after=args.safe_after)
+                       safe_after=args.safe_after, realtime=not args.normal_priority)
     for k in ("tracked", "end_error", "overshoot", "settling", "samples_lost", "commands_lost",
               "safe_samples", "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
-              "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference"):
+              "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference",
+              "sched_fifo"):
         print(f"  {k:22s} {m[k]}")
     refused = {role: {r: c for r, c in v.items() if c} if isinstance(v, dict) else v
                for role, v in m["rejected"].items()}

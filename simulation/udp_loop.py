@@ -60,6 +60,7 @@ class LoopRun:
     rejected: dict = None           # frames refused: {"plant": {reason: n}, "controller": {...},
                                     # "relay": n not frames at all}
     restarts: int = 0               # the controller restarted after the node's safe command
+    realtime: tuple = ()            # the roles that ran under SCHED_FIFO
 
 
 def _socket():
@@ -70,7 +71,7 @@ def _socket():
 
 def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
              library=None, key=None, unauthenticated=False, safe_after=None,
-             on_start=None) -> LoopRun:
+             on_start=None, realtime=True) -> LoopRun:
     """Run ``design`` against the plant of ``model`` over real UDP for ``duration`` s.
 
     Parameters
@@ -100,6 +101,9 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
         default the generated NODE_SAFE_AFTER).
     on_start : callable, optional
         Called with {role: (host, port)} of the three sockets once the processes run.
+    realtime : bool
+        The three processes ask for SCHED_FIFO priority, as a control loop's would; without
+        the privilege they run at normal priority (``LoopRun.realtime`` says which did).
 
     Returns
     -------
@@ -137,7 +141,7 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     cfg = {"T": T, "n": n, "plant": model.plant, "tau": tau.tolist(), "x0": x0,
            "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
            "design": design, "library": library, "key": key, "safe_after": safe_after,
-           "parent": os.getpid()}
+           "realtime": realtime, "parent": os.getpid()}
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
         logs = _run_processes(cfg, Path(tmp), on_start)
     plant, relay, ctrl = (logs[role] for role in ("plant", "relay", "controller"))
@@ -153,7 +157,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     return LoopRun(res, tau if not node.buffer else np.full(n, node.buffer * T), plant["sent_at"] - t,
                    ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
-                   rejected, int(ctrl["restarts"]))
+                   rejected, int(ctrl["restarts"]),
+                   tuple(role for role, log in logs.items() if log["fifo"]))
 
 
 def _run_processes(cfg, work, on_start=None) -> dict:
@@ -266,7 +271,7 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "commands_lost": int(run.command_lost.sum()),
         "dropped_by_relay": {"samples": run.dropped[0], "commands": run.dropped[1]},
         "rejected": run.rejected, "safe_samples": int(run.result.safe.sum()),
-        "controller_restarts": run.restarts,
+        "controller_restarts": run.restarts, "sched_fifo": list(run.realtime),
         "tau_measured_mean_s": float(np.mean(res.tau[ok])) if ok.any() else None,
         "tau_configured_mean_s": float(np.mean(run.tau_configured[ok])) if ok.any() else None,
         "tau_error_mean_s": float(np.mean(err)) if ok.any() else None,
@@ -312,12 +317,13 @@ def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=N
 
 
 def study(model, design, reference, duration, network, out, loss=0.0, seed=1,
-          library=None, key=None, unauthenticated=False, safe_after=None) -> dict:
+          library=None, **options) -> dict:
     """``ncsgs udp-loop``: the real-time run, its offline replay and the simulation of the
-    configured network, written into ``out`` (``write_outputs``); the metrics."""
+    configured network, written into ``out`` (``write_outputs``); the metrics.  ``options``
+    go to ``run_loop`` (key, unauthenticated, safe_after, realtime)."""
     library = library or library_for(model)
     run = run_loop(model, design, reference, duration, network, loss, seed, library=library,
-                   key=key, unauthenticated=unauthenticated, safe_after=safe_after)
+                   **options)
     ideal = simulate(model, design, reference, duration, network, library=library,
                      faults=Faults(loss=loss, seed=seed) if loss else None)
     return write_outputs(run, replay(model, run, reference, library=library), Path(out),

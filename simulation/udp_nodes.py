@@ -29,6 +29,7 @@ carried or refused.
 from __future__ import annotations
 
 import heapq
+import os
 import select
 import signal
 import time
@@ -46,13 +47,26 @@ from .plant import NonlinearPlant
 SAMPLE_DEADLINE = 0.5
 #: the largest datagram read whole (a larger one is truncated, and refused for its size)
 RECV_MAX = 2048
+#: SCHED_FIFO priority of the three processes when they may have it (1..99; low, so that the
+#: kernel's own real-time threads still come first)
+FIFO_PRIORITY = 10
 
 
-def child_setup(parent_pid):
-    """Leave Ctrl-C to the parent (it stops every process) and end with the parent, even when
-    it dies by kill -9 (no orphans)."""
+def child_setup(cfg) -> bool:
+    """Leave Ctrl-C to the parent (it stops every process), end with the parent, even when it
+    dies by kill -9 (no orphans), and, if ``cfg["realtime"]``, ask for SCHED_FIFO: a control
+    loop's processes must not wait behind the machine's other work (an attacker's flood, a
+    build).  Returns whether this process runs under SCHED_FIFO (not without the privilege;
+    the kernel's real-time throttling still leaves the rest of the machine 5 %)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with_parent(parent_pid, signal.SIGTERM)
+    die_with_parent(cfg["parent"], signal.SIGTERM)
+    if not cfg.get("realtime"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+    except (OSError, AttributeError):
+        return False
+    return True
 
 
 def _clock(t0):
@@ -62,13 +76,14 @@ def _clock(t0):
 
 def plant_node(cfg, sock, relay_addr, stop, out):
     """The generated node in front of the plant: sample every T, hand it every datagram."""
-    child_setup(cfg["parent"])
+    fifo = child_setup(cfg)
     n, clock = cfg["n"], _clock(cfg["t0"])
     node = cfg["library"].node(cfg["design"], cfg["u0"], cfg["key"], cfg["safe_after"],
                                unauthenticated=cfg["key"] is None)
     period = node.card.period_us
     plant = NonlinearPlant(cfg["plant"], cfg["T"], param_scale=cfg.get("scale"))
     x = np.array(cfg["x0"], float)
+    plant.advance(x, cfg["u0"], cfg["T"])         # its functions are made now, before t0
     held, now = cfg["u0"], 0                      # now: plant time [us]
     y = np.full(n, np.nan)
     sent_at = np.full(n, np.nan)
@@ -124,12 +139,12 @@ def plant_node(cfg, sock, relay_addr, stop, out):
         sock.sendto(frame, relay_addr)
         sent_at[k] = clock() * 1e-6
     np.savez(out, y=y, sent_at=sent_at, applied_at=applied_at, safe=safe,
-             rejected=list(node.rejected.values()))
+             rejected=list(node.rejected.values()), fifo=fifo)
 
 
 def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
     """Forward samples at once and commands at t_k + tau_k; drop either with ``loss``."""
-    child_setup(cfg["parent"])
+    fifo = child_setup(cfg)
     T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
     tau_us = np.round(np.asarray(cfg["tau"], float) * 1e6).astype(np.int64)
     period = round(T * 1e6)
@@ -162,12 +177,12 @@ def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
             at = k * period + tau_us[k] if k < n else clock()
             heapq.heappush(queue, (at, order, data))
     np.savez(out, dropped_samples=dropped[wire.SAMPLE], dropped_commands=dropped[wire.COMMAND],
-             unroutable=unroutable)
+             unroutable=unroutable, fifo=fifo)
 
 
 def controller_node(cfg, sock, relay_addr, stop, out):
     """The generated controller and link: one step per sample, or per deadline without."""
-    child_setup(cfg["parent"])
+    fifo = child_setup(cfg)
     T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
     period = round(T * 1e6)
     r, tau = np.asarray(cfg["r"], float), np.asarray(cfg["tau"], float)
@@ -216,4 +231,4 @@ def controller_node(cfg, sock, relay_addr, stop, out):
         sample = got if measured else wire.Frame(wire.SAMPLE, 0, build, k, 0, k * period, 0, 0.0)
         sock.sendto(link.command(sample, u[k]), relay_addr)
     np.savez(out, u=u, y=y, status=status, flags=flags, told=told, restarts=restarts,
-             rejected=list(link.rejected.values()))
+             rejected=list(link.rejected.values()), fifo=fifo)
