@@ -27,10 +27,11 @@ import scipy.linalg as sl
 from ncsgs.errors import CertifyError
 from ncsgs.pool import WorkerPool, cores
 from ncsgs.runtime import Library
+from ncsgs.runtime.capi import generated_dir
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
-from . import check, lmi, search
+from . import check, lmi, search, store
 from .known import KNOWN_FAILURES
 from .loops import PredictionLoop
 
@@ -45,6 +46,23 @@ class AlphaResult:
     rho_upper: float | None
     worst: search.Growth
     solves: int = 0
+
+    def to_dict(self) -> dict:
+        return {"alpha": float(self.alpha), "rho_frozen": float(self.rho_frozen),
+                "rho_lower": float(self.rho_lower),
+                "rho_upper": None if self.rho_upper is None else float(self.rho_upper),
+                "worst": {"taus": [float(t) for t in self.worst.taus],
+                          "growth": float(self.worst.growth)},
+                "solves": int(self.solves)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> AlphaResult:
+        return cls(d["alpha"], d["rho_frozen"], d["rho_lower"], d["rho_upper"],
+                   search.Growth(tuple(d["worst"]["taus"]), d["worst"]["growth"]), d["solves"])
+
+    @property
+    def certified(self) -> bool:
+        return self.rho_upper is not None and self.rho_upper < 1.0
 
 
 @dataclass
@@ -64,7 +82,7 @@ class Certificate:
     @property
     def certified(self) -> bool:
         rows = self.results + self.dense
-        return all(r.rho_upper is not None and r.rho_upper < 1.0 for r in rows)
+        return all(r.certified for r in rows)
 
     @property
     def counterexample(self):
@@ -97,7 +115,7 @@ class Certificate:
                  "-" * 56]
         for r in self.results:
             up = "—" if r.rho_upper is None else f"{r.rho_upper:.4f}"
-            if r.rho_upper is not None and r.rho_upper < 1:
+            if r.certified:
                 verdict = "certified" + (" (tight)" if r.rho_upper - r.rho_lower < 0.02 else "")
             elif r.rho_lower >= 1:
                 verdict = "NOT stable: " + ", ".join(f"{t * 1e3:.3g}" for t in r.worst.taus) + " ms"
@@ -105,7 +123,7 @@ class Certificate:
                 verdict = "not certified"
             lines.append(f"{r.alpha:7.3f}  {r.rho_frozen:10.4f}  {up:>10}  {r.rho_lower:10.4f}  {verdict}")
         if self.dense:
-            ok = sum(r.rho_upper is not None and r.rho_upper < 1 for r in self.dense)
+            ok = sum(r.certified for r in self.dense)
             worst = max((r.rho_upper for r in self.dense if r.rho_upper is not None), default=None)
             lines.append(f"dense re-check between the grid's alphas: {ok}/{len(self.dense)} certified"
                          + (f", worst rho upper {worst:.4f}" if worst is not None else ""))
@@ -286,6 +304,38 @@ def _run_one(args):
     return certify_alpha(_WORKER["loop"], a, tau_range, opts)
 
 
+def answers(model, design, jobs, source_dir=None, workers=None, progress=None, cache=True):
+    """``certify_alpha`` of ``design`` for each job (alpha, tau_range, opts; one ``opts.real``),
+    in order: read from the certificate store (``store``) where this C, design, job and code
+    were certified before, the rest computed in worker processes and stored.  ``progress``
+    is called with 1 per job."""
+    if not jobs:
+        return []
+    real = jobs[0][2].real
+    c_key = store.c_key(source_dir or generated_dir(), model.plant.name)
+    keys = [store.key(model, c_key, real, design.name, a, tau, opts) for a, tau, opts in jobs]
+    out = [None] * len(jobs)
+    if cache:
+        for i, k in enumerate(keys):
+            d = store.load(k)
+            try:
+                out[i] = None if d is None else AlphaResult.from_dict(d)
+            except (KeyError, TypeError):
+                out[i] = None                  # a file of another layout: computed again
+            if out[i] is not None and progress:
+                progress(1)
+    todo = [i for i, r in enumerate(out) if r is None]
+    if todo:
+        init = (model.plant, model.spec, source_dir, real, design.name)
+        with WorkerPool(min(workers or cores(), len(todo)), _init_worker, init) as pool:
+            for i, r in zip(todo, pool.map(_run_one, [jobs[i] for i in todo])):
+                out[i] = r
+                store.save(keys[i], r.to_dict())
+                if progress:
+                    progress(1)
+    return out
+
+
 def loop_for(model, backend, design, real="double"):
     """The loop model of ``design`` (every design with a step function in the C) as the
     backend's C was generated: with the synthesis its model card records (the estimator
@@ -321,7 +371,7 @@ def alpha_points(model, alpha_grid) -> list:
 
 
 def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: Options = None,
-            workers=None, dense=True, progress=None) -> Certificate:
+            workers=None, dense=True, progress=None, cache=True) -> Certificate:
     """Certify ``design`` on ``model``'s plant for delays in ``tau_range`` (seconds).
 
     Parameters
@@ -341,6 +391,9 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
         Also certify the midpoints between the grid's alphas.
     progress : callable, optional
         Called with 1 after each alpha.
+    cache : bool
+        Read the alphas certified before for this C, design, range, options and code from
+        the certificate store (``certify.store``); False computes every one again.
 
     Returns
     -------
@@ -352,13 +405,7 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     alphas = alpha_points(model, alpha_grid)
     mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
     jobs = [(a, (lo, hi), opts) for a in alphas + mids]
-    init = (model.plant, model.spec, source_dir, opts.real, design.name)
-    results = []
-    with WorkerPool(min(workers or cores(), len(jobs)), _init_worker, init) as pool:
-        for r in pool.map(_run_one, jobs):
-            results.append(r)
-            if progress:
-                progress(1)
+    results = answers(model, design, jobs, source_dir, workers, progress, cache)
     return Certificate(design.name, design.synthesis(model.spec).name, (lo, hi),
                        results[:len(alphas)], results[len(alphas):])
 
@@ -446,30 +493,51 @@ def format_verdicts(rows) -> str:
 CERTIFIED, REFUTED, OPEN = 1, -1, 0
 
 
-def _region_job(args):
-    a, tmax, opts = args
-    r = certify_alpha(_WORKER["loop"], a, (0.0, tmax), opts)
-    if r.rho_upper is not None and r.rho_upper < 1:
-        return CERTIFIED
-    return REFUTED if r.rho_lower >= 1 else OPEN
+def region_state(r: AlphaResult) -> int:
+    """The state of one point of the certified region: certified, refuted or open."""
+    return CERTIFIED if r.certified else REFUTED if r.rho_lower >= 1 else OPEN
 
 
 def region(model, design, alphas, fractions, source_dir=None, workers=None, progress=None,
-           opts: Options = None):
+           opts: Options = None, cache=True):
     """The certified region: state[i, j] for alpha_i and delays in [0, fractions[j] T].
 
     ``CERTIFIED`` (a decay rate is proved for every sequence), ``REFUTED`` (a
     periodic sequence grows) or ``OPEN`` (neither was found).  Coarser search
     settings than ``certify`` (common Lyapunov function, 4 cells) by default.
+
+    The region is monotone in the delay bound: a certificate for [0, b] holds on every
+    [0, a] inside it, a counterexample in [0, a] lies in every [0, b] around it.  So at each
+    alpha the states are found by bisection over the sorted fractions, and the ones between
+    are inferred from a certificate or a counterexample actually found (sound, and about
+    half the solves of computing every point); only an ``OPEN`` point leaves both sides
+    to compute.
     """
     design = registry.get(design)
     opts = opts or Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
-    jobs = [(float(a), float(f) * model.spec.T, opts) for a in alphas for f in fractions]
-    init = (model.plant, model.spec, source_dir, opts.real, design.name)
-    states = []
-    with WorkerPool(workers, _init_worker, init) as pool:
-        for s in pool.map(_region_job, jobs):
-            states.append(s)
-            if progress:
-                progress(1)
-    return np.array(states).reshape(len(alphas), len(fractions))
+    fractions = np.asarray(fractions, float)
+    if np.any(np.diff(fractions) <= 0):
+        raise CertifyError(f"fractions must increase, got {list(fractions)}")
+    alphas = [float(a) for a in alphas]
+    states = np.full((len(alphas), len(fractions)), np.nan)
+    pending = [(i, 0, len(fractions) - 1) for i in range(len(alphas))]   # unknown spans
+    while pending:
+        mids = [(i, (lo + hi) // 2) for i, lo, hi in pending]
+        jobs = [(alphas[i], (0.0, float(fractions[j]) * model.spec.T), opts) for i, j in mids]
+        found = [region_state(r) for r in answers(model, design, jobs, source_dir, workers,
+                                             cache=cache)]
+        spans = []
+        for (i, lo, hi), (_, j), st in zip(pending, mids, found):
+            if st == CERTIFIED:
+                states[i, lo:j + 1] = CERTIFIED
+                spans.append((i, j + 1, hi))
+            elif st == REFUTED:
+                states[i, j:hi + 1] = REFUTED
+                spans.append((i, lo, j - 1))
+            else:
+                states[i, j] = OPEN
+                spans += [(i, lo, j - 1), (i, j + 1, hi)]
+            if progress:              # the points this answer settled
+                progress({CERTIFIED: j - lo + 1, REFUTED: hi - j + 1}.get(st, 1))
+        pending = [(i, lo, hi) for i, lo, hi in spans if lo <= hi]
+    return states.astype(int)

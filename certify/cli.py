@@ -77,6 +77,9 @@ def _certify_parser(p):
                    help="with --param-box: sub-boxes per parameter, each proved with its own "
                         "Lyapunov function (default 2)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
+    p.add_argument("--recompute", action="store_true",
+                   help="solve every alpha again (default: read the ones certified before for "
+                        "this C, range, options and code from $NCSGS_CACHE/certificates)")
     p.set_defaults(func=run_certify)
 
 
@@ -98,7 +101,8 @@ def run_certify(args):
                            splits=args.box_splits, progress=bar, **common)
     else:
         bar = progress_bar(2 * args.alpha_grid - 1, desc="ncsgs certify", unit="alpha")
-        cert = certify(model, args.controller, tau, args.alpha_grid, progress=bar, **common)
+        cert = certify(model, args.controller, tau, args.alpha_grid, progress=bar,
+                       cache=not args.recompute, **common)
     bar.close()
     print(cert.table())
     print(f"({time.perf_counter() - t0:.1f} s)")

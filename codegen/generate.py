@@ -75,16 +75,9 @@ def source_key(model: Model) -> str:
     """A hash of everything the generated text depends on: the plant and design, the
     templates, and the code of every ncsgs module ``generate`` reaches through its imports
     (``provenance``: computed, so a cached library never outlives a change of any of them)."""
-    plant, spec = model.plant, model.spec
-    data = json.dumps({
-        "version": __version__, "plant": plant.name, "description": plant.description,
-        "f": str(plant.f), "h": str(plant.h),
-        "parameters": sorted((p.name, p.value) for p in plant.parameters),
-        "alpha_range": [float(v) for v in plant.alpha_range],
-        "u_range": [float(v) for v in plant.u_range],
-        "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
-        "spec": spec.as_dict(), "supervision": supervision(plant).as_dict()},
-        sort_keys=True).encode()
+    data = json.dumps({"version": __version__, **model.description(),
+                       "supervision": supervision(model.plant).as_dict()},
+                      sort_keys=True).encode()
     return digest([__name__], files=sorted(TEMPLATES.rglob("*.j2")), data=data)[:20]
 
 

@@ -59,6 +59,23 @@ class Model:
                 raise PlantError(f"plant {plant.name} is not controllable/observable "
                                       f"at alpha={a:g}: b2={b2v:g}, c1={c1v:g}")
 
+    def description(self) -> dict:
+        """Everything that defines this model, as JSON-able data (for content keys): the
+        plant's name, text, equations, parameters and ranges, and the design spec.
+
+        Returns
+        -------
+        dict
+        """
+        plant = self.plant
+        return {"plant": plant.name, "description": plant.description,
+                "f": str(plant.f), "h": str(plant.h),
+                "parameters": sorted((p.name, p.value) for p in plant.parameters),
+                "alpha_range": [float(v) for v in plant.alpha_range],
+                "u_range": [float(v) for v in plant.u_range],
+                "x1_range": [float(v) for v in plant.x1_range] if plant.x1_range else None,
+                "spec": self.spec.as_dict()}
+
     # -- inputs ---------------------------------------------------------------
     def check_alpha(self, a):
         lo, hi = self.plant.alpha_range

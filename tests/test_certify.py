@@ -14,8 +14,9 @@ from ncsgs.certify import check, search
 from ncsgs.certify.certificate import Options, certify, certify_alpha, loop_for, verify_designs
 from ncsgs.synthesis.enclosure import delay_parallelogram
 from ncsgs.certify.known import KNOWN_FAILURES
+from ncsgs.errors import CertifyError
 from ncsgs.runtime import Library
-from ncsgs.symbolic.designs import DIGITAL, NDC, TV
+from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV
 
 T = 0.01
 NCSGS = str(Path(sys.executable).with_name("ncsgs"))
@@ -227,3 +228,59 @@ def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path
     data = json.loads(out.read_text())
     assert data["box"] == {"k_f": [0.9, 1.1], "m_k": [0.9, 1.1]} and data["rho_upper"] == [None]
     assert "every plant of the box" in data["covers"]
+
+
+@pytest.mark.slow
+def test_region_by_bisection_is_every_point_computed(ce152_model):
+    """The certified region found by bisection over the delay bounds (the rest inferred from
+    a certificate or a counterexample) equals every point computed on its own, an OPEN point
+    among them (robust at alpha = 0.2, [0, 0.5 T])."""
+    from ncsgs.certify.certificate import OPEN, region, region_state
+    fractions = (0.05, 0.3, 0.5, 0.7, 0.9)
+    opts = Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
+    loop = loop_for(ce152_model, Library("ce152"), ROBUST)
+    T = ce152_model.spec.T
+    every = [[region_state(certify_alpha(loop, a, (0.0, f * T), opts)) for f in fractions]
+             for a in (0.0, 0.2)]
+    assert OPEN in every[1]
+    assert region(ce152_model, ROBUST, (0.0, 0.2), fractions, cache=False).tolist() == every
+    with pytest.raises(CertifyError, match="fractions must increase"):
+        region(ce152_model, ROBUST, (0.0,), (0.5, 0.3))
+
+
+def test_certificates_are_kept_by_content(ce152_model, tmp_path, monkeypatch):
+    """One alpha's answer is stored under a key of the C, design, range, options and code:
+    the same call reads it back (a planted number comes back, so it was read, not solved),
+    cache=False solves again, another range or option is another key, a damaged file is
+    solved again."""
+    monkeypatch.setenv("NCSGS_CACHE", str(tmp_path))
+    T = ce152_model.spec.T
+    opts = Options(cells=2, lyapunov="common")
+
+    def run(tau=(0.0, T), o=opts, cache=True):
+        return certify(ce152_model, NDC, tau, [0.5], opts=o, dense=False, workers=1,
+                       cache=cache).results[0]
+
+    first = run()
+    stored = list((tmp_path / "certificates").glob("*.json"))
+    assert len(stored) == 1 and first.certified
+    assert json.loads(stored[0].read_text()) == first.to_dict()
+    planted = {**first.to_dict(), "rho_upper": 0.123}
+    stored[0].write_text(json.dumps(planted))
+    assert run().rho_upper == 0.123
+    assert run(cache=False).to_dict() == first.to_dict()
+    run(tau=(0.0, 0.5 * T))
+    run(o=Options(cells=2, lyapunov="common", frozen_grid=21))
+    assert len(list((tmp_path / "certificates").glob("*.json"))) == 3
+    stored[0].write_text("{not json")
+    assert run().to_dict() == first.to_dict()
+    # C of the same content key from other tables is another C
+    import shutil
+    from ncsgs.certify import store
+    from ncsgs.runtime.capi import generated_dir
+    other = tmp_path / "other"
+    shutil.copytree(generated_dir(), other)
+    assert store.c_key(other, "ce152") == store.c_key(generated_dir(), "ce152")
+    with open(other / "ncsgs_ce152.c", "a") as fh:
+        fh.write("/* other gains */\n")
+    assert store.c_key(other, "ce152") != store.c_key(generated_dir(), "ce152")
