@@ -57,12 +57,12 @@ demo-deps:
 # Two cores at once (pytest-xdist), then the real-time tests on their own: the UDP loop runs
 # against the wall clock and must not share the cores with a synthesis.
 test: system-deps $(STAMP)
-	$(BIN)/pytest -q -n auto -m "not realtime"
+	$(BIN)/pytest -q -n auto --dist loadgroup -m "not realtime"
 	$(BIN)/pytest -q -m realtime
 
 # The quick loop: everything but the slow checks (no system packages needed beyond a C compiler).
 test-fast: $(STAMP)
-	$(BIN)/pytest -q -n auto -m "not slow and not realtime"
+	$(BIN)/pytest -q -n auto --dist loadgroup -m "not slow and not realtime"
 	$(BIN)/pytest -q -m "realtime and not slow"
 
 demo: demo-deps $(STAMP)

@@ -7,10 +7,16 @@ from ncsgs.symbolic.plants import ce152, pendulum
 
 
 def pytest_configure(config):
-    """Compile into a temporary cache, never the user's ~/.cache (child processes inherit it)."""
+    """Cache into build/test-cache of this checkout, never the user's ~/.cache (child
+    processes inherit it).  Everything in it is keyed by content (the generated C by the
+    plant, design and generator code, libraries by their source and flags, tables by the
+    solver's inputs and code, certificates by the C, job and code), so a second run reuses
+    what nothing has changed since, and a fresh clone starts empty; ``make clean`` drops it."""
     if "NCSGS_CACHE" not in os.environ:
-        import tempfile
-        os.environ["NCSGS_CACHE"] = tempfile.mkdtemp(prefix="ncsgs-test-cache-")
+        from pathlib import Path
+        cache = Path(__file__).resolve().parents[1] / "build" / "test-cache"
+        cache.mkdir(parents=True, exist_ok=True)
+        os.environ["NCSGS_CACHE"] = str(cache)
 
 
 @pytest.fixture(scope="session")

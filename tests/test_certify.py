@@ -133,12 +133,13 @@ def test_verify_certifies_every_shipped_design(ce152_model):
         assert r.ok and r.known_failure is None and r.certificate.certified, r.design
 
 
+@pytest.mark.xdist_group("certificates")     # shares its certificates (certify/store.py)
 @pytest.mark.slow
 def test_verify_records_the_thesis_tv_as_a_known_failure(poles_model, poles_dir):
     """With the thesis's synthesis the recorded failure of tv still fails as recorded: if it
     ever certifies, or its counterexample stops growing, this fails until certify/known.py
     changes."""
-    rows = {r.design: r for r in verify_designs(poles_model, poles_dir, alpha_grid=5, workers=1)}
+    rows = {r.design: r for r in verify_designs(poles_model, poles_dir)}
     assert rows["digital"].ok and rows["ndc"].ok and rows["digital"].known_failure is None
     tv = rows["tv"]
     assert tv.known_failure is KNOWN_FAILURES["tv"] and tv.ok

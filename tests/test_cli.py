@@ -33,6 +33,7 @@ def test_verify_thesis_without_certificates():
     assert "each explained by its ERRATA.md entry" in r.stdout
 
 
+@pytest.mark.xdist_group("certificates")     # shares its certificates (certify/store.py)
 @pytest.mark.slow
 def test_verify_thesis_exits_zero():
     r = run("verify", "--thesis")

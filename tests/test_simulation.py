@@ -205,6 +205,7 @@ def test_ramp_tracked_with_bounded_error(ce152_model, lib, design, net, max_lag)
     assert summary(res)["contact_time"] <= 0.03 + T_     # a brief touch of the coil at 1.0 at most
 
 
+@pytest.mark.xdist_group("certificates")     # shares its certificates (certify/store.py)
 @pytest.mark.slow
 def test_cli_simulate_and_report(tmp_path):
     r = ncsgs("simulate", "steps", "--controller", "ndc", "--network", "ndc",
