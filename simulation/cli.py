@@ -35,6 +35,12 @@ def add_parser(sub, name, help_):
      "robustness": _robustness_parser}[name](p)
 
 
+def _add_backend_arg(p):
+    p.add_argument("--backend", choices=("c", "python"),
+                   help="where the closed loop runs: c, the compiled loop (ncsgs_<p>_sim.c; the "
+                        "default where the C has it) or python, the reference loop")
+
+
 def _add_generated_arg(p):
     p.add_argument("--generated", metavar="DIR",
                    help="run the C in DIR (written by ncsgs generate) instead of building the "
@@ -97,6 +103,7 @@ def _simulate_parser(p):
                              "the controller is designed for the nominal one")
     add_design_args(p)
     _add_generated_arg(p)
+    _add_backend_arg(p)
     p.set_defaults(func=run_simulate)
 
 
@@ -115,7 +122,7 @@ def run_simulate(args):
     ref = case.reference
     t0 = time.perf_counter()
     res = simulate(model, design, ref, ref.duration, net, library=library(args, model),
-                   plant=plant, faults=faults, shaped=not args.unshaped)
+                   plant=plant, faults=faults, shaped=not args.unshaped, backend=args.backend)
     wall = time.perf_counter() - t0
     out = out_dir(args.out)
     stem = f"{args.scenario}_{design.name}"
@@ -199,12 +206,13 @@ def _report_parser(p):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
     add_design_args(p)
+    _add_backend_arg(p)
     p.set_defaults(func=run_report)
 
 
 def run_report(args):
     path = report.build(out_dir(args.out), model_from_args(args), seed=args.seed,
-                        show_progress=not args.no_progress)
+                        show_progress=not args.no_progress, backend=args.backend)
     print(f"wrote {path}")
     return 0
 
@@ -213,6 +221,7 @@ def _robustness_parser(p):
     p.add_argument("--out", default="report", help="output folder (default: report)")
     add_design_args(p)
     _add_generated_arg(p)
+    _add_backend_arg(p)
     p.set_defaults(func=run_robustness)
 
 
@@ -220,7 +229,7 @@ def run_robustness(args):
     model = model_from_args(args)
     bar = progress_bar(None, desc="ncsgs robustness", unit="run")
     table, sched, path = robustness.write_report(model, library(args, model), out_dir(args.out),
-                                                 progress=bar)
+                                                 progress=bar, backend=args.backend)
     bar.close()
     print(table)
     print()

@@ -37,13 +37,15 @@ def _fmt(v, unit="", digits=3):
     return f"{v:.{digits}g}{unit}"
 
 
-def run_case(model, case, library=None, progress=None):
+def run_case(model, case, library=None, progress=None, backend=None):
     return simulate(model, case.design, case.reference, case.reference.duration, case.network,
-                    library=library, progress=progress)
+                    library=library, progress=progress, backend=backend)
 
 
-def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True) -> Path:
-    """Run all cases and write the report; return the path of index.md."""
+def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True,
+          backend=None) -> Path:
+    """Run all cases and write the report; return the path of index.md (``backend``:
+    simulate's; None runs the compiled loop where the C has it)."""
 
     model = model or Model(ce152())
     out = Path(out_dir)
@@ -67,18 +69,18 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     t0 = time.perf_counter()
     results = {}
     for c in cases:
-        results[c.key] = run_case(model, c, lib, bar)
-    thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar) for c in thesis_cases}
-    latency = latency_runs(model, lib, T, seed, bar)
+        results[c.key] = run_case(model, c, lib, bar, backend)
+    thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar, backend) for c in thesis_cases}
+    latency = latency_runs(model, lib, T, seed, bar, backend)
     # comparisons with the no-delay digital system (fig 6.14, 6.15)
-    ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar)
-    ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar)
-    tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar)
-            for d in (CONTINUOUS, DIGITAL)]
-    tracked = tracking.runs(model, lib, seed, bar)
+    ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar, backend)
+    ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar, backend)
+    tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar,
+                    backend) for d in (CONTINUOUS, DIGITAL)]
+    tracked = tracking.runs(model, lib, seed, bar, backend)
     bar.close()
     simulated = time.perf_counter() - t0
-    stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir)
+    stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir, backend=backend)
     certified = time.perf_counter() - t0 - simulated
 
     figs = []
@@ -176,7 +178,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     return index
 
 
-def latency_runs(model, lib, T, seed, progress=None):
+def latency_runs(model, lib, T, seed, progress=None, backend=None):
     """{label: (Result, latency text)}: the staircase over one random delay trace in [0, T/2]
     for the NDC (buffered to T), the time-varying (told tau_k before sending) and the robust
     design (told tau_{k-1} by the acknowledgement)."""
@@ -189,7 +191,7 @@ def latency_runs(model, lib, T, seed, progress=None):
             ("tv (told tau_k)", TV, trace, f"tau_k, mean {mean * 1e3:.2g} ms"),
             ("robust (told tau_k-1)", ROBUST, trace, f"tau_k, mean {mean * 1e3:.2g} ms")):
         out[label] = (simulate(model, design, ref, ref.duration, net, library=lib,
-                               progress=progress), lat)
+                               progress=progress, backend=backend), lat)
     return out
 
 

@@ -114,7 +114,7 @@ def sweeps(T, span=1.0, unit="MU"):
 
 
 def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=None,
-              shaped=True):
+              shaped=True, backend=None):
     """Largest tolerated level (in grid order, stopping at the first failure); None if none.
 
     For signed levels (plant errors) the grid is split at 0 and both sides are
@@ -128,7 +128,7 @@ def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=N
             kw = sweep.make(level, s)
             plant = NonlinearPlant(model.plant, T, param_scale=kw.get("scale"))
             res = simulate(model, design, ref, ref.duration, network_of(T, s), library=lib,
-                           plant=plant, faults=kw.get("faults"), shaped=shaped)
+                           plant=plant, faults=kw.get("faults"), shaped=shaped, backend=backend)
             if progress:
                 progress(1)
             if not tolerated(res, span):
@@ -158,8 +158,8 @@ def _staircase(model):
     return scenario("steps", (lo, hi)), hi - lo
 
 
-def study(model, lib, seeds=(1, 2, 3), progress=None):
-    """{sweep name: {controller: largest tolerated level}}."""
+def study(model, lib, seeds=(1, 2, 3), progress=None, backend=None):
+    """{sweep name: {controller: largest tolerated level}} (``backend``: simulate's)."""
     loops = Variants(model, lib)
     out = {}
     span = _staircase(model)[1]
@@ -173,7 +173,7 @@ def study(model, lib, seeds=(1, 2, 3), progress=None):
                 row[c.name] = "n/a"
                 continue
             row[c.name] = run_sweep(*loops(c.synthesis), sw, c.design, c.network, seeds, progress,
-                                    c.shaped)
+                                    c.shaped, backend)
         out[sw.name] = (sw.unit, sw.levels, row)
     return out
 
@@ -226,7 +226,8 @@ def network_for(design, inner):
     return inner if design.compensates_delay else None
 
 
-def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=None):
+def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=None,
+                   backend=None):
     """{schedule: {controller: (tolerated, worst overshoot %), 'n/a' or 'beyond its range'}}
     on the staircase."""
     T = model.spec.T
@@ -248,7 +249,7 @@ def schedule_study(model, lib, counterexample=None, seeds=(1, 2, 3), progress=No
             m, library = loops(c.synthesis)
             for s in seeds:
                 res = simulate(m, design, ref, ref.duration, network_for(design, make(s)),
-                               library=library, shaped=c.shaped)
+                               library=library, shaped=c.shaped, backend=backend)
                 if progress:
                     progress(1)
                 ok = ok and tolerated(res, span)
@@ -271,18 +272,19 @@ def format_schedules(result) -> str:
     return "\n".join(lines)
 
 
-def write_report(model, lib, out, progress=None) -> tuple:
+def write_report(model, lib, out, progress=None, backend=None) -> tuple:
     """``ncsgs robustness``: the fault sweeps and the delay schedules (with the counterexample
     that breaks the thesis's tv, searched at 90 % of the design range) on ``lib``'s C, written
-    to ``out``/robustness.md; (sweeps table, schedules table, path)."""
+    to ``out``/robustness.md; (sweeps table, schedules table, path).  ``backend``: simulate's
+    (None: the compiled loop where the C has it)."""
     t0 = time.perf_counter()
-    table = format_table(study(model, lib, progress=progress))
+    table = format_table(study(model, lib, progress=progress, backend=backend))
     poles_model, poles_lib = Variants(model, lib)("poles")
     lo, hi = (float(v) for v in model.plant.alpha_range)
     cert = certify(poles_model, TV, (0.0, 0.9 * model.spec.T), [lo + 0.9 * (hi - lo)],
                    dense=False, source_dir=poles_lib.source_dir)
     cx = cert.counterexample["taus"] if cert.counterexample else None
-    sched = format_schedules(schedule_study(model, lib, cx, progress=progress))
+    sched = format_schedules(schedule_study(model, lib, cx, progress=progress, backend=backend))
     unit = model.plant.units.get("y", "")
     path = Path(out) / "robustness.md"
     path.write_text("# ncsgs robustness: what the controllers tolerate\n\n"

@@ -70,7 +70,7 @@ def _decay_table(verdicts):
     return out + [""]
 
 
-def section(model, library, out, source_dir=None, progress=None):
+def section(model, library, out, source_dir=None, progress=None, backend=None):
     """(Markdown lines, [(title, png)]) of the switching-stability section.
 
     The shipped designs, and next to them the thesis's pole-placement time-varying
@@ -121,11 +121,12 @@ def section(model, library, out, source_dir=None, progress=None):
         taus = tuple(cx["taus"])
         ref = scenario("steps", model.plant.alpha_range)
         m, lib = variants(v.certificate.synthesis)
-        runs = [simulate(m, v.design, ref, ref.duration, CyclicSchedule(taus), library=lib)]
+        runs = [simulate(m, v.design, ref, ref.duration, CyclicSchedule(taus), library=lib,
+                         backend=backend)]
         labels = [f"{v.design} ({v.certificate.synthesis})"]
         if m is not model:
             runs.append(simulate(model, v.design, ref, ref.duration, CyclicSchedule(taus),
-                                 library=library))
+                                 library=library, backend=backend))
             labels.append(f"{v.design} ({model.spec.synthesis}, shipped)")
         png = out / f"counterexample_{v.design}.png"
         schedule = ", ".join(f"{t * 1e3:.3g}" for t in taus)

@@ -54,7 +54,7 @@ def samples(model) -> int:
     return 2 * len(SHIPPED) * per
 
 
-def runs(model, library, seed=1, progress=None) -> list:
+def runs(model, library, seed=1, progress=None, backend=None) -> list:
     """[Row]: each controller of ``SHIPPED`` unshaped and shaped over ``REFERENCES``."""
     out = []
     for c in SHIPPED:
@@ -64,7 +64,7 @@ def runs(model, library, seed=1, progress=None) -> list:
             for name in REFERENCES:
                 r = reference(name, model.plant.alpha_range)
                 res[name] = simulate(model, c.design, r, r.duration, net, library=library,
-                                     progress=progress, shaped=shaped)
+                                     progress=progress, shaped=shaped, backend=backend)
             out.append(Row(c.design, c.name, shaped, res))
     return out
 

@@ -136,3 +136,19 @@ def test_the_float_build_runs_the_compiled_loop(ce152_model):
     b = simulate(ce152_model, "tv", ref, ref.duration, RandomDelay(0, 0.9 * T, 1),
                  library=Library("ce152"))
     assert np.max(np.abs(a.y - b.y)) < 1e-4
+
+
+def test_cli_backend_flag(tmp_path):
+    """simulate --backend python runs the reference loop, --backend c the compiled one: the
+    same trajectory; a backend that does not exist is refused in one line."""
+    from helpers import ncsgs
+    ys = {}
+    for backend in ("python", "c"):
+        out = tmp_path / backend
+        r = ncsgs("simulate", "steps", "--controller", "robust", "--network", "random:0:0.005",
+                  "--backend", backend, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        ys[backend] = np.loadtxt(out / "steps_robust.csv", delimiter=",", skiprows=1)
+    assert np.max(np.abs(ys["python"][:, 2] - ys["c"][:, 2])) < 1e-9
+    r = ncsgs("simulate", "steps", "--backend", "fortran")
+    assert r.returncode == 2 and "invalid choice: 'fortran'" in r.stderr
