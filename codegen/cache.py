@@ -71,3 +71,44 @@ def library_for(model, real: str = "double"):
     Library
     """
     return Library(model.plant.name, source_dir=generated_for(model), real=real)
+
+
+def differences(card: dict, model) -> list:
+    """What the C of ``card`` (a model card) was generated for that ``model`` is not:
+    ["m_k: 0.0086 here, 0.0084 in the C", ...] (empty when they agree; the generator's
+    code may differ, the plant and the design may not).
+
+    Parameters
+    ----------
+    card : dict
+        A model card (``Library.card``).
+    model : Model
+
+    Returns
+    -------
+    list of str
+    """
+    def close(a, b):
+        return abs(float(a) - float(b)) <= 1e-12 * max(abs(float(a)), abs(float(b)), 1e-300)
+
+    out = []
+    if card.get("plant") != model.plant.name:
+        return [f"plant: {model.plant.name} here, {card.get('plant')} in the C"]
+    theirs = {p["name"]: p["value"] for p in card.get("parameters", [])}
+    for p in model.plant.parameters:
+        if p.name not in theirs:
+            out.append(f"{p.name}: {p.value} here, not in the C")
+        elif not close(p.value, theirs[p.name]):
+            out.append(f"{p.name}: {p.value} here, {theirs[p.name]} in the C")
+    for name in ("f", "h"):
+        if card.get(name) != str(getattr(model.plant, name)):
+            out.append(f"{name}: {getattr(model.plant, name)} here, {card.get(name)} in the C")
+    for name in ("alpha_range", "u_range"):
+        mine = [float(v) for v in getattr(model.plant, name)]
+        if len(mine) != len(card.get(name, ())) or not all(map(close, mine, card[name])):
+            out.append(f"{name}: {mine} here, {card.get(name)} in the C")
+    for k, v in model.spec.as_dict().items():
+        c = card.get("design", {}).get(k)
+        if (c != v) if isinstance(v, str) else (c is None or not close(v, c)):
+            out.append(f"{k}: {v} here, {c} in the C")
+    return out

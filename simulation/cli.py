@@ -13,7 +13,7 @@ import time
 
 from ncsgs import wire
 from ncsgs.cliargs import add_design_args, model_from_args, out_dir
-from ncsgs.codegen.cache import library_for
+from ncsgs.codegen.cache import differences, library_for
 from ncsgs.errors import UsageError
 from ncsgs.progress import progress_bar
 from ncsgs.runtime import Library
@@ -44,16 +44,25 @@ def _add_backend_arg(p):
 def _add_generated_arg(p):
     p.add_argument("--generated", metavar="DIR",
                    help="run the C in DIR (written by ncsgs generate) instead of building the "
-                        "C of the design options")
+                        "C of the design options; refused when DIR was generated for another "
+                        "plant, parameters or design than these options give")
+    p.add_argument("--force", action="store_true",
+                   help="run --generated DIR even when it was generated for other options "
+                        "(the output says so)")
 
 
 def library(args, model):
-    """The C these options run: --generated DIR, else the C generated for ``model``."""
+    """The C these options run: --generated DIR (checked against ``model``: its model card's
+    plant, parameters and design), else the C generated for ``model``."""
     if getattr(args, "generated", None):
         lib = Library(model.plant.name, source_dir=args.generated)
-        if abs(lib.T - model.spec.T) > 1e-15 * model.spec.T:
-            raise UsageError(f"--generated {args.generated} was generated for T = {lib.T:g} s; "
-                             f"these options give T = {model.spec.T:g} s (pass the same design)")
+        diff = differences(lib.card, model)
+        if diff and not args.force:
+            raise UsageError(f"--generated {args.generated} was generated for other options: "
+                             f"{'; '.join(diff)} (pass the same options, or --force)")
+        if diff:
+            print(f"ncsgs: warning: --force: running {args.generated}, generated for other "
+                  f"options: {'; '.join(diff)}", file=sys.stderr)
         return lib
     return library_for(model)
 

@@ -116,4 +116,12 @@ def test_simulate_runs_a_generated_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     r = run("simulate", "steps", "--controller", "digital", "--generated", str(gen),
             "--out", str(tmp_path / "s"))
-    assert r.returncode == 2 and "was generated for T = 0.005 s" in r.stderr
+    assert r.returncode == 2 and "was generated for other options: T: 0.01 here, 0.005 in the C" \
+        in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    # another parameter set than the C's: refused, or run with --force and said so
+    args = ("simulate", "steps", "--controller", "digital", "--T", "0.005", "--synthesis",
+            "poles", "--param", "m_k=0.0086", "--generated", str(gen), "--out", str(tmp_path / "s"))
+    r = run(*args)
+    assert r.returncode == 2 and "m_k: 0.0086 here, 0.0084 in the C" in r.stderr, r.stderr
+    r = run(*args, "--force")
+    assert r.returncode in (0, 1) and "warning: --force: running" in r.stderr, r.stderr

@@ -187,3 +187,17 @@ def test_printer_keeps_powers_together():
     a, x = sp.symbols("a x")
     text = ccode(a / (x - 2) ** 2).replace("NCSGS_LIT", "")
     assert eval(text, {"a": 3.0, "x": 5.0}) == pytest.approx(3.0 / 9.0)   # noqa: S307
+
+
+def test_differences_of_a_card_and_a_model(ce152_model):
+    """The shipped card is the built-in model's; another parameter, T or synthesis is named."""
+    from ncsgs.codegen.cache import differences
+    from ncsgs.runtime import Library
+    from ncsgs.symbolic.plant_file import with_parameters
+    from ncsgs.symbolic.plants import ce152
+    card = Library("ce152").card
+    assert differences(card, ce152_model) == []
+    other = Model(with_parameters(ce152(), {"m_k": "0.0086"}), DesignSpec(T=0.005, synthesis="poles"))
+    assert differences(card, other) == ["m_k: 0.0086 here, 0.0084 in the C",
+                                        "T: 0.005 here, 0.01 in the C",
+                                        "synthesis: poles here, switched in the C"]
