@@ -150,16 +150,20 @@ def run_simulate(args):
 # -- udp-loop -------------------------------------------------------------------------------
 
 def _udp_parser(p):
-    p.add_argument("--controller", choices=registry.names(step_only=True), required=True)
+    p.add_argument("--controller", choices=registry.names(step_only=True), required=True,
+                   help="the generated controller the controller process runs")
     p.add_argument("--network", default="none",
                    help="none | random:MIN:MAX | cyclic:S1,S2,.. | constant:TAU (seconds; "
                         "tv needs a cyclic schedule; default none)")
     p.add_argument("--loss", type=float, default=0.0,
                    help="probability that a sample or a command is dropped (default 0)")
     p.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
-    p.add_argument("--scenario", choices=("steps", "ramp"), default="steps")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--out", default="build/udp-loop", help="output folder")
+    p.add_argument("--scenario", choices=("steps", "ramp"), default="steps",
+                   help="the reference: the staircase or the ramp (default steps)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the random delays and losses (default 1)")
+    p.add_argument("--out", default="build/udp-loop",
+                   help="output folder (default: build/udp-loop)")
     keys = p.add_mutually_exclusive_group()
     keys.add_argument("--key-file", metavar="FILE",
                       help="the frames' pre-shared key: 16 bytes, or 32 hex digits (default: a "
