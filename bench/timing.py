@@ -56,12 +56,17 @@ def generation_seconds(plant: str) -> dict:
 _WORKER: dict = {}
 
 
-def _one_run(seed, substeps=20, duration=10.0):
+def _setup(substeps=20):
     cache = _WORKER
     if "model" not in cache:
         cache["model"] = Model(ce152())
         cache["lib"] = Library("ce152")
         cache["plant"] = NonlinearPlant(cache["model"].plant, cache["model"].spec.T, substeps)
+    return cache
+
+
+def _one_run(seed, substeps=20, duration=10.0):
+    cache = _setup(substeps)
     m = cache["model"]
     res = simulate(m, registry.TV, ramp(), duration, RandomDelay(0.0, 0.9 * m.spec.T, seed),
                    library=cache["lib"], plant=cache["plant"])
@@ -77,6 +82,7 @@ def run_batch(seeds, backend="process", workers=None, progress=None):
     """
     seeds = list(seeds)
     if backend in ("serial", "process"):
+        _setup()                  # here, before the fork: the workers start with it built
         n = 1 if backend == "serial" else (workers or cores())
         out = []
         with WorkerPool(n) as pool:

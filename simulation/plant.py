@@ -88,6 +88,11 @@ class NonlinearPlant:
         -------
         ndarray, shape (len(plant.parameters),)
         """
+        return self._parameter_values.copy()
+
+    @cached_property
+    def _parameter_values(self):
+        # made once: the SymPy lookups cost about 1 ms, a compiled 10 s run about 2 ms
         return np.array([float(self._values[p.symbol]) for p in self.plant.parameters])
 
     def output(self, x) -> float:
