@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ncsgs as run
+from helpers import ROOT, ncsgs as run
 
 from ncsgs.cli import main
 
@@ -125,3 +125,29 @@ def test_simulate_runs_a_generated_folder(tmp_path):
     assert r.returncode == 2 and "m_k: 0.0086 here, 0.0084 in the C" in r.stderr, r.stderr
     r = run(*args, "--force")
     assert r.returncode in (0, 1) and "warning: --force: running" in r.stderr, r.stderr
+
+
+def test_readme_and_help_name_the_same_flags():
+    """Every flag the README gives a command exists in that command's --help, and every flag
+    of a --help is somewhere in the README (#29)."""
+    import re
+    readme = (ROOT / "README.md").read_text()
+    commands = ("derive", "verify", "generate", "certify", "simulate", "udp-loop", "report",
+                "robustness", "bench")
+    given = {c: set() for c in commands}
+    current = None
+    for line in readme.splitlines():
+        m = re.match(r"\s+ncsgs ([a-z-]+)\b", line)
+        if m and m.group(1) in commands:
+            current = m.group(1)
+        elif not re.match(r"\s{10,}\[", line):      # a usage block's continuation lines
+            current = None
+        if current:
+            given[current] |= set(re.findall(r"--[a-z][a-z-]*", line.split("#")[0]))
+    everywhere = set(re.findall(r"--[a-z][a-z-]*", readme))
+    for c in commands:
+        r = run(c, "--help")
+        flags = set(re.findall(r"(?<![\w-])--[a-z][a-z-]*", r.stdout)) - {"--help"}
+        assert given[c] <= flags, (c, sorted(given[c] - flags))
+        assert flags <= everywhere, (c, sorted(flags - everywhere))
+    assert given["udp-loop"] and given["certify"] and given["simulate"]
