@@ -73,14 +73,21 @@ def _sleep(seconds):
     return os.getpid()
 
 
+def _new_children(before: dict) -> dict:
+    """This process's children that ``before`` did not have (an earlier test's long-lived
+    helpers, such as multiprocessing's resource tracker, are not the pool's)."""
+    return {p: t for p, t in _children(os.getpid()).items() if before.get(p) != t}
+
+
 def test_a_pool_ends_with_its_block():
     """The workers are joined on a normal exit and terminated on an exception."""
+    before = _children(os.getpid())
     with WorkerPool(2) as pool:
         pids = set(pool.map(_sleep, [0.01] * 4))
-        workers = _children(os.getpid())
-    assert pids and _wait(lambda: not _alive(workers), 5)
+        workers = _new_children(before)
+    assert pids and set(workers) >= pids and _wait(lambda: not _alive(workers), 5), _alive(workers)
     with pytest.raises(KeyboardInterrupt):
         with WorkerPool(2) as pool:
-            workers = _children(os.getpid())
+            workers = _new_children(before)
             raise KeyboardInterrupt
-    assert _wait(lambda: not _alive(workers), 5)
+    assert workers and _wait(lambda: not _alive(workers), 5), _alive(workers)

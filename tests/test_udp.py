@@ -4,6 +4,8 @@ import multiprocessing as mp
 import os
 import socket
 import struct
+import subprocess
+import sys
 import threading
 import time
 
@@ -25,6 +27,13 @@ pytestmark = pytest.mark.realtime
 T = 0.01
 
 
+def fifo_permitted() -> bool:
+    """Whether a process of this user may run under SCHED_FIFO (root with CAP_SYS_NICE, or
+    an rtprio limit): the loop's processes then must."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
 @pytest.mark.parametrize("design,network", [
     ("robust", RandomDelay(0.0, 0.5 * T, 1)),
     ("tv", CyclicSchedule((0.1 * T, 0.9 * T))),
@@ -32,20 +41,20 @@ T = 0.01
 ])
 def test_real_time_loop_tracks_and_its_replay_agrees(ce152_model, design, network):
     """2.5 s of the staircase: tracked (end error < 0.01 MU), no command applied before its
-    configured delay and the stack's latency on top under 1 ms on average (the processes run
-    under SCHED_FIFO, as they may here: without it a loaded machine adds more, as a CI run
-    measured, 1.2-1.4 ms), the offline replay of the trace within 0.005 MU, and no process
+    configured delay and the stack's latency on top under 1 ms on average when the processes
+    run under SCHED_FIFO, as they must where the user may (3 ms without: a loaded machine
+    adds more, a CI run measured 1.2-1.4 ms), the offline replay of the trace within 0.005 MU, and no process
     left behind."""
     ref = staircase()
     lib = Library("ce152")
     run = run_loop(ce152_model, design, ref, 2.5, network, library=lib)
     m = metrics(run, replay(ce152_model, run, ref, library=lib))
     assert m["tracked"] and m["end_error"] < 0.01, m
-    if os.geteuid() == 0:
-        assert run.realtime == ("plant", "relay", "controller")
+    fifo = fifo_permitted()
+    assert run.realtime == (("plant", "relay", "controller") if fifo else ())
     ok = np.isfinite(run.result.tau)
     assert np.min(run.result.tau[ok] - run.tau_configured[ok]) > -2e-6
-    assert -1e-6 < m["tau_error_mean_s"] < 1e-3, m
+    assert -1e-6 < m["tau_error_mean_s"] < (1e-3 if fifo else 3e-3), m
     assert m["replay_max_difference"] < 0.005, m
     assert 0 <= m["sample_jitter_mean_s"] < T and np.isfinite(m["sample_jitter_std_s"])
     assert np.all(np.isfinite(run.result.y)) and len(run.result.t) == 250
