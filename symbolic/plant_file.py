@@ -27,6 +27,7 @@ loses controllability (b2 = 0) or observability (c1 = 0) somewhere in the range.
 
 from __future__ import annotations
 
+import difflib
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -98,18 +99,34 @@ def load_plant(path) -> Plant:
         raise PlantError(f"plant file {path}: {exc}") from None
 
 
+#: the keys a plant file may have, at each level
+TOP_KEYS = ("plant", "parameters")
+PLANT_KEYS = ("name", "description", "f", "h", "alpha_range", "u_range", "x1_range", "units",
+              "source", "safe_u")
+PARAMETER_KEYS = ("value", "unit", "description")
+UNIT_KEYS = ("x1", "x2", "u", "y", "t")
+
+
+def _known_keys(where: str, table: dict, allowed) -> None:
+    """A ``PlantError`` naming the first key of ``table`` not in ``allowed``, and the allowed
+    key nearest to it (a typo is then one glance away)."""
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(key, allowed, n=1)
+            hint = f" (did you mean {where}{near[0]}?)" if near else \
+                f" (allowed: {', '.join(allowed)})"
+            raise PlantError(f"unknown key {where}{key}{hint}")
+
+
 def _plant(data, source) -> Plant:
+    _known_keys("", data, TOP_KEYS)
     top = data.get("plant")
     if not isinstance(top, dict):
         raise PlantError("missing table [plant]")
+    _known_keys("plant.", top, PLANT_KEYS)
     for key in ("name", "f", "h", "alpha_range", "u_range"):
         if key not in top:
             raise PlantError(f"missing key plant.{key}")
-    unknown = set(top) - {"name", "description", "f", "h", "alpha_range", "u_range", "x1_range",
-                          "units", "source", "safe_u"}
-    if unknown or set(data) - {"plant", "parameters"}:
-        extra = sorted(unknown) + sorted(set(data) - {"plant", "parameters"})
-        raise PlantError(f"unknown key(s) {', '.join(extra)}")
     name = top["name"]
     if not isinstance(name, str) or not C_IDENTIFIER.match(name):
         raise PlantError(f"plant.name must be a C identifier (lower-case letters, digits, _; "
@@ -119,6 +136,7 @@ def _plant(data, source) -> Plant:
         if not C_IDENTIFIER.match(pname.lower()) or pname in ("x1", "x2", "u", "alpha"):
             raise PlantError(f"parameter name {pname!r} is not allowed")
         if isinstance(spec, dict):
+            _known_keys(f"parameters.{pname}.", spec, PARAMETER_KEYS)
             if "value" not in spec:
                 raise PlantError(f"parameters.{pname} needs a value")
             params.append(Parameter(pname, _number(f"parameters.{pname}.value", spec["value"]),
@@ -135,6 +153,7 @@ def _plant(data, source) -> Plant:
     units = top.get("units") or {}
     if not isinstance(units, dict):
         raise PlantError(f"plant.units must be a table, got {units!r}")
+    _known_keys("plant.units.", units, UNIT_KEYS)
     plant = Plant(name=name, description=str(top.get("description", "")), parameters=tuple(params),
                   f=f, h=h, alpha_range=_range("plant.alpha_range", top["alpha_range"]),
                   u_range=_range("plant.u_range", top["u_range"]),

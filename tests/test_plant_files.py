@@ -133,6 +133,29 @@ def test_bad_plant_files_one_line_exit_2(tmp_path):
     assert r.returncode == 2 and "expected NAME=VALUE, got 'm_k'" in r.stderr
 
 
+GOOD = ('[plant]\nname = "arm"\nf = "u - x1 - x2"\nh = "x1"\nalpha_range = [0.1, 1.0]\n'
+        'u_range = [-5.0, 5.0]\n')
+
+
+@pytest.mark.parametrize("text,msg", [
+    ("[plant]\nalpha_rnage = [0.0, 1.0]\n",
+     "unknown key plant.alpha_rnage (did you mean plant.alpha_range?)"),
+    (GOOD + 'units = { y = "K", time = "s" }\n',
+     "unknown key plant.units.time (allowed: x1, x2, u, y, t)"),
+    (GOOD + '[parameters]\nm = { value = 1.0, unti = "kg" }\n',
+     "unknown key parameters.m.unti (did you mean parameters.m.unit?)"),
+    (GOOD + '[parameter]\nm = 1.0\n', "unknown key parameter (did you mean parameters?)"),
+], ids=["plant key", "unit key", "parameter key", "table"])
+def test_unknown_keys_are_named_with_the_nearest_valid_one(tmp_path, text, msg):
+    """#29: a typo in a plant file is named, at whatever level, with the key it was meant to
+    be (before a 'missing key' that it caused)."""
+    path = tmp_path / "typo.toml"
+    path.write_text(text)
+    r = ncsgs("verify", "--no-certify", "--plant", str(path))
+    assert r.returncode == 2 and msg in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
 def test_header_and_card_record_the_plant_and_the_command():
     import json
     m = Model(get_plant("ce152", {"m_k": "0.0086"}), DesignSpec(T=0.005))
