@@ -29,7 +29,7 @@ from ncsgs.errors import MissingGeneratedError, NcsgsValueError, UnknownDesignEr
 
 from .build import build_shared
 from .node import Link, Node
-from .status import check, warn_clamped
+from .status import by_name, check, warn_clamped
 
 
 def generated_dir() -> Path:
@@ -128,12 +128,7 @@ class Backend:
 
     def design(self, design) -> DesignInfo:
         """The ``DesignInfo`` of ``design`` (a name or an object with ``.name``)."""
-        name = getattr(design, "name", design)
-        try:
-            return self.designs[name]
-        except (KeyError, TypeError):
-            raise UnknownDesignError(f"design must be one of {', '.join(self.designs)}, "
-                                     f"got {design!r}") from None
+        return by_name(self.designs, design)
 
     def controller(self, design, y0: float, r0: float, warn: bool = False, shaped: bool = True):
         """A new per-sample controller of ``design``, at the equilibrium of ``r0`` (``init``).

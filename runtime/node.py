@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 from ncsgs import wire
 from ncsgs.codes import REASONS, Status
-from ncsgs.errors import FrameRejected, NcsgsValueError, UnknownDesignError
+from ncsgs.errors import FrameRejected, NcsgsValueError
 
-from .status import check
+from .status import by_name, check
 
 #: the options of node_init / link_init
 UNAUTHENTICATED = 0x1
@@ -59,12 +59,7 @@ class NodeCard:
                         for d in node["designs"]}
 
     def design(self, design) -> NodeDesign:
-        name = getattr(design, "name", design)
-        try:
-            return self.designs[name]
-        except (KeyError, TypeError):
-            raise UnknownDesignError(f"design must be one of {', '.join(self.designs)} (a "
-                                     f"design with a step function), got {design!r}") from None
+        return by_name(self.designs, design, " (a design with a step function)")
 
 
 def _key(key, unauthenticated):

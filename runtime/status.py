@@ -7,10 +7,21 @@ import warnings
 from ncsgs.codes import Status
 from ncsgs.errors import (AlphaRangeError, ClampedWarning, FlagsError, FrameRejected,
                           NcsgsStatusError, NodeDesignError, NonFiniteError, NullPointerError,
-                          TauRangeError, TimeError)
+                          TauRangeError, TimeError, UnknownDesignError)
 
 _ERRORS = {c.status: c for c in (NonFiniteError, TauRangeError, AlphaRangeError, NullPointerError,
                                  FlagsError, TimeError, NodeDesignError)}
+
+
+def by_name(table: dict, design, note: str = ""):
+    """``table[name]`` for ``design`` (a name or an object with ``.name``), or an
+    ``UnknownDesignError`` listing the table's names (and ``note``)."""
+    name = getattr(design, "name", design)
+    try:
+        return table[name]
+    except (KeyError, TypeError):
+        raise UnknownDesignError(f"design must be one of {', '.join(table)}{note}, "
+                                 f"got {design!r}") from None
 
 
 def check(status: int, what: str, args: dict, limits: dict) -> int:
