@@ -67,7 +67,7 @@ test-fast: $(STAMP)
 
 demo: demo-deps $(STAMP)
 	$(BIN)/ncsgs derive --out build/derivation
-	$(BIN)/ncsgs verify --thesis
+	$(BIN)/ncsgs verify --thesis --casadi
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
 	# the pendulum's formulas (its tv is certified up to alpha = 0.4925, not at the top end 0.495:
 	# README, "Switching stability")

@@ -14,11 +14,9 @@ import time
 import numpy as np
 import scipy.linalg as sl
 
-from ncsgs.interop.casadi import _casadi, sx
+from ncsgs.interop.casadi import functions_of
 from ncsgs.runtime import ReferenceLibrary
 from ncsgs.symbolic import designs as registry
-from ncsgs.symbolic import discretise as dz
-from ncsgs.symbolic.plant import alpha
 
 
 def _per_call(fn, n):
@@ -94,18 +92,9 @@ def naive_tv_step_ns(n=200):
 
 
 def casadi_tv_function(model):
-    """A CasADi Function (alpha, tau) -> (L, H) of the closed-form tv gains (the shared SymPy
-    -> CasADi translation of ``ncsgs.interop.casadi``)."""
-    ca = _casadi()
-    a_sx, tau_sx = ca.SX.sym("alpha"), ca.SX.sym("tau")
-    K, H = model.gain_expressions(registry.TV)
-    memo = {}
-    env = {alpha: a_sx, dz.tau: tau_sx}
-    lin = {k: sx(v, env, memo) for k, v in model.linear.items()}
-    env.update({dz.T: ca.SX(model.spec.T), **lin})
-    env.update({s: sx(v, env, memo) for s, v in registry.TV.entry_closed_forms().items()})
-    return ca.Function("gains_tv", [a_sx, tau_sx], [ca.vertcat(*[sx(k, env, memo) for k in K]),
-                                                    ca.vertcat(*[sx(h, env, memo) for h in H])])
+    """The CasADi Function (alpha, tau) -> (L, H) of the tv gains of ``model``
+    (``ncsgs.interop.casadi``: the kernels' expressions through the shared translation)."""
+    return functions_of(model, designs=("tv",))["gains_tv"]
 
 
 def casadi_step_ns(model, n=5000):

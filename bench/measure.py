@@ -18,6 +18,8 @@ import numpy as np
 import sympy as sp
 
 from ncsgs.codegen.kernels import gain_assignments
+from ncsgs.interop.casadi import functions_of
+from ncsgs.interop.casadi_check import source_file
 from ncsgs.runtime import generated_dir
 from ncsgs.runtime.capi import load_card
 from ncsgs.symbolic import designs as registry
@@ -63,6 +65,33 @@ def build_loop(out: Path, real: str, gen: Path | None = None, plant: str = "ce15
     subprocess.run(["gcc", "-std=c99", "-O2", f"-DNCSGS_REAL={real}", f"-I{gen}", f"-I{inc}",
                     str(HERE / "step_loop.c"), str(gen / f"{card['prefix']}.c"), "-lm", "-o",
                     str(exe)], check=True, capture_output=True, text=True)
+    return exe
+
+
+def build_casadi_loop(out: Path, model) -> Path:
+    """``casadi_loop.c`` on CasADi's own C of ``model``'s init and steps
+    (``ncsgs.interop.casadi_check.source_file``), with ``step_loop.c``'s workload."""
+    fns = functions_of(model)
+    names = ["init", *(f"step_{d}" for d in DESIGNS)]
+    prefix = f"ncsgs_casadi_{model.plant.name}"
+    src = source_file({n: fns[n] for n in names}, prefix)
+    sizes = [fns[n].sz_w() for n in names]
+    lo, hi = (float(v) for v in model.plant.alpha_range)
+    decl = "\n".join(f"int {prefix}_{n}(const double **arg, double **res, long long *iw, "
+                     f"double *w, int mem);" for n in names)
+    inc = out / f"bench_casadi_{model.plant.name}"
+    inc.mkdir(parents=True, exist_ok=True)
+    (inc / "bench_casadi.h").write_text(
+        f"/* written by bench/measure.py for casadi_loop.c */\n{decl}\n"
+        f"#define BENCH_STEP(d) {prefix}_step_##d\n#define BENCH_INIT {prefix}_init\n"
+        f"#define BENCH_NSTATE {fns['init'].size1_out(0)}\n"
+        f"#define BENCH_WORK {max(sizes) + 1}\n"
+        f"#define BENCH_IWORK {max(fns[n].sz_iw() for n in names) + 1}\n"
+        f"#define BENCH_TS {float(model.spec.T)!r}\n"
+        f"#define BENCH_R_LO {lo + 0.3 * (hi - lo)!r}\n#define BENCH_R_HI {lo + 0.4 * (hi - lo)!r}\n")
+    exe = out / f"casadi_loop_{model.plant.name}"
+    subprocess.run(["gcc", "-std=c99", "-O2", f"-I{inc}", str(HERE / "casadi_loop.c"), str(src),
+                    "-lm", "-o", str(exe)], check=True, capture_output=True, text=True)
     return exe
 
 

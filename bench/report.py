@@ -36,7 +36,8 @@ def format_markdown(r) -> str:
              "instruction counts are from `valgrind --tool=callgrind` and repeatable.", "",
              "## Machine", ""]
     lines += [f"- {k}: {v}" for k, v in r["machine"].items()]
-    return "\n".join(lines + _step_section(r) + _instruction_section(r) + _floor_section(r)
+    return "\n".join(lines + _step_section(r) + _instruction_section(r) + _casadi_section(r)
+                      + _floor_section(r)
                       + _target_section(r) + _generation_section(r) + _certificate_section(r)
                       + _simulation_section(r))
 
@@ -95,6 +96,26 @@ def _instruction_section(r) -> list:
         lines.append(f"| step_{d} | {_counts({k: c[k][d] for k in c})} |")
     lines.append(f"| step_{HEADLINE} of the thesis's pole placement (`--synthesis poles`) | "
                  f"{_counts(r['c_poles'])} |")
+    return lines
+
+
+def _casadi_section(r) -> list:
+    """Our step beside CasADi's own C of the same Function (``ncsgs.interop.casadi``)."""
+    if "casadi_c" not in r:
+        return []
+    c, ours = r["casadi_c"], r["c"]["double"]
+    lines = ["", "## CasADi's own C of the same steps", "",
+             "`ncsgs.interop.casadi.functions` gives every step as a CasADi Function equal to the "
+             "C (`ncsgs verify --casadi`: to 1e-12); CasADi's `CodeGenerator` turns it into C "
+             "(`generate_c`), run here with the same workload (`casadi_loop.c`, r moving, double, "
+             "-O2). CasADi's C is branch-free: both sides of every test are computed, the plan's "
+             "RK4 runs its largest number of sub-steps, the tv gain table is a chain of selects.",
+             "", "| design | ours: instructions | CasADi's C: instructions | ratio | ours: ns | "
+             "CasADi's C: ns |", "|---|---|---|---|---|---|"]
+    for d in DESIGNS:
+        lines.append(f"| step_{d} | {ours[d]['instructions']:.0f} | {c[d]['instructions']:.0f} | "
+                     f"{c[d]['instructions'] / ours[d]['instructions']:.1f}× | {ours[d]['ns']:.0f} | "
+                     f"{c[d]['ns']:.0f} |")
     return lines
 
 

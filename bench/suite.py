@@ -28,7 +28,7 @@ from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import ce152
 
 from . import baselines
-from .measure import (DESIGNS, FIXED, HEADLINE, build_loop, c_loop_ns, callgrind_instructions,
+from .measure import (DESIGNS, FIXED, HEADLINE, build_casadi_loop, build_loop, c_loop_ns, callgrind_instructions,
                       floor_ops, libm_instructions, machine, poles_model)
 from .report import format_markdown, format_plant_markdown
 from .timing import certify_seconds, generation_seconds, run_batch, sim_throughput
@@ -65,6 +65,11 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
         if quick:
             return res
         res["libm"] = libm_instructions(d)
+        exe = build_casadi_loop(d, Model(ce152()))
+        res["casadi_c"] = {des: {"ns": c_loop_ns(exe, des, nt // 5),
+                                 "instructions": callgrind_instructions(exe, des, ni // 4)}
+                           for des in DESIGNS}
+        log("CasADi's C done")
     lib, ref = Library("ce152"), ReferenceLibrary("ce152")
     res["ctypes_ns"] = {des: baselines.ctypes_step_ns(lib, des) for des in DESIGNS}
     res["controller_api_ns"] = {des: baselines.controller_api_ns(lib, des) for des in DESIGNS}

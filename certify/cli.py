@@ -8,6 +8,7 @@ import time
 from ncsgs.cliargs import add_design_args, model_from_args
 from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import UsageError
+from ncsgs.interop import casadi_check
 from ncsgs.progress import progress_bar
 from ncsgs.symbolic import designs as registry
 
@@ -41,6 +42,10 @@ def _verify_parser(p):
                    help="also compare with the thesis's printed numbers and formulas")
     p.add_argument("--no-certify", action="store_true",
                    help="skip the switching-stability certificates of the generated C")
+    p.add_argument("--casadi", action="store_true",
+                   help="also hold CasADi's own C of the model's Functions (ncsgs.interop.casadi: "
+                        "zoh, delay_input, the gains, the steps) equal to the generated C; needs "
+                        "ncsgs[casadi], about 15 s the first time (compiling)")
     p.set_defaults(func=run_verify)
 
 
@@ -50,6 +55,8 @@ def run_verify(args):
     bar = progress_bar(None, desc="ncsgs verify", unit="alpha")
     v = verification(model, args.thesis, not args.no_certify, progress=bar)
     bar.close()
+    if args.casadi:
+        v.rows += casadi_check.checks(model)
     print(v.text())
     print(f"\n{len(v.checks)} checks, {len(v.failed)} failed, {time.perf_counter() - t0:.1f} s")
     return 1 if v.failed else 0

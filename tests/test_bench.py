@@ -70,6 +70,17 @@ def test_casadi_function_is_the_same_closed_form(poles_model, poles_lib):
 
 
 @pytest.mark.slow
+def test_casadis_own_c_runs_the_same_workload_at_a_higher_cost(tmp_path, ce152_model, loops):
+    """casadi_loop.c on CasADi's C of the steps: it runs, and costs more instructions than
+    ours (branch-free: both sides of every test, the plan's RK4 at its most sub-steps)."""
+    exe = measure.build_casadi_loop(tmp_path, ce152_model)
+    for design in ("tv", "digital"):
+        theirs = measure.callgrind_instructions(exe, design, 2000)
+        ours = measure.callgrind_instructions(loops["double"], design, 2000)
+        assert theirs > 2 * ours, (design, theirs, ours)
+
+
+@pytest.mark.slow
 def test_batch_backends_agree():
     seeds = range(4)
     serial = timing.run_batch(seeds, "serial")
