@@ -28,8 +28,8 @@ from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import ce152
 
 from . import baselines
-from .measure import (DESIGNS, FIXED, HEADLINE, build_casadi_loop, build_loop, c_loop_ns, callgrind_instructions,
-                      floor_ops, libm_instructions, machine, poles_model)
+from .measure import (DESIGNS, FIXED, HEADLINE, build_casadi_loop, build_loop, c_loop_ns,
+                      callgrind_instructions, floor_ops, libm_instructions, machine, poles_model)
 from .report import format_markdown, format_plant_markdown
 from .timing import certify_seconds, generation_seconds, run_batch, sim_throughput
 
