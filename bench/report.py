@@ -39,7 +39,7 @@ def format_markdown(r) -> str:
     return "\n".join(lines + _step_section(r) + _instruction_section(r) + _casadi_section(r)
                       + _floor_section(r)
                       + _target_section(r) + _generation_section(r) + _certificate_section(r)
-                      + _simulation_section(r))
+                      + _simulation_section(r) + _nmpc_section(r))
 
 
 def _step_section(r) -> list:
@@ -116,6 +116,58 @@ def _casadi_section(r) -> list:
         lines.append(f"| step_{d} | {ours[d]['instructions']:.0f} | {c[d]['instructions']:.0f} | "
                      f"{c[d]['instructions'] / ours[d]['instructions']:.1f}× | {ours[d]['ns']:.0f} | "
                      f"{c[d]['ns']:.0f} |")
+    return lines
+
+
+def _level(v, unit) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, (list, tuple)):
+        return " … ".join(_level(x, unit) for x in v)
+    return f"{v:g}{(' ' + unit) if unit and unit != '%' else unit}"
+
+
+def _nmpc_section(r) -> list:
+    """The NMPC a CasADi user would write instead, beside the generated controllers."""
+    if "nmpc" not in r:
+        return []
+    n = r["nmpc"]
+    lines = ["", "## The NMPC a CasADi user would write instead", "",
+             f"A delay-aware nonlinear MPC of the CE152 (`ncsgs.interop.nmpc`, docs/casadi.md): "
+             f"multiple shooting on the exact model over the real hold intervals, horizon "
+             f"N = {n['horizon']}, an extended Kalman filter with an input disturbance "
+             "(offset-free), input bounds and the stops, SQP with CasADi's qrqp, warm-started; "
+             "told tau_k (on tv's network, random τ ≤ 0.9T) or tau_(k−1) acknowledged (on "
+             "robust's, τ ≤ T/2), run in the same simulator (the Python loop) as the generated C.",
+             "", "| controller | staircase overshoot | settling | top step: overshoot, settling, "
+             "peak | large step 0.1 → 0.9 | ramp error |", "|---|---|---|---|---|---|"]
+    for row in n["tracking"]:
+        top = (f"{row['top_overshoot']:.2g} %, {row['top_settling']:.2f} s, {row['top_peak']:.4f}"
+               + (" **coil**" if row["top_contact"] else ""))
+        big = f"{row['large_overshoot']:.2g} %" + (" **stop**" if row["large_contact"] else "")
+        lines.append(f"| {row['label']} | {row['overshoot']:.2g} % | {row['settling']:.2f} s | "
+                     f"{top} | {big} | {row['ramp_error']:.4f} |")
+    names = list(n["robustness"][0]["levels"]) if n["robustness"] else []
+    lines += ["", "Largest tolerated level of each sweep (the robustness study's criterion: "
+              "staircase 0.1 → 0.9, seeds 1–3, no stop touched, tail error < 0.01 MU):", "",
+              "| sweep | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for row in n["robustness"]:
+        lines.append(f"| {row['sweep']} | " + " | ".join(
+            _level(row["levels"].get(k), row["unit"]) if k in row["levels"] else "–"
+            for k in names) + " |")
+    ours = r["c"]["double"]
+    lines += ["", "| cost per step | mean | worst |", "|---|---|---|"]
+    for name, (mean, worst) in n["cost_us"].items():
+        lines.append(f"| {name}, CasADi from Python | {mean:.0f} µs | {worst:.0f} µs |")
+    for d in ("tv", "robust"):
+        lines.append(f"| generated step_{d}, C | {ours[d]['ns'] / 1e3:.2f} µs | – |")
+    ours_os = max(row["overshoot"] for row in n["tracking"] if not row["nmpc"])
+    nmpc_os = max(row["overshoot"] for row in n["tracking"] if row["nmpc"])
+    ratio = min(m for m, _ in n["cost_us"].values()) / (ours["tv"]["ns"] / 1e3)
+    lines += ["", f"Staircase overshoot at worst: generated {ours_os:.2g} %, NMPC {nmpc_os:.2g} % "
+              "(its prediction takes the next delays equal to this one; the generated gains are "
+              f"certified for every delay sequence). The NMPC step costs {ratio:.0f}× the "
+              "generated step_tv, and needs a solver at run time."]
     return lines
 
 

@@ -23,6 +23,7 @@ from ncsgs.errors import ToolMissingError
 from ncsgs.pool import cores
 from ncsgs.runtime import Library, ReferenceLibrary
 from ncsgs.runtime.capi import load_card
+from ncsgs.simulation import nmpc, tracking
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import ce152
@@ -45,6 +46,19 @@ def _c_steps(exe, nt, ni) -> dict:
                   "ns_fixed": c_loop_ns(exe, des, nt, period=FIXED),
                   "instructions_fixed": callgrind_instructions(exe, des, ni, period=FIXED)}
             for des in DESIGNS}
+
+
+def nmpc_comparison(model, lib) -> dict:
+    """The NMPC anchor beside the generated controllers (``simulation.nmpc``): the tracking
+    metrics, the tolerated levels of the robustness sweeps, microseconds per NMPC step."""
+    shipped = [r for r in tracking.runs(model, lib) if r.shaped]
+    rows = shipped + nmpc.tracking_rows(model, lib)
+    return {"horizon": nmpc.HORIZON,
+            "tracking": [{"label": r.label, "nmpc": bool(r.mode), **tracking.metrics(r)}
+                         for r in rows],
+            "robustness": [{"sweep": sw.name, "unit": sw.unit, "levels": lv}
+                           for sw, lv in nmpc.robustness_rows(model, lib)],
+            "cost_us": nmpc.step_cost(model, lib)}
 
 
 def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
@@ -95,6 +109,8 @@ def run(out_dir: Path, quick=False, batch_runs=1000, log=print) -> dict:
     res["batch"] = {"runs": batch_runs, "wall_s": time.perf_counter() - t0, "substeps": 20,
                     "max_ramp_error": float(np.max(errs)), "workers": cores()}
     log("batch done")
+    res["nmpc"] = nmpc_comparison(Model(ce152()), lib)
+    log("NMPC done")
     (out_dir / "BENCHMARKS.md").write_text(format_markdown(res))
     (out_dir / "benchmarks.json").write_text(json.dumps(res, indent=2, default=float) + "\n")
     return res

@@ -22,7 +22,7 @@ from ncsgs.progress import progress_bar
 
 from .closed_loop import Variants, simulate
 from .figures import plot
-from . import tracking
+from . import nmpc, tracking
 from .network import NoDelay, RandomDelay
 from .plant import NonlinearPlant
 from .scenarios import Case, chapter6_cases, scenario, summary
@@ -64,7 +64,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     thesis_cases = [c for c in cases if c.design is TV] if thesis_model is not model else []
     total += sum(int(round(c.reference.duration / T)) for c in thesis_cases)
     total += 3 * int(round(scenario("steps", rng).duration / T))
-    total += tracking.samples(model)
+    total += tracking.samples(model) + nmpc.samples(model)
     bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
     results = {}
@@ -78,6 +78,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar,
                     backend) for d in (CONTINUOUS, DIGITAL)]
     tracked = tracking.runs(model, lib, seed, bar, backend)
+    anchors = nmpc.tracking_rows(model, lib, seed, progress=bar)
     bar.close()
     simulated = time.perf_counter() - t0
     stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir, backend=backend)
@@ -158,7 +159,14 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
               "top step 0.9 → 1.0 (the coil stop is at y = 1.0048), one step 0.1 → 0.9, and the "
               "ramp of slope 0.1 (largest |r − y| after its first second). Random delays: seed "
               f"{seed}.", ""]
-    lines += tracking.table(tracked, _fmt)
+    lines += tracking.table(tracked + anchors, _fmt)
+    lines += ["", "The NMPC rows need CasADi (`pip install ncsgs[casadi]`)." if not anchors else
+              f"The last {len(anchors)} rows: the delay-aware nonlinear MPC a CasADi user would "
+              "write instead (`ncsgs.interop.nmpc`, docs/casadi.md): the exact model over the real "
+              "hold intervals, an extended Kalman filter with an input disturbance, SQP with "
+              "CasADi's qrqp, told what tv and robust are told, on their networks. It is not "
+              "certified for any delay sequence and costs about a millisecond a step in Python "
+              "(BENCHMARKS.md)."]
     lines += ["", "![One step of 0.1 zoomed](tracking_step.png)", "",
               "![The top step and the coil stop](tracking_top.png)", ""]
     figs += [("—", title, png) for title, png in stab_figs]

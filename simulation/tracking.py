@@ -31,6 +31,7 @@ class Row:
     label: str                 # the controller and its network (robustness.CONTROLLERS)
     shaped: bool
     results: dict
+    mode: str = ""             # the table's "reference" column (default: from ``shaped``)
 
 
 #: the shipped controllers on their networks: those of the robustness study (not the
@@ -91,11 +92,11 @@ def table(rows, fmt) -> list:
              "| fuzzy gain scheduling [25] (no delay) | – | 0 % | 0.09 s | – | – | – |"]
     for row in rows:
         m = metrics(row)
-        mode = "planned (shipped)" if row.shaped else "r as a step (as in the thesis)"
+        mode = row.mode or ("planned (shipped)" if row.shaped else "r as a step (as in the thesis)")
         top = (f"{fmt(m['top_overshoot'], ' %')}, {fmt(m['top_settling'], ' s')}, "
                f"{m['top_peak']:.4f}" + (" **coil**" if m["top_contact"] else ""))
         big = fmt(m["large_overshoot"], " %") + (" **stop**" if m["large_contact"] else "")
-        lines.append(f"| ncsgs {row.label} | {mode} | {fmt(m['overshoot'], ' %')} | "
+        lines.append(f"| {'' if row.mode else 'ncsgs '}{row.label} | {mode} | {fmt(m['overshoot'], ' %')} | "
                      f"{fmt(m['settling'], ' s')} | {top} | {big} | {m['ramp_error']:.4f} |")
     return lines
 

@@ -178,3 +178,34 @@ def test_bad_arguments_are_named(monkeypatch):
     monkeypatch.setitem(sys.modules, "casadi", None)
     with pytest.raises(NcsgsValueError, match=r"pip install ncsgs\[casadi\]"):
         functions("ce152")
+
+
+def test_nmpc_tracks_in_the_same_closed_loop(ce152_model, lib):
+    """The NMPC anchor told tau_k (tv's information) and tau_(k-1) (robust's), on their
+    networks, over the staircase: it tracks (no stop, tail error < 0.01 MU, no offset)."""
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.robustness import tolerated
+    from ncsgs.simulation.scenarios import scenario, summary
+    from ncsgs.simulation import nmpc
+    ref = scenario("steps")
+    names = []
+    for c in nmpc.contenders():
+        nl = c.library(ce152_model, lib)
+        res = simulate(ce152_model, c.design, ref, ref.duration, c.network(lib.T, 2), library=nl,
+                       backend="python")
+        s = summary(res)
+        assert tolerated(res) and not s["diverged"] and s["ss_error"] < 1e-3, (c.name, s)
+        assert s["settling"] <= 0.15, (c.name, s)
+        ctrl = nl.controllers[0]
+        assert ctrl.failures <= 0.02 * len(res.y) and len(ctrl.solve_seconds) == len(res.y)
+        names.append(c.name)
+    assert names == ["NMPC, told tau (N = 10)", "NMPC, told tau_prev (N = 10)"]
+
+
+def test_nmpc_refuses_bad_options(ce152_model):
+    from ncsgs.interop.nmpc import NMPC
+    from ncsgs.symbolic.designs import TV
+    with pytest.raises(ValueError, match="horizon must be"):
+        NMPC(ce152_model, TV, horizon=0)
+    with pytest.raises(ValueError, match=r"unknown weight\(s\) \['dy'\]"):
+        NMPC(ce152_model, TV, weights={"dy": 1.0})

@@ -61,6 +61,15 @@ def _casadi():
     return casadi
 
 
+def available() -> bool:
+    """Whether CasADi can be imported (``ncsgs[casadi]``)."""
+    try:
+        _casadi()
+    except NcsgsValueError:
+        return False
+    return True
+
+
 def _target():
     ca = _casadi()
 
@@ -345,4 +354,4 @@ def generate_c(fns: dict, prefix: str) -> str:
     return cg.dump()
 
 
-__all__ = ["functions", "functions_of", "generate_c", "sx", "target", "Expressions", "Gains"]
+__all__ = ["available", "functions", "functions_of", "generate_c", "sx", "target", "Expressions", "Gains"]
