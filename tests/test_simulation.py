@@ -227,6 +227,8 @@ def test_cli_simulate_and_report(tmp_path):
                                 "robust_steps.png", "fig6_12_tv_thesis_vs_certified.png",
                                 "tracking_step.png", "tracking_top.png"} <= pngs
     assert "planned (shipped)" in index and "r as a step (as in the thesis)" in index
+    assert "| NMPC, told tau (N = 10) | its own optimisation (CasADi) |" in index
+    assert "| NMPC, told tau_prev (N = 10) | its own optimisation (CasADi) |" in index
     assert "Switching stability" in index and "known failure" in index
     r = ncsgs("simulate", "steps", "--network", "random:0:0.5")
     assert r.returncode == 2 and "tau_max must be in" in r.stderr
