@@ -152,7 +152,7 @@ def _nmpc_section(r) -> list:
               "staircase 0.1 → 0.9, seeds 1–3, no stop touched, tail error < 0.01 MU):", "",
               "| sweep | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for row in n["robustness"]:
-        lines.append(f"| {row['sweep']} | " + " | ".join(
+        lines.append(f"| {row['sweep'].replace('|', chr(92) + '|')} | " + " | ".join(
             _level(row["levels"].get(k), row["unit"]) if k in row["levels"] else "–"
             for k in names) + " |")
     ours = r["c"]["double"]
@@ -167,7 +167,7 @@ def _nmpc_section(r) -> list:
     lines += ["", f"Staircase overshoot at worst: generated {ours_os:.2g} %, NMPC {nmpc_os:.2g} % "
               "(its prediction takes the next delays equal to this one; the generated gains are "
               f"certified for every delay sequence). The NMPC step costs {ratio:.0f}× the "
-              "generated step_tv, and needs a solver at run time."]
+              "generated step_tv, and needs a solver at run time.", ""]
     return lines
 
 

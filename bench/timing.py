@@ -129,7 +129,7 @@ def certify_seconds() -> dict:
             continue
         tau = (d.delays[0] * model.spec.T, d.delays[1] * model.spec.T)
         t0 = time.perf_counter()
-        cert = certify(model, d, tau, 21)
+        cert = certify(model, d, tau, 21, cache=False)     # the solves, not the store
         ups = [r.rho_upper for r in cert.results + cert.dense]
         out[d.name] = {"tau": list(tau), "wall_s": time.perf_counter() - t0,
                        "certified": cert.certified, "alphas": len(ups),

@@ -145,18 +145,18 @@ class NMPC:
         lo, hi = self.alpha_range
         x1y = float(self._eq(min(max(y0, lo), hi))[0])
         _, uss = (float(v) for v in self._eq(min(max(r0, lo), hi)))
-        self._z = np.array([x1y, 0.0, 0.0])
-        self._P = np.diag([1e-8, 1e-4, 1e-4])
-        self._u_in = self._u_last = uss          # in force, and the last one sent
+        z = np.array([x1y, 0.0, 0.0])
+        P = np.diag([1e-8, 1e-4, 1e-4])           # x1 from y0; velocity and d unknown
         self._tau_last = 0.0
         self._guess = None
-        self._posterior = (self._z.copy(), self._P.copy(), uss, uss)
+        # (estimate, covariance, the command in force before the last one, the last one sent)
+        self._posterior = (z, P, uss, uss)
         self.status = Status.OK
 
     def _predict(self, z, P, u0, u1, tau):
         zn, A = self._pred(z, u0, u1, tau)
         A = np.asarray(A)
-        Q = np.diag([1e-10, 1e-6, 1e-6])
+        Q = np.diag([1e-10, 1e-6, 1e-6])       # process noise: x1, x2, the disturbance's walk
         return np.asarray(zn).ravel(), A @ P @ A.T + Q
 
     def step(self, y, r, told=None, measured=True, *, lost=False):
