@@ -5,8 +5,8 @@ each shipped design that is told something about the network, on that design's n
 (told tau, this command's delay) and robust (told tau_prev, the last one's, acknowledged).
 ``tracking_rows`` runs them over the tracking references (the rows of ``tracking.table``),
 ``robustness_rows`` over the sweeps of the robustness study that matter for a model-based
-controller (plant errors, noise, tau errors, losses), each beside the generated controller
-with the same information, and ``step_cost`` measures microseconds per step.
+controller (plant errors, noise, tau errors, losses) beside the shipped generated
+controllers, and ``step_cost`` measures microseconds per step.
 """
 
 from __future__ import annotations
@@ -80,22 +80,24 @@ def tracking_rows(model, lib, seed=1, horizon: int = HORIZON, progress=None) -> 
 
 
 def robustness_rows(model, lib, seeds=(1, 2, 3), progress=None) -> list:
-    """[(sweep, {contender name: largest tolerated level})]: the NMPC contenders and the
-    generated controllers with the same information, over the sweeps of ``SWEEPS``."""
+    """[(sweep, {controller name: largest tolerated level})]: the shipped generated controllers
+    and the NMPC contenders over the sweeps of ``SWEEPS`` (a sweep that applies to some
+    designs only, ``Sweep.only``, runs those)."""
     T = model.spec.T
     lo, hi = (float(v) for v in model.plant.alpha_range)
     chosen = [s for s in sweeps(T, hi - lo, model.plant.units.get("y", "MU"))
               if s.name.startswith(SWEEPS)]
+    generated = [c for c in CONTROLLERS if c.shaped and c.design.has_step]
     out = []
     for sw in chosen:
         levels = {}
-        for c in contenders():
+        for c in (*generated, *contenders()):
             if sw.only and c.design not in sw.only:
                 continue
-            levels[c.base.name] = run_sweep(model, lib, sw, c.design, c.network, seeds,
-                                            progress)
-            levels[c.name] = run_sweep(model, c.library(model, lib), sw, c.design, c.network,
-                                       seeds, progress, backend="python")
+            nmpc = isinstance(c, NMPCContender)
+            levels[c.name] = run_sweep(model, c.library(model, lib) if nmpc else lib, sw,
+                                       c.design, c.network, seeds, progress,
+                                       backend="python" if nmpc else None)
         out.append((sw, levels))
     return out
 
