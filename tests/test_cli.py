@@ -151,3 +151,26 @@ def test_readme_and_help_name_the_same_flags():
         assert given[c] <= flags, (c, sorted(given[c] - flags))
         assert flags <= everywhere, (c, sorted(flags - everywhere))
     assert given["udp-loop"] and given["certify"] and given["simulate"]
+
+
+def test_progress_lines_when_stderr_is_a_log():
+    """Not a terminal (CI, a redirected log): a line with the count, the share and the time
+    left at most every ``every`` seconds, and a last one at the end; nothing when disabled."""
+    import io
+    from ncsgs.progress import progress_bar
+    log = io.StringIO()
+    bar = progress_bar(30, desc="ncsgs verify", unit="alpha", every=0.0, stream=log)
+    for _ in range(3):
+        bar(4)
+    bar.close()
+    lines = log.getvalue().splitlines()
+    assert len(lines) == 4 and lines[0].startswith("ncsgs verify: 4/30 alpha (13 %), ")
+    assert "about" in lines[0] and lines[-1].startswith("ncsgs verify: 12/30 alpha (40 %)")
+    quiet = io.StringIO()
+    bar = progress_bar(None, desc="x", every=3600.0, stream=quiet)
+    bar(5)
+    bar.close()
+    assert quiet.getvalue() == ""            # nothing before the first interval, nor after
+    off = io.StringIO()
+    progress_bar(3, enabled=False, stream=off)(1)
+    assert off.getvalue() == ""
