@@ -21,8 +21,10 @@ Files for plant ``p``:
   plant, the node and a design's controller, run after run (``simulation.closed_loop``);
 * ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
   designs and what the NumPy reference backend needs;
-* ``ncsgs_p_api.md`` -- the API reference;
-* ``__init__.py`` -- so that the folder installs as the package ``ncsgs.generated``.
+* ``ncsgs_p_api.md`` -- the API reference.
+
+Nothing else: a user's C folder gets no Python file (the package's own ``generated/`` keeps
+its ``__init__.py``, which is not generated).
 """
 
 from __future__ import annotations
@@ -97,13 +99,14 @@ def regenerate_command(model: Model) -> str:
 
     plant, spec = model.plant, model.spec
     parts = ["ncsgs generate"]
-    if plant.name in PLANTS:
+    if not plant.path and plant.name in PLANTS:
         parts.append(f"--plant {plant.name}")
         built = {p.name: p.value for p in PLANTS[plant.name]().parameters}
         parts += [f"--param {p.name}={p.value}" for p in plant.parameters
                   if built.get(p.name) != p.value and p.formula is None]
-    else:
-        parts.append(f"--plant {plant.source or plant.name + '.toml'}")
+    else:        # a plant file, as it was given, and the overrides applied to it
+        parts.append(f"--plant {plant.path or plant.name + '.toml'}")
+        parts += [f"--param {k}={v}" for k, v in plant.overrides]
     default = DesignSpec()
     for f in fields(spec):
         v = getattr(spec, f.name)
@@ -240,7 +243,7 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         functions=fns, sup=supervision(plant), sup_margin=SENSOR_MARGIN,
         regenerate=regenerate_command(model), source_key=key, node=node_context(model, designs),
         wire=wire_context(key), wire_fields=wire.offsets(), sim=sim_context(model, designs),
-        parameter_text=", ".join(f"{p.name} = {p.value} {p.unit}".strip() for p in plant.parameters))
+        parameter_text=", ".join(f"{p.name} = {p.decimal} {p.unit}".strip() for p in plant.parameters))
 
 
 #: C type and array dimension of the ``STEP_TRAITS`` kinds
@@ -301,7 +304,6 @@ def _render(model, ctx) -> dict:
     env = _environment()
     prefix = ctx["prefix"]
     return {
-        "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
         f"{prefix}.h": env.get_template("header.h.j2").render(ctx),
         f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
         f"{prefix}_node.h": env.get_template("node.h.j2").render(ctx),

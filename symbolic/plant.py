@@ -70,6 +70,11 @@ class Parameter:
     def exact(self) -> sp.Rational:
         return sp.Rational(self.value)
 
+    @property
+    def decimal(self) -> str:
+        """The value for people: as written, or a derived fraction in 10 significant digits."""
+        return f"{float(self.exact):.10g}" if "/" in self.value else self.value
+
 
 @dataclass(frozen=True)
 class Plant:
@@ -97,6 +102,12 @@ class Plant:
         ``safe_after`` samples (default: 0 clamped into ``u_range``, the actuator off).
     units : dict
         Units of ``x1``, ``x2``, ``u``, ``y``, ``t``.
+    source : str
+        Where its numbers come from (a citation; a plant file's ``source``).
+    path : str
+        The plant file it was read from, as given (empty for a built-in plant).
+    overrides : tuple of (str, str)
+        The parameter overrides applied to it (``--param``), in order.
     """
 
     name: str
@@ -110,6 +121,8 @@ class Plant:
     units: dict = field(default_factory=dict)
     source: str = ""
     safe_u: float | None = None
+    path: str = ""
+    overrides: tuple = ()
 
     def __post_init__(self):
         lo, hi = self.alpha_range
@@ -178,9 +191,11 @@ class Plant:
         """
         mid = sum(sp.Rational(str(a)) for a in self.alpha_range) / 2
         x1_roots = _solve(sp.Eq(self.h, alpha), x1)
-        x1_ss = self._pick(x1_roots, mid, self._x1_ok, "h(x1) = alpha")
+        x1_ss = self._pick(x1_roots, mid, self._x1_ok, "h(x1) = alpha", "x1",
+                           f"x1_range {list(self.x1_range)}" if self.x1_range else "")
         u_roots = _solve(sp.Eq(self.f.subs({x1: x1_ss, x2: 0}), 0), u)
-        u_ss = self._pick(u_roots, mid, self._u_ok, "f(x1_ss, 0, u) = 0")
+        u_ss = self._pick(u_roots, mid, self._u_ok, "f(x1_ss, 0, u) = 0", "u",
+                          f"u_range {list(self.u_range)}")
         return _simplify(x1_ss), _simplify(u_ss)
 
     def _x1_ok(self, v):
@@ -189,15 +204,26 @@ class Plant:
     def _u_ok(self, v):
         return self.u_range[0] <= v <= self.u_range[1]
 
-    def _pick(self, roots, mid, ok, what):
-        good = []
+    def _pick(self, roots, mid, ok, what, var, where):
+        """The one root real at alpha = ``mid`` and inside ``where``; else a ``PlantError``
+        listing every solution there and the range they must lie in."""
+        good, seen = [], []
         for r in roots:
-            val = complex(r.subs(self.values).subs(alpha, mid).evalf())
-            if abs(val.imag) < 1e-12 and ok(val.real):
+            try:
+                val = complex(r.subs(self.values).subs(alpha, mid).evalf())
+            except (TypeError, ValueError, ZeroDivisionError):
+                seen.append("undefined")
+                continue
+            real = abs(val.imag) < 1e-12
+            seen.append(f"{val.real:.6g}" if real else f"{val:.3g} (complex)")
+            if real and ok(val.real):
                 good.append(r)
         if len(good) != 1:
+            sols = f"{var} = {', '.join(seen)}" if seen else "no solution"
+            inside = f", inside {where}" if where else ""
             raise PlantError(f"plant {self.name}: {what} has {len(good)} admissible "
-                             f"solutions at alpha={float(mid)}, expected 1")
+                             f"solutions at alpha={float(mid):g}, expected 1 ({sols}{inside}; "
+                             "check the parameters' values and signs, and the ranges)")
         return good[0]
 
     # -- linearisation -------------------------------------------------------

@@ -94,7 +94,7 @@ def load_plant(path) -> Plant:
     path = Path(path)
     data = tomlfile.read(path, "plant", PlantError)
     try:
-        return _plant(data, path.name)
+        return _plant(data, str(path))
     except PlantError as exc:
         raise PlantError(f"plant file {path}: {exc}") from None
 
@@ -118,7 +118,7 @@ def _known_keys(where: str, table: dict, allowed) -> None:
             raise PlantError(f"unknown key {where}{key}{hint}")
 
 
-def _plant(data, source) -> Plant:
+def _plant(data, path) -> Plant:
     _known_keys("", data, TOP_KEYS)
     top = data.get("plant")
     if not isinstance(top, dict):
@@ -158,21 +158,36 @@ def _plant(data, source) -> Plant:
                   f=f, h=h, alpha_range=_range("plant.alpha_range", top["alpha_range"]),
                   u_range=_range("plant.u_range", top["u_range"]),
                   x1_range=_range("plant.x1_range", top.get("x1_range"), optional=True),
-                  units={k: str(v) for k, v in units.items()}, source=str(top.get("source", source)),
+                  units={k: str(v) for k, v in units.items()}, source=str(top.get("source", "")),
+                  path=path,
                   safe_u=_number_or_none("plant.safe_u", top.get("safe_u")))
     return checked(plant)
 
 
 def checked(plant: Plant) -> Plant:
-    """``plant`` if its equilibrium is unique and its linearisation controllable and
-    observable at 9 points of the design range; a ``PlantError`` naming the fault otherwise."""
+    """``plant`` if its equilibrium is unique, inside the stops (``x1_range``) and the actuator's
+    range (``u_range``), and its linearisation controllable and observable at 9 points of the
+    design range; a ``PlantError`` naming the fault otherwise."""
     plant.equilibrium                                    # raises if not unique
     lin = plant.linearisation_numeric
     b2 = lambdify([alpha], lin["b2"])
     c1 = lambdify([alpha], lin["c1"])
+    x1ss, uss = (lambdify([alpha], e) for e in plant.equilibrium_numeric)
     for a in np.linspace(*plant.alpha_range, 9):
         with np.errstate(all="ignore"):
             vb, vc = complex(b2(a)), complex(c1(a))
+            vx, vu = complex(x1ss(a)), complex(uss(a))
+        if plant.x1_range is not None and not (
+                plant.x1_range[0] - 1e-12 <= vx.real <= plant.x1_range[1] + 1e-12):
+            raise PlantError(f"alpha_range {list(plant.alpha_range)} reaches past the stops: "
+                             f"at alpha = {a:g} the equilibrium x1_ss = {vx.real:g} is outside "
+                             f"x1_range {list(plant.x1_range)}")
+        if not (np.isfinite(vu) and abs(vu.imag) < 1e-12
+                and plant.u_range[0] <= vu.real <= plant.u_range[1]):
+            shown = f"{vu.real:.6g}" if abs(vu.imag) < 1e-12 else f"{vu:.3g}"
+            raise PlantError(f"at alpha = {a:g} the equilibrium needs u_ss = {shown}, outside "
+                             f"u_range {list(plant.u_range)}: widen u_range or narrow "
+                             "alpha_range")
         if not (np.isfinite(vb) and abs(vb.imag) < 1e-12 and vb.real != 0):
             raise PlantError(f"the linearisation loses controllability at alpha = {a:g} "
                              f"(b2 = df/du = {vb.real:g})")
@@ -200,6 +215,12 @@ def with_parameters(plant: Plant, overrides: dict) -> Plant:
             raise PlantError(f"{name} is derived ({by_name[name].formula}): override what it "
                              "is derived from")
         new[name] = _number(f"--param {name}", value)
+        was, now = by_name[name].symbol, replace(by_name[name], value=new[name]).symbol
+        if was != now:        # its sign class is part of the plant's equations (positive=True)
+            raise PlantError(f"--param {name}={value}: {name} is "
+                             f"{'positive' if was.is_positive else 'not positive'} in plant "
+                             f"{plant.name} ({by_name[name].value}); a value that changes its "
+                             "sign is another plant (write a plant file)")
     params = [replace(p, value=new.get(p.name, p.value)) for p in plant.parameters]
     moved = {by_name[n].symbol for n in new}
     while True:          # derived from what moved (transitively): recomputed, exactly
@@ -213,7 +234,8 @@ def with_parameters(plant: Plant, overrides: dict) -> Plant:
             moved.add(params[i].symbol)
     changed = ", ".join(f"{k} = {v}" for k, v in sorted(new.items()))
     return checked(replace(plant, parameters=tuple(params),
-                           description=f"{plant.description} ({changed})"))
+                           description=f"{plant.description} ({changed})",
+                           overrides=plant.overrides + tuple(sorted(new.items()))))
 
 
 def parse_overrides(items) -> dict:

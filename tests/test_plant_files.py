@@ -105,6 +105,11 @@ BAD_FILES = {
     'h = "x1**2"': "admissible solutions",
     'f = "u*x1 - x1"\nalpha_range = [0.0, 1.0]': "loses controllability",
     'h = "x2"': "must depend on x1 only",
+    # #29: the cause named with the numbers, not "0 admissible solutions" alone
+    'u_range = [0.0, 0.7]': "at alpha = 0.775 the equilibrium needs u_ss = 0.775, outside "
+                            "u_range [0.0, 0.7]",
+    'x1_range = [0.0, 0.7]': "alpha_range [0.1, 1.0] reaches past the stops: at alpha = 0.775",
+    'u_range = [0.0, 0.5]': "(u = 0.55, inside u_range [0.0, 0.5]",
 }
 
 
@@ -131,6 +136,9 @@ def test_bad_plant_files_one_line_exit_2(tmp_path):
     assert r.returncode == 2 and "missing key plant.h" in r.stderr
     r = ncsgs("verify", "--param", "m_k")
     assert r.returncode == 2 and "expected NAME=VALUE, got 'm_k'" in r.stderr
+    r = ncsgs("verify", "--no-certify", "--param", "m_k=-0.0086")
+    assert r.returncode == 2 and ("--param m_k=-0.0086: m_k is positive in plant ce152 (0.0084); "
+                                  "a value that changes its sign is another plant") in r.stderr
 
 
 GOOD = ('[plant]\nname = "arm"\nf = "u - x1 - x2"\nh = "x1"\nalpha_range = [0.1, 1.0]\n'
@@ -167,6 +175,15 @@ def test_header_and_card_record_the_plant_and_the_command():
     assert "m_k = 0.0084 kg" in h and "Content key:" in h
     card = json.loads((ROOT / "generated" / "ncsgs_ce152_model.json").read_text())
     assert card["regenerate"] == "ncsgs generate --plant ce152"
+    # a plant file: its path as given (not its source = "..." citation) and the overrides
+    path = str(PLANTS / "ce152.toml")
+    m = Model(get_plant(path, {"m_k": "0.0086", "k_f": "0.62e-6"}))
+    assert regenerate_command(m) == (f"ncsgs generate --plant {path} --param k_f=0.62e-6 "
+                                     "--param m_k=0.0086")
+    # a derived value for people: a decimal, not the exact fraction it is computed as
+    k_c = {p.name: p for p in get_plant("ce152", {"k_f": "0.62e-6"}).parameters}["k_c"]
+    assert "/" in k_c.value and "/" not in k_c.decimal
+    assert float(k_c.decimal) == pytest.approx(float(k_c.exact), rel=1e-9)
     assert {"name": "m_k", "value": "0.0084", "unit": "kg", "description": "ball mass"} in card["parameters"]
 
 
