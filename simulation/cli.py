@@ -18,6 +18,7 @@ from ncsgs.errors import UsageError
 from ncsgs.progress import progress_bar
 from ncsgs.runtime import Library
 from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic.spec import DesignSpec
 from ncsgs.symbolic.plant_file import parse_overrides
 
 from . import report, robustness, udp_loop
@@ -119,7 +120,9 @@ def _simulate_parser(p):
 def run_simulate(args):
     model = model_from_args(args)
     T = model.spec.T
-    case = resolve(args.scenario, T, args.seed, model.plant.alpha_range)
+    # the named references hold five settling times (0.5 s at the default 0.1 s)
+    case = resolve(args.scenario, T, args.seed, model.plant.alpha_range,
+                   model.spec.settling_time / DesignSpec().settling_time)
     design = registry.get(args.controller) if args.controller else case.design
     net = parse_network(args.network, T, args.seed) if args.network else case.network
     warning = misfit(design, net)

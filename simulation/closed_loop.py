@@ -164,6 +164,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     network = network or NoDelay()
     plant = plant or NonlinearPlant(model.plant, T)
     n = int(round(duration / T))
+    if n < 2:
+        raise NcsgsValueError(f"duration {duration:g} s is not two samples of T = {T:g} s: "
+                              "a longer run, or a shorter T")
     t = np.arange(n) * T
     r = np.asarray(reference(t), float)
     kind = getattr(reference, "kind", "steps")

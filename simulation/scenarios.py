@@ -41,11 +41,12 @@ def top_step(hold=0.5):
     return staircase(0.9, 1.0, 0.1, hold)
 
 
-def ramp(slope=0.1, start=0.0, stop=1.0, t0=0.5):
-    """Slow ramp of ``slope`` from ``start`` to ``stop`` after ``t0`` s (fig 6.3, 6.7, 6.13)."""
+def ramp(slope=0.1, start=0.0, stop=1.0, t0=0.5, tail=0.5):
+    """Slow ramp of ``slope`` from ``start`` to ``stop`` after ``t0`` s, held ``tail`` s at the
+    end (fig 6.3, 6.7, 6.13)."""
     def r(t):
         return np.clip(start + slope * (np.asarray(t) - t0), min(start, stop), max(start, stop))
-    r.duration = t0 + abs(stop - start) / slope + 0.5
+    r.duration = t0 + abs(stop - start) / slope + tail
     r.kind = "ramp"
     return r
 
@@ -59,19 +60,22 @@ def square(low=0.3, high=0.6, period=1.0, cycles=3):
     return r
 
 
-def scenario(name, alpha_range=(0.0, 1.0)):
+def scenario(name, alpha_range=(0.0, 1.0), time_scale=1.0):
     """The reference ``name`` (steps, ramp, square, top-step) of the chapter-6 shape, scaled
-    from CE152's design range [0, 1] to ``alpha_range``."""
+    from CE152's design range [0, 1] to ``alpha_range`` and in time by ``time_scale`` (the
+    design's settling time over the default 0.1 s: a hold is five settling times)."""
     lo, hi = (float(v) for v in alpha_range)
-    span = hi - lo
+    span, k = hi - lo, float(time_scale)
+    if not (np.isfinite(k) and k > 0):
+        raise NcsgsValueError(f"time_scale must be > 0, got {time_scale!r}")
     if name == "steps":
-        return staircase(lo + 0.1 * span, lo + 0.9 * span, 0.1 * span)
+        return staircase(lo + 0.1 * span, lo + 0.9 * span, 0.1 * span, 0.5 * k)
     if name == "top-step":
-        return staircase(lo + 0.9 * span, hi, 0.1 * span)
+        return staircase(lo + 0.9 * span, hi, 0.1 * span, 0.5 * k)
     if name == "ramp":
-        return ramp(0.1 * span, lo, hi)
+        return ramp(0.1 * span / k, lo, hi, 0.5 * k, 0.5 * k)
     if name == "square":
-        return square(lo + 0.3 * span, lo + 0.6 * span)
+        return square(lo + 0.3 * span, lo + 0.6 * span, 1.0 * k)
     raise ValueError(f"unknown scenario {name!r}")
 
 
@@ -105,8 +109,10 @@ def summary(res):
     # unintended contact: on a stop while the reference is not that stop's position
     contact = res.on_stop & ~np.isclose(res.r, res.y, atol=1e-6)
     hit = bool(np.any(contact))
+    # the last 0.2 s (a twentieth of the run when a sample is longer), 0.05 of the range
+    tail = int(0.2 / T) or max(1, len(res.y) // 20)
     diverged = bool(hit or not np.all(np.isfinite(res.y)) or
-                    np.max(np.abs(res.y[-int(0.2 / T):] - res.r[-int(0.2 / T):])) > 0.05)
+                    np.max(np.abs(res.y[-tail:] - res.r[-tail:])) > 0.05 * max(1.0, np.ptp(res.r)))
     if res.kind == "ramp":
         skip = int(1.0 / T)
         e = np.abs(res.y - res.r)[skip:]
@@ -167,14 +173,15 @@ def chapter6_cases(T, seed=1, alpha_range=(0.0, 1.0)):
 SCENARIOS = ("steps", "ramp", "square", "top-step")
 
 
-def resolve(name, T, seed=1, alpha_range=(0.0, 1.0)) -> Case:
+def resolve(name, T, seed=1, alpha_range=(0.0, 1.0), time_scale=1.0) -> Case:
     """The chapter-6 case ``name`` (``fig6_2`` ... ``robust_ramp``), or one of ``SCENARIOS``
-    with the time-varying design and no network (the caller's options replace them)."""
+    with the time-varying design and no network (the caller's options replace them), in time
+    scaled by ``time_scale`` (``scenario``)."""
     cases = {c.key: c for c in chapter6_cases(T, seed, alpha_range)}
     if name in cases:
         return cases[name]
     if name in SCENARIOS:
-        return Case(name, name, TV, scenario(name, alpha_range), None, "—")
+        return Case(name, name, TV, scenario(name, alpha_range, time_scale), None, "—")
     raise NcsgsValueError(f"unknown scenario {name!r}; choose one of "
                        f"{', '.join(SCENARIOS + tuple(cases))}")
 

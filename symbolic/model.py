@@ -59,6 +59,49 @@ class Model:
                 raise PlantError(f"plant {plant.name} is not controllable/observable "
                                       f"at alpha={a:g}: b2={b2v:g}, c1={c1v:g}")
 
+    def open_loop_poles(self, n: int = 9) -> np.ndarray:
+        """|poles| of the linearisation (s^2 + a1 s + a2) at ``n`` alphas of the design range.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            Magnitudes [rad/s].
+        """
+        lo, hi = self.plant.alpha_range
+        out = []
+        for a in np.linspace(lo, hi, n):
+            a1v, a2v, _, _ = (float(v) for v in self._lin_f(a))
+            out.append(np.abs(np.roots([1.0, a1v, a2v])))
+        return np.array(out)
+
+    def spec_fit(self, ratio: float = 1000.0, per_sample: float = 1e-3) -> str | None:
+        """One line when the design spec does not fit the plant's own speed, else None: the
+        closed loop asked for (sigma = zeta omega_n of the settling time) more than ``ratio``
+        times faster than the plant's fastest open-loop pole, or a sample shorter than
+        ``per_sample`` of its fastest time constant (the discrete models are then near the
+        identity and every gain ill-conditioned).  The line suggests a settling time (the
+        plant's fastest pole, 4 / |lambda|) and T (a tenth of it).
+
+        Returns
+        -------
+        str or None
+        """
+        fastest = float(np.max(self.open_loop_poles()))
+        spec = self.spec
+        if fastest <= 0.0:
+            return None
+        faster = spec.sigma / fastest
+        if faster <= ratio and fastest * spec.T >= per_sample:
+            return None
+        ts = float(f"{4.0 / fastest:.2g}")
+        slow = float(np.min(self.open_loop_poles()[self.open_loop_poles() > 0]))
+        return (f"the design (settling {spec.settling_time:g} s, T = {spec.T:g} s) does not fit "
+                f"plant {self.plant.name}: its open-loop poles are {slow:.3g} .. {fastest:.3g} "
+                f"rad/s (time constants {1 / fastest:.3g} .. {1 / slow:.3g} s), the design asks "
+                f"{faster:.3g}x faster and samples {fastest * spec.T:.2g} of its fastest time "
+                f"constant; try --settling-time {ts:g} --T {float(f'{ts / 10:.2g}'):g} "
+                "(docs/plant-files.md, \"Choosing T and the settling time\")")
+
     def description(self) -> dict:
         """Everything that defines this model, as JSON-able data (for content keys): the
         plant's name, text, equations, parameters and ranges, and the design spec.

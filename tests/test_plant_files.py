@@ -204,3 +204,39 @@ def test_python_control_closed_loop_has_the_designed_poles():
     assert p.nstates == 2 and p.dt == 0
     dsys = interop.discrete(m, 0.5, 0.004)
     assert dsys.dt == m.spec.T and dsys.nstates == 3
+
+
+OVEN = ('[plant]\nname = "oven"\nf = "(k*u - x1)/(t1*t2) - (t1 + t2)/(t1*t2)*x2"\nh = "x1"\n'
+        'alpha_range = [20.0, 200.0]\nu_range = [0.0, 300.0]\n'
+        '[parameters]\nk = 1.0\nt1 = 300.0\nt2 = 60.0\n')
+
+
+def test_a_design_that_does_not_fit_the_plant_says_what_would(tmp_path):
+    """#29: the CE152's default design on a thermal plant 2400x slower is named, with a
+    settling time and T that fit (and the built-in and example plants get no warning)."""
+    path = tmp_path / "oven.toml"
+    path.write_text(OVEN)
+    msg = Model(get_plant(str(path))).spec_fit()
+    assert msg is not None and "does not fit plant oven" in msg
+    assert "time constants 60 .. 300 s" in msg and "try --settling-time 240 --T 24" in msg
+    assert Model(get_plant(str(path)), DesignSpec(settling_time=240, T=24)).spec_fit() is None
+    for name in ("ce152", "pendulum", str(PLANTS / "dc_motor_arm.toml")):
+        assert Model(get_plant(name)).spec_fit() is None, name
+    r = ncsgs("verify", "--no-certify", "--plant", str(path), "--settling-time", "240", "--T", "24")
+    assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+    r = ncsgs("verify", "--no-certify", "--plant", str(path))
+    assert "ncsgs: warning: the design (settling 0.1 s, T = 0.01 s) does not fit" in r.stderr
+
+
+def test_named_references_scale_with_the_settling_time(ce152_model):
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.scenarios import scenario
+    base, slow = scenario("steps"), scenario("steps", time_scale=2400.0)
+    assert slow.duration == pytest.approx(2400 * base.duration)
+    assert slow(np.array([0.6 * 2400]))[0] == base(np.array([0.6]))[0]
+    ramp = scenario("ramp", (20.0, 200.0), 2400.0)
+    assert ramp.duration == pytest.approx(2400 * scenario("ramp").duration)
+    with pytest.raises(ValueError, match="time_scale must be > 0"):
+        scenario("steps", time_scale=0.0)
+    with pytest.raises(ValueError, match="not two samples of T = 0.01 s"):
+        simulate(ce152_model, "digital", base, 0.012)

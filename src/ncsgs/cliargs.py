@@ -6,6 +6,8 @@ logic lives in the library (and is tested there), the handlers parse and print.
 
 from __future__ import annotations
 
+import sys
+
 import argparse
 from pathlib import Path
 
@@ -59,9 +61,14 @@ def spec_from_args(args) -> DesignSpec:
 
 
 def model_from_args(args) -> Model:
-    """The ``Model`` of the design options (``add_design_args``) in ``args``."""
-    return Model(get_plant(args.plant, parse_overrides(getattr(args, "param", None))),
-                 spec_from_args(args))
+    """The ``Model`` of the design options (``add_design_args``) in ``args``; one warning line
+    on stderr when the design does not fit the plant's speed (``Model.spec_fit``)."""
+    model = Model(get_plant(args.plant, parse_overrides(getattr(args, "param", None))),
+                  spec_from_args(args))
+    misfit = model.spec_fit()
+    if misfit:
+        print(f"ncsgs: warning: {misfit}", file=sys.stderr)
+    return model
 
 
 def out_dir(path) -> Path:
