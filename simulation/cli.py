@@ -140,7 +140,7 @@ def run_simulate(args):
     stem = f"{args.scenario}_{design.name}"
     res.to_csv(out / f"{stem}.csv")
     plot([res], f"{case.title} — {design.name}\n{res.network}", out / f"{stem}.png",
-         model.plant.units)
+         model.plant.units, names=model.plant.labels)
     s = summary(res)
     (out / f"{stem}_metrics.json").write_text(json.dumps(s, indent=2) + "\n")
     print(f"{design.name} on {res.network}: {len(res.t)} samples in {wall:.2f} s")

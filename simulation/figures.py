@@ -17,10 +17,17 @@ def new_figure(**kw):
     return fig
 
 
-def plot(results, title, path, units=None, labels=None):
-    """One PNG: top, r and y of every result; bottom, the commands u (and delays)."""
+def axis_label(which, units=None, names=None) -> str:
+    """``position y [MU]``: what ``which`` (y or u) is (``Plant.labels``; default output,
+    command), its symbol and its unit."""
+    default = {"y": "output", "u": "command"}[which]
+    return f"{(names or {}).get(which, default)} {which} [{(units or {}).get(which, '')}]"
+
+
+def plot(results, title, path, units=None, labels=None, names=None):
+    """One PNG: top, r and y of every result; bottom, the commands u (and delays); ``names``:
+    what y and u are (``Plant.labels``)."""
     units = units or {}
-    yu, uu = units.get("y", ""), units.get("u", "")
     fig = new_figure(figsize=(8, 5.2))
     ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
     ax1.step(results[0].t, results[0].r, where="post", color="k", lw=1.2, ls="--",
@@ -30,11 +37,11 @@ def plot(results, title, path, units=None, labels=None):
         ax1.plot(res.t, res.y, lw=1.1, label=lab)
         ax2.step(res.t, res.u, where="post", lw=0.9,
                  label=f"u ({labels[i] if labels else res.design})")
-    ax1.set_ylabel(f"position y [{yu}]")
+    ax1.set_ylabel(axis_label("y", units, names))
     ax1.set_title(title, fontsize=10)
     ax1.grid(alpha=0.3)
     ax1.legend(fontsize=8, loc="best")
-    ax2.set_ylabel(f"command u [{uu}]")
+    ax2.set_ylabel(axis_label("u", units, names))
     ax2.set_xlabel("time t [s]")
     ax2.grid(alpha=0.3)
     if len(results) > 1:

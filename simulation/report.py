@@ -85,39 +85,39 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     certified = time.perf_counter() - t0 - simulated
 
     figs = []
-    units = model.plant.units
+    units, names = model.plant.units, model.plant.labels
     for c in cases:
         res = results[c.key]
         png = out / f"{c.key}.png"
-        plot([res], f"Fig. {c.figure} — {c.title}\n{res.network}", png, units)
+        plot([res], f"Fig. {c.figure} — {c.title}\n{res.network}", png, units, names=names)
         res.to_csv(out / f"{c.key}.csv")
         figs.append((c.figure, c.title, png.name))
     plot([ref_steps, results["fig6_12_ndc"], results["fig6_12_tv"]],
          "Fig. 6.14 — steps: no-delay digital vs compensated (NDC, time-varying)",
-         out / "fig6_14.png", units,
+         out / "fig6_14.png", units, names=names,
          labels=["digital, no delay", "NDC, random delay buffered to T",
                  "time-varying, known random delay"])
     plot([ref_ramp, results["fig6_13_ndc"], results["fig6_13_tv"]],
          "Fig. 6.15 — ramp: no-delay digital vs compensated (NDC, time-varying)",
-         out / "fig6_15.png", units,
+         out / "fig6_15.png", units, names=names,
          labels=["digital, no delay", "NDC", "time-varying"])
     plot(tops, "Beyond the thesis — the top step 0.9 -> 1.0: the coil stop is at y = c1 L = 1.0048",
-         out / "top_step.png", units, labels=[res.design for res in tops])
+         out / "top_step.png", units, names=names, labels=[res.design for res in tops])
     plant = NonlinearPlant(model.plant, T)
     stop = plant.output([plant.stops[1], 0.0]) if plant.stops else None
-    tracking.step_figure(tracked, out / "tracking_step.png", units)
-    tracking.step_figure(tracked, out / "tracking_top.png", units, which="top-step", step_index=0,
+    tracking.step_figure(tracked, out / "tracking_step.png", units, names=names)
+    tracking.step_figure(tracked, out / "tracking_top.png", units, names=names, which="top-step", step_index=0,
                          stops=stop)
     for key, res in thesis.items():
         png = f"{key}_thesis_vs_certified.png"
         plot([res, results[key]], f"{key}: the thesis's time-varying design (pole placement per "
-             "frozen delay)\nand the certified one, same delays", out / png, units,
+             "frozen delay)\nand the certified one, same delays", out / png, units, names=names,
              labels=["tv, thesis (--synthesis poles)", "tv, certified (--synthesis switched)"])
         figs.append(("6.12" if "12" in key else "6.13",
                      "Time-varying: the thesis's design and the certified one", png))
     plot([r for r, _ in latency.values()],
          "One random delay trace in [0, T/2]: what each design must be told, and the latency "
-         "it pays", out / "latency.png", units,
+         "it pays", out / "latency.png", units, names=names,
          labels=[f"{name}: latency {lat}" for name, (_, lat) in latency.items()])
     figs.append(("—", "The same delay trace for the NDC, the time-varying and the robust design",
                  "latency.png"))

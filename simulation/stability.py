@@ -132,7 +132,7 @@ def section(model, library, out, source_dir=None, progress=None, backend=None):
         schedule = ", ".join(f"{t * 1e3:.3g}" for t in taus)
         plot(runs, f"{labels[0]}: the counterexample of ncsgs certify, delays [{schedule}] ms "
                    f"repeated\n(growth {cx['growth']:.3f} per sample at alpha = {cx['alpha']:g})",
-             png, model.plant.units, labels=labels)
+             png, model.plant.units, labels=labels, names=model.plant.labels)
         figs.append((f"{labels[0]} under its counterexample schedule", png.name))
         said = []
         for lab, res in zip(labels, runs):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .closed_loop import simulate
-from .figures import new_figure
+from .figures import axis_label, new_figure
 from .robustness import CONTROLLERS
 from .scenarios import scenario, staircase, step_metrics, summary
 
@@ -101,7 +101,7 @@ def table(rows, fmt) -> list:
     return lines
 
 
-def step_figure(rows, path, units, which="steps", step_index=7, stops=None):
+def step_figure(rows, path, units, which="steps", step_index=7, stops=None, names=None):
     """One step of ``which`` zoomed for every design, planned and not: the 2 % band, the
     settling instants, the stop (if given) and, below, the delays tau_k of the delay runs."""
     units = units or {}
@@ -135,7 +135,7 @@ def step_figure(rows, path, units, which="steps", step_index=7, stops=None):
     if stops is not None:
         top = max(top, stops + 0.1 * span)
     ax1.set_ylim(min(st["to"], st["from"]) - 0.1 * span, top)   # runs that leave are clipped
-    ax1.set_ylabel(f"position y [{units.get('y', '')}]")
+    ax1.set_ylabel(axis_label("y", units, names))
     ax1.set_title(f"Step {st['from']:.2g} → {st['to']:.2g}: planned (solid, vertical lines: 2 % "
                   "settling) and r as a step (dotted)", fontsize=9)
     ax1.grid(alpha=0.3)

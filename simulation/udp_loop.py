@@ -32,7 +32,7 @@ from ncsgs.symbolic.traits import Actuator
 
 from .closed_loop import LinearisationCache, Result, simulate
 from .faults import Faults
-from .figures import new_figure
+from .figures import axis_label, new_figure
 from .network import ConstantDelay, CyclicSchedule, NoDelay
 from .plant import NonlinearPlant
 from .scenarios import summary
@@ -283,7 +283,8 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
     }
 
 
-def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=None) -> dict:
+def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=None,
+                  names=None) -> dict:
     """udp_loop.csv, udp_loop_metrics.json, udp_loop.png (and the replay's CSV) in ``out``."""
     res = run.result
     data = np.column_stack([res.t, res.r, res.y, res.u, res.tau, run.flags, res.status])
@@ -298,12 +299,12 @@ def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=N
     ax1.step(res.t, res.r, where="post", color="k", lw=1.2, ls="--", label="reference r")
     ax1.plot(res.t, res.y, lw=1.1, label=f"y, real time over UDP ({res.design})")
     ax1.plot(replayed.t, replayed.y, lw=0.9, ls=":", label="y, offline replay of the trace")
-    ax1.set_ylabel(f"position y [{units.get('y', '')}]")
+    ax1.set_ylabel(axis_label("y", units, names))
     ax1.set_title(f"{res.design} on {res.network}: replay within "
                   f"{m['replay_max_difference']:.2g} {units.get('y', '')}", fontsize=10)
     ax1.legend(fontsize=8, loc="best")
     ax2.step(res.t, res.u, where="post", lw=0.9)
-    ax2.set_ylabel(f"u [{units.get('u', '')}]")
+    ax2.set_ylabel(axis_label("u", units, names))
     ax3.plot(res.t, 1e3 * res.tau, ".", ms=2, label="measured at the plant")
     ax3.plot(res.t, 1e3 * run.tau_configured, ".", ms=1, alpha=0.5, label="configured")
     ax3.set_ylabel("τ_k [ms]")
@@ -327,4 +328,4 @@ def study(model, design, reference, duration, network, out, loss=0.0, seed=1,
     ideal = simulate(model, design, reference, duration, network, library=library,
                      faults=Faults(loss=loss, seed=seed) if loss else None)
     return write_outputs(run, replay(model, run, reference, library=library), Path(out),
-                         model.plant.units, ideal)
+                         model.plant.units, ideal, model.plant.labels)

@@ -102,6 +102,9 @@ class Plant:
         ``safe_after`` samples (default: 0 clamped into ``u_range``, the actuator off).
     units : dict
         Units of ``x1``, ``x2``, ``u``, ``y``, ``t``.
+    labels : dict
+        What ``y`` and ``u`` are, for figures (``{"y": "position"}``; default "output" and
+        "command").
     source : str
         Where its numbers come from (a citation; a plant file's ``source``).
     path : str
@@ -123,6 +126,7 @@ class Plant:
     safe_u: float | None = None
     path: str = ""
     overrides: tuple = ()
+    labels: dict = field(default_factory=dict)
 
     def __post_init__(self):
         lo, hi = self.alpha_range

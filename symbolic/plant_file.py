@@ -12,6 +12,7 @@ A plant file (``--plant FILE.toml`` on every command)::
     x1_range = [0.0, 0.0063]        # optional: the mechanical stops
     safe_u = 0.0                    # optional: the node's safe command (default 0 in u_range)
     units = { x1 = "m", x2 = "m/s", u = "MU", y = "MU", t = "s" }      # optional
+    labels = { y = "position", u = "coil command" }                    # optional: for figures
 
     [parameters]
     m_k = { value = 0.0086, unit = "kg", description = "ball mass" }
@@ -102,9 +103,10 @@ def load_plant(path) -> Plant:
 #: the keys a plant file may have, at each level
 TOP_KEYS = ("plant", "parameters")
 PLANT_KEYS = ("name", "description", "f", "h", "alpha_range", "u_range", "x1_range", "units",
-              "source", "safe_u")
+              "labels", "source", "safe_u")
 PARAMETER_KEYS = ("value", "unit", "description")
 UNIT_KEYS = ("x1", "x2", "u", "y", "t")
+LABEL_KEYS = ("y", "u")
 
 
 def _known_keys(where: str, table: dict, allowed) -> None:
@@ -154,12 +156,16 @@ def _plant(data, path) -> Plant:
     if not isinstance(units, dict):
         raise PlantError(f"plant.units must be a table, got {units!r}")
     _known_keys("plant.units.", units, UNIT_KEYS)
+    labels = top.get("labels") or {}
+    if not isinstance(labels, dict):
+        raise PlantError(f"plant.labels must be a table, got {labels!r}")
+    _known_keys("plant.labels.", labels, LABEL_KEYS)
     plant = Plant(name=name, description=str(top.get("description", "")), parameters=tuple(params),
                   f=f, h=h, alpha_range=_range("plant.alpha_range", top["alpha_range"]),
                   u_range=_range("plant.u_range", top["u_range"]),
                   x1_range=_range("plant.x1_range", top.get("x1_range"), optional=True),
                   units={k: str(v) for k, v in units.items()}, source=str(top.get("source", "")),
-                  path=path,
+                  path=path, labels={k: str(v) for k, v in labels.items()},
                   safe_u=_number_or_none("plant.safe_u", top.get("safe_u")))
     return checked(plant)
 

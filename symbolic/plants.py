@@ -71,6 +71,7 @@ def ce152() -> Plant:
         x1_range=(0.0, 0.0063),          # ball on the bottom .. ball at the coil (L)
         safe_u=0.0,                      # the coil off: the ball rests on the bottom stop
         units={"x1": "m", "x2": "m/s", "u": "MU", "y": "MU", "t": "s"},
+        labels={"y": "position", "u": "coil command"},
         source="thesis (5.1)-(5.6), Table 5.1",
     )
 
@@ -103,6 +104,7 @@ def pendulum() -> Plant:
         u_range=(-1.5, 1.5),
         x1_range=(-sp.pi.evalf() / 2, sp.pi.evalf() / 2),
         units={"x1": "rad", "x2": "rad/s", "u": "N m", "y": "m", "t": "s"},
+        labels={"y": "bob position", "u": "torque"},
     )
 
 

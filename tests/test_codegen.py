@@ -141,7 +141,11 @@ def test_generate_refuses_designs_that_fail_verification(tmp_path):
                       (["--T", "1", "--settling-time", "20"], "the sampling period is too long")):
         r = ncsgs("generate", "--out", str(out), *args)
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1 and not out.exists(), (args, r.stderr)
+        # one line says why; a design that does not fit the plant's speed is named before it
+        # with the values that would (Model.spec_fit)
+        *before, last = r.stderr.strip().splitlines()
+        assert last.startswith("ncsgs: error:") and not out.exists(), (args, r.stderr)
+        assert all(b.startswith("ncsgs: warning: the design") for b in before) and len(before) <= 1
 
 
 def test_literals_must_be_normal_floats():

@@ -240,3 +240,22 @@ def test_named_references_scale_with_the_settling_time(ce152_model):
         scenario("steps", time_scale=0.0)
     with pytest.raises(ValueError, match="not two samples of T = 0.01 s"):
         simulate(ce152_model, "digital", base, 0.012)
+
+
+def test_figures_name_the_plant_s_own_output(tmp_path):
+    """#29: the axes say what y and u are for this plant (``labels``), not "position"."""
+    from ncsgs.simulation.figures import axis_label
+    path = tmp_path / "oven.toml"
+    path.write_text(OVEN.replace('u_range = [0.0, 300.0]\n', 'u_range = [0.0, 300.0]\n'
+                                 'units = { y = "K", u = "W" }\n'
+                                 'labels = { y = "temperature", u = "heater power" }\n'))
+    p = get_plant(str(path))
+    assert axis_label("y", p.units, p.labels) == "temperature y [K]"
+    assert axis_label("u", p.units, p.labels) == "heater power u [W]"
+    assert axis_label("y", {"y": "K"}) == "output y [K]"             # no labels: neutral
+    assert get_plant("ce152").labels["y"] == "position"
+    path.write_text(OVEN.replace('u_range = [0.0, 300.0]\n', 'u_range = [0.0, 300.0]\n'
+                                 'labels = { x = "temperature" }\n'))
+    r = ncsgs("verify", "--no-certify", "--plant", str(path))
+    assert r.returncode == 2 and "unknown key plant.labels.x (allowed: y, u)" \
+        in r.stderr, r.stderr
