@@ -15,6 +15,7 @@ import json
 import multiprocessing as mp
 import os
 import socket
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -61,6 +62,12 @@ class LoopRun:
                                     # "relay": n not frames at all}
     restarts: int = 0               # the controller restarted after the node's safe command
     realtime: tuple = ()            # the roles that ran under SCHED_FIFO
+    planned: int = 0                # samples asked for; more than len(result.t) if interrupted
+
+    @property
+    def interrupted(self) -> bool:
+        """Stopped by Ctrl-C: the arrays hold the samples taken before it."""
+        return self.planned > len(self.result.t)
 
 
 def _socket():
@@ -145,6 +152,12 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     with tempfile.TemporaryDirectory(prefix="ncsgs-udp-") as tmp:
         logs = _run_processes(cfg, Path(tmp), on_start)
     plant, relay, ctrl = (logs[role] for role in ("plant", "relay", "controller"))
+    planned = n
+    if logs.get("interrupted"):      # keep the samples taken before Ctrl-C
+        n = int(np.sum(np.isfinite(plant["y"])))
+        t, r, tau = t[:n], r[:n], tau[:n]
+        plant = {k: (v[:n] if np.ndim(v) and len(v) == planned else v) for k, v in plant.items()}
+        ctrl = {k: (v[:n] if np.ndim(v) and len(v) == planned else v) for k, v in ctrl.items()}
     applied = plant["applied_at"]
     measured = applied - t                       # the delay each command saw, by the plant's clock
     res = Result(t, r, plant["y"], ctrl["u"], measured, design.name,
@@ -158,12 +171,14 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
                    ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
                    rejected, int(ctrl["restarts"]),
-                   tuple(role for role, log in logs.items() if log["fifo"]))
+                   tuple(role for role in ("plant", "relay", "controller") if logs[role]["fifo"]),
+                   planned)
 
 
 def _run_processes(cfg, work, on_start=None) -> dict:
     """Start plant, relay and controller on fresh sockets, wait for them, return their logs
-    ({role: arrays}); any failure or the deadline stops all three."""
+    ({role: arrays}); any failure or the deadline stops all three.  Ctrl-C stops them too and
+    returns what they logged until then, with ``"interrupted": True``."""
     n, T = cfg["n"], cfg["T"]
     ctx = mp.get_context("fork")      # the children inherit the loaded C and the bound sockets
     stop = ctx.Event()
@@ -178,6 +193,7 @@ def _run_processes(cfg, work, on_start=None) -> dict:
              ctx.Process(target=controller_node, name="controller", daemon=True,
                          args=(cfg, socks["controller"], addr["relay"], stop,
                                work / "controller.npz"))]
+    interrupted = False
     try:
         for p in procs:
             p.start()
@@ -196,6 +212,8 @@ def _run_processes(cfg, work, on_start=None) -> dict:
         if failed:
             raise LoopError(f"udp-loop: the {failed[0].name} process failed "
                              f"(exit {failed[0].exitcode})")
+    except KeyboardInterrupt:        # the nodes ignore SIGINT: they stop on the event, log, exit
+        interrupted = True
     finally:
         stop.set()
         for p in procs:
@@ -205,7 +223,11 @@ def _run_processes(cfg, work, on_start=None) -> dict:
                 p.join(1.0)
         for s in socks.values():
             s.close()
-    return {role: dict(np.load(work / f"{role}.npz")) for role in ("plant", "relay", "controller")}
+    roles = ("plant", "relay", "controller")
+    if interrupted and not all((work / f"{role}.npz").exists() for role in roles):
+        raise KeyboardInterrupt      # nothing to keep
+    logs = {role: dict(np.load(work / f"{role}.npz")) for role in roles}
+    return {**logs, "interrupted": True} if interrupted else logs
 
 
 def _on_stop(model, y):
@@ -267,7 +289,8 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
     return {
         **{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in s.items()},
         "end_error": end_error, "tracked": bool(not s["diverged"] and end_error < 0.01),
-        "samples": len(res.t), "samples_lost": int(run.sensor_lost.sum()),
+        "samples": len(res.t), "planned_samples": run.planned, "interrupted": run.interrupted,
+        "samples_lost": int(run.sensor_lost.sum()),
         "commands_lost": int(run.command_lost.sum()),
         "dropped_by_relay": {"samples": run.dropped[0], "commands": run.dropped[1]},
         "rejected": run.rejected, "safe_samples": int(run.result.safe.sum()),
@@ -325,7 +348,15 @@ def study(model, design, reference, duration, network, out, loss=0.0, seed=1,
     library = library or library_for(model)
     run = run_loop(model, design, reference, duration, network, loss, seed, library=library,
                    **options)
-    ideal = simulate(model, design, reference, duration, network, library=library,
+    done = len(run.result.t)
+    if run.interrupted and done < 2:
+        raise KeyboardInterrupt      # Ctrl-C before two samples: nothing worth writing
+    ideal = simulate(model, design, reference, done * model.spec.T, network, library=library,
                      faults=Faults(loss=loss, seed=seed) if loss else None)
-    return write_outputs(run, replay(model, run, reference, library=library), Path(out),
-                         model.plant.units, ideal, model.plant.labels)
+    m = write_outputs(run, replay(model, run, reference, library=library), Path(out),
+                      model.plant.units, ideal, model.plant.labels)
+    if run.interrupted:
+        print(f"udp-loop: interrupted after {done} of {run.planned} samples; the partial trace "
+              f"is in {out}", file=sys.stderr)
+        raise KeyboardInterrupt
+    return m

@@ -90,6 +90,30 @@ def test_cli_exit_codes_and_files(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_ctrl_c_keeps_the_partial_trace(tmp_path):
+    """#29: Ctrl-C during a run: exit 130, no process left, and the samples taken so far
+    written (CSV, figure, metrics with interrupted = true) instead of an empty folder."""
+    import json
+    import signal
+    out = tmp_path / "o"
+    ncsgs_bin = os.path.join(os.path.dirname(sys.executable), "ncsgs")
+    proc = subprocess.Popen([ncsgs_bin, "udp-loop", "--controller", "robust", "--network",
+                             "random:0:0.004", "--duration", "30", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)                  # start-up (imports, the C, the processes) and some samples
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted after" in err and "the partial trace is in" in err, err
+    m = json.loads((out / "udp_loop_metrics.json").read_text())
+    assert m["interrupted"] and 2 <= m["samples"] < m["planned_samples"] == 3000
+    rows = (out / "udp_loop.csv").read_text().splitlines()
+    assert len(rows) == m["samples"] + 1 and (out / "udp_loop.png").stat().st_size > 10_000
+    # the forked nodes carry the parent's command line (and so the out folder): none is left
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
+    assert left.stdout.strip() == "", left.stdout
+
+
 def test_bad_arguments_raise_before_any_process_starts(ce152_model):
     with pytest.raises(NetworkError, match="cyclic schedule"):
         run_loop(ce152_model, "tv", staircase(), 1.0, RandomDelay(0.0, 0.005, 1))
