@@ -11,6 +11,7 @@ reports the largest tolerated level of its grid (levels are increasing).
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,10 +159,11 @@ def _staircase(model):
     return scenario("steps", (lo, hi)), hi - lo
 
 
-def study(model, lib, seeds=(1, 2, 3), progress=None, backend=None):
-    """{sweep name: {controller: largest tolerated level}} (``backend``: simulate's)."""
+def study(model, lib, seeds=(1, 2, 3), progress=None, backend=None, into=None):
+    """{sweep name: {controller: largest tolerated level}} (``backend``: simulate's), filled
+    into ``into`` (a dict, optional) sweep by sweep: what finished before an interruption."""
     loops = Variants(model, lib)
-    out = {}
+    out = {} if into is None else into
     span = _staircase(model)[1]
     for sw in sweeps(model.spec.T, span, model.plant.units.get("y", "")):
         row = {}
@@ -278,23 +280,32 @@ def write_report(model, lib, out, progress=None, backend=None) -> tuple:
     to ``out``/robustness.md; (sweeps table, schedules table, path).  ``backend``: simulate's
     (None: the compiled loop where the C has it)."""
     t0 = time.perf_counter()
-    table = format_table(study(model, lib, progress=progress, backend=backend))
-    poles_model, poles_lib = Variants(model, lib)("poles")
     lo, hi = (float(v) for v in model.plant.alpha_range)
+    unit = model.plant.units.get("y", "")
+    path = Path(out) / "robustness.md"
+    head = ("# ncsgs robustness: what the controllers tolerate\n\n"
+            f"Staircase {lo + 0.1 * (hi - lo):g} -> {lo + 0.9 * (hi - lo):g} {unit} "
+            f"on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
+            "tolerated when no run touches a stop and on every step the mean |y - r| "
+            f"over the last 40 % of the hold stays below "
+            f"{TRACKING_TOLERANCE * (hi - lo):g} {unit}. "
+            "Grids are swept upwards and stop at the first failure.\n\n")
+    done = {}
+    try:
+        table = format_table(study(model, lib, progress=progress, backend=backend, into=done))
+    except KeyboardInterrupt:        # keep the sweeps that finished
+        if done:
+            path.write_text(head + format_table(done) + f"\n\nInterrupted (Ctrl-C) after "
+                            f"{len(done)} sweeps, {time.perf_counter() - t0:.0f} s.\n")
+            print(f"robustness: interrupted after {len(done)} sweeps; they are in {path}",
+                  file=sys.stderr)
+        raise
+    poles_model, poles_lib = Variants(model, lib)("poles")
     cert = certify(poles_model, TV, (0.0, 0.9 * model.spec.T), [lo + 0.9 * (hi - lo)],
                    dense=False, source_dir=poles_lib.source_dir)
     cx = cert.counterexample["taus"] if cert.counterexample else None
     sched = format_schedules(schedule_study(model, lib, cx, progress=progress, backend=backend))
-    unit = model.plant.units.get("y", "")
-    path = Path(out) / "robustness.md"
-    path.write_text("# ncsgs robustness: what the controllers tolerate\n\n"
-                    f"Staircase {lo + 0.1 * (hi - lo):g} -> {lo + 0.9 * (hi - lo):g} {unit} "
-                    f"on the nonlinear {model.plant.name}, seeds 1, 2, 3. A level is "
-                    "tolerated when no run touches a stop and on every step the mean |y - r| "
-                    f"over the last 40 % of the hold stays below "
-                    f"{TRACKING_TOLERANCE * (hi - lo):g} {unit}. "
-                    "Grids are swept upwards and stop at the first failure.\n\n"
-                    + table + "\n\n## Delay schedules: i.i.d. and adversarial\n\n"
+    path.write_text(head + table + "\n\n## Delay schedules: i.i.d. and adversarial\n\n"
                     "The same staircase with the delays of a cyclic-service network (the "
                     "time-varying controller is told each delay; the NDC buffers it to T):\n\n"
                     + sched + f"\n\n({time.perf_counter() - t0:.0f} s)\n")

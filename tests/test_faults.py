@@ -462,3 +462,20 @@ def test_study_scales_to_the_plants_range():
     noise = {s.name: s for s in sweeps(T, span, "m")}["sensor noise (std)"]
     assert noise.unit == "m" and noise.levels[0] == pytest.approx(0.0001 * 0.495)
     assert {s.name: s.levels for s in sweeps(T)}["sensor noise (std)"][0] == 0.0001   # CE152
+
+
+def test_an_interrupted_robustness_study_keeps_its_finished_sweeps(tmp_path, ce152_model):
+    """#29: Ctrl-C (here: from the progress callback) writes the sweeps that finished into
+    robustness.md, says so, and the interruption goes on to the caller (exit 130 in the CLI)."""
+    from ncsgs.simulation import robustness
+    calls = []
+
+    def progress(n=1):
+        calls.append(n)
+        if len(calls) == 400:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        robustness.write_report(ce152_model, Library("ce152"), tmp_path, progress=progress)
+    text = (tmp_path / "robustness.md").read_text()
+    assert "| command loss, i.i.d. (probability) |" in text
+    assert "Interrupted (Ctrl-C) after " in text and "## Delay schedules" not in text
