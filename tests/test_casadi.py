@@ -209,3 +209,16 @@ def test_nmpc_refuses_bad_options(ce152_model):
         NMPC(ce152_model, TV, horizon=0)
     with pytest.raises(ValueError, match=r"unknown weight\(s\) \['dy'\]"):
         NMPC(ce152_model, TV, weights={"dy": 1.0})
+
+
+def test_the_example_of_docs_casadi_runs():
+    """docs/casadi.md's example, as written."""
+    import re
+    from helpers import ROOT
+    text = (ROOT / "docs" / "casadi.md").read_text()
+    block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    env = {}
+    exec(compile(block, "docs/casadi.md", "exec"), env)      # noqa: S102
+    assert 0.0 <= float(env["u"]) <= 0.5 and int(env["status"]) == 0
+    A = env["A"]([0.005, 0.0], 0.2)
+    assert A.shape == (2, 2)
