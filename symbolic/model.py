@@ -86,7 +86,8 @@ class Model:
         -------
         str or None
         """
-        fastest = float(np.max(self.open_loop_poles()))
+        poles = self.open_loop_poles()
+        fastest = float(np.max(poles))
         spec = self.spec
         if fastest <= 0.0:
             return None
@@ -94,7 +95,7 @@ class Model:
         if faster <= ratio and fastest * spec.T >= per_sample:
             return None
         ts = float(f"{4.0 / fastest:.2g}")
-        slow = float(np.min(self.open_loop_poles()[self.open_loop_poles() > 0]))
+        slow = float(np.min(poles[poles > 0]))
         return (f"the design (settling {spec.settling_time:g} s, T = {spec.T:g} s) does not fit "
                 f"plant {self.plant.name}: its open-loop poles are {slow:.3g} .. {fastest:.3g} "
                 f"rad/s (time constants {1 / fastest:.3g} .. {1 / slow:.3g} s), the design asks "

@@ -6,9 +6,8 @@ logic lives in the library (and is tested there), the handlers parse and print.
 
 from __future__ import annotations
 
-import sys
-
 import argparse
+import sys
 from pathlib import Path
 
 from ncsgs.errors import UsageError
