@@ -73,7 +73,7 @@ demo: demo-deps $(STAMP)
 	# README, "Switching stability")
 	$(BIN)/ncsgs verify --plant pendulum --no-certify
 	$(BIN)/ncsgs generate --out build/generated
-	diff -r -x __pycache__ -x __init__.py generated build/generated && echo "generated/ is up to date"
+	diff -r -x __pycache__ generated build/generated && echo "generated/ is up to date"
 	$(BIN)/ncsgs report --out report
 	$(BIN)/ncsgs robustness --out report
 	@echo "report: report/index.md, report/robustness.md"

@@ -21,10 +21,8 @@ Files for plant ``p``:
   plant, the node and a design's controller, run after run (``simulation.closed_loop``);
 * ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
   designs and what the NumPy reference backend needs;
-* ``ncsgs_p_api.md`` -- the API reference.
-
-Nothing else: a user's C folder gets no Python file (the package's own ``generated/`` keeps
-its ``__init__.py``, which is not generated).
+* ``ncsgs_p_api.md`` -- the API reference;
+* ``__init__.py`` -- so that the folder installs as the package ``ncsgs.generated``.
 """
 
 from __future__ import annotations
@@ -304,6 +302,7 @@ def _render(model, ctx) -> dict:
     env = _environment()
     prefix = ctx["prefix"]
     return {
+        "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
         f"{prefix}.h": env.get_template("header.h.j2").render(ctx),
         f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
         f"{prefix}_node.h": env.get_template("node.h.j2").render(ctx),
