@@ -25,6 +25,13 @@ def ce152_model():
 
 
 @pytest.fixture(scope="session")
+def lib():
+    """The shipped generated C of the CE152 (compiled once into the test cache)."""
+    from ncsgs.runtime import Library
+    return Library("ce152")
+
+
+@pytest.fixture(scope="session")
 def pendulum_model():
     return Model(pendulum())
 

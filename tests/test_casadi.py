@@ -7,7 +7,6 @@ import pytest
 
 from ncsgs.codes import Flag, Status
 from ncsgs.errors import NcsgsValueError
-from ncsgs.runtime import Library
 
 ca = pytest.importorskip("casadi")
 from ncsgs.interop.casadi import functions, functions_of  # noqa: E402
@@ -18,11 +17,6 @@ DESIGNS = ("continuous", "digital", "ndc", "tv", "robust")
 @pytest.fixture(scope="module")
 def fns():
     return functions("ce152")
-
-
-@pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
 
 
 def _val(v):

@@ -23,11 +23,6 @@ NCSGS = str(Path(sys.executable).with_name("ncsgs"))
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
-
-
-@pytest.fixture(scope="module")
 def poles_dir(poles_model):
     from ncsgs.codegen.cache import generated_for
     return generated_for(poles_model)

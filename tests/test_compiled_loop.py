@@ -18,11 +18,6 @@ from ncsgs.simulation.scenarios import ramp, staircase
 T = 0.01
 
 
-@pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
-
-
 def _same(a, b, tol=1e-9):
     """Two Results of the same run: y and u within ``tol``, the rest equal."""
     assert np.max(np.abs(a.y - b.y)) <= tol and np.max(np.abs(a.u - b.u)) <= tol

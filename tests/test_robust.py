@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ncsgs.certify.certificate import certify
-from ncsgs.runtime import Library, ReferenceLibrary
+from ncsgs.runtime import ReferenceLibrary
 from ncsgs.codes import Flag
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.faults import Faults
@@ -15,11 +15,6 @@ from ncsgs.simulation.scenarios import staircase, step_metrics, summary
 from ncsgs.symbolic.designs import ROBUST
 
 T = 0.01
-
-
-@pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
 
 
 @pytest.fixture(scope="module")

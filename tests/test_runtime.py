@@ -22,11 +22,6 @@ FLOAT_BOUND = 1e-5
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
-
-
-@pytest.fixture(scope="module")
 def flib():
     return Library("ce152", real="float")
 

@@ -15,12 +15,6 @@ from ncsgs.simulation.tracking import reference
 T = 0.01
 
 
-@pytest.fixture(scope="module")
-def lib():
-    from ncsgs.runtime import Library
-    return Library("ce152")
-
-
 def run(model, lib, design, ref, net=None, **kw):
     return simulate(model, design, ref, ref.duration, net, library=lib, **kw)
 

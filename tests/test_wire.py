@@ -37,11 +37,6 @@ DESIGNS = ("digital", "ndc", "tv", "robust")
 
 
 @pytest.fixture(scope="module")
-def lib():
-    return Library("ce152")
-
-
-@pytest.fixture(scope="module")
 def card(lib):
     return NodeCard(lib.card)
 
