@@ -21,8 +21,9 @@ Files for plant ``p``:
   plant, the node and a design's controller, run after run (``simulation.closed_loop``);
 * ``ncsgs_p_model.json`` -- the model card: constants, the API table, the
   designs and what the NumPy reference backend needs;
-* ``ncsgs_p_api.md`` -- the API reference;
-* ``__init__.py`` -- so that the folder installs as the package ``ncsgs.generated``.
+* ``ncsgs_p_api.md`` -- the API reference.
+
+No Python: the folder is a user's C folder (the package ships its own as data).
 """
 
 from __future__ import annotations
@@ -302,7 +303,6 @@ def _render(model, ctx) -> dict:
     env = _environment()
     prefix = ctx["prefix"]
     return {
-        "__init__.py": '"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""\n',
         f"{prefix}.h": env.get_template("header.h.j2").render(ctx),
         f"{prefix}.c": env.get_template("source.c.j2").render(ctx),
         f"{prefix}_node.h": env.get_template("node.h.j2").render(ctx),

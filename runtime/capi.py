@@ -19,7 +19,6 @@ from __future__ import annotations
 import ctypes
 import json
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +32,12 @@ from .status import by_name, check, warn_clamped
 
 
 def generated_dir() -> Path:
-    """The folder of the generated C shipped with the package (``ncsgs.generated``)."""
-    return Path(str(resources.files("ncsgs.generated")))
+    """The folder of the generated C shipped with the package (``ncsgs.generated``).
+
+    A data folder beside this layer, not a Python package: ``generated/`` in a source tree
+    (an editable install), ``ncsgs/generated/`` in an installed one; a user's ``--out``
+    folder holds C and the model card only."""
+    return Path(__file__).resolve().parent.parent / "generated"
 
 
 def load_card(source_dir, plant: str) -> dict:

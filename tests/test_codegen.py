@@ -29,7 +29,7 @@ def test_regenerate_is_byte_for_byte_identical(tmp_path):
                        capture_output=True, text=True, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     produced = {p.name for p in tmp_path.iterdir()}
-    assert produced == {"__init__.py", "ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json",
+    assert produced == {"ncsgs_ce152.c", "ncsgs_ce152.h", "ncsgs_ce152_model.json",
                         "ncsgs_ce152_api.md", "ncsgs_ce152_node.c", "ncsgs_ce152_node.h",
                         "ncsgs_ce152_sim.c", "ncsgs_ce152_sim.h"}
     for name in produced:

@@ -1,1 +1,0 @@
-"""Generated C of ncsgs (never edited by hand): `ncsgs generate` writes this folder."""
