@@ -22,7 +22,7 @@ from ncsgs.runtime.capi import generated_dir, load_card
 from .generate import generate, source_key, write
 
 
-def generated_for(model) -> Path:
+def generated_for(model, files: dict | None = None) -> Path:
     """The folder of the generated C for ``model`` (see the module docstring).
 
     The text does not depend on the precision (``-DNCSGS_REAL`` picks it when
@@ -31,6 +31,8 @@ def generated_for(model) -> Path:
     Parameters
     ----------
     model : Model
+    files : dict, optional
+        ``generate(model)``'s text when the caller has it (it is not made twice).
 
     Returns
     -------
@@ -49,7 +51,7 @@ def generated_for(model) -> Path:
     if not (out / f"ncsgs_{model.plant.name}_model.json").exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=out.parent))
-        write(generate(model), tmp)
+        write(files if files is not None else generate(model), tmp)
         try:
             os.replace(tmp, out)               # atomic: concurrent generators never clash
         except OSError:
@@ -57,7 +59,7 @@ def generated_for(model) -> Path:
     return out
 
 
-def library_for(model, real: str = "double"):
+def library_for(model, real: str = "double", files: dict | None = None):
     """The runtime ``Library`` of the C generated for ``model`` (``generated_for``).
 
     Parameters
@@ -65,12 +67,14 @@ def library_for(model, real: str = "double"):
     model : Model
     real : {'double', 'float'}
         The precision it is compiled in.
+    files : dict, optional
+        ``generate(model)``'s text, if the caller has it.
 
     Returns
     -------
     Library
     """
-    return Library(model.plant.name, source_dir=generated_for(model), real=real)
+    return Library(model.plant.name, source_dir=generated_for(model, files), real=real)
 
 
 def differences(card: dict, model) -> list:

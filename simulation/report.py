@@ -8,6 +8,7 @@ thesis's Table 6.1.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -68,30 +69,29 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     bar = progress_bar(total, show_progress, desc="ncsgs report", unit="sample")
     t0 = time.perf_counter()
     results = {}
-    for c in cases:
-        results[c.key] = run_case(model, c, lib, bar, backend)
-    thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar, backend) for c in thesis_cases}
-    latency = latency_runs(model, lib, T, seed, bar, backend)
-    # comparisons with the no-delay digital system (fig 6.14, 6.15)
-    ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar, backend)
-    ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar, backend)
-    tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar,
-                    backend) for d in (CONTINUOUS, DIGITAL)]
-    tracked = tracking.runs(model, lib, seed, bar, backend)
-    anchors = nmpc.tracking_rows(model, lib, seed, progress=bar)
-    bar.close()
-    simulated = time.perf_counter() - t0
-    stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir, backend=backend)
+    try:
+        for c in cases:
+            results[c.key] = run_case(model, c, lib, bar, backend)
+        thesis = {c.key: run_case(thesis_model, c, thesis_lib, bar, backend) for c in thesis_cases}
+        latency = latency_runs(model, lib, T, seed, bar, backend)
+        # comparisons with the no-delay digital system (fig 6.14, 6.15)
+        ref_steps = run_case(model, Case("d", "", DIGITAL, scenario("steps", rng), NoDelay(), ""), lib, bar, backend)
+        ref_ramp = run_case(model, Case("d", "", DIGITAL, scenario("ramp", rng), NoDelay(), ""), lib, bar, backend)
+        tops = [run_case(model, Case("t", "", d, scenario("top-step", rng), NoDelay(), ""), lib, bar,
+                        backend) for d in (CONTINUOUS, DIGITAL)]
+        tracked = tracking.runs(model, lib, seed, bar, backend)
+        anchors = nmpc.tracking_rows(model, lib, seed, progress=bar)
+        bar.close()
+        simulated = time.perf_counter() - t0
+        stab_lines, stab_figs = section(model, lib, out, source_dir=lib.source_dir, backend=backend)
+    except KeyboardInterrupt:            # keep the chapter-6 cases that finished
+        bar.close()
+        _write_partial(out, model, cases, results, time.perf_counter() - t0)
+        raise
     certified = time.perf_counter() - t0 - simulated
 
-    figs = []
+    figs = _case_figures(out, model, cases, results)
     units, names = model.plant.units, model.plant.labels
-    for c in cases:
-        res = results[c.key]
-        png = out / f"{c.key}.png"
-        plot([res], f"Fig. {c.figure} — {c.title}\n{res.network}", png, units, names=names)
-        res.to_csv(out / f"{c.key}.csv")
-        figs.append((c.figure, c.title, png.name))
     plot([ref_steps, results["fig6_12_ndc"], results["fig6_12_tv"]],
          "Fig. 6.14 — steps: no-delay digital vs compensated (NDC, time-varying)",
          out / "fig6_14.png", units, names=names,
@@ -147,11 +147,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
              "IAE = Σ|r − y| T, and the time the ball spent on a stop it was not sent to.", "",
              "| fig. | case | network | overshoot | settling (2 %) | ss error | max error | IAE | stop contact |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for fig, title, net, s in rows:
-        lines.append(f"| {fig} | {title} | {net} | {_fmt(s['overshoot'], ' %')} | "
-                     f"{_fmt(s['settling'], ' s')} | {_fmt(s['ss_error'], '', 2)} | "
-                     f"{_fmt(s['max_error'], '', 3)} | {_fmt(s['iae'], '', 3)} | "
-                     f"{_contact(s)} |")
+    lines += _metric_rows(rows)
     lines += ["", "## Tracking: Table 6.1 side by side, before and after the reference plan", "",
               "Every step function plans each change of r on the plant's own nonlinear model "
               "(docs/tracking.md); `r as a step` is the same C called with NCSGS_UNSHAPED, the "
@@ -184,6 +180,51 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
     index = out / "index.md"
     index.write_text("\n".join(lines) + "\n")
     return index
+
+
+def _case_figures(out, model, cases, results) -> list:
+    """The figure and CSV of every chapter-6 case in ``results``: [(fig., title, png)]."""
+    figs = []
+    for c in cases:
+        if c.key not in results:
+            continue
+        res = results[c.key]
+        png = out / f"{c.key}.png"
+        plot([res], f"Fig. {c.figure} — {c.title}\n{res.network}", png, model.plant.units,
+             names=model.plant.labels)
+        res.to_csv(out / f"{c.key}.csv")
+        figs.append((c.figure, c.title, png.name))
+    return figs
+
+
+def _metric_rows(rows) -> list:
+    """Lines of the metrics table for [(fig., title, network, summary)]."""
+    return [f"| {fig} | {title} | {net} | {_fmt(s['overshoot'], ' %')} | "
+            f"{_fmt(s['settling'], ' s')} | {_fmt(s['ss_error'], '', 2)} | "
+            f"{_fmt(s['max_error'], '', 3)} | {_fmt(s['iae'], '', 3)} | {_contact(s)} |"
+            for fig, title, net, s in rows]
+
+
+def _write_partial(out, model, cases, results, elapsed):
+    """index.md of an interrupted report: the chapter-6 cases that finished, their metrics,
+    figures and CSV (nothing when none did)."""
+    if not results:
+        return
+    figs = _case_figures(out, model, cases, results)
+    rows = [(c.figure, c.title, results[c.key].network, summary(results[c.key]))
+            for c in cases if c.key in results]
+    lines = [f"# ncsgs report (interrupted): chapter 6 on the nonlinear {model.plant.name.upper()}",
+             "", f"Interrupted (Ctrl-C) after {len(results)} of {len(cases)} chapter-6 cases, "
+             f"{elapsed:.0f} s: their metrics and figures; the tracking, stability and "
+             "comparison sections did not run.", "",
+             "| fig. | case | network | overshoot | settling (2 %) | ss error | max error | IAE | stop contact |",
+             "|---|---|---|---|---|---|---|---|---|", *_metric_rows(rows), ""]
+    for fig, title, png in figs:
+        lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]
+    index = out / "index.md"
+    index.write_text("\n".join(lines) + "\n")
+    print(f"report: interrupted after {len(results)} of {len(cases)} cases; they are in {index}",
+          file=sys.stderr)
 
 
 def latency_runs(model, lib, T, seed, progress=None, backend=None):

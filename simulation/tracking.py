@@ -15,7 +15,7 @@ import numpy as np
 
 from .closed_loop import simulate
 from .figures import axis_label, new_figure
-from .robustness import CONTROLLERS
+from .robustness import CONTROLLERS, TRACKING_TOLERANCE, tolerated
 from .scenarios import scenario, staircase, step_metrics, summary
 
 #: the references of the tracking targets (issue: every 0.1 step, the top step, one
@@ -67,6 +67,48 @@ def runs(model, library, seed=1, progress=None, backend=None) -> list:
                 res[name] = simulate(model, c.design, r, r.duration, net, library=library,
                                      progress=progress, shaped=shaped, backend=backend)
             out.append(Row(c.design, c.name, shaped, res))
+    return out
+
+
+def own_staircase(model, library, seed=1, backend=None) -> list:
+    """Each shipped controller the library holds, on its network, over the plant's own
+    staircase (its design range, a hold of five settling times) on the nonlinear plant: what
+    ``generate`` checks before it writes.
+
+    Parameters
+    ----------
+    model : Model
+    library : runtime Library
+        The C generated for ``model``.
+
+    Returns
+    -------
+    list of (str, str or None)
+        (the controller and its network, None where it tracks or what went wrong).
+    """
+    lo, hi = model.plant.alpha_range
+    span = hi - lo
+    r = scenario("steps", model.plant.alpha_range, model.spec.settling_time / 0.1)
+    y_unit = model.plant.units.get("y", "")
+    out = []
+    for c in SHIPPED:
+        if c.synthesis not in (None, model.spec.synthesis):
+            continue                     # another library's gains (the robustness study's)
+        res = simulate(model, c.design, r, r.duration, c.network(model.spec.T, seed),
+                       library=library, backend=backend)
+        if tolerated(res, span):
+            out.append((c.name, None))
+            continue
+        s = summary(res)
+        if not np.all(np.isfinite(res.y)):
+            why = "the output is not finite"
+        elif s["hit_stop"]:
+            why = f"touches a stop for {s['contact_time']:.3g} s"
+        else:
+            worst = float(np.max(np.abs(res.y - res.r)[len(res.y) // 2:]))
+            why = (f"misses the steps by up to {worst:.3g} {y_unit}".rstrip()
+                   + f" (allowed {TRACKING_TOLERANCE * span:.3g} at the end of each hold)")
+        out.append((c.name, why))
     return out
 
 

@@ -96,12 +96,17 @@ class Model:
             return None
         ts = float(f"{4.0 / fastest:.2g}")
         slow = float(np.min(poles[poles > 0]))
+        why = []
+        if faster > ratio:
+            why.append(f"the design asks {faster:.3g}x faster")
+        if fastest * spec.T < per_sample:
+            why.append(f"a sample is {fastest * spec.T:.2g} of its fastest time constant")
         return (f"the design (settling {spec.settling_time:g} s, T = {spec.T:g} s) does not fit "
                 f"plant {self.plant.name}: its open-loop poles are {slow:.3g} .. {fastest:.3g} "
-                f"rad/s (time constants {1 / fastest:.3g} .. {1 / slow:.3g} s), the design asks "
-                f"{faster:.3g}x faster and samples {fastest * spec.T:.2g} of its fastest time "
-                f"constant; try --settling-time {ts:g} --T {float(f'{ts / 10:.2g}'):g} "
-                "(docs/plant-files.md, \"Choosing T and the settling time\")")
+                f"rad/s (time constants {1 / fastest:.3g} .. {1 / slow:.3g} s), "
+                f"{' and '.join(why)}; try --settling-time {ts:g} --T "
+                f"{float(f'{ts / 10:.2g}'):g} (docs/plant-files.md, \"Choosing T and the "
+                "settling time\")")
 
     def description(self) -> dict:
         """Everything that defines this model, as JSON-able data (for content keys): the

@@ -174,3 +174,25 @@ def test_progress_lines_when_stderr_is_a_log():
     off = io.StringIO()
     progress_bar(3, enabled=False, stream=off)(1)
     assert off.getvalue() == ""
+
+
+def test_scipy_ill_conditioning_is_one_line(capsys):
+    """#29: SciPy's LinAlgWarnings (dozens in a synthesis on a design that does not fit its
+    plant, each with its own rcond) reach the user once, as one line that says what they mean."""
+    import warnings
+
+    import numpy as np
+    import scipy.linalg as sl
+
+    from ncsgs.cli import OneLineWarnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = hook = OneLineWarnings()
+        for k in range(5):
+            sl.solve(sl.hilbert(14) + k * 1e-20, np.ones(14))
+        warnings.warn("something else", UserWarning)
+    err = capsys.readouterr().err.splitlines()
+    assert hook.linalg == 5 and len(err) == 2, err
+    assert err[0].startswith("ncsgs: warning: ill-conditioned linear algebra (")
+    assert "does not fit the plant" in err[0] and "rcond" not in err[0]
+    assert err[1] == "ncsgs: warning: UserWarning: something else"

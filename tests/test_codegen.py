@@ -131,20 +131,32 @@ def test_generate_cli_errors(tmp_path):
 
 
 def test_generate_refuses_designs_that_fail_verification(tmp_path):
-    """Degenerate designs: nothing is written, one line says what failed and why, exit 2."""
+    """Degenerate designs: nothing is written, one line says what failed and why, exit 2
+    (past the fit check with --force)."""
     out = tmp_path / "o"
     for args, msg in ((["--T", "1e-5"], "sampling this fast cancels"),
                       (["--T", "1e-9"], "sampling this fast cancels"),
                       (["--T", "1e-300"], "refusing to generate"),
                       (["--T", "0.5", "--settling-time", "20"], "T is too long for this plant"),
                       (["--T", "1", "--settling-time", "20"], "the sampling period is too long")):
-        r = ncsgs("generate", "--out", str(out), *args)
+        r = ncsgs("generate", "--force", "--out", str(out), *args)
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
         # one line says why; a design that does not fit the plant's speed is named before it
         # with the values that would (Model.spec_fit)
         *before, last = r.stderr.strip().splitlines()
         assert last.startswith("ncsgs: error:") and not out.exists(), (args, r.stderr)
         assert all(b.startswith("ncsgs: warning: the design") for b in before) and len(before) <= 1
+
+
+def test_generate_refuses_a_design_that_does_not_fit_the_plant(tmp_path):
+    """#29: a design far faster than the plant is refused in one line naming the settling time
+    and T that would fit, before any synthesis; nothing is written."""
+    out = tmp_path / "o"
+    r = ncsgs("generate", "--out", str(out), "--T", "1e-6")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("ncsgs: error: the design (settling "
+                                                             "0.1 s, T = 1e-06 s) does not fit")
+    assert "try --settling-time" in r.stderr and "--force" in r.stderr and not out.exists()
 
 
 def test_literals_must_be_normal_floats():
@@ -206,3 +218,22 @@ def test_differences_of_a_card_and_a_model(ce152_model):
     assert differences(card, other) == ["m_k: 0.0086 here, 0.0084 in the C",
                                         "T: 0.005 here, 0.01 in the C",
                                         "synthesis: poles here, switched in the C"]
+
+
+@pytest.mark.slow
+def test_generate_refuses_a_design_that_does_not_track(tmp_path, monkeypatch, capsys):
+    """#29: a controller that misses its own staircase on the nonlinear plant (here: said so
+    by the check) stops generate before it writes; --force writes and says what it overrode."""
+    from ncsgs import cli
+    from ncsgs.codegen import cli as gen_cli
+    monkeypatch.setattr(gen_cli, "own_staircase", lambda model, lib: [
+        ("digital (no delay)", None), ("robust (unknown delay <= T/2)", "touches a stop for 1 s")])
+    out = tmp_path / "o"
+    assert cli.main(["generate", "--out", str(out)]) == 2 and not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ncsgs: error: the design does not track its own "
+                                               "staircase on the nonlinear plant: robust")
+    assert "touches a stop for 1 s" in err[0] and "--force" in err[0] and "digital" not in err[0]
+    assert cli.main(["generate", "--force", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "ncsgs: warning: written with --force: robust" in err and (out / "ncsgs_ce152.c").exists()

@@ -256,3 +256,35 @@ def test_random_reference_every_fifth_of_a_second(ce152_model, lib, design, net)
     if design in ("digital", "ndc"):
         assert summary(simulate(ce152_model, design, r, 3.0, net, library=lib,
                                 shaped=False))["hit_stop"]
+
+
+def test_an_interrupted_report_keeps_the_cases_that_finished(tmp_path, monkeypatch):
+    """#29: Ctrl-C (here: during the tracking runs, after the chapter-6 cases) leaves index.md
+    with every finished case's metrics, figure and CSV, says so, and the interrupt goes on."""
+    from ncsgs.simulation import report, tracking
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(tracking, "runs", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        report.build(tmp_path, show_progress=False)
+    index = (tmp_path / "index.md").read_text()
+    assert "Interrupted (Ctrl-C) after 12 of 12 chapter-6 cases" in index
+    rows = [ln for ln in index.splitlines() if ln.startswith("| ") and not ln.startswith("| fig.")]
+    assert len(rows) == 12 and index.count("### Fig.") == 12
+    assert len(list(tmp_path.glob("*.png"))) == 12 and len(list(tmp_path.glob("*.csv"))) == 12
+
+
+def test_own_staircase_names_each_controller_that_does_not_track(ce152_model, lib):
+    """What generate checks before it writes (#29): the shipped controllers on their networks
+    over the plant's staircase; C made for another coil constant (k_f 2x) touches the stops."""
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import get_plant
+    from ncsgs.simulation.tracking import own_staircase
+    ok = own_staircase(ce152_model, lib)
+    assert [name.split(" (")[0] for name, _ in ok] == ["digital", "NDC", "time-varying, certified",
+                                                       "robust"]
+    assert all(why is None for _, why in ok), ok
+    wrong = own_staircase(Model(get_plant("ce152", {"k_f": 1.212e-6})), lib)
+    assert all(why is not None for _, why in wrong), wrong
+    assert any(why.startswith("touches a stop for") for _, why in wrong), wrong

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 from ncsgs import __version__
 from ncsgs.cliargs import Parser
@@ -52,10 +53,33 @@ def build_parser(argv=None, full=False):
     return parser
 
 
+class OneLineWarnings:
+    """``warnings.showwarning`` for a command: every warning as one ``ncsgs: warning:`` line;
+    SciPy's ill-conditioning warnings (a synthesis on a design that does not fit its plant
+    raises dozens, each with its own rcond) once, with what they mean."""
+
+    def __init__(self):
+        self.linalg = 0
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None):
+        if category.__name__ == "LinAlgWarning":
+            self.linalg += 1
+            if self.linalg > 1:
+                return
+            text = (f"ill-conditioned linear algebra ({str(message).split(':')[0].strip()}): "
+                    "the numbers of this run may be inaccurate; the design probably does not "
+                    "fit the plant (docs/plant-files.md, \"Choosing T and the settling time\")")
+        else:
+            text = f"{category.__name__}: {message}"
+        print(f"ncsgs: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None):
     args = build_parser(argv).parse_args(argv)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = OneLineWarnings()     # forked pool workers inherit it
+            return args.func(args)
     except NcsgsError as exc:
         print(f"ncsgs: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2

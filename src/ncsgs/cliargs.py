@@ -59,12 +59,15 @@ def spec_from_args(args) -> DesignSpec:
     return spec.replace(**changes) if changes else spec
 
 
-def model_from_args(args) -> Model:
+def model_from_args(args, refuse_misfit: bool = False) -> Model:
     """The ``Model`` of the design options (``add_design_args``) in ``args``; one warning line
-    on stderr when the design does not fit the plant's speed (``Model.spec_fit``)."""
+    on stderr when the design does not fit the plant's speed (``Model.spec_fit``), or with
+    ``refuse_misfit`` a ``UsageError`` of that line."""
     model = Model(get_plant(args.plant, parse_overrides(getattr(args, "param", None))),
                   spec_from_args(args))
     misfit = model.spec_fit()
+    if misfit and refuse_misfit:
+        raise UsageError(f"{misfit}; or --force to generate it anyway")
     if misfit:
         print(f"ncsgs: warning: {misfit}", file=sys.stderr)
     return model
