@@ -32,6 +32,7 @@ from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
 from . import check, lmi, search, store
+from .drops import DropResult, Proof, drop_result
 from .known import KNOWN_FAILURES
 from .loops import PredictionLoop
 
@@ -46,6 +47,7 @@ class AlphaResult:
     rho_upper: float | None
     worst: search.Growth
     solves: int = 0
+    drops: DropResult | None = None     # bursts of lost commands (``Options.drops``)
 
     def to_dict(self) -> dict:
         return {"alpha": float(self.alpha), "rho_frozen": float(self.rho_frozen),
@@ -53,12 +55,14 @@ class AlphaResult:
                 "rho_upper": None if self.rho_upper is None else float(self.rho_upper),
                 "worst": {"taus": [float(t) for t in self.worst.taus],
                           "growth": float(self.worst.growth)},
-                "solves": int(self.solves)}
+                "solves": int(self.solves),
+                "drops": None if self.drops is None else self.drops.to_dict()}
 
     @classmethod
     def from_dict(cls, d: dict) -> AlphaResult:
         return cls(d["alpha"], d["rho_frozen"], d["rho_lower"], d["rho_upper"],
-                   search.Growth(tuple(d["worst"]["taus"]), d["worst"]["growth"]), d["solves"])
+                   search.Growth(tuple(d["worst"]["taus"]), d["worst"]["growth"]), d["solves"],
+                   None if d.get("drops") is None else DropResult.from_dict(d["drops"]))
 
     @property
     def certified(self) -> bool:
@@ -74,6 +78,8 @@ class Certificate:
     tau: tuple
     results: list
     dense: list = field(default_factory=list)
+    burst: int = 0                 # bursts of up to this many lost commands (0: none asked)
+    gap: int | None = None         # ... separated by at least this many delivered (None: any)
 
     @property
     def alpha(self):
@@ -81,8 +87,18 @@ class Certificate:
 
     @property
     def certified(self) -> bool:
+        """Every alpha certified; with ``burst``, also its bursts of lost commands at ``gap``
+        (without a gap: at some gap)."""
         rows = self.results + self.dense
-        return all(r.certified for r in rows)
+        return all(r.certified for r in rows) and (not self.burst or self.drops_certified)
+
+    @property
+    def drops_certified(self) -> bool:
+        """Bursts of up to ``burst`` lost commands every ``gap`` delivered ones (any gap if
+        None) proved at every alpha."""
+        return all(r.drops is not None and r.drops.gap is not None
+                   and (self.gap is None or r.drops.gap <= self.gap)
+                   for r in self.results + self.dense)
 
     @property
     def counterexample(self):
@@ -100,7 +116,41 @@ class Certificate:
                 "rho_lower": [r.rho_lower for r in self.results],
                 "certified": self.certified, "counterexample": self.counterexample,
                 "dense_alpha": [r.alpha for r in self.dense],
-                "dense_rho_upper": [r.rho_upper for r in self.dense]}
+                "dense_rho_upper": [r.rho_upper for r in self.dense],
+                **({"drops": self._drops_dict()} if self.burst else {})}
+
+    def _drops_table(self) -> list:
+        gap = "at some gap" if self.gap is None else f"every {self.gap} delivered"
+        lines = ["", f"bursts of up to {self.burst} consecutive lost commands (the actuator holds; "
+                 "the next sample tells the controller), separated by delivered ones:",
+                 f"{'alpha':>7}  {'gamma':>8}  {'gap proved':>10}  {'decay':>7}  grows at gap",
+                 "-" * 64]
+        for r in self.results:
+            d = r.drops
+            if d is None:
+                lines.append(f"{r.alpha:7.3f}  {'—':>8}  {'—':>10}  {'—':>7}  (no certificate)")
+                continue
+            proved = "none" if d.gap is None else f">= {d.gap}"
+            dec = "—" if d.decay is None else f"{d.decay:.4f}"
+            grows = "none found" if d.broken_gap is None else (
+                f"{d.broken_gap} (growth {d.broken_growth:.4f}; tau "
+                + ", ".join(f"{t * 1e3:.3g}" for t in d.broken_taus) + " ms)")
+            lines.append(f"{r.alpha:7.3f}  {d.gamma:8.3f}  {proved:>10}  {dec:>7}  {grows}")
+        worst = [r.drops.gap for r in self.results + self.dense
+                 if r.drops is not None and r.drops.gap is not None]
+        lines.append(f"bursts {gap}: " + ("proved at every alpha" if self.drops_certified else
+                                         "NOT proved at every alpha")
+                     + (f" (the largest gap needed: {max(worst)})" if worst else ""))
+        return lines
+
+    def _drops_dict(self) -> dict:
+        def col(key):
+            return [None if r.drops is None else getattr(r.drops, key) for r in self.results]
+        return {"burst": self.burst, "gap_required": self.gap, "certified": self.drops_certified,
+                "gamma": col("gamma"), "gap": col("gap"), "decay": col("decay"),
+                "broken_gap": col("broken_gap"), "broken_growth": col("broken_growth"),
+                "broken_taus": [None if r.drops is None else list(r.drops.broken_taus)
+                                for r in self.results]}
 
     def to_json(self, path):
         with open(path, "w") as fh:
@@ -127,7 +177,12 @@ class Certificate:
             worst = max((r.rho_upper for r in self.dense if r.rho_upper is not None), default=None)
             lines.append(f"dense re-check between the grid's alphas: {ok}/{len(self.dense)} certified"
                          + (f", worst rho upper {worst:.4f}" if worst is not None else ""))
-        lines.append("CERTIFIED for every delay sequence in the range" if self.certified else
+        if self.burst:
+            lines += self._drops_table()
+        bursts = "" if not self.burst else (
+            f", with bursts of up to {self.burst} lost commands "
+            + ("at the gaps above" if self.gap is None else f"every {self.gap} delivered"))
+        lines.append(f"CERTIFIED for every delay sequence in the range{bursts}" if self.certified else
                      "not certified" + (f": counterexample at alpha = {self.counterexample['alpha']:g}, "
                                         f"growth {self.counterexample['growth']:.4f} per sample"
                                         if self.counterexample else ""))
@@ -148,6 +203,7 @@ class Options:
     real: str = "double"
     tol: float = 2e-3
     max_split: int = 4             # halvings of a cell whose gain enclosure is unbounded
+    drops: int = 0                 # bursts of up to this many lost commands (``drops``; 0: none)
 
 
 def _scale(model, a, L):
@@ -259,12 +315,14 @@ def lower_bound(loop, a, tau_range, opts: Options):
 
 
 def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
-    """(the decay rate proved for every delay sequence, or None; SDPs solved)."""
+    """(the decay rate proved for every delay sequence, or None; SDPs solved; its ``Proof``,
+    or None)."""
     lo, hi = tau_range
     n_cells = 1 if loop.time_invariant or hi == lo else opts.cells
-    cells = loop.cells(a, loop.cell_edges(lo, hi, n_cells), opts.max_split)
+    edges = loop.cell_edges(lo, hi, n_cells)
+    cells = loop.cells(a, edges, opts.max_split)
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
-        return None, 0
+        return None, 0, None
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
     scale = _scale(loop.model, a, loop.controller(a, lo)[3])
     solves = 0
@@ -275,17 +333,22 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
         solves = sol.solves
         rho = check.proved(sol.P, vertices, rounding, W)
         if rho < 1.0:
-            return rho, solves
-    return None, solves
+            return rho, solves, Proof(sol.P, W, edges)
+    return None, solves, None
 
 
 def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
-    """The certificate at one alpha (see the module docstring)."""
+    """The certificate at one alpha (see the module docstring); with ``opts.drops``, what it
+    proves about bursts of lost commands (``drops``)."""
     rho_frozen, worst, rho_lower = lower_bound(loop, a, tau_range, opts)
     if rho_lower >= 1.0:
         return AlphaResult(a, rho_frozen, rho_lower, None, worst)
-    rho, solves = upper_bound(loop, a, tau_range, opts, rho_lower)
-    return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves)
+    rho, solves, proof = upper_bound(loop, a, tau_range, opts, rho_lower)
+    lost = None
+    if opts.drops and proof is not None:
+        lost = drop_result(loop, a, tau_range, opts.drops, proof, rho, opts.max_split,
+                           opts.search_grid)
+    return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves, lost)
 
 
 # -- over the alpha range, in worker processes ---------------------------------------
@@ -371,7 +434,7 @@ def alpha_points(model, alpha_grid) -> list:
 
 
 def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: Options = None,
-            workers=None, dense=True, progress=None, cache=True) -> Certificate:
+            workers=None, dense=True, progress=None, cache=True, gap=None) -> Certificate:
     """Certify ``design`` on ``model``'s plant for delays in ``tau_range`` (seconds).
 
     Parameters
@@ -394,6 +457,9 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     cache : bool
         Read the alphas certified before for this C, design, range, options and code from
         the certificate store (``certify.store``); False computes every one again.
+    gap : int, optional
+        With ``opts.drops`` = M: certified only if bursts of up to M lost commands separated
+        by ``gap`` delivered ones are proved at every alpha (default: at some gap).
 
     Returns
     -------
@@ -402,12 +468,16 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     design = registry.get(design)
     opts = opts or Options()
     lo, hi = checked_tau(model, tau_range)
+    if not (isinstance(opts.drops, int) and opts.drops >= 0):
+        raise CertifyError(f"drops must be a whole number >= 0, got {opts.drops!r}")
+    if gap is not None and not (isinstance(gap, int) and gap >= 1):
+        raise CertifyError(f"gap must be a whole number >= 1, got {gap!r}")
     alphas = alpha_points(model, alpha_grid)
     mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
     jobs = [(a, (lo, hi), opts) for a in alphas + mids]
     results = answers(model, design, jobs, source_dir, workers, progress, cache)
     return Certificate(design.name, design.synthesis(model.spec).name, (lo, hi),
-                       results[:len(alphas)], results[len(alphas):])
+                       results[:len(alphas)], results[len(alphas):], opts.drops, gap)
 
 
 __all__ = ["certify", "certify_alpha", "Certificate", "AlphaResult", "Options", "loop_for"]

@@ -14,6 +14,7 @@ from ncsgs.symbolic import designs as registry
 
 from .box import box_points, certify_box, parse_box
 from .certificate import Options, certify
+from .limits import largest_range
 from .verification import verification
 
 
@@ -65,8 +66,13 @@ def run_verify(args):
 def _certify_parser(p):
     p.add_argument("--controller", required=True, choices=registry.names(step_only=True),
                    help="the design whose generated C is certified")
-    p.add_argument("--tau", required=True, metavar="MIN:MAX",
-                   help="delay range of the network, seconds or in T (e.g. 0:0.9T)")
+    p.add_argument("--tau", metavar="MIN:MAX",
+                   help="delay range of the network, seconds or in T (e.g. 0:0.9T); required "
+                        "unless --largest-range (which takes its MIN, default 0)")
+    p.add_argument("--largest-range", action="store_true",
+                   help="report per alpha the largest delay bound the C is certified for (by "
+                        "bisection over [MIN, T] to T/64) and the longest burst of lost commands "
+                        "proved there every --gap delivered ones (default 10)")
     add_design_args(p)
     p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
@@ -83,6 +89,14 @@ def _certify_parser(p):
     p.add_argument("--box-splits", type=int, default=2, metavar="N",
                    help="with --param-box: sub-boxes per parameter, each proved with its own "
                         "Lyapunov function (default 2)")
+    p.add_argument("--drops", type=int, default=0, metavar="M",
+                   help="also prove bursts of up to M consecutive lost commands (the actuator "
+                        "holds, the next sample tells the controller): the gap of delivered "
+                        "commands between bursts that the certificate proves at each alpha, and "
+                        "the largest gap at which a burst pattern grows")
+    p.add_argument("--gap", type=int, default=None, metavar="K",
+                   help="with --drops: certified only if bursts every K delivered commands are "
+                        "proved at every alpha (default: at some gap)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
     p.add_argument("--recompute", action="store_true",
                    help="solve every alpha again (default: read the ones certified before for "
@@ -92,13 +106,24 @@ def _certify_parser(p):
 
 def run_certify(args):
     model = model_from_args(args)
+    if args.largest_range:
+        return _run_largest_range(args, model)
+    if args.tau is None:
+        raise UsageError("--tau MIN:MAX is required (or --largest-range)")
     tau = parse_tau(args.tau, model.spec.T)
     for flag, value in (("--cells", args.cells), ("--alpha-grid", args.alpha_grid),
-                        ("--box-splits", args.box_splits)):
+                        ("--box-splits", args.box_splits), ("--gap", 1 if args.gap is None else args.gap),
+                        ("--drops", args.drops + 1)):
         if value < 1:
-            raise UsageError(f"{flag} must be >= 1, got {value}")
+            raise UsageError(f"{flag} must be >= {1 if flag != '--drops' else 0}, got "
+                             f"{value if flag != '--drops' else args.drops}")
+    if args.gap is not None and not args.drops:
+        raise UsageError("--gap needs --drops M (the bursts it separates)")
+    if args.drops and args.param_box:
+        raise UsageError("--drops with --param-box is not supported: certify the nominal "
+                         "plant's bursts, or the box without them")
     t0 = time.perf_counter()
-    opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
+    opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real, drops=args.drops)
     common = dict(source_dir=generated_for(model), workers=args.workers, opts=opts)
     if args.param_box:
         box = parse_box(args.param_box)
@@ -109,7 +134,7 @@ def run_certify(args):
     else:
         bar = progress_bar(2 * args.alpha_grid - 1, desc="ncsgs certify", unit="alpha")
         cert = certify(model, args.controller, tau, args.alpha_grid, progress=bar,
-                       cache=not args.recompute, **common)
+                       cache=not args.recompute, gap=args.gap, **common)
     bar.close()
     print(cert.table())
     print(f"({time.perf_counter() - t0:.1f} s)")
@@ -117,3 +142,26 @@ def run_certify(args):
         cert.to_json(args.json)
         print(f"wrote {args.json}")
     return 0 if cert.certified else 1
+
+
+def _run_largest_range(args, model):
+    for flag in ("drops", "param_box"):
+        if getattr(args, flag):
+            raise UsageError(f"--largest-range reports the bursts itself; drop --{flag.replace('_', '-')}")
+    tau_min = parse_tau(args.tau, model.spec.T)[0] if args.tau else 0.0
+    gap = 10 if args.gap is None else args.gap
+    if gap < 1 or args.alpha_grid < 1 or args.cells < 1:
+        raise UsageError("--gap, --alpha-grid and --cells must be >= 1")
+    t0 = time.perf_counter()
+    opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
+    bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificate")
+    lim = largest_range(model, args.controller, args.alpha_grid, tau_min, gap,
+                        source_dir=generated_for(model), opts=opts, workers=args.workers,
+                        progress=bar, cache=not args.recompute)
+    bar.close()
+    print(lim.table())
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    if args.json:
+        lim.to_json(args.json)
+        print(f"wrote {args.json}")
+    return 0 if all(t is not None for t in lim.tau_max) else 1

@@ -29,6 +29,14 @@ the next sample, so that
     x^+   = (I - H C) (Phi^ x^ + D1 u^p + D0 u) + H C x+,     u^p+ = u
 
 with (D0, D1) = (Gd0(tau_k), Gd1(tau_k)) as the C computes them; u^p = u_h.
+
+A lost command (``lost=True``): u never reaches the actuator, which holds u_h for the
+whole sample, and the next sample's acknowledgement tells the controller so
+(NCSGS_COMMAND_LOST: ``held_back`` replaces u by u_h in what it predicted):
+
+    x+    = Phi x + Gamma u_h,    u_h+ = u_h
+    x^+   = Phi^ x^ + D1 u^p + D0 u_h + H[0..1] c1 (x1 - x1^),   u^p+ = u_h + Hd c1 (x1 - x1^)
+    (current: x^+ = (I - H C) (Phi^ x^ + (D0 + D1) u^p) + H C x+,   u^p+ = u_h)
 """
 
 from __future__ import annotations
@@ -57,7 +65,7 @@ PLANT_ROUNDING = 1e-13
 
 
 def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=False,
-                c1c=None):
+                c1c=None, lost=False):
     """The 7 x 7 loop matrix of one sample (see the module docstring).
 
     With ``absolute=True`` every term enters by its absolute value: the sums of
@@ -76,6 +84,8 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
         A current estimator (the robust design), see the module docstring.
     c1c : float, optional
         The controller's model of c1 (default: the plant's).
+    lost : bool
+        This sample's command is lost (the module docstring); ``G0p`` is then unused.
     """
     f = np.abs if absolute else (lambda v: v)
     c1c = c1 if c1c is None else c1c
@@ -84,22 +94,30 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
     k[3], k[4], k[5], k[6] = -L[0], -L[1], -L[2], -L[3]
     e = np.zeros(N_STATE)                 # c1 (x1 - x1^)
     e[0], e[3] = c1, -c1c
+    # what reaches the plant's input in this sample, as a row over z: u, or u_h if lost
+    applied = np.eye(N_STATE)[2] if lost else k
     M[0:2, 0:2] = f(Phi)
-    M[0:2, 2] = f(Gam - G0p)
-    M[0:2] += f(np.outer(G0p, k))
-    M[2] = f(k)
+    if lost:
+        M[0:2, 2] = f(Gam)
+    else:
+        M[0:2, 2] = f(Gam - G0p)
+        M[0:2] += f(np.outer(G0p, k))
+    M[2] = f(applied)
     M[3:5, 3:5] = f(Phi_c)
-    M[3:5, 5] = f(D1)
-    M[3:5] += f(np.outer(D0, k))
+    if current and lost:           # the completion with Gd0 (u - u_h) is dropped
+        M[3:5, 5] = f(D0 + D1)
+    else:
+        M[3:5, 5] = f(D1)
+        M[3:5] += f(np.outer(D0, applied))
     if current:
         # x^+ = J pred + H c1 x1+, J = I - H [c1, 0]; absolute: |J| |pred| + |H c1| |x1+ row|
         J = np.eye(2) - np.outer(H[:2], [c1c, 0.0])
         pred = M[3:5].copy()
         M[3:5] = f(J) @ pred + f(np.outer(H[:2] * c1, M[0]))
-        M[5] = f(k)
+        M[5] = f(applied)
     else:
         M[3:5] += f(np.outer(H[:2], e))
-        M[5] = f(k) + f(H[2] * e)
+        M[5] = f(applied) + f(H[2] * e)
     M[6, 6] = 1.0
     M[6, 0] = f(c1)
     return M
@@ -178,12 +196,13 @@ class PredictionLoop:
         L[list(ks)], H[list(hs)] = K, Hk
         return Phi_c, D0, D1, L, H
 
-    def matrix(self, a, tau):
-        """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains)."""
+    def matrix(self, a, tau, lost=False):
+        """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains), or
+        for one that is lost (``lost``: the controller was told ``tau``)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
         return loop_matrix(Phi, G0p, c1, *self.controller(a, tau), Gam,
-                           current=self.design.current, c1c=self.controller_c1(a))
+                           current=self.design.current, c1c=self.controller_c1(a), lost=lost)
 
     def controller_c1(self, a):
         """The controller's c1 at ``a`` (None: the plant's; they differ on another plant)."""
@@ -219,12 +238,13 @@ class PredictionLoop:
         E[3:5] += np.outer(np.abs(H[:2]) * abs(c1), E[0])
         return E
 
-    def cells(self, a, edges, max_split=4):
+    def cells(self, a, edges, max_split=4, lost=False):
         """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin.
 
         Where the enclosure of a tau-dependent gain is not finite (the centred form
         needs narrow cells), the interval is halved, up to ``max_split`` times; a cell
         that stays unbounded has no vertices (nothing can be certified over it).
+        ``lost``: the loop of a lost command whose controller was told a delay in the cell.
         """
         out = []
         todo = [(lo, hi, 0) for lo, hi in zip(edges[:-1], edges[1:])]
@@ -251,14 +271,15 @@ class PredictionLoop:
                     for G0 in G0s:
                         D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
                         verts.append(loop_matrix(Phi, G0, c1, Phi_c, *D, L, H, Gam, current=cur,
-                                                 c1c=c1c))
-                        E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c))
+                                                 c1c=c1c, lost=lost))
+                        E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c,
+                                                         lost))
             E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
 
-    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None):
+    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None, lost=False):
         """Entrywise bound on what rounding moves in the loop matrix.
 
         The plant's rows by PLANT_ROUNDING; every entry by the step's arithmetic;
@@ -267,7 +288,7 @@ class PredictionLoop:
         """
         eps = self.eps
         M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True,
-                            current=self.design.current, c1c=c1c)
+                            current=self.design.current, c1c=c1c, lost=lost)
         c1c = c1 if c1c is None else c1c
         R = self.arith * M_abs
         R[0:2] += 3.0 * PLANT_ROUNDING * M_abs[0:2]

@@ -4,7 +4,8 @@
 happens to each command and sample:
 
 * command k is lost with the events of ``loss`` (an event starts with that
-  probability and takes ``burst`` consecutive commands);
+  probability and takes ``burst`` consecutive commands), and at the indices ``lost_at``
+  (a certificate's burst pattern, ``certify.drops``);
 * with probability ``late`` its delay exceeds T (uniform in (T, 2T)); then
   ``late_policy='drop'`` discards it at the actuator (deadline T) and
   ``'apply'`` applies it when it arrives, unless a newer command came first;
@@ -49,6 +50,7 @@ class Faults:
     glitch: float = 0.0
     glitch_size: float = 0.5
     glitch_at: tuple = ()
+    lost_at: tuple = ()
     seed: int = 0
 
     def __post_init__(self):
@@ -60,8 +62,10 @@ class Faults:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise FaultError(f"{name} must be an integer >= 1, got {v!r}")
-        if any(int(k) != k or k < 0 for k in self.glitch_at):
-            raise FaultError(f"glitch_at must hold sample indices >= 0, got {self.glitch_at!r}")
+        for name in ("glitch_at", "lost_at"):
+            if any(int(k) != k or k < 0 for k in getattr(self, name)):
+                raise FaultError(f"{name} must hold sample indices >= 0, got "
+                                 f"{getattr(self, name)!r}")
         for name in ("noise", "tau_error"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -85,6 +89,7 @@ class Faults:
         the node's deadline [s] (None: the design's)."""
         rng = np.random.default_rng(self.seed)
         lost = self._events(rng, n, self.loss, self.burst)
+        lost[[int(k) for k in self.lost_at if k < n]] = True
         late = rng.random(n) < self.late
         delay = np.where(late, T + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
         if self.late_policy == "drop" or buffer:     # an NDC buffer cannot apply it at T
@@ -113,6 +118,8 @@ class Faults:
         parts = []
         if self.loss:
             parts.append(f"command loss {self.loss:g}" + (f" x{self.burst}" if self.burst > 1 else ""))
+        if self.lost_at:
+            parts.append(f"{len(self.lost_at)} commands lost as given")
         if self.late:
             parts.append(f"late {self.late:g} ({self.late_policy})")
         if self.sensor_loss:
