@@ -47,7 +47,7 @@ class AlphaResult:
     rho_upper: float | None
     worst: search.Growth
     solves: int = 0
-    drops: DropResult | None = None     # bursts of lost commands (``Options.drops``)
+    drops: DropResult | None = None     # runs of lost commands or samples (``Options.drops``)
 
     def to_dict(self) -> dict:
         return {"alpha": float(self.alpha), "rho_frozen": float(self.rho_frozen),
@@ -78,8 +78,8 @@ class Certificate:
     tau: tuple
     results: list
     dense: list = field(default_factory=list)
-    burst: int = 0                 # bursts of up to this many lost commands (0: none asked)
-    gap: int | None = None         # ... separated by at least this many delivered (None: any)
+    burst: int = 0                 # runs of up to this many lossy samples (0: none asked)
+    gap: int | None = None         # ... separated by at least this many clean (None: any)
 
     @property
     def alpha(self):
@@ -87,15 +87,15 @@ class Certificate:
 
     @property
     def certified(self) -> bool:
-        """Every alpha certified; with ``burst``, also its bursts of lost commands at ``gap``
-        (without a gap: at some gap)."""
+        """Every alpha certified; with ``burst``, also its runs of lost commands or samples at
+        ``gap`` (without a gap: at some gap)."""
         rows = self.results + self.dense
         return all(r.certified for r in rows) and (not self.burst or self.drops_certified)
 
     @property
     def drops_certified(self) -> bool:
-        """Bursts of up to ``burst`` lost commands every ``gap`` delivered ones (any gap if
-        None) proved at every alpha."""
+        """Runs of up to ``burst`` lossy samples every ``gap`` clean ones (any gap if None)
+        proved at every alpha."""
         return all(r.drops is not None and r.drops.gap is not None
                    and (self.gap is None or r.drops.gap <= self.gap)
                    for r in self.results + self.dense)
@@ -120,37 +120,39 @@ class Certificate:
                 **({"drops": self._drops_dict()} if self.burst else {})}
 
     def _drops_table(self) -> list:
-        gap = "at some gap" if self.gap is None else f"every {self.gap} delivered"
-        lines = ["", f"bursts of up to {self.burst} consecutive lost commands (the actuator holds; "
-                 "the next sample tells the controller), separated by delivered ones:",
-                 f"{'alpha':>7}  {'gamma':>8}  {'gap proved':>10}  {'decay':>7}  grows at gap",
-                 "-" * 64]
+        gap = "at some gap" if self.gap is None else f"every {self.gap} clean samples"
+        lines = ["", f"runs of up to {self.burst} consecutive samples with a lost command (the "
+                 "actuator holds; the next step is told) or a lost sample (the step predicts), "
+                 "separated by clean samples: the gap proved / the largest gap at which a "
+                 "periodic pattern grows",
+                 f"{'alpha':>7}  {'commands':>14}  {'samples':>14}  {'any mix':>14}  "
+                 "worst pattern found", "-" * 88]
         for r in self.results:
             d = r.drops
             if d is None:
-                lines.append(f"{r.alpha:7.3f}  {'—':>8}  {'—':>10}  {'—':>7}  (no certificate)")
+                lines.append(f"{r.alpha:7.3f}  (no certificate)")
                 continue
-            proved = "none" if d.gap is None else f">= {d.gap}"
-            dec = "—" if d.decay is None else f"{d.decay:.4f}"
-            grows = "none found" if d.broken_gap is None else (
-                f"{d.broken_gap} (growth {d.broken_growth:.4f}; tau "
-                + ", ".join(f"{t * 1e3:.3g}" for t in d.broken_taus) + " ms)")
-            lines.append(f"{r.alpha:7.3f}  {d.gamma:8.3f}  {proved:>10}  {dec:>7}  {grows}")
+            cols = [f"{'—' if v.gap is None else v.gap} / {'—' if v.broken_gap is None else v.broken_gap}"
+                    for v in (d.kinds[k] for k in ("commands", "samples", "any"))]
+            w = d.kinds["any"]
+            worst = "none" if w.broken_gap is None else (
+                f"lost {w.broken_kind}, growth {w.broken_growth:.4f}, tau "
+                + ", ".join(f"{t * 1e3:.3g}" for t in w.broken_taus) + " ms")
+            lines.append(f"{r.alpha:7.3f}  {cols[0]:>14}  {cols[1]:>14}  {cols[2]:>14}  {worst}")
         worst = [r.drops.gap for r in self.results + self.dense
                  if r.drops is not None and r.drops.gap is not None]
-        lines.append(f"bursts {gap}: " + ("proved at every alpha" if self.drops_certified else
-                                         "NOT proved at every alpha")
+        lines.append(f"runs of any mix {gap}: " + ("proved at every alpha" if self.drops_certified
+                                                  else "NOT proved at every alpha")
                      + (f" (the largest gap needed: {max(worst)})" if worst else ""))
         return lines
 
     def _drops_dict(self) -> dict:
-        def col(key):
-            return [None if r.drops is None else getattr(r.drops, key) for r in self.results]
+        def col(kind, key):
+            return [None if r.drops is None else getattr(r.drops.kinds[kind], key)
+                    for r in self.results]
+        keys = ("gamma", "gap", "decay", "broken_gap", "broken_growth", "broken_kind")
         return {"burst": self.burst, "gap_required": self.gap, "certified": self.drops_certified,
-                "gamma": col("gamma"), "gap": col("gap"), "decay": col("decay"),
-                "broken_gap": col("broken_gap"), "broken_growth": col("broken_growth"),
-                "broken_taus": [None if r.drops is None else list(r.drops.broken_taus)
-                                for r in self.results]}
+                **{kind: {k: col(kind, k) for k in keys} for kind in ("commands", "samples", "any")}}
 
     def to_json(self, path):
         with open(path, "w") as fh:
@@ -180,8 +182,8 @@ class Certificate:
         if self.burst:
             lines += self._drops_table()
         bursts = "" if not self.burst else (
-            f", with bursts of up to {self.burst} lost commands "
-            + ("at the gaps above" if self.gap is None else f"every {self.gap} delivered"))
+            f", with runs of up to {self.burst} lossy samples "
+            + ("at the gaps above" if self.gap is None else f"every {self.gap} clean ones"))
         lines.append(f"CERTIFIED for every delay sequence in the range{bursts}" if self.certified else
                      "not certified" + (f": counterexample at alpha = {self.counterexample['alpha']:g}, "
                                         f"growth {self.counterexample['growth']:.4f} per sample"
@@ -203,7 +205,7 @@ class Options:
     real: str = "double"
     tol: float = 2e-3
     max_split: int = 4             # halvings of a cell whose gain enclosure is unbounded
-    drops: int = 0                 # bursts of up to this many lost commands (``drops``; 0: none)
+    drops: int = 0                 # runs of up to this many lost commands or samples (``drops``)
 
 
 def _scale(model, a, L):
@@ -339,7 +341,7 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
 
 def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     """The certificate at one alpha (see the module docstring); with ``opts.drops``, what it
-    proves about bursts of lost commands (``drops``)."""
+    proves about runs of lost commands and samples (``drops``)."""
     rho_frozen, worst, rho_lower = lower_bound(loop, a, tau_range, opts)
     if rho_lower >= 1.0:
         return AlphaResult(a, rho_frozen, rho_lower, None, worst)
@@ -458,8 +460,9 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
         Read the alphas certified before for this C, design, range, options and code from
         the certificate store (``certify.store``); False computes every one again.
     gap : int, optional
-        With ``opts.drops`` = M: certified only if bursts of up to M lost commands separated
-        by ``gap`` delivered ones are proved at every alpha (default: at some gap).
+        With ``opts.drops`` = M: certified only if runs of up to M samples with a lost
+        command or sample, separated by ``gap`` clean ones, are proved at every alpha
+        (default: at some gap).
 
     Returns
     -------

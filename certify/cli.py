@@ -71,8 +71,8 @@ def _certify_parser(p):
                         "unless --largest-range (which takes its MIN, default 0)")
     p.add_argument("--largest-range", action="store_true",
                    help="report per alpha the largest delay bound the C is certified for (by "
-                        "bisection over [MIN, T] to T/64) and the longest burst of lost commands "
-                        "proved there every --gap delivered ones (default 10)")
+                        "bisection over [MIN, T] to T/64) and the longest run of lost commands or "
+                        "samples proved there every --gap clean samples (default 20)")
     add_design_args(p)
     p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
@@ -90,13 +90,13 @@ def _certify_parser(p):
                    help="with --param-box: sub-boxes per parameter, each proved with its own "
                         "Lyapunov function (default 2)")
     p.add_argument("--drops", type=int, default=0, metavar="M",
-                   help="also prove bursts of up to M consecutive lost commands (the actuator "
-                        "holds, the next sample tells the controller): the gap of delivered "
-                        "commands between bursts that the certificate proves at each alpha, and "
-                        "the largest gap at which a burst pattern grows")
+                   help="also prove runs of up to M consecutive samples whose command or sample "
+                        "is lost (the actuator holds, the step predicts; the next step is told): "
+                        "the gap of clean samples between runs that the certificate proves at "
+                        "each alpha, and the largest gap at which a burst pattern grows")
     p.add_argument("--gap", type=int, default=None, metavar="K",
-                   help="with --drops: certified only if bursts every K delivered commands are "
-                        "proved at every alpha (default: at some gap)")
+                   help="with --drops: certified only if runs every K clean samples are proved "
+                        "at every alpha (default: at some gap)")
     p.add_argument("--json", metavar="FILE", help="write the certificate as JSON")
     p.add_argument("--recompute", action="store_true",
                    help="solve every alpha again (default: read the ones certified before for "
@@ -149,7 +149,7 @@ def _run_largest_range(args, model):
         if getattr(args, flag):
             raise UsageError(f"--largest-range reports the bursts itself; drop --{flag.replace('_', '-')}")
     tau_min = parse_tau(args.tau, model.spec.T)[0] if args.tau else 0.0
-    gap = 10 if args.gap is None else args.gap
+    gap = 20 if args.gap is None else args.gap
     if gap < 1 or args.alpha_grid < 1 or args.cells < 1:
         raise UsageError("--gap, --alpha-grid and --cells must be >= 1")
     t0 = time.perf_counter()

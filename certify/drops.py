@@ -1,29 +1,34 @@
-"""Lost commands: bursts of them that the certified loop survives, and bursts that break it.
+"""Lost packets: bursts of them that the certified loop survives, and bursts that break it.
 
-A lost command (``loops``: the actuator holds, the next sample tells the controller) is
-one more mode of the loop.  With V = z^T P_c z the switched Lyapunov function that
-certifies the decay rate rho of the delivered commands (``certificate.upper_bound``),
-the same a-posteriori check (``check.proved``) over the lost command's vertices bounds
-its growth gamma in that norm, towards every successor cell:
+A lost command (the actuator holds, the next step is told: NCSGS_COMMAND_LOST) and a lost
+sample (the step predicts; robust then has no acknowledgement) are more modes of the loop
+(``loops``).  With V = z^T P_c z the switched Lyapunov function that certifies the decay
+rate rho of the delivered samples (``certificate.upper_bound``), the same a-posteriori
+check (``check.proved``) over the vertices of every lossy transition bounds their growth
+gamma in that norm, towards every successor cell:
 
-    V(k+1) <= rho^2 V(k) after a delivered command,   V(k+1) <= gamma^2 V(k) after a lost one.
+    V(k+1) <= rho^2 V(k) after a clean transition,   V(k+1) <= gamma^2 V(k) after a lossy one.
 
-So every sequence whose bursts of consecutive lost commands are at most M long and are
-separated by at least K delivered ones decays at least as fast as
+A sample index is lossy when its command or its sample (or both) is lost.  A prediction
+observer's transition k reads sample k and sends command k; a current estimator's also
+corrects with sample k+1, so a run of M lossy indices touches M transitions of the one and
+M + 1 of the other (``recovery``).  Every sequence whose runs are at most M lossy indices
+long, separated by at least K clean ones, therefore decays at least as fast as
 
-    (gamma^M rho^K)^(1 / (M + K))   per sample,
+    (gamma^(M+r) rho^(K-r))^(1 / (M + K))   per sample   (r = 0 or 1, ``recovery``),
 
-which is below 1 from the smallest gap K with M ln gamma + K ln rho < 0 on.  A lost
-command lets the unstable plant run open loop for a sample; what it costs is the price of
-the certificate's norm as much as of the loop (choosing the norm for both in one SDP,
-measured on the CE152's tv: gaps 14/16/26 -> 11/12/21 at alpha 0.1/0.5/1 for about 70x the
-time; not done).  ``broken`` looks for the largest gap at which a periodic burst pattern
-(M lost, g delivered, each at one delay of a grid) grows: the gaps between it and K are
-the ones neither proved nor refuted.
+which is below 1 from the smallest gap K it prints on.  A lost command lets the unstable
+plant run open loop for a sample; what it costs is the price of the certificate's norm as
+much as of the loop (choosing the norm for both in one SDP, measured on the CE152's tv with
+lost commands: gaps 14/16/26 -> 11/12/21 at alpha 0.1/0.5/1 for about 70x the time; not
+done).  ``broken`` looks for the largest gap at which a periodic burst pattern (M lost
+commands, samples or both, then g clean indices, each phase at one delay of a grid) grows:
+the gaps between it and K are the ones neither proved nor refuted.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
@@ -35,66 +40,91 @@ from . import check, search
 #: the longest gap proved (samples), and the longest searched for a pattern that grows
 GAP_MAX = 1000
 SEARCH_MAX = 100
+#: what a lossy index loses: (its command, its sample)
+KINDS = {"commands": (True, False), "samples": (False, True), "both": (True, True)}
 
 
 @dataclass
-class DropResult:
-    """What the certificate at one alpha says about bursts of up to ``burst`` lost commands."""
+class Losses:
+    """One kind of loss at one alpha: what the certificate proves and what breaks it."""
 
-    burst: int                   # M: the longest burst of consecutive lost commands
-    gamma: float                 # proved growth of a lost command in the certificate's norm
-    rho: float                   # the certificate's decay rate of a delivered command
+    gamma: float                 # proved growth of a lossy transition in the certificate's norm
+    recovery: int                # 1: a run touches one more transition than it is long
     gap: int | None              # K: the smallest gap proved (None: none up to GAP_MAX)
     decay: float | None          # the decay per sample proved at that gap
     broken_gap: int | None       # the largest gap at which a burst pattern was found to grow
     broken_growth: float | None  # its growth per sample
-    broken_taus: tuple = ()      # its delays: (tau of the lost commands, tau of the others)
+    broken_kind: str | None      # what its lossy indices lose (``KINDS``)
+    broken_taus: tuple = ()      # its delays: (tau of the lossy indices, tau of the others)
+
+
+@dataclass
+class DropResult:
+    """What the certificate at one alpha says about runs of up to ``burst`` lossy indices:
+    of lost commands only, of lost samples only, and of any mix (``LOSSES``; the verdict's)."""
+
+    burst: int                   # M: the longest run of consecutive lossy sample indices
+    rho: float                   # the certificate's decay rate of a clean transition
+    kinds: dict                  # {name of LOSSES: Losses}
+
+    @property
+    def gap(self) -> int | None:
+        """The gap proved for any mix of lost commands and samples."""
+        return self.kinds["any"].gap
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["broken_taus"] = [float(t) for t in self.broken_taus]
-        return d
+        return {"burst": self.burst, "rho": float(self.rho),
+                "kinds": {k: {**asdict(v), "broken_taus": [float(t) for t in v.broken_taus]}
+                          for k, v in self.kinds.items()}}
 
     @classmethod
     def from_dict(cls, d: dict) -> DropResult:
-        return cls(**{**d, "broken_taus": tuple(d.get("broken_taus", ()))})
+        return cls(d["burst"], d["rho"], {k: Losses(**{**v, "broken_taus": tuple(v["broken_taus"])})
+                                          for k, v in d["kinds"].items()})
 
 
-def gap_needed(burst: int, gamma: float, rho: float) -> int | None:
-    """The smallest gap K >= 1 with gamma^burst rho^K < 1 (None beyond ``GAP_MAX``).
+def _log_growth(burst, gap, gamma, rho, recovery):
+    return (burst + recovery) * math.log(gamma) + (gap - recovery) * math.log(rho)
+
+
+def gap_needed(burst: int, gamma: float, rho: float, recovery: int = 0) -> int | None:
+    """The smallest gap K >= 1 + recovery with gamma^(M+r) rho^(K-r) < 1 (None beyond
+    ``GAP_MAX``).
 
     Parameters
     ----------
     burst : int
         M >= 1.
     gamma : float
-        Growth bound of a lost command (> 0).
+        Growth bound of a lossy transition (> 0).
     rho : float
-        Decay rate of a delivered one, in (0, 1).
+        Decay rate of a clean one, in (0, 1).
+    recovery : {0, 1}
+        The transitions a run touches beyond its own (``DropResult.recovery``).
 
     Returns
     -------
     int or None
     """
     if gamma <= 1.0:
-        return 1
-    k = math.floor(burst * math.log(gamma) / -math.log(rho)) + 1
+        return 1 + recovery
+    k = math.floor((burst + recovery) * math.log(gamma) / -math.log(rho)) + 1 + recovery
     return k if k <= GAP_MAX else None
 
 
-def decay(burst: int, gap: int, gamma: float, rho: float) -> float:
-    """(gamma^burst rho^gap)^(1 / (burst + gap)): the proved decay per sample of bursts of
-    ``burst`` lost commands every ``gap`` delivered ones (the worst such sequence)."""
-    return math.exp((burst * math.log(gamma) + gap * math.log(rho)) / (burst + gap))
+def decay(burst: int, gap: int, gamma: float, rho: float, recovery: int = 0) -> float:
+    """The proved decay per sample of runs of ``burst`` lossy indices every ``gap`` clean
+    ones (the worst such sequence; see the module docstring)."""
+    return math.exp(_log_growth(burst, gap, gamma, rho, recovery) / (burst + gap))
 
 
-def largest_burst(gap: int, gamma: float, rho: float | None) -> int:
-    """The longest burst M proved with gaps of ``gap`` delivered commands (0: none)."""
-    if rho is None or not rho < 1.0:
+def largest_burst(gap: int, gamma: float, rho: float | None, recovery: int = 0) -> int:
+    """The longest run M of lossy indices proved with gaps of ``gap`` clean ones (0: none)."""
+    if rho is None or not rho < 1.0 or gap <= recovery:
         return 0
     if gamma <= 1.0:
         return GAP_MAX
-    return max(0, math.ceil(gap * -math.log(rho) / math.log(gamma)) - 1)
+    return max(0, math.ceil((gap - recovery) * -math.log(rho) / math.log(gamma)) - 1 - recovery)
 
 
 class Proof(NamedTuple):
@@ -105,35 +135,96 @@ class Proof(NamedTuple):
     edges: np.ndarray    # the cells' edges (tau)
 
 
-def broken(loop, a, tau_range, burst, gap_below, grid=9):
-    """The largest gap g < ``gap_below`` at which bursts of 1..``burst`` lost commands every g
-    delivered ones grow, each burst's and gap's delay one of ``grid`` delays of ``tau_range``:
-    (g, growth per sample, (tau lost, tau delivered)), or None."""
+#: the kinds of loss reported: which lossy transitions each covers, which patterns it searches
+LOSSES = {"commands": ("commands",), "samples": ("samples",), "any": ("commands", "samples", "both")}
+
+
+def lossy_modes(loop, kind="any") -> list:
+    """The lossy transitions of ``loop`` that a run of ``kind`` (``LOSSES``) passes through,
+    as ``loops.PredictionLoop.matrix`` flags."""
+    names = ("lost", "sample_lost", "next_lost") if loop.reads_next_sample else ("lost", "sample_lost")
+    modes = [dict(zip(names, bits)) for bits in itertools.product((False, True), repeat=len(names))
+             if any(bits)]
+    if kind == "commands":
+        return [m for m in modes if m["lost"] and not any(v for k, v in m.items() if k != "lost")]
+    if kind == "samples":
+        return [m for m in modes if not m["lost"]]
+    return modes
+
+
+def recovery(loop, kind) -> int:
+    """1 where a run of lost samples touches the transition after it (a current estimator
+    corrects transition k -> k+1 with sample k+1), else 0."""
+    return int(loop.reads_next_sample and kind != "commands")
+
+
+def growth_of_lossy(proof: Proof, per_mode) -> float:
+    """gamma: the growth of the lossy transitions ``per_mode`` (their ``loops.Cell`` lists
+    over the cells of ``proof``) in the norm of ``proof`` towards every successor cell,
+    proved as ``check.proved`` proves rates (inf where a cell has no enclosure)."""
+    if any(len(cells) != len(proof.P) or not all(c.vertices for c in cells) for cells in per_mode):
+        return float("inf")
+    vertices = [sum((cells[i].vertices for cells in per_mode), []) for i in range(len(proof.P))]
+    rounding = [np.max([cells[i].rounding for cells in per_mode], axis=0)
+                for i in range(len(proof.P))]
+    return check.proved(proof.P, vertices, rounding, proof.W)
+
+
+def broken(loop, a, tau_range, burst, gap_below, grid=9, kinds=tuple(KINDS)):
+    """The largest gap g < ``gap_below`` at which runs of 1..``burst`` lossy indices of one
+    of ``kinds`` (``KINDS``) every g clean ones grow, each run's and gap's delay one of
+    ``grid`` delays of ``tau_range``: (g, growth per sample, kind, (tau lossy, tau clean)),
+    or None."""
     lo, hi = tau_range
     taus = np.linspace(lo, hi, grid) if hi > lo and not loop.time_invariant else np.array([lo])
-    ok = [loop.matrix(a, t) for t in taus]
-    lost = [loop.matrix(a, t, lost=True) for t in taus]
+    made = {}
+
+    def matrix(t, **flags):
+        key = (t, tuple(sorted(flags.items())))
+        if key not in made:
+            made[key] = loop.matrix(a, t, **flags)
+        return made[key]
+
+    clean = [matrix(t) for t in taus]
+
+    def burst_product(t, m, cmd, smp):
+        """The m lossy transitions of a run at delay t, up to the first clean index."""
+        M = np.eye(clean[0].shape[0])
+        for k in range(m):
+            M = matrix(t, lost=cmd, sample_lost=smp, next_lost=smp and k < m - 1) @ M
+        return M
+
     for g in range(min(gap_below, SEARCH_MAX + 1) - 1, 0, -1):
-        okg = [np.linalg.matrix_power(M, g) for M in ok]
-        for m in range(burst, 0, -1):
-            for i, Ml in enumerate(lost):
-                Mlm = np.linalg.matrix_power(Ml, m)
-                for j, Mo in enumerate(okg):
-                    growth = search.spectral_radius(Mo @ Mlm) ** (1.0 / (m + g))
-                    if growth >= 1.0:
-                        return g, growth, (float(taus[i]), float(taus[j]))
+        inner = [np.linalg.matrix_power(M, g - 1) for M in clean]
+        for kind in kinds:
+            cmd, smp = KINDS[kind]
+            # the last clean transition reads the run's first sample
+            last = [matrix(t, next_lost=smp) for t in taus]
+            for m in range(burst, 0, -1):
+                for i, t_l in enumerate(taus):
+                    B = burst_product(t_l, m, cmd, smp)
+                    for j in range(len(taus)):
+                        growth = search.spectral_radius(last[j] @ inner[j] @ B) ** (1.0 / (m + g))
+                        if growth >= 1.0:
+                            return g, growth, kind, (float(t_l), float(taus[j]))
     return None
 
 
 def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=9) -> DropResult:
-    """``DropResult`` at ``a``: the lost command's growth in the norm of the certificate's
-    ``proof`` (proved rate ``rho``), and the burst patterns that grow."""
-    lost_cells = loop.cells(a, proof.edges, max_split, lost=True)
-    gamma = float("inf")
-    if len(lost_cells) == len(proof.P) and all(c.vertices for c in lost_cells):
-        gamma = check.proved(proof.P, [c.vertices for c in lost_cells],
-                             [c.rounding for c in lost_cells], proof.W)
-    gap = gap_needed(burst, gamma, rho) if math.isfinite(gamma) else None
-    found = broken(loop, a, tau_range, burst, GAP_MAX + 1 if gap is None else gap, grid)
-    return DropResult(burst, gamma, rho, gap, None if gap is None else decay(burst, gap, gamma, rho),
-                      *(found if found else (None, None, ())))
+    """``DropResult`` at ``a``: for each kind of ``LOSSES``, the lossy transitions' growth in
+    the norm of the certificate's ``proof`` (proved rate ``rho``), the gap it proves, and
+    the burst patterns that grow."""
+    cells = {}                           # the enclosure of each lossy transition, made once
+    for m in lossy_modes(loop):
+        cells[tuple(m.items())] = loop.cells(a, proof.edges, max_split, **m)
+    out = {}
+    for kind, patterns in LOSSES.items():
+        rec = recovery(loop, kind)
+        gamma = growth_of_lossy(proof, [cells[tuple(m.items())] for m in lossy_modes(loop, kind)])
+        gap = gap_needed(burst, gamma, rho, rec) if math.isfinite(gamma) else None
+        found = broken(loop, a, tau_range, burst, GAP_MAX + 1 if gap is None else gap, grid,
+                       patterns)
+        out[kind] = Losses(gamma, rec, gap,
+                           None if gap is None else decay(burst, gap, gamma, rho, rec),
+                           *(found if found else (None, None, None, ())))
+    return DropResult(burst, rho, out)

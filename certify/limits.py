@@ -3,8 +3,8 @@
 At each alpha of a grid, the largest delay bound tau_max (delays in [tau_min, tau_max]) for
 which ``certify`` proves a decay rate for every delay sequence, found by bisection over
 [tau_min, T] (the certificate is monotone in the bound: one for [tau_min, b] holds on every
-range inside it), and, at that bound, the longest burst of consecutive lost commands that it
-proves when bursts are separated by ``gap`` delivered ones (``drops``).  The step functions
+range inside it), and, at that bound, the longest run of consecutive samples with a lost
+command or sample that it proves when runs are separated by ``gap`` clean ones (``drops``).  The step functions
 refuse delays beyond T (NCSGS_E_TAU), so T is the end of the search: a bound of T means the
 whole range the C accepts.
 """
@@ -36,13 +36,14 @@ class Limits:
     alpha: list
     tau_max: list                   # per alpha, seconds (None: not even [tau_min, tau_min])
     rho: list                       # the decay proved at tau_max (None where none)
-    drops_max: list                 # the longest burst proved at tau_max every ``gap`` delivered
+    drops_max: list                 # the longest run of losses proved at tau_max every ``gap`` clean
+    commands_max: list              # ... of lost commands only
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "synthesis": self.synthesis, "T": self.T,
                 "tau_min": self.tau_min, "gap": self.gap, "resolution": self.resolution,
                 "alpha": self.alpha, "tau_max": self.tau_max, "rho_upper": self.rho,
-                "drops_max": self.drops_max}
+                "drops_max": self.drops_max, "commands_max": self.commands_max}
 
     def to_json(self, path):
         with open(path, "w") as fh:
@@ -52,15 +53,17 @@ class Limits:
     def table(self) -> str:
         lines = [f"largest certified delay range of {self.controller} ({self.synthesis}): delays "
                  f"in [{self.tau_min * 1e3:g} ms, tau_max], to {self.resolution * 1e3:.2g} ms; "
-                 f"bursts of lost commands every {self.gap} delivered",
-                 f"{'alpha':>7}  {'tau_max [ms]':>12}  {'in T':>6}  {'rho upper':>9}  longest burst",
-                 "-" * 56]
-        for a, t, r, d in zip(self.alpha, self.tau_max, self.rho, self.drops_max):
+                 f"runs of lost commands or samples every {self.gap} clean samples",
+                 f"{'alpha':>7}  {'tau_max [ms]':>12}  {'in T':>6}  {'rho upper':>9}  "
+                 "longest run: any / commands", "-" * 72]
+        for a, t, r, d, c in zip(self.alpha, self.tau_max, self.rho, self.drops_max,
+                                 self.commands_max):
             if t is None:
                 lines.append(f"{a:7.3f}  {'none':>12}  {'—':>6}  {'—':>9}  —")
                 continue
             end = " (all the C accepts)" if t >= self.T else ""
-            lines.append(f"{a:7.3f}  {t * 1e3:12.3g}  {t / self.T:6.3f}  {r:9.4f}  {d}{end}")
+            lines.append(f"{a:7.3f}  {t * 1e3:12.3g}  {t / self.T:6.3f}  {r:9.4f}  "
+                         f"{d} / {c}{end}")
         known = [t for t in self.tau_max if t is not None]
         lines.append("the network may delay every command by up to "
                      + (f"{min(known) * 1e3:.3g} ms over the whole range" if len(known) == len(self.tau_max)
@@ -68,7 +71,7 @@ class Limits:
         return "\n".join(lines)
 
 
-def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=10, steps=6, *,
+def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                   source_dir=None, opts: Options = None, workers=None, progress=None,
                   cache=True) -> Limits:
     """The largest certified delay bound and burst of lost commands at each alpha.
@@ -82,7 +85,7 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=10, steps=6, *,
     tau_min : float
         The smallest delay of the network (seconds), 0 <= tau_min <= T.
     gap : int
-        Delivered commands between two bursts of lost ones (``drops_max``).
+        Clean samples between two runs of losses (``drops_max``).
     steps : int
         Halvings of [tau_min, T] after its ends (resolution (T - tau_min) / 2^steps).
     source_dir, opts, workers, cache
@@ -127,13 +130,14 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=10, steps=6, *,
                 best[i] = (f, r)
             else:
                 bad[i] = f
-    tau_max, rho, drops = [], [], []
+    tau_max, rho, runs = [], [], {"any": [], "commands": []}
     for b in best:
         f, r = b if b is not None else (None, None)
-        d = None if r is None else r.drops
         tau_max.append(None if r is None else float(lo + f * span))
         rho.append(None if r is None else float(r.rho_upper))
-        drops.append(0 if d is None or not np.isfinite(d.gamma) else
-                     int(largest_burst(gap, d.gamma, d.rho)))
+        for kind, out in runs.items():
+            v = None if r is None or r.drops is None else r.drops.kinds[kind]
+            out.append(0 if v is None or not np.isfinite(v.gamma) else
+                       int(largest_burst(gap, v.gamma, r.drops.rho, v.recovery)))
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,
-                  span / 2 ** steps, alphas, tau_max, rho, drops)
+                  span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"])

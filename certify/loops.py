@@ -37,6 +37,12 @@ whole sample, and the next sample's acknowledgement tells the controller so
     x+    = Phi x + Gamma u_h,    u_h+ = u_h
     x^+   = Phi^ x^ + D1 u^p + D0 u_h + H[0..1] c1 (x1 - x1^),   u^p+ = u_h + Hd c1 (x1 - x1^)
     (current: x^+ = (I - H C) (Phi^ x^ + (D0 + D1) u^p) + H C x+,   u^p+ = u_h)
+
+A lost sample: the observer is not corrected (H -> 0) and the integral not advanced
+(x_a+ = x_a).  A prediction observer's sample k does both; a current estimator's
+transition k -> k+1 is corrected with sample k+1 (which also carries the acknowledgement
+of tau_k: without it robust completes with its assumed delay) and integrates sample k
+(``PredictionLoop.flags``).
 """
 
 from __future__ import annotations
@@ -65,7 +71,7 @@ PLANT_ROUNDING = 1e-13
 
 
 def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=False,
-                c1c=None, lost=False):
+                c1c=None, lost=False, corrected=True, integrated=True):
     """The 7 x 7 loop matrix of one sample (see the module docstring).
 
     With ``absolute=True`` every term enters by its absolute value: the sums of
@@ -86,6 +92,9 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
         The controller's model of c1 (default: the plant's).
     lost : bool
         This sample's command is lost (the module docstring); ``G0p`` is then unused.
+    corrected, integrated : bool
+        False: the observer is not corrected, the integral not advanced (a lost sample:
+        ``PredictionLoop.flags`` says which sample each reads).
     """
     f = np.abs if absolute else (lambda v: v)
     c1c = c1 if c1c is None else c1c
@@ -111,15 +120,18 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
         M[3:5] += f(np.outer(D0, applied))
     if current:
         # x^+ = J pred + H c1 x1+, J = I - H [c1, 0]; absolute: |J| |pred| + |H c1| |x1+ row|
-        J = np.eye(2) - np.outer(H[:2], [c1c, 0.0])
-        pred = M[3:5].copy()
-        M[3:5] = f(J) @ pred + f(np.outer(H[:2] * c1, M[0]))
+        if corrected:
+            J = np.eye(2) - np.outer(H[:2], [c1c, 0.0])
+            pred = M[3:5].copy()
+            M[3:5] = f(J) @ pred + f(np.outer(H[:2] * c1, M[0]))
         M[5] = f(applied)
-    else:
+    elif corrected:
         M[3:5] += f(np.outer(H[:2], e))
         M[5] = f(applied) + f(H[2] * e)
+    else:
+        M[5] = f(applied)
     M[6, 6] = 1.0
-    M[6, 0] = f(c1)
+    M[6, 0] = f(c1) if integrated else 0.0
     return M
 
 
@@ -196,13 +208,37 @@ class PredictionLoop:
         L[list(ks)], H[list(hs)] = K, Hk
         return Phi_c, D0, D1, L, H
 
-    def matrix(self, a, tau, lost=False):
+    @property
+    def reads_next_sample(self) -> bool:
+        """Transition k -> k+1 is corrected with sample k+1 (a current estimator), so a lost
+        sample touches the transition before it as well (``flags``)."""
+        return bool(self.design.current)
+
+    def flags(self, sample_lost=False, next_lost=False) -> dict:
+        """``loop_matrix``'s (corrected, integrated) of the transition k -> k+1 when sample k
+        (``sample_lost``) or sample k+1 (``next_lost``) is lost, and whether tau_k is
+        acknowledged to a design told it one sample late (see the module docstring)."""
+        if self.reads_next_sample:
+            return {"corrected": not next_lost, "integrated": not sample_lost,
+                    "acknowledged": not next_lost}
+        return {"corrected": not sample_lost, "integrated": not sample_lost, "acknowledged": True}
+
+    def _told(self, tau, acknowledged):
+        """The delay the controller's model of this command is computed with."""
+        if acknowledged or not self.design.step_traits(self.model.spec)["told_prev"]:
+            return tau
+        return self.design.step_traits(self.model.spec)["assumed"]
+
+    def matrix(self, a, tau, lost=False, sample_lost=False, next_lost=False):
         """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains), or
-        for one that is lost (``lost``: the controller was told ``tau``)."""
+        for one that is lost (``lost``: the controller was told ``tau``), with sample k or
+        sample k+1 lost (``flags``)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
-        return loop_matrix(Phi, G0p, c1, *self.controller(a, tau), Gam,
-                           current=self.design.current, c1c=self.controller_c1(a), lost=lost)
+        fl = self.flags(sample_lost, next_lost)
+        return loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(tau, fl["acknowledged"])),
+                           Gam, current=self.design.current, c1c=self.controller_c1(a), lost=lost,
+                           corrected=fl["corrected"], integrated=fl["integrated"])
 
     def controller_c1(self, a):
         """The controller's c1 at ``a`` (None: the plant's; they differ on another plant)."""
@@ -238,22 +274,26 @@ class PredictionLoop:
         E[3:5] += np.outer(np.abs(H[:2]) * abs(c1), E[0])
         return E
 
-    def cells(self, a, edges, max_split=4, lost=False):
+    def cells(self, a, edges, max_split=4, lost=False, sample_lost=False, next_lost=False):
         """``Cell`` per interval [edges[i], edges[i+1]]: vertex loop matrices and a margin.
 
         Where the enclosure of a tau-dependent gain is not finite (the centred form
         needs narrow cells), the interval is halved, up to ``max_split`` times; a cell
         that stays unbounded has no vertices (nothing can be certified over it).
-        ``lost``: the loop of a lost command whose controller was told a delay in the cell.
+        ``lost``, ``sample_lost``, ``next_lost``: the loop of a lost command (its controller
+        told a delay in the cell), of a lost sample k or k+1 (``matrix``).
         """
         out = []
         todo = [(lo, hi, 0) for lo, hi in zip(edges[:-1], edges[1:])]
         cur = self.design.current
         c1c = self.controller_c1(a)
+        fl = self.flags(sample_lost, next_lost)
+        ack = fl.pop("acknowledged")
+        mode = dict(lost=lost, **fl)
         while todo:
             lo, hi, depth = todo.pop(0)
             mid = 0.5 * (lo + hi)
-            Phi_c, D0c, D1c, L0, H = self.controller(a, mid)
+            Phi_c, D0c, D1c, L0, H = self.controller(a, self._told(mid, ack))
             gains = [None] if self.time_invariant else self._gain_vertices(a, lo, hi)
             elo, ehi = lo, hi
             if self.per_cell and not self.time_invariant:   # the delays the C may give these gains
@@ -269,17 +309,19 @@ class PredictionLoop:
                 for Lv in gains:
                     L = L0 if Lv is None else Lv
                     for G0 in G0s:
-                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED else (D0c, D1c)
+                        # told tau: the C's split is the plant's to rounding (assumed: fixed)
+                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED and ack \
+                            else (D0c, D1c)
                         verts.append(loop_matrix(Phi, G0, c1, Phi_c, *D, L, H, Gam, current=cur,
-                                                 c1c=c1c, lost=lost))
+                                                 c1c=c1c, **mode))
                         E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c,
-                                                         lost))
+                                                         mode))
             E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
 
-    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None, lost=False):
+    def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None, mode=None):
         """Entrywise bound on what rounding moves in the loop matrix.
 
         The plant's rows by PLANT_ROUNDING; every entry by the step's arithmetic;
@@ -287,8 +329,9 @@ class PredictionLoop:
         the C's error bounds (``C_ROUNDING``).  Tabulated gains are exact data.
         """
         eps = self.eps
+        mode = mode or {}
         M_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True,
-                            current=self.design.current, c1c=c1c, lost=lost)
+                            current=self.design.current, c1c=c1c, **mode)
         c1c = c1 if c1c is None else c1c
         R = self.arith * M_abs
         R[0:2] += 3.0 * PLANT_ROUNDING * M_abs[0:2]
@@ -296,7 +339,8 @@ class PredictionLoop:
             # every controller row is a sum of products of at most three quantities of the
             # C (H, Phi^ or Gd0/Gd1 or Gamma, the gains' data): their relative errors add;
             # Gd0, Gd1 err relative to |Gamma|, which may exceed |Gd0|
-            J = np.abs(np.eye(2) - np.outer(H[:2], [c1c, 0.0]))
+            J = np.abs(np.eye(2) - np.outer(H[:2], [c1c, 0.0])) if mode.get("corrected", True) \
+                else np.eye(2)
             k = np.abs(np.r_[0.0, 0.0, 0.0, L[0], L[1], L[2], L[3]])
             g = np.maximum(np.abs(Gam), np.abs(D0) + np.abs(D1))   # the C's Gamma, or the plant's
             R[3:5] += (eps["phi"] + eps["h"] + eps["gamma"]) * M_abs[3:5]
