@@ -259,3 +259,31 @@ def test_figures_name_the_plant_s_own_output(tmp_path):
     r = ncsgs("verify", "--no-certify", "--plant", str(path))
     assert r.returncode == 2 and "unknown key plant.labels.x (allowed: y, u)" \
         in r.stderr, r.stderr
+
+
+DUFFING = ('[plant]\nname = "duffing"\nf = "(u - c*x2 - k*x1 - k3*x1**3)/m"\nh = "x1"\n'
+           'alpha_range = [0.0, 0.02]\nu_range = [-5.0, 10.0]\n'
+           '[parameters]\nm = 0.05\nc = 0.5\nk = 200.0\nk3 = 2.0e5\n')
+SHIP = ('[plant]\nname = "ship"\nf = "(K*u - x2)/Ts"\nh = "x1"\nalpha_range = [-1.0, 1.0]\n'
+        'u_range = [-0.6, 0.6]\n[parameters]\nK = 0.1\nTs = 20.0\n')
+
+
+@pytest.mark.slow
+def test_plants_it_was_not_tuned_to_get_a_design_that_tracks(tmp_path):
+    """#29: a hardening spring (poles 63-94 rad/s, lightly damped) with the default design and
+    a ship's heading (Nomoto, an integrator and a 20 s time constant) with the settling time
+    and T its refusal names: every shipped controller tracks its own staircase on the
+    nonlinear plant (generate's check), digital and tv among them."""
+    from ncsgs.codegen.cache import library_for
+    from ncsgs.simulation.tracking import own_staircase
+    duffing, ship = tmp_path / "duffing.toml", tmp_path / "ship.toml"
+    duffing.write_text(DUFFING)
+    ship.write_text(SHIP)
+    r = ncsgs("generate", "--plant", str(ship), "--out", str(tmp_path / "no"))
+    assert r.returncode == 2 and "try --settling-time 80 --T 8" in r.stderr, r.stderr
+    for path, spec in ((duffing, DesignSpec()), (ship, DesignSpec(settling_time=80.0, T=8.0))):
+        model = Model(get_plant(str(path)), spec)
+        assert model.spec_fit() is None
+        rows = own_staircase(model, library_for(model))
+        assert {n.split(" (")[0] for n, _ in rows} >= {"digital", "time-varying, certified"}
+        assert all(why is None for _, why in rows), (path.name, rows)
