@@ -203,14 +203,11 @@ def run_udp(args):
     m = udp_loop.study(model, design, ref, duration, net, out, args.loss, args.seed,
                        library(args, model), key=key, unauthenticated=args.unauthenticated,
                        safe_after=args.safe_after, realtime=not args.normal_priority)
-    for k in ("tracked", "end_error", "overshoot", "settling", "samples_lost", "commands_lost",
-              "safe_samples", "tau_error_mean_s", "tau_error_max_s", "sample_jitter_std_s",
-              "sample_jitter_max_s", "replay_max_difference", "ideal_max_difference",
-              "sched_fifo"):
-        print(f"  {k:22s} {m[k]}")
+    for k, text in udp_loop.metric_lines(m, model.plant.units.get("y", "")):
+        print(f"  {k:24s} {text}")
     refused = {role: {r: c for r, c in v.items() if c} if isinstance(v, dict) else v
                for role, v in m["rejected"].items()}
-    print(f"  {'rejected':22s} {refused}")
+    print(f"  {'rejected':24s} {refused}")
     print(f"wrote {out}/udp_loop.csv, udp_loop_metrics.json, udp_loop.png, udp_loop_replay.csv")
     return 0 if m["tracked"] else 1
 

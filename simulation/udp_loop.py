@@ -286,6 +286,15 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
     jitter = run.sample_jitter[np.isfinite(run.sample_jitter)]
     both = np.isfinite(replayed.y) & np.isfinite(res.y)
     end_error = float(np.max(np.abs(res.y[tail] - res.r[tail])))
+    # where the run left what `ncsgs verify` certifies: delays outside the design's documented
+    # range, and the longest run of samples that lost their command or sample
+    rng = registry.get(res.design).delays
+    certified = None if rng is None else (rng[0] * T, rng[1] * T)
+    beyond = 0 if certified is None else int(np.sum(
+        (res.tau[ok] < certified[0] - 1e-9) | (res.tau[ok] > certified[1] + 1e-9)))
+    lossy = np.r_[run.command_lost | run.sensor_lost, False]
+    edges = np.flatnonzero(np.diff(np.r_[False, lossy].astype(int)))
+    longest = int(np.max(edges[1::2] - edges[::2])) if edges.size else 0
     return {
         **{k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in s.items()},
         "end_error": end_error, "tracked": bool(not s["diverged"] and end_error < 0.01),
@@ -299,11 +308,40 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "tau_configured_mean_s": float(np.mean(run.tau_configured[ok])) if ok.any() else None,
         "tau_error_mean_s": float(np.mean(err)) if ok.any() else None,
         "tau_error_max_s": float(np.max(np.abs(err))) if ok.any() else None,
+        "certified_delays_s": None if certified is None else [float(v) for v in certified],
+        "delays_beyond_certified": beyond, "longest_loss_run": longest,
         "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
         "sample_jitter_std_s": float(np.std(jitter)),
         "replay_max_difference": float(np.max(np.abs(replayed.y[both] - res.y[both]))),
         **({} if ideal is None else {"ideal_max_difference": float(np.nanmax(np.abs(ideal.y - res.y)))}),
     }
+
+
+def metric_lines(m: dict, y_unit: str = "") -> list:
+    """[(name, text)]: the metrics of ``metrics`` a user reads first, with their units."""
+    def ms(v):
+        return "n/a" if v is None else f"{v * 1e3:.3g} ms"
+
+    def y(v):
+        return "n/a" if v is None else f"{v:.3g} {y_unit}".rstrip()
+    cert = m["certified_delays_s"]
+    return [("tracked", "yes" if m["tracked"] else "no"),
+            ("end error", y(m["end_error"])),
+            ("overshoot", "n/a" if m["overshoot"] is None else f"{m['overshoot']:.2f} %"),
+            ("settling", "n/a" if m["settling"] is None else f"{m['settling']:.3f} s"),
+            ("samples lost", f"{m['samples_lost']} of {m['samples']}"),
+            ("commands lost", f"{m['commands_lost']} of {m['samples']}"),
+            ("longest run of losses", f"{m['longest_loss_run']} samples"),
+            ("delays beyond certified", "n/a (no documented range)" if cert is None else
+             f"{m['delays_beyond_certified']} commands outside [{cert[0] * 1e3:g}, "
+             f"{cert[1] * 1e3:g}] ms (ncsgs verify)"),
+            ("safe samples", str(m["safe_samples"])),
+            ("delay error mean / max", f"{ms(m['tau_error_mean_s'])} / {ms(m['tau_error_max_s'])}"),
+            ("sample jitter std / max", f"{ms(m['sample_jitter_std_s'])} / "
+                                        f"{ms(m['sample_jitter_max_s'])}"),
+            ("replay difference", y(m["replay_max_difference"])),
+            ("ideal difference", y(m.get("ideal_max_difference"))),
+            ("SCHED_FIFO", ", ".join(m["sched_fifo"]) or "none")]
 
 
 def write_outputs(run: LoopRun, replayed: Result, out: Path, units=None, ideal=None,

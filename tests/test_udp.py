@@ -256,3 +256,27 @@ def test_key_options_of_the_cli(tmp_path):
         r = ncsgs("udp-loop", "--controller", "robust", *args, "--out", str(tmp_path / "o"))
         assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_metrics_say_where_a_run_left_the_certificate(ce152_model, lib):
+    """#25: the commands applied with a delay outside the design's documented (verified) range
+    and the longest run of samples that lost their command or sample, with units on the
+    terminal (a simulated run standing in for a real one)."""
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.udp_loop import LoopRun, metric_lines
+    ref = staircase()
+    res = simulate(ce152_model, "robust", ref, 2.0, RandomDelay(0.0, 0.006, 3), library=lib)
+    n = len(res.t)
+    lost, missing = np.zeros(n, bool), np.zeros(n, bool)
+    lost[[10, 11, 40]] = True
+    missing[[12, 60]] = True                 # 10, 11, 12: a run of three
+    run = LoopRun(res, res.tau, np.zeros(n), missing, lost, np.zeros(n), np.full(n, np.nan),
+                  rejected={"plant": {}, "controller": {}, "relay": 0}, planned=n)
+    m = metrics(run, res)
+    beyond = int(np.sum(res.tau[np.isfinite(res.tau)] > 0.005 + 1e-9))
+    assert m["certified_delays_s"] == [0.0, 0.005] and m["delays_beyond_certified"] == beyond > 20
+    assert m["longest_loss_run"] == 3
+    lines = dict(metric_lines(m, "MU"))
+    assert lines["delays beyond certified"] == f"{beyond} commands outside [0, 5] ms (ncsgs verify)"
+    assert lines["longest run of losses"] == "3 samples" and lines["tracked"] in ("yes", "no")
+    assert lines["delay error mean / max"] == "0 ms / 0 ms"
