@@ -264,7 +264,7 @@ def _cascade(verts, lyapunov, rho_lower):
             est = check.estimate(P, verts)
             if best is None or est < best[0]:
                 best = (est, P)
-        yield lmi.LyapunovSolution(best[1], a.rho, a.solves + b.solves)
+        yield lmi.LyapunovSolution(best[1], a.rho, a.solves + b.solves, (a.P, b.P[0]))
 
 
 def _lyapunov(cells, scale, lyapunov, rho_lower):
@@ -335,7 +335,7 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
         solves = sol.solves
         rho = check.proved(sol.P, vertices, rounding, W)
         if rho < 1.0:
-            return rho, solves, Proof(sol.P, W, edges)
+            return rho, solves, Proof(sol.P, W, edges, cells, sol.blocks)
     return None, solves, None
 
 

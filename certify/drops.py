@@ -48,7 +48,8 @@ KINDS = {"commands": (True, False), "samples": (False, True), "both": (True, Tru
 class Losses:
     """One kind of loss at one alpha: what the certificate proves and what breaks it."""
 
-    gamma: float                 # proved growth of a lossy transition in the certificate's norm
+    gamma: float                 # proved growth of a lossy transition in the norm used
+    rho: float                   # the decay of a clean transition proved in that norm
     recovery: int                # 1: a run touches one more transition than it is long
     gap: int | None              # K: the smallest gap proved (None: none up to GAP_MAX)
     decay: float | None          # the decay per sample proved at that gap
@@ -133,6 +134,8 @@ class Proof(NamedTuple):
     P: list              # Lyapunov matrix per cell, in the coordinates W maps to
     W: np.ndarray        # (7, 7)
     edges: np.ndarray    # the cells' edges (tau)
+    cells: list          # ``loops.Cell`` per cell: the clean transitions
+    blocks: tuple = None  # (P_xi per cell, P_e) where P = diag(P_xi, mu P_e) (``lmi``)
 
 
 #: the kinds of loss reported: which lossy transitions each covers, which patterns it searches
@@ -158,16 +161,59 @@ def recovery(loop, kind) -> int:
     return int(loop.reads_next_sample and kind != "commands")
 
 
-def growth_of_lossy(proof: Proof, per_mode) -> float:
+def _merged(per_mode, n):
+    """Per cell: the vertices of every mode and the largest rounding bound."""
+    vertices = [sum((cells[i].vertices for cells in per_mode), []) for i in range(n)]
+    rounding = [np.max([cells[i].rounding for cells in per_mode], axis=0) for i in range(n)]
+    return vertices, rounding
+
+
+def growth_of_lossy(proof: Proof, per_mode, P=None) -> float:
     """gamma: the growth of the lossy transitions ``per_mode`` (their ``loops.Cell`` lists
-    over the cells of ``proof``) in the norm of ``proof`` towards every successor cell,
-    proved as ``check.proved`` proves rates (inf where a cell has no enclosure)."""
+    over the cells of ``proof``) in the norm of ``P`` (default the proof's) towards every
+    successor cell, proved as ``check.proved`` proves rates (inf where a cell has no
+    enclosure)."""
     if any(len(cells) != len(proof.P) or not all(c.vertices for c in cells) for cells in per_mode):
         return float("inf")
-    vertices = [sum((cells[i].vertices for cells in per_mode), []) for i in range(len(proof.P))]
-    rounding = [np.max([cells[i].rounding for cells in per_mode], axis=0)
-                for i in range(len(proof.P))]
-    return check.proved(proof.P, vertices, rounding, proof.W)
+    return check.proved(proof.P if P is None else P, *_merged(per_mode, len(proof.P)), proof.W)
+
+
+#: the weights of the observer error's block tried for a kind of loss (``reweighted``)
+MU = np.logspace(-4, 8, 49)
+
+
+def reweighted(proof: Proof, per_mode, burst, rec):
+    """(gamma, rho) proved with the block-diagonal Lyapunov matrices of ``proof`` reweighted for
+    this kind of loss: the error block's weight mu that gives the shortest gap in float64
+    (``check.estimate``), then proved like the certificate; None without blocks or a gain.
+
+    The certificate weighs the observer's error for clean transitions only; a lost sample
+    leaves it uncorrected, and a heavier or lighter weight can cost less there than it
+    gives up in rho."""
+    if proof.blocks is None or not per_mode:
+        return None
+    xi, e = proof.blocks
+    Wi = np.linalg.inv(proof.W)
+    clean = [[proof.W @ V @ Wi for V in c.vertices] for c in proof.cells]
+    lossy, rounding = _merged(per_mode, len(proof.P))
+    lossy_w = [[proof.W @ V @ Wi for V in vs] for vs in lossy]
+    zero = np.zeros((xi[0].shape[0], e.shape[0]))
+    best = None
+    for mu in MU:
+        P = [np.block([[Pi, zero], [zero.T, mu * e]]) for Pi in xi]
+        if xi[0] is xi[-1]:
+            P = [P[0]] * len(P)
+        rho = check.estimate(P, clean)
+        gap = gap_needed(burst, check.estimate(P, lossy_w), rho, rec) if rho < 1 else None
+        if gap is not None and (best is None or gap < best[0]):
+            best = (gap, P)
+    if best is None:
+        return None
+    P = best[1]
+    rho = check.proved(P, [c.vertices for c in proof.cells], [c.rounding for c in proof.cells],
+                       proof.W)
+    gamma = check.proved(P, lossy, rounding, proof.W)
+    return (gamma, rho) if rho < 1.0 and math.isfinite(gamma) else None
 
 
 def broken(loop, a, tau_range, burst, gap_below, grid=9, kinds=tuple(KINDS)):
@@ -220,11 +266,17 @@ def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=
     out = {}
     for kind, patterns in LOSSES.items():
         rec = recovery(loop, kind)
-        gamma = growth_of_lossy(proof, [cells[tuple(m.items())] for m in lossy_modes(loop, kind)])
-        gap = gap_needed(burst, gamma, rho, rec) if math.isfinite(gamma) else None
+        per_mode = [cells[tuple(m.items())] for m in lossy_modes(loop, kind)]
+        gamma, r = growth_of_lossy(proof, per_mode), rho
+        gap = gap_needed(burst, gamma, r, rec) if math.isfinite(gamma) else None
+        better = reweighted(proof, per_mode, burst, rec)
+        if better is not None:
+            g2 = gap_needed(burst, *better, rec)
+            if g2 is not None and (gap is None or g2 < gap):
+                (gamma, r), gap = better, g2
         found = broken(loop, a, tau_range, burst, GAP_MAX + 1 if gap is None else gap, grid,
                        patterns)
-        out[kind] = Losses(gamma, rec, gap,
-                           None if gap is None else decay(burst, gap, gamma, rho, rec),
+        out[kind] = Losses(gamma, r, rec, gap,
+                           None if gap is None else decay(burst, gap, gamma, r, rec),
                            *(found if found else (None, None, None, ())))
     return DropResult(burst, rho, out)

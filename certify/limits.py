@@ -138,6 +138,6 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
         for kind, out in runs.items():
             v = None if r is None or r.drops is None else r.drops.kinds[kind]
             out.append(0 if v is None or not np.isfinite(v.gamma) else
-                       int(largest_burst(gap, v.gamma, r.drops.rho, v.recovery)))
+                       int(largest_burst(gap, v.gamma, v.rho, v.recovery)))
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,
                   span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"])

@@ -36,6 +36,7 @@ class LyapunovSolution:
     P: list            # (n, n) per cell (common: one object repeated)
     rho: float         # the target rate of the feasible SDP
     solves: int        # SDPs solved
+    blocks: tuple = None   # a block-diagonal P's (P_xi per cell, P_e): P = diag(P_xi, mu P_e)
 
 
 def feasible(cells, rho, lyapunov="switched"):

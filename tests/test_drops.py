@@ -98,7 +98,7 @@ def test_runs_proved_hold_and_the_pattern_found_grows(tv_bursts):
     assert c.recovery == 0 and s_.recovery == anymix.recovery == 1       # tv: a current estimator
     assert c.broken_gap is not None and c.broken_gap < c.gap <= 30, c
     assert anymix.gap >= max(c.gap, s_.gap) and d.gap == anymix.gap
-    assert c.decay == pytest.approx(decay(2, c.gap, c.gamma, d.rho)) and c.decay < 1
+    assert c.decay == pytest.approx(decay(2, c.gap, c.gamma, c.rho)) and c.decay < 1 and c.rho < 1
     grid = np.linspace(0.0, 0.9 * T, 4)
     for kind, gap in (("commands", c.gap), ("samples", s_.gap), ("both", anymix.gap)):
         for m in (1, 2):
