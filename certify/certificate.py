@@ -31,7 +31,7 @@ from ncsgs.runtime.capi import generated_dir
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 
-from . import check, lmi, search, store
+from . import check, drops, lmi, search, store
 from .drops import DropResult, Proof, drop_result
 from .known import KNOWN_FAILURES
 from .loops import PredictionLoop
@@ -117,42 +117,8 @@ class Certificate:
                 "certified": self.certified, "counterexample": self.counterexample,
                 "dense_alpha": [r.alpha for r in self.dense],
                 "dense_rho_upper": [r.rho_upper for r in self.dense],
-                **({"drops": self._drops_dict()} if self.burst else {})}
-
-    def _drops_table(self) -> list:
-        gap = "at some gap" if self.gap is None else f"every {self.gap} clean samples"
-        lines = ["", f"runs of up to {self.burst} consecutive samples with a lost command (the "
-                 "actuator holds; the next step is told) or a lost sample (the step predicts), "
-                 "separated by clean samples: the gap proved / the largest gap at which a "
-                 "periodic pattern grows",
-                 f"{'alpha':>7}  {'commands':>14}  {'samples':>14}  {'any mix':>14}  "
-                 "worst pattern found", "-" * 88]
-        for r in self.results:
-            d = r.drops
-            if d is None:
-                lines.append(f"{r.alpha:7.3f}  (no certificate)")
-                continue
-            cols = [f"{'—' if v.gap is None else v.gap} / {'—' if v.broken_gap is None else v.broken_gap}"
-                    for v in (d.kinds[k] for k in ("commands", "samples", "any"))]
-            w = d.kinds["any"]
-            worst = "none" if w.broken_gap is None else (
-                f"lost {w.broken_kind}, growth {w.broken_growth:.4f}, tau "
-                + ", ".join(f"{t * 1e3:.3g}" for t in w.broken_taus) + " ms")
-            lines.append(f"{r.alpha:7.3f}  {cols[0]:>14}  {cols[1]:>14}  {cols[2]:>14}  {worst}")
-        worst = [r.drops.gap for r in self.results + self.dense
-                 if r.drops is not None and r.drops.gap is not None]
-        lines.append(f"runs of any mix {gap}: " + ("proved at every alpha" if self.drops_certified
-                                                  else "NOT proved at every alpha")
-                     + (f" (the largest gap needed: {max(worst)})" if worst else ""))
-        return lines
-
-    def _drops_dict(self) -> dict:
-        def col(kind, key):
-            return [None if r.drops is None else getattr(r.drops.kinds[kind], key)
-                    for r in self.results]
-        keys = ("gamma", "gap", "decay", "broken_gap", "broken_growth", "broken_kind")
-        return {"burst": self.burst, "gap_required": self.gap, "certified": self.drops_certified,
-                **{kind: {k: col(kind, k) for k in keys} for kind in ("commands", "samples", "any")}}
+                **({"drops": drops.as_dict(self.results, self.burst, self.gap,
+                                           self.drops_certified)} if self.burst else {})}
 
     def to_json(self, path):
         with open(path, "w") as fh:
@@ -180,7 +146,8 @@ class Certificate:
             lines.append(f"dense re-check between the grid's alphas: {ok}/{len(self.dense)} certified"
                          + (f", worst rho upper {worst:.4f}" if worst is not None else ""))
         if self.burst:
-            lines += self._drops_table()
+            lines += drops.table(self.results, self.dense, self.burst, self.gap,
+                                 self.drops_certified)
         bursts = "" if not self.burst else (
             f", with runs of up to {self.burst} lossy samples "
             + ("at the gaps above" if self.gap is None else f"every {self.gap} clean ones"))

@@ -280,3 +280,40 @@ def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=
                            None if gap is None else decay(burst, gap, gamma, r, rec),
                            *(found if found else (None, None, None, ())))
     return DropResult(burst, rho, out)
+
+
+def table(results, dense, burst, gap, certified) -> list:
+    """The lines ``Certificate.table`` adds for runs of losses: per alpha of ``results``
+    (``AlphaResult``), the gap proved / the largest gap found to grow for each kind."""
+    where = "at some gap" if gap is None else f"every {gap} clean samples"
+    lines = ["", f"runs of up to {burst} consecutive samples with a lost command (the actuator "
+             "holds; the next step is told) or a lost sample (the step predicts), separated by "
+             "clean samples: the gap proved / the largest gap at which a periodic pattern grows",
+             f"{'alpha':>7}  {'commands':>14}  {'samples':>14}  {'any mix':>14}  "
+             "worst pattern found", "-" * 88]
+    for r in results:
+        d = r.drops
+        if d is None:
+            lines.append(f"{r.alpha:7.3f}  (no certificate)")
+            continue
+        cols = [f"{'—' if v.gap is None else v.gap} / {'—' if v.broken_gap is None else v.broken_gap}"
+                for v in (d.kinds[k] for k in LOSSES)]
+        w = d.kinds["any"]
+        worst = "none" if w.broken_gap is None else (
+            f"lost {w.broken_kind}, growth {w.broken_growth:.4f}, tau "
+            + ", ".join(f"{t * 1e3:.3g}" for t in w.broken_taus) + " ms")
+        lines.append(f"{r.alpha:7.3f}  {cols[0]:>14}  {cols[1]:>14}  {cols[2]:>14}  {worst}")
+    gaps = [r.drops.gap for r in results + dense if r.drops is not None and r.drops.gap is not None]
+    lines.append(f"runs of any mix {where}: "
+                 + ("proved at every alpha" if certified else "NOT proved at every alpha")
+                 + (f" (the largest gap needed: {max(gaps)})" if gaps else ""))
+    return lines
+
+
+def as_dict(results, burst, gap, certified) -> dict:
+    """The certificate JSON's ``drops``: per kind of ``LOSSES``, a list over alpha per field."""
+    def col(kind, key):
+        return [None if r.drops is None else getattr(r.drops.kinds[kind], key) for r in results]
+    keys = ("gamma", "rho", "gap", "decay", "broken_gap", "broken_growth", "broken_kind")
+    return {"burst": burst, "gap_required": gap, "certified": certified,
+            **{kind: {k: col(kind, k) for k in keys} for kind in LOSSES}}
