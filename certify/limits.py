@@ -89,7 +89,8 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     steps : int
         Halvings of [tau_min, T] after its ends (resolution (T - tau_min) / 2^steps).
     source_dir, opts, workers, cache
-        As ``certify``'s (``opts.drops`` is set to 1: the burst follows from the same proof).
+        As ``certify``'s (``opts.drops`` is ignored: the bisection solves without runs of
+        losses, then each bound found once more with them).
     progress : callable, optional
         Called with 1 after each certificate solved or read.
 
@@ -103,7 +104,7 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     for name, v in (("gap", gap), ("steps", steps)):
         if not (isinstance(v, int) and v >= 1):
             raise CertifyError(f"{name} must be a whole number >= 1, got {v!r}")
-    opts = replace(opts or Options(), drops=1)
+    opts = replace(opts or Options(), drops=0)
     alphas = alpha_points(model, alpha_grid)
     span = T - lo
     best = [None] * len(alphas)          # (fraction, AlphaResult) of the largest certified
@@ -130,6 +131,12 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                 best[i] = (f, r)
             else:
                 bad[i] = f
+    # the runs of losses from the certificate at each bound found (one more solve an alpha)
+    final = [(i, b[0]) for i, b in enumerate(best) if b is not None]
+    jobs = [(alphas[i], (lo, lo + f * span), replace(opts, drops=1)) for i, f in final]
+    for (i, f), r in zip(final, answers(model, design, jobs, source_dir, workers, progress, cache)):
+        if r.certified:
+            best[i] = (f, r)
     tau_max, rho, runs = [], [], {"any": [], "commands": []}
     for b in best:
         f, r = b if b is not None else (None, None)
