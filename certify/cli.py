@@ -154,7 +154,7 @@ def _run_largest_range(args, model):
         raise UsageError("--gap, --alpha-grid and --cells must be >= 1")
     t0 = time.perf_counter()
     opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
-    bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificate")
+    bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificates")
     lim = largest_range(model, args.controller, args.alpha_grid, tau_min, gap,
                         source_dir=generated_for(model), opts=opts, workers=args.workers,
                         progress=bar, cache=not args.recompute)
