@@ -37,6 +37,13 @@ from .known import KNOWN_FAILURES
 from .loops import PredictionLoop
 
 
+def write_json(path, data: dict):
+    """``data`` as indented JSON with a final newline (the CLI's --json files)."""
+    with open(path, "w") as fh:
+        json.dump(data, fh, indent=2)
+        fh.write("\n")
+
+
 @dataclass
 class AlphaResult:
     """The certificate at one frozen alpha."""
@@ -121,9 +128,7 @@ class Certificate:
                                            self.drops_certified)} if self.burst else {})}
 
     def to_json(self, path):
-        with open(path, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
-            fh.write("\n")
+        write_json(path, self.to_dict())
 
     def table(self) -> str:
         """One line per alpha: frozen rho, certified upper bound, lower bound, verdict."""

@@ -106,17 +106,16 @@ def _certify_parser(p):
 
 def run_certify(args):
     model = model_from_args(args)
+    for flag, value, least in (("--cells", args.cells, 1), ("--alpha-grid", args.alpha_grid, 1),
+                               ("--box-splits", args.box_splits, 1), ("--gap", args.gap, 1),
+                               ("--drops", args.drops, 0)):
+        if value is not None and value < least:
+            raise UsageError(f"{flag} must be >= {least}, got {value}")
     if args.largest_range:
         return _run_largest_range(args, model)
     if args.tau is None:
         raise UsageError("--tau MIN:MAX is required (or --largest-range)")
     tau = parse_tau(args.tau, model.spec.T)
-    for flag, value in (("--cells", args.cells), ("--alpha-grid", args.alpha_grid),
-                        ("--box-splits", args.box_splits), ("--gap", 1 if args.gap is None else args.gap),
-                        ("--drops", args.drops + 1)):
-        if value < 1:
-            raise UsageError(f"{flag} must be >= {1 if flag != '--drops' else 0}, got "
-                             f"{value if flag != '--drops' else args.drops}")
     if args.gap is not None and not args.drops:
         raise UsageError("--gap needs --drops M (the bursts it separates)")
     if args.drops and args.param_box:
@@ -136,12 +135,18 @@ def run_certify(args):
         cert = certify(model, args.controller, tau, args.alpha_grid, progress=bar,
                        cache=not args.recompute, gap=args.gap, **common)
     bar.close()
-    print(cert.table())
+    return _answer(cert, cert.certified, t0, args.json)
+
+
+def _answer(answer, ok, t0, json_path) -> int:
+    """Print ``answer``'s table and the time since ``t0``, write its JSON if asked; the exit
+    status (0 when ``ok``)."""
+    print(answer.table())
     print(f"({time.perf_counter() - t0:.1f} s)")
-    if args.json:
-        cert.to_json(args.json)
-        print(f"wrote {args.json}")
-    return 0 if cert.certified else 1
+    if json_path:
+        answer.to_json(json_path)
+        print(f"wrote {json_path}")
+    return 0 if ok else 1
 
 
 def _run_largest_range(args, model):
@@ -150,8 +155,6 @@ def _run_largest_range(args, model):
             raise UsageError(f"--largest-range reports the bursts itself; drop --{flag.replace('_', '-')}")
     tau_min = parse_tau(args.tau, model.spec.T)[0] if args.tau else 0.0
     gap = 20 if args.gap is None else args.gap
-    if gap < 1 or args.alpha_grid < 1 or args.cells < 1:
-        raise UsageError("--gap, --alpha-grid and --cells must be >= 1")
     t0 = time.perf_counter()
     opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
     bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificates")
@@ -159,9 +162,4 @@ def _run_largest_range(args, model):
                         source_dir=generated_for(model), opts=opts, workers=args.workers,
                         progress=bar, cache=not args.recompute)
     bar.close()
-    print(lim.table())
-    print(f"({time.perf_counter() - t0:.1f} s)")
-    if args.json:
-        lim.to_json(args.json)
-        print(f"wrote {args.json}")
-    return 0 if all(t is not None for t in lim.tau_max) else 1
+    return _answer(lim, all(t is not None for t in lim.tau_max), t0, args.json)

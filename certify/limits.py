@@ -11,7 +11,6 @@ whole range the C accepts.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -19,7 +18,7 @@ import numpy as np
 from ncsgs.errors import CertifyError
 from ncsgs.symbolic import designs as registry
 
-from .certificate import Options, alpha_points, answers, checked_tau
+from .certificate import Options, alpha_points, answers, checked_tau, write_json
 from .drops import largest_burst
 
 
@@ -46,9 +45,7 @@ class Limits:
                 "drops_max": self.drops_max, "commands_max": self.commands_max}
 
     def to_json(self, path):
-        with open(path, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
-            fh.write("\n")
+        write_json(path, self.to_dict())
 
     def table(self) -> str:
         lines = [f"largest certified delay range of {self.controller} ({self.synthesis}): delays "

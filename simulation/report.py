@@ -145,9 +145,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
              "Per case: worst overshoot and 2 % settling time over the steps of 0.1 "
              "(staircase 0.1 → 0.9, square wave 0.3 ↔ 0.6), worst steady-state error, "
              "IAE = Σ|r − y| T, and the time the ball spent on a stop it was not sent to.", "",
-             "| fig. | case | network | overshoot | settling (2 %) | ss error | max error | IAE | stop contact |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    lines += _metric_rows(rows)
+             *_metrics_table(rows)]
     lines += ["", "## Tracking: Table 6.1 side by side, before and after the reference plan", "",
               "Every step function plans each change of r on the plant's own nonlinear model "
               "(docs/tracking.md); `r as a step` is the same C called with NCSGS_UNSHAPED, the "
@@ -175,8 +173,7 @@ def build(out_dir, model: Model | None = None, seed: int = 1, show_progress=True
               "does not know. The chapter-6 figures above run the shipped (planned) controllers.",
               ""]
     lines += stab_lines + ["## Figures", ""]
-    for fig, title, png in figs:
-        lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]
+    lines += _figure_sections(figs)
     index = out / "index.md"
     index.write_text("\n".join(lines) + "\n")
     return index
@@ -197,9 +194,17 @@ def _case_figures(out, model, cases, results) -> list:
     return figs
 
 
-def _metric_rows(rows) -> list:
-    """Lines of the metrics table for [(fig., title, network, summary)]."""
-    return [f"| {fig} | {title} | {net} | {_fmt(s['overshoot'], ' %')} | "
+def _figure_sections(figs) -> list:
+    """A section per figure of [(fig., title, png)]."""
+    return [line for fig, title, png in figs
+            for line in (f"### Fig. {fig}: {title}", "", f"![{title}]({png})", "")]
+
+
+def _metrics_table(rows) -> list:
+    """The metrics table (head and a line each) for [(fig., title, network, summary)]."""
+    return ["| fig. | case | network | overshoot | settling (2 %) | ss error | max error | IAE | "
+            "stop contact |", "|---|---|---|---|---|---|---|---|---|"] + [
+            f"| {fig} | {title} | {net} | {_fmt(s['overshoot'], ' %')} | "
             f"{_fmt(s['settling'], ' s')} | {_fmt(s['ss_error'], '', 2)} | "
             f"{_fmt(s['max_error'], '', 3)} | {_fmt(s['iae'], '', 3)} | {_contact(s)} |"
             for fig, title, net, s in rows]
@@ -217,10 +222,7 @@ def _write_partial(out, model, cases, results, elapsed):
              "", f"Interrupted (Ctrl-C) after {len(results)} of {len(cases)} chapter-6 cases, "
              f"{elapsed:.0f} s: their metrics and figures; the tracking, stability and "
              "comparison sections did not run.", "",
-             "| fig. | case | network | overshoot | settling (2 %) | ss error | max error | IAE | stop contact |",
-             "|---|---|---|---|---|---|---|---|---|", *_metric_rows(rows), ""]
-    for fig, title, png in figs:
-        lines += [f"### Fig. {fig}: {title}", "", f"![{title}]({png})", ""]
+             *_metrics_table(rows), "", *_figure_sections(figs)]
     index = out / "index.md"
     index.write_text("\n".join(lines) + "\n")
     print(f"report: interrupted after {len(results)} of {len(cases)} cases; they are in {index}",
