@@ -182,12 +182,11 @@ def test_robustness_schedules_show_the_switching_failure(ce152_model, lib):
             assert not row[thesis][0], name
 
 
-def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_model, tmp_path):
-    """The nominal C around every plant with m_k, k_f within ±2 %: proved at alpha = 0 (the
-    linearisation's enclosure, one Lyapunov function); the margin for the a1 nonlinearity is
-    small; bad boxes are one line, exit 2 (the unstable corner near the coil: below)."""
-    from ncsgs.certify.box import (_interpolation_margin, box_points, certify_box,
-                                   linearisation_box, parse_box, sub_boxes)
+def test_param_box_encloses_the_linearisation_and_refuses_bad_boxes(ce152_model):
+    """The box's points and sub-boxes, the linearisation's enclosure over it, the small margin
+    for the a1 nonlinearity; bad boxes are one line, exit 2 (the proofs: below)."""
+    from ncsgs.certify.box import (_interpolation_margin, box_points, linearisation_box,
+                                   parse_box, sub_boxes)
     box = parse_box("m_k=0.1,k_f=0.1")
     assert len(box_points(box)) == 5 and box_points(box)[0] == ("nominal", {})
     assert sub_boxes(box, 2)[0] == {"k_f": (0.9, 1.0), "m_k": (0.9, 1.0)}
@@ -201,13 +200,20 @@ def test_param_box_proves_the_whole_box_and_finds_the_unstable_corner(ce152_mode
     E = loop.carried(_interpolation_margin(q, T, L), H, max(abs(v) for v in q["c1"]))
     M = np.abs(loop.matrix(0.5, 0.3 * T))
     assert not E[M == 0].any() and 0 < np.max(E[M > 0] / M[M > 0]) < 3e-4   # a1 nonlinearity
-    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [0.0],
-                    splits=1, workers=1, opts=Options(lyapunov="common"))
-    assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.9, c.table()
     for arg, msg in (("m_k=2", "0 < REL <= 0.5"), ("mass=0.1", "has no parameter mass"),
                      ("m_k", "NAME=REL")):
         r = ncsgs("certify", "--controller", "tv", "--tau", "0:0.9T", "--param-box", arg)
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_param_box_of_two_percent_is_proved_at_alpha_zero(ce152_model):
+    """The whole box m_k, k_f within ±2 % around the nominal C at alpha = 0, one Lyapunov
+    function (the SDPs: slow)."""
+    from ncsgs.certify.box import certify_box
+    c = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [0.0],
+                    splits=1, workers=1, opts=Options(lyapunov="common"))
+    assert c.certified and c.alpha == [0.0] and c.rho_upper[0] < 0.9, c.table()
 
 
 @pytest.mark.slow

@@ -21,6 +21,7 @@ from ncsgs.symbolic.spec import DesignSpec
 C_FILE, H_FILE = GENERATED / "ncsgs_ce152.c", GENERATED / "ncsgs_ce152.h"
 
 
+@pytest.mark.slow          # a whole generate in a fresh interpreter
 def test_regenerate_is_byte_for_byte_identical(tmp_path):
     """The committed generated/ is what `ncsgs generate` produces (another hash seed too)."""
     env = {"PYTHONHASHSEED": "12345", "PATH": "/usr/bin:/bin"}
@@ -105,6 +106,7 @@ def test_no_recursion(tmp_path):
     assert edges and not [f for f in edges if reaches(f, f, {f})]
 
 
+@pytest.mark.slow          # the pendulum's whole C from the symbolic model
 def test_other_plant_and_design_generate_and_compile(tmp_path):
     # the thesis's tv (closed forms; CE152's tests cover the tables): no tv synthesis to solve
     files = generate(Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3, synthesis="poles")),

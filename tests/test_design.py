@@ -165,6 +165,7 @@ def test_design_spec_defaults_and_errors(tmp_path):
         DesignSpec.from_toml(f)
 
 
+@pytest.mark.slow          # every family of the pendulum verified again
 def test_other_design_is_placed_too():
     m = Model(pendulum(), DesignSpec(T=0.005, settling_time=0.3, beta1=6, beta2=8))
     assert all(r.ok for r in run(m))
