@@ -21,17 +21,27 @@ all: test
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
+EDITABLE := $(VENV)/.editable
+# What the targets below run on: the editable install once `make dev` made one (a real
+# install over it would hide every later edit), else a real one.
+INSTALL = $(if $(wildcard $(EDITABLE)),$(EDITABLE),$(STAMP))
+
 # A real (non-editable) install: what users get from `pip install .`.
 $(STAMP): $(SOURCES) | $(BIN)/python
 	$(BIN)/python -m pip install -q ".[test]"
+	rm -f $(EDITABLE)
 	touch $@
 
 venv: $(STAMP)
 
-# An editable install for development: edits under the layer folders take effect at once.
+# An editable install for development: edits under the layer folders take effect at once,
+# and test, test-fast, bench and the rest keep it (make venv goes back to a real install).
 dev: | $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test]"
 	rm -f $(STAMP)
+	touch $(EDITABLE)
+
+$(EDITABLE):
 
 # $(call deb,COMMANDS,PACKAGES): install PACKAGES with apt-get when one of COMMANDS is missing
 define deb
@@ -56,16 +66,16 @@ demo-deps:
 
 # Two cores at once (pytest-xdist), then the real-time tests on their own: the UDP loop runs
 # against the wall clock and must not share the cores with a synthesis.
-test: system-deps $(STAMP)
+test: system-deps $(INSTALL)
 	$(BIN)/pytest -q -n auto --dist loadgroup -m "not realtime"
 	$(BIN)/pytest -q -m realtime
 
 # The quick loop: everything but the slow checks (no system packages needed beyond a C compiler).
-test-fast: $(STAMP)
+test-fast: $(INSTALL)
 	$(BIN)/pytest -q -n auto --dist loadgroup -m "not slow and not realtime"
 	$(BIN)/pytest -q -m "realtime and not slow"
 
-demo: demo-deps $(STAMP)
+demo: demo-deps $(INSTALL)
 	$(BIN)/ncsgs derive --out build/derivation
 	$(BIN)/ncsgs verify --thesis --casadi
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
@@ -82,16 +92,16 @@ clean:
 	rm -rf build report $(VENV) *.egg-info
 
 # The generated controller in Cortex-M4F firmware under QEMU (examples/firmware/cortex-m4).
-firmware: system-deps $(STAMP)
+firmware: system-deps $(INSTALL)
 	$(BIN)/python examples/firmware/cortex-m4/firmware.py --out build/firmware
 
 # Benchmarks: writes BENCHMARKS.md (ratios measured side by side, callgrind instruction counts).
-bench: system-deps $(STAMP)
+bench: system-deps $(INSTALL)
 	$(BIN)/ncsgs bench --out .
 
 # Re-solve the shipped design's synthesis tables into synthesis/tables/ (after a change of the
 # solver or of what it is given), then regenerate generated/ from them.
-tables: $(STAMP)
+tables: $(INSTALL)
 	$(BIN)/python -m ncsgs.synthesis.store --into synthesis/tables
-	$(MAKE) venv
+	$(MAKE) $(INSTALL)
 	$(BIN)/ncsgs generate --out generated
