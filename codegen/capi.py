@@ -232,6 +232,7 @@ STATE_FIELDS = (
     ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
     ("tau_last", 1, "tv: the delay it was told at the last step, that of u(k-1), which its current estimator completes the prediction with (other designs: 0)"),
     ("plan_rest", 1, "1 while the plan rests at the equilibrium of alpha (nothing to integrate), else 0"),
+    ("uncertified", 1, "steps told a delay outside the design's certified range (NCSGS_UNCERTIFIED; a count)"),
 )
 
 

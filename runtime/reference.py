@@ -142,7 +142,7 @@ class ReferenceLibrary(Backend):
                  alpha=a, x1ss=m["x1ss"], uss=m["uss"], g0=np.zeros(2), u_last=m["uss"],
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
-                 plan_tau=0.0, plan_rest=1.0, tau_last=0.0)
+                 plan_tau=0.0, plan_rest=1.0, tau_last=0.0, uncertified=0.0)
         return Status.CLAMPED if a != r0 else Status.OK
 
     def stepper(self, info):
@@ -211,6 +211,10 @@ class ReferenceLibrary(Backend):
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
         status = (Status.CLAMPED if a != r else Status.OK) | (0 if measured else Status.PREDICTED)
+        lo_c, hi_c = tr["certified"]
+        uncertified = (tr["told_tau"] or tr["told_prev"]) and told and not lo_c <= tau <= hi_c
+        if uncertified:
+            status |= Status.UNCERTIFIED
         if flags & Flag.COMMAND_LOST:      # as command_lost: the actuator kept the one before
             dv, ul, zu = self._held_back(s)
         else:
@@ -302,7 +306,7 @@ class ReferenceLibrary(Backend):
             s.update(plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl, plan_rest=float(arrived))
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
-                 envelope=envelope,
+                 envelope=envelope, uncertified=s["uncertified"] + float(uncertified),
                  tau_last=tau if tr["current"] and not tr["told_prev"] else s["tau_last"])
         return status, u
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ncsgs import wire
 from ncsgs.codegen.cache import library_for
-from ncsgs.codes import Flag
+from ncsgs.codes import Flag, Status
 from ncsgs.errors import LoopError, NetworkError
 from ncsgs.symbolic import designs as registry
 from ncsgs.runtime.node import counts_by_reason
@@ -287,11 +287,14 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
     both = np.isfinite(replayed.y) & np.isfinite(res.y)
     end_error = float(np.max(np.abs(res.y[tail] - res.r[tail])))
     # where the run left what `ncsgs verify` certifies: delays outside the design's documented
-    # range, and the longest run of samples that lost their command or sample
-    rng = registry.get(res.design).delays
-    certified = None if rng is None else (rng[0] * T, rng[1] * T)
+    # range (as measured, and as the controller flagged what it was told), and the longest
+    # run of samples that lost their command or sample
+    design = registry.get(res.design)
+    certified = None if design.delays is None else design.certified_delays(T)
     beyond = 0 if certified is None else int(np.sum(
         (res.tau[ok] < certified[0] - 1e-9) | (res.tau[ok] > certified[1] + 1e-9)))
+    status = np.asarray(res.status, int)
+    flagged = int(np.sum((status > 0) & ((status & Status.UNCERTIFIED) != 0)))
     lossy = np.r_[run.command_lost | run.sensor_lost, False]
     edges = np.flatnonzero(np.diff(np.r_[False, lossy].astype(int)))
     longest = int(np.max(edges[1::2] - edges[::2])) if edges.size else 0
@@ -309,7 +312,8 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "tau_error_mean_s": float(np.mean(err)) if ok.any() else None,
         "tau_error_max_s": float(np.max(np.abs(err))) if ok.any() else None,
         "certified_delays_s": None if certified is None else [float(v) for v in certified],
-        "delays_beyond_certified": beyond, "longest_loss_run": longest,
+        "delays_beyond_certified": beyond, "uncertified_steps": flagged,
+        "longest_loss_run": longest,
         "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
         "sample_jitter_std_s": float(np.std(jitter)),
         "replay_max_difference": float(np.max(np.abs(replayed.y[both] - res.y[both]))),
@@ -334,7 +338,8 @@ def metric_lines(m: dict, y_unit: str = "") -> list:
             ("longest run of losses", f"{m['longest_loss_run']} samples"),
             ("delays beyond certified", "n/a (no documented range)" if cert is None else
              f"{m['delays_beyond_certified']} commands outside [{cert[0] * 1e3:g}, "
-             f"{cert[1] * 1e3:g}] ms (ncsgs verify)"),
+             f"{cert[1] * 1e3:g}] ms (ncsgs verify); the controller flagged "
+             f"{m['uncertified_steps']} steps (NCSGS_UNCERTIFIED)"),
             ("safe samples", str(m["safe_samples"])),
             ("delay error mean / max", f"{ms(m['tau_error_mean_s'])} / {ms(m['tau_error_max_s'])}"),
             ("sample jitter std / max", f"{ms(m['sample_jitter_std_s'])} / "

@@ -251,6 +251,7 @@ class Design:
                   "hold_mid": self.mid_delay(spec.T) if self.needs_tau else 0.0,
                   "current": int(self.current), "told_prev": int(self.acknowledged),
                   "told_tau": int(self.needs_tau),
+                  "certified": list(self.certified_delays(spec.T)),
                   "gamma_at_once": int(self.split is Split.NO_DELAY)}
         return {name: values[name] for name, _, _ in STEP_TRAITS}
 
@@ -369,6 +370,12 @@ class Design:
         without an acknowledgement, and the delay a told-tau design's plan expects next."""
         lo, hi = self.delays
         return float(f"{0.5 * (lo + hi) * T:.15g}")
+
+    def certified_delays(self, T: float) -> tuple:
+        """(lo, hi) [s]: its documented delay range, on which ``ncsgs verify`` certifies the
+        C generated for it (the step flags a told delay outside it, NCSGS_UNCERTIFIED).  Not
+        rounded: a delay computed as 0.9 * T is inside."""
+        return tuple(float(v) * float(T) for v in self.delays)
 
     def shaping_poles(self, spec) -> tuple:
         """The reference plan's poles -s [rad/s]: beta zeta omega_n for each beta of ``shaping``."""

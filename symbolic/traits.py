@@ -148,6 +148,8 @@ STEP_TRAITS = (
                          "NCSGS_NO_ACK allowed)"),
     ("told_tau", "int", "the step is told this command's delay: the model's split, La and the "
                         "plan's hold follow it"),
+    ("certified", "real[2]", "the delays [s] the design is certified on (ncsgs verify): "
+                             "told one outside them, the step sets NCSGS_UNCERTIFIED"),
     ("gamma_at_once", "int", "not told a delay: the command acts at once (else one sample "
                              "late)"),
 )

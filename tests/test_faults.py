@@ -14,7 +14,7 @@ from helpers import GENERATED, ROOT, cc, require
 
 from ncsgs.runtime import Library, ReferenceLibrary
 from ncsgs.errors import FaultError
-from ncsgs.codes import Status
+from ncsgs.codes import Flag, Status
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.faults import Faults
 from ncsgs.simulation.network import NoDelay, RandomDelay
@@ -347,8 +347,11 @@ def test_status_contract_for_any_inputs(dlib, calls):
             assert c.state_bytes() == before and u.value == -7777.0, (design, y, r, tau, flags)
         else:
             assert flags & ~ALLOWED_FLAGS[design] == 0 and math.isfinite(u.value) and lo <= u.value <= hi
-            assert st_ & ~(CLAMPED | PREDICTED | REJECTED) == 0
+            assert st_ & ~(CLAMPED | PREDICTED | REJECTED | Status.UNCERTIFIED) == 0
             assert not st_ & REJECTED or st_ & PREDICTED
+            cert = dlib.card["designs"][design]["traits"]["certified"]
+            told_delay = bool(extra) and not flags & Flag.NO_ACK
+            assert bool(st_ & Status.UNCERTIFIED) == (told_delay and not cert[0] <= tau <= cert[1])
             sup, state = dlib.supervision, c.state
             if not flags & 0x1 and not sup["y_min"] <= y <= sup["y_max"]:
                 assert st_ & REJECTED, (design, y)

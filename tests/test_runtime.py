@@ -259,6 +259,30 @@ def test_same_steps_as_reference_backend(lib, ref):
         assert seen == {0, 4}, design
 
 
+def test_a_delay_outside_the_certified_range_is_flagged_and_counted(lib, ref):
+    """#25: told a delay outside the range its design is certified on ([0, 0.9T] tv, [0, T/2]
+    robust), the step runs and sets NCSGS_UNCERTIFIED, and the struct counts it; C and twin
+    alike.  A missing acknowledgement is not a delay told; the designs told nothing never flag."""
+    from ncsgs.codes import Status
+    T = lib.T
+    taus = np.random.default_rng(8).uniform(0.0, T, 200)
+    for design, hi in (("tv", 0.9 * T), ("robust", 0.5 * T), ("digital", None), ("ndc", None)):
+        for backend in (lib, ref):
+            c = backend.controller(design, 0.3, 0.3)
+            flagged = []
+            for k, tau in enumerate(taus):
+                told = None if design in ("digital", "ndc") or (design == "robust" and k % 7 == 0) \
+                    else tau
+                c.step(0.3, 0.3 + 0.2 * (k >= 20), told)
+                flagged.append(bool(c.status & Status.UNCERTIFIED))
+            expected = [hi is not None and t is not None and t > hi for t in
+                        (None if design == "robust" and k % 7 == 0 else tau
+                         for k, tau in enumerate(taus))]
+            assert flagged == expected and sum(flagged) == c.state["uncertified"], (design, backend)
+            assert (sum(flagged) > 10) == (hi is not None), design
+    assert lib.card["designs"]["tv"]["traits"]["certified"] == [0.0, 0.9 * T]
+
+
 def _linear_plant_run(lib, ref, design, r_seq, taus, shaped=False):
     """The C controller on the linearisation at alpha = 0.5, ZOH with delay, exact discretisation
     (by default with r as a step: the placed poles show)."""

@@ -277,6 +277,11 @@ def test_metrics_say_where_a_run_left_the_certificate(ce152_model, lib):
     assert m["certified_delays_s"] == [0.0, 0.005] and m["delays_beyond_certified"] == beyond > 20
     assert m["longest_loss_run"] == 3
     lines = dict(metric_lines(m, "MU"))
-    assert lines["delays beyond certified"] == f"{beyond} commands outside [0, 5] ms (ncsgs verify)"
+    # the controller flags what it was told: tau_prev, the delay of the command before
+    told = int(np.sum(res.tau[:-1] > 0.005))
+    assert m["uncertified_steps"] == told > 20
+    assert lines["delays beyond certified"] == (f"{beyond} commands outside [0, 5] ms (ncsgs "
+                                                f"verify); the controller flagged {told} steps "
+                                                "(NCSGS_UNCERTIFIED)")
     assert lines["longest run of losses"] == "3 samples" and lines["tracked"] in ("yes", "no")
     assert lines["delay error mean / max"] == "0 ms / 0 ms"

@@ -21,6 +21,9 @@ STATUS = (
                     "treated as no measurement (always with NCSGS_PREDICTED)"),
     ("SAFE", 8, "warning bit, node: no valid command for the node's safe_after samples, it "
                 "applies the plant's safe command"),
+    ("UNCERTIFIED", 16, "warning bit: the step was told a delay outside the range its design is "
+                        "certified on (the design table's certified: what ncsgs verify proves); "
+                        "it runs, but no certificate covers the loop (counted in uncertified)"),
     ("E_NONFINITE", -1, "an argument is NaN or infinite"),
     ("E_TAU", -2, "tau outside [0, T]"),
     ("E_ALPHA", -3, "alpha outside the design range"),

@@ -83,8 +83,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             } else {
                 const int measured = op == 12 || !(flags & NCSGS_NO_MEASUREMENT);
                 require(isfinite(u) && u >= NCSGS_CE152_U_MIN && u <= NCSGS_CE152_U_MAX);
-                require((st & ~(NCSGS_CLAMPED | NCSGS_PREDICTED | NCSGS_REJECTED)) == 0);
+                const int told = op == 8 || op == 11 || op >= 12;   /* tv, robust: a delay */
+                require((st & ~(NCSGS_CLAMPED | NCSGS_PREDICTED | NCSGS_REJECTED | NCSGS_UNCERTIFIED)) == 0);
                 require(!(st & NCSGS_REJECTED) || (st & NCSGS_PREDICTED));
+                /* flagged only when told a delay, and counted once */
+                require(!(st & NCSGS_UNCERTIFIED) || told);
+                require(c.uncertified == before.uncertified + ((st & NCSGS_UNCERTIFIED) ? 1 : 0));
                 if (measured && (a < NCSGS_CE152_Y_MIN || a > NCSGS_CE152_Y_MAX))
                     require(st & NCSGS_REJECTED);
             }

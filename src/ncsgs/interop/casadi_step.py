@@ -124,6 +124,7 @@ def _init(ex, k: _Consts):
          "uss": [m["uss"]], "g0": [0.0, 0.0], "u_last": [m["uss"]], "u_held": [m["uss"]],
          "la": [0.0], "rejects": [0.0], "envelope": [k.sup.gate], "plan": [m["x1ss"], 0.0],
          "plan_u": [m["uss"]], "plan_held": [m["uss"]], "plan_tau": [0.0], "tau_last": [0.0],
+         "uncertified": [0.0],
          "plan_rest": [1.0]}
     ok = ca.logic_and(_finite(ca, y0), _finite(ca, r0))
     nan = ca.SX(math.nan)
@@ -150,6 +151,9 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     nonfinite = _any(ca, _all(ca, measured, no(_finite(ca, y))), no(_finite(ca, r)),
                      _all(ca, told, no(_finite(ca, tau))))
     bad_tau = _all(ca, told, _any(ca, tau < 0.0, tau > T))
+    lo_c, hi_c = tr["certified"]
+    uncertified = (_all(ca, told, _any(ca, tau < lo_c, tau > hi_c))
+                   if tr["told_tau"] or tr["told_prev"] else ca.SX(0))
 
     a = _clamp(ca, r, k.alpha_min, k.alpha_max)
     clamped = a != r
@@ -266,13 +270,15 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
                     ("plan_u", [u_p]), ("plan_tau", [tl])):
         new[name] = _select(ca, resting, s[name], v)
     new.update(dev=nxt, w=[w], la=[L[3]], rejects=[rejects], envelope=[envelope], alpha=[a],
-               x1ss=[m["x1ss"]], uss=[m["uss"]], g0=list(D0), u_held=[ul], u_last=[u_cmd])
+               x1ss=[m["x1ss"]], uss=[m["uss"]], g0=list(D0), u_held=[ul], u_last=[u_cmd],
+               uncertified=[s["uncertified"][0] + ca.if_else(uncertified, 1.0, 0.0)])
     if tr["current"] and not tr["told_prev"]:
         new["tau_last"] = [tau]
 
     status = (ca.if_else(clamped, int(Status.CLAMPED), 0)
               + ca.if_else(no(measured), int(Status.PREDICTED), 0)
-              + ca.if_else(rejected, int(Status.REJECTED), 0))
+              + ca.if_else(rejected, int(Status.REJECTED), 0)
+              + ca.if_else(uncertified, int(Status.UNCERTIFIED), 0))
     error = ca.if_else(bad_flags, int(Status.E_FLAGS), ca.if_else(
         nonfinite, int(Status.E_NONFINITE), ca.if_else(
             bad_tau, int(Status.E_TAU), ca.if_else(blown, int(Status.E_NONFINITE), 0))))
