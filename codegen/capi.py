@@ -126,7 +126,8 @@ NODE_API = [
     Function("node_receive", (Arg("node*", "n"), Arg("bytes", "data"), Arg("size_t", "len"),
                               Arg("uint64", "t_us")), "int",
              "A datagram arrived at t_us: accept its command (applied on arrival, or due at "
-             "t_k + buffer T) or refuse it with the reason (counted); commands due by t_us "
+             "t_k + buffer T; NCSGS_UNCERTIFIED: with a delay beyond the design's certified "
+             "range, counted) or refuse it with the reason (counted); commands due by t_us "
              "are applied first.", "node"),
     Function("node_command", (Arg("node*", "n"), Arg("uint64", "t_us"), Arg("real*", "u")), "int",
              "The command in force at t_us, applying every accepted command due by then "
@@ -137,6 +138,9 @@ NODE_API = [
                               Arg("uint32*", "delay_us")), "int",
              "1 and the sequence number and delay of the command in force, or 0: u0 or the "
              "safe command.", "node"),
+    Function("node_uncertified", (Arg("const node*", "n"), Arg("uint32*", "count")), "int",
+             "The commands accepted with a delay beyond the range the design is certified on "
+             "(each returned NCSGS_UNCERTIFIED from node_receive).", "node"),
     Function("node_rejected", (Arg("const node*", "n"), Arg("counts", "counts")), "int",
              "The refused frames by reason (counts[NCSGS_FRAME_REASONS], in the order of "
              "the E_FRAME_ codes from -10 down).", "node"),

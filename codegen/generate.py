@@ -165,6 +165,7 @@ def node_context(model: Model, designs) -> dict:
         act = d.actuator
         rows.append({"name": d.name, "index": i, "buffer": act.buffer,
                      "deadline_us": round(act.deadline(T) * 1e6),
+                     "certified_us": round(d.certified_delays(T)[1] * 1e6),
                      "acknowledges": act.acknowledges})
     return {"period_us": period_us, "safe_u": model.plant.safe_command, "safe_after": SAFE_AFTER,
             "history": NODE_HISTORY, "pending": max(r["buffer"] for r in rows) + 1,

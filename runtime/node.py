@@ -39,6 +39,7 @@ class NodeDesign:
     buffer: int
     deadline_us: int
     acknowledges: bool
+    certified_us: int       # the latest delay the design's certificate covers
 
 
 class NodeCard:
@@ -55,7 +56,8 @@ class NodeCard:
         self.build = int(node["build"])
         self.u_range = tuple(card["u_range"])
         self.designs = {d["name"]: NodeDesign(d["name"], d["index"], d["buffer"],
-                                              d["deadline_us"], d["acknowledges"])
+                                              d["deadline_us"], d["acknowledges"],
+                                              d["certified_us"])
                         for d in node["designs"]}
 
     def design(self, design) -> NodeDesign:
@@ -115,6 +117,7 @@ class NodeTwin:
         self.card, self.key = card, _key(key, unauthenticated)
         self.buffer = d.buffer if buffer is None else int(buffer)
         self.deadline_us = d.deadline_us if deadline_us is None else int(deadline_us)
+        self.certified_us = d.certified_us
         self.safe_after = card.safe_after if safe_after is None else int(safe_after)
         if self.safe_after < 0:
             raise NcsgsValueError(f"safe_after must be >= 0 samples, got {safe_after!r}")
@@ -123,6 +126,8 @@ class NodeTwin:
         self.pending = []               # [(seq, delay_us, due_us, u)], in due order
         self.samples = self.accepted = self.applied_seq = self.applied_delay_us = self.silent = 0
         self.safe = False
+        #: commands accepted with a delay beyond the design's certified range
+        self.uncertified = 0
         self._rejected = [0] * len(REASONS)
 
     @property
@@ -161,7 +166,9 @@ class NodeTwin:
         return (Status.SAFE if self.safe else Status.OK), frame
 
     def receive(self, data: bytes, t_us: int) -> int:
-        """A datagram arrived at ``t_us``: 0 (accepted) or the reason it was refused."""
+        """A datagram arrived at ``t_us``: 0 (accepted), ``Status.UNCERTIFIED`` (accepted with a
+        delay beyond the design's certified range, counted in ``uncertified``) or the reason it
+        was refused."""
         if t_us < self.t_last:
             raise_time("node_receive", t_us, self.t_last)
         self._advance(t_us)
@@ -187,6 +194,9 @@ class NodeTwin:
         self.pending.append((f.seq, due - t_k, due, f.value))
         self.accepted, self.silent = f.seq + 1, 0
         self._advance(t_us)
+        if t_us - t_k > self.certified_us:
+            self.uncertified = min(self.uncertified + 1, 2**32 - 1)
+            return int(Status.UNCERTIFIED)
         return int(Status.OK)
 
     def command(self, t_us: int):
@@ -269,6 +279,13 @@ class Node:
         if self._fn["node_applied"](self.handle, ctypes.byref(seq), ctypes.byref(delay)):
             return seq.value, delay.value
         return None
+
+    @property
+    def uncertified(self) -> int:
+        """As ``NodeTwin.uncertified``."""
+        count = ctypes.c_uint32()
+        self._fn["node_uncertified"](self.handle, ctypes.byref(count))
+        return count.value
 
     @property
     def rejected(self) -> dict:

@@ -63,6 +63,7 @@ class LoopRun:
     restarts: int = 0               # the controller restarted after the node's safe command
     realtime: tuple = ()            # the roles that ran under SCHED_FIFO
     planned: int = 0                # samples asked for; more than len(result.t) if interrupted
+    node_uncertified: int = 0       # commands the plant's node accepted beyond the certified delay
 
     @property
     def interrupted(self) -> bool:
@@ -172,7 +173,7 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
                    rejected, int(ctrl["restarts"]),
                    tuple(role for role in ("plant", "relay", "controller") if logs[role]["fifo"]),
-                   planned)
+                   planned, int(plant["uncertified"]))
 
 
 def _run_processes(cfg, work, on_start=None) -> dict:
@@ -313,6 +314,7 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "tau_error_max_s": float(np.max(np.abs(err))) if ok.any() else None,
         "certified_delays_s": None if certified is None else [float(v) for v in certified],
         "delays_beyond_certified": beyond, "uncertified_steps": flagged,
+        "node_uncertified": run.node_uncertified,
         "longest_loss_run": longest,
         "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
         "sample_jitter_std_s": float(np.std(jitter)),
@@ -338,8 +340,8 @@ def metric_lines(m: dict, y_unit: str = "") -> list:
             ("longest run of losses", f"{m['longest_loss_run']} samples"),
             ("delays beyond certified", "n/a (no documented range)" if cert is None else
              f"{m['delays_beyond_certified']} commands outside [{cert[0] * 1e3:g}, "
-             f"{cert[1] * 1e3:g}] ms (ncsgs verify); the controller flagged "
-             f"{m['uncertified_steps']} steps (NCSGS_UNCERTIFIED)"),
+             f"{cert[1] * 1e3:g}] ms (ncsgs verify); flagged NCSGS_UNCERTIFIED by the node "
+             f"{m['node_uncertified']}, by the controller {m['uncertified_steps']} steps"),
             ("safe samples", str(m["safe_samples"])),
             ("delay error mean / max", f"{ms(m['tau_error_mean_s'])} / {ms(m['tau_error_max_s'])}"),
             ("sample jitter std / max", f"{ms(m['sample_jitter_std_s'])} / "

@@ -139,7 +139,7 @@ def plant_node(cfg, sock, relay_addr, stop, out):
         sock.sendto(frame, relay_addr)
         sent_at[k] = clock() * 1e-6
     np.savez(out, y=y, sent_at=sent_at, applied_at=applied_at, safe=safe,
-             rejected=list(node.rejected.values()), fifo=fifo)
+             rejected=list(node.rejected.values()), uncertified=node.uncertified, fifo=fifo)
 
 
 def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):

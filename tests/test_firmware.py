@@ -109,7 +109,7 @@ def test_node_on_the_target_is_its_twin(report):
 @pytest.mark.slow
 def test_node_embedded_cost(report):
     """What the node costs on a Cortex-M4F (measured: float -Os 3108 B of flash, no RAM of
-    its own, 296 B struct, about 1380 instructions to check and take a command frame, 1205 to
+    its own, 304 B struct, about 1380 instructions to check and take a command frame, 1205 to
     sample and sign): small beside the controller, and no double routine in the float build."""
     node = report["node"]
     s = node["sizes"]

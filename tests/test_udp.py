@@ -56,6 +56,8 @@ def test_real_time_loop_tracks_and_its_replay_agrees(ce152_model, design, networ
     assert np.min(run.result.tau[ok] - run.tau_configured[ok]) > -2e-6
     assert -1e-6 < m["tau_error_mean_s"] < (1e-3 if fifo else 3e-3), m
     assert m["replay_max_difference"] < 0.005, m
+    # the generated node flags and counts exactly the commands applied beyond the certified delay
+    assert m["node_uncertified"] == m["delays_beyond_certified"], m
     assert 0 <= m["sample_jitter_mean_s"] < T and np.isfinite(m["sample_jitter_std_s"])
     assert np.all(np.isfinite(run.result.y)) and len(run.result.t) == 250
     assert mp.active_children() == []
@@ -281,7 +283,7 @@ def test_metrics_say_where_a_run_left_the_certificate(ce152_model, lib):
     told = int(np.sum(res.tau[:-1] > 0.005))
     assert m["uncertified_steps"] == told > 20
     assert lines["delays beyond certified"] == (f"{beyond} commands outside [0, 5] ms (ncsgs "
-                                                f"verify); the controller flagged {told} steps "
-                                                "(NCSGS_UNCERTIFIED)")
+                                                "verify); flagged NCSGS_UNCERTIFIED by the node "
+                                                f"0, by the controller {told} steps")
     assert lines["longest run of losses"] == "3 samples" and lines["tracked"] in ("yes", "no")
     assert lines["delay error mean / max"] == "0 ms / 0 ms"

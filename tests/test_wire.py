@@ -14,6 +14,7 @@ from ncsgs.codes import REASONS, Status
 from ncsgs.errors import FrameRejected, NcsgsValueError, TimeError
 from ncsgs.runtime import Library
 from ncsgs.runtime.node import NodeCard, NodeTwin, reason
+from ncsgs.symbolic.designs import get
 
 #: SipHash-2-4 of the reference's inputs (key 00..0f, message 00..n-1, n = 0..63): the
 #: published vectors (vectors.h of github.com/veorq/SipHash), bytes in hex
@@ -121,7 +122,7 @@ def both(lib, card, design, **kw):
 
 
 def state(node):
-    return node.due(), node.applied(), node.rejected, node.command(node_time(node))
+    return node.due(), node.applied(), node.rejected, node.uncertified, node.command(node_time(node))
 
 
 def node_time(node):
@@ -293,9 +294,14 @@ def test_the_node_is_what_the_certificate_assumes(lib, card, design):
         if k:
             assert s.flags & wire.ACK and s.ack_seq == k - 1
             assert s.ack_delay_us == (d.buffer * P if d.buffer else tau[k - 1])
-        assert node.receive(command_frame(card, k, k * P, u[k]), k * P + int(tau[k])) == 0
+        # accepted; beyond the design's certified delay flagged and counted (#25)
+        st = node.receive(command_frame(card, k, k * P, u[k]), k * P + int(tau[k]))
+        assert st == (Status.UNCERTIFIED if tau[k] > d.certified_us else Status.OK)
         _, held = node.command((k + 1) * P - 1 if tau[k] < P else (k + 1) * P)
         assert held == u[k] if (not d.buffer and tau[k] < P) else held == (u[k - 1] if k else 0.2)
+    assert node.uncertified == int(np.sum(tau > d.certified_us))
+    assert d.certified_us == round(get(design).delays[1] * P)          # [s] -> [us] per T
+    assert (node.uncertified > 0) == (design in ("digital", "tv", "robust"))
 
 
 def test_safe_fallback(lib, card):

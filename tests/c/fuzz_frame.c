@@ -119,7 +119,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (!(arg & 0x80u) && sample.seq + 1u == node.samples && before.accepted <= sample.seq
                 && t - t_sample <= before.deadline_us && (ncsgs_real)v >= NCSGS_CE152_U_MIN
                 && (ncsgs_real)v <= NCSGS_CE152_U_MAX && before.n_pending < NCSGS_CE152_NODE_PENDING)
-                require(st == NCSGS_OK);
+                require(st == (t - t_sample > before.certified_us ? NCSGS_UNCERTIFIED : NCSGS_OK));
+            /* accepted beyond the certified delay: flagged and counted once */
+            if (st >= 0)
+                require(node.uncertified == before.uncertified + (st == NCSGS_UNCERTIFIED ? 1u : 0u));
         } else if (op == 3 && have_cmd) {                /* the same frame again: a replay */
             ncsgs_ce152_node_command(&node, t, &u);
             before = node;
