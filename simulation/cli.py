@@ -25,7 +25,7 @@ from . import report, robustness, udp_loop
 from .closed_loop import misfit, simulate
 from .faults import Faults
 from .figures import plot
-from .network import parse_network
+from .network import parse_network, with_sensor_delay
 from .plant import NonlinearPlant
 from .scenarios import SCENARIOS, format_metric, resolve, scenario, summary
 
@@ -95,6 +95,10 @@ def _simulate_parser(p):
                    help=f"controller (default: the case's, or {registry.TV.name})")
     p.add_argument("--network", help="none | constant:TAU | random:MIN:MAX | "
                                      "cyclic:S1,S2,..[:JITTER] | ndc[:MIN:MAX] (seconds)")
+    p.add_argument("--sensor-delay", metavar="SPEC",
+                   help="the samples' delay to the controller too: none | constant:TAU | "
+                        "random:MIN:MAX | cyclic:S1,S2,.. (seconds; --network is then the "
+                        "command's; the plant sees the total, which must stay within T)")
     p.add_argument("--seed", type=int, default=1, help="seed of random delays and faults (default 1)")
     p.add_argument("--out", default="build/simulate", help="output folder (default: build/simulate)")
     p.add_argument("--unshaped", action="store_true",
@@ -125,6 +129,7 @@ def run_simulate(args):
                    model.spec.settling_time / DesignSpec().settling_time)
     design = registry.get(args.controller) if args.controller else case.design
     net = parse_network(args.network, T, args.seed) if args.network else case.network
+    net = with_sensor_delay(net, args.sensor_delay, T, args.seed)
     warning = misfit(design, net)
     if warning:
         print(f"ncsgs: warning: {warning}", file=sys.stderr)
@@ -158,6 +163,10 @@ def _udp_parser(p):
     p.add_argument("--network", default="none",
                    help="none | random:MIN:MAX | cyclic:S1,S2,.. | constant:TAU (seconds; "
                         "tv needs a cyclic schedule; default none)")
+    p.add_argument("--sensor-delay", metavar="SPEC",
+                   help="the relay delays each sample too: none | constant:TAU | random:MIN:MAX "
+                        "| cyclic:S1,S2,.. (seconds; --network is then the command's; the "
+                        "plant sees the total, which must stay within T)")
     p.add_argument("--loss", type=float, default=0.0,
                    help="probability that a sample or a command is dropped (default 0)")
     p.add_argument("--duration", type=float, help="seconds (default: the scenario's)")
@@ -187,7 +196,8 @@ def _udp_parser(p):
 def run_udp(args):
     model = model_from_args(args)
     design = registry.get(args.controller)
-    net = parse_network(args.network, model.spec.T, args.seed)
+    net = with_sensor_delay(parse_network(args.network, model.spec.T, args.seed),
+                            args.sensor_delay, model.spec.T, args.seed)
     ref = scenario(args.scenario, model.plant.alpha_range)
     duration = args.duration or ref.duration
     if not duration > 0:

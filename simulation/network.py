@@ -1,16 +1,18 @@
-"""Forward-channel (controller -> actuator) network models, error-free.
+"""Network models, error-free: the delay of each sample's command, and of the sample itself.
 
 Each model gives, for samples k = 0..n-1, the delay ``actual[k]`` after which
-command u(k) reaches the actuator (0 <= tau_k <= T, so commands never
-overtake each other) and the delay ``known[k]`` the time-varying controller is
-told (from a time stamp or the schedule).  What the actuator does with a command
+command u(k) reaches the actuator, counted from the sampling instant kT (0 <= tau_k <= T,
+so commands never overtake each other) and the delay ``known[k]`` the time-varying
+controller is told (from a time stamp or the schedule).  ``SensorDelayed`` adds the
+sample's own delay on the way to the controller: tau_k is then the total, sensor's plus
+command's, as the step functions take it.  What the actuator does with a command
 that arrived (apply it at once, or buffer it to T as the NDC design needs) is the
 design's node (``Design.actuator``), not the network's.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, ClassVar
 
 import numpy as np
@@ -35,6 +37,10 @@ class Network:
     def describe(self) -> str:
         return "no delay"
 
+    def largest(self, T: float) -> float:
+        """The largest delay it can give a command [s]."""
+        return 0.0
+
 
 @dataclass
 class NoDelay(Network):
@@ -52,6 +58,9 @@ class ConstantDelay(Network):
 
     def describe(self):
         return f"constant delay {self.tau * 1e3:g} ms"
+
+    def largest(self, T):
+        return float(self.tau)
 
 
 @dataclass
@@ -88,6 +97,9 @@ class RandomDelay(Network):
         return (f"random delay in [{self.tau_min * 1e3:g}, {self.tau_max * 1e3:g}] ms "
                 f"({kind}, seed {self.seed})")
 
+    def largest(self, T):
+        return float(self.tau_max)
+
 
 @dataclass
 class CyclicSchedule(Network):
@@ -116,6 +128,71 @@ class CyclicSchedule(Network):
     def describe(self):
         s = ", ".join(f"{v * 1e3:g}" for v in self.slots)
         return f"cyclic schedule [{s}] ms" + (f", jitter {self.jitter * 1e3:g} ms" if self.jitter else "")
+
+    def largest(self, T):
+        return min(float(max(self.slots)) + float(self.jitter), float(T))
+
+
+@dataclass
+class SensorDelayed(Network):
+    """A network that delays the sample as well: tau_sc[k] from ``sensor`` on the way to the
+    controller, which knows it when the sample arrives (its time stamp) and computes then;
+    the command follows with its delay from ``command``.  The plant sees the total
+    tau_k = tau_sc + tau_ca, which must stay in [0, T]; a design told the delay is told the
+    total (the sensor's part measured, the command's as ``command`` knows it).
+
+    Parameters
+    ----------
+    command, sensor : Network
+        The two directions, each giving delays in [0, T] (a random one draws from its own
+        seed: give the two different seeds).
+    """
+
+    command: Network = field(default_factory=lambda: NoDelay())
+    sensor: Network = field(default_factory=lambda: NoDelay())
+    name: ClassVar[str] = "sensor-delayed"
+
+    def sensor_delays(self, n: int, T: float) -> np.ndarray:
+        """tau_sc[k], shape (n,): when each sample reaches the controller after kT [s]."""
+        return self.sensor.delays(n, T)[0]
+
+    def delays(self, n, T):
+        self.check(T)
+        sc = self.sensor_delays(n, T)
+        ca, known = self.command.delays(n, T)
+        return sc + ca, sc + known
+
+    def check(self, T: float):
+        """A ``NetworkError`` unless every total delay it can give lies in [0, T]."""
+        lo, hi = self.sensor.largest(T), self.command.largest(T)
+        if lo + hi > T:
+            raise NetworkError(f"the total delay (sensor + command) must be in [0, T] = "
+                               f"[0, {T:g}] s, got up to {lo:g} + {hi:g} = {lo + hi:g} s")
+
+    def describe(self):
+        return f"{self.command.describe()}; sensor: {self.sensor.describe()}"
+
+    def largest(self, T):
+        return self.sensor.largest(T) + self.command.largest(T)
+
+
+def sensor_delays(network: Network, n: int, T: float) -> np.ndarray:
+    """tau_sc[k] of ``network`` (zeros: a network that delays only the commands)."""
+    return network.sensor_delays(n, T) if isinstance(network, SensorDelayed) else np.zeros(n)
+
+
+def with_sensor_delay(network: Network, sensor: str | None, T: float, seed: int = 0) -> Network:
+    """``network`` with each sample delayed as well by the CLI string ``sensor`` (none |
+    constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER]; its random delays from seed + 1),
+    a ``SensorDelayed`` checked against T; ``network`` itself for None or none."""
+    if sensor is None or sensor == "none":
+        return network
+    if sensor.startswith("ndc"):
+        raise NetworkError(f"sensor delay must be none | constant:TAU | random:MIN:MAX | "
+                           f"cyclic:S1,S2,...[:JITTER] (seconds), got {sensor!r}")
+    out = SensorDelayed(network, parse_network(sensor, T, seed + 1))
+    out.check(T)
+    return out
 
 
 def parse_network(spec: str, T: float, seed: int = 0) -> Network:

@@ -24,7 +24,7 @@ from ncsgs.symbolic.designs import DIGITAL, NDC, ROBUST, TV, Design
 
 from .closed_loop import Variants, simulate
 from .faults import Faults
-from .network import CyclicSchedule, NoDelay, RandomDelay
+from .network import CyclicSchedule, NoDelay, RandomDelay, SensorDelayed
 from .plant import NonlinearPlant
 from .scenarios import scenario, summary
 
@@ -72,7 +72,7 @@ class Sweep:
     name: str
     unit: str
     levels: tuple
-    make: object          # level, seed -> dict(faults=..., plant_scale=...)
+    make: object          # level, seed -> dict(faults=..., scale=..., sensor_share=...)
     only: tuple = ()      # the designs it applies to (default all)
 
 
@@ -93,6 +93,9 @@ def sweeps(T, span=1.0, unit="MU"):
         Sweep("late commands > T, applied late (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2),
               lambda v, s: {"faults": Faults(late=v, late_policy="apply", seed=s)},
               (DIGITAL, TV, ROBUST)),
+        Sweep("the sensor's share s of the delay (samples delayed in [0, s D], commands in "
+              "[0, (1 - s) D], D the controller's longest)", "", (0.25, 0.5, 0.75, 1.0),
+              lambda v, s: {"sensor_share": v}, (NDC, TV, ROBUST)),
         Sweep("sensor sample loss, i.i.d. (probability)", "", (0.01, 0.02, 0.05, 0.1, 0.2, 0.3),
               lambda v, s: {"faults": Faults(sensor_loss=v, seed=s)}),
         Sweep("tau error |tau^ - tau| (uniform; tv: predicted, robust: acknowledged)", "ms",
@@ -114,6 +117,15 @@ def sweeps(T, span=1.0, unit="MU"):
     ]
 
 
+def shared_with_sensor(network, share, T, seed):
+    """The delays of ``network`` (up to D, its longest) split between the sample and the
+    command: i.i.d. uniform in [0, share D] and [0, (1 - share) D], so the total stays in
+    [0, D]."""
+    D = network.largest(T)
+    return SensorDelayed(RandomDelay(0.0, (1.0 - share) * D, seed),
+                         RandomDelay(0.0, share * D, seed + 101))
+
+
 def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=None,
               shaped=True, backend=None):
     """Largest tolerated level (in grid order, stopping at the first failure); None if none.
@@ -128,7 +140,10 @@ def run_sweep(model, lib, sweep, design, network_of, seeds=(1, 2, 3), progress=N
         for s in seeds:
             kw = sweep.make(level, s)
             plant = NonlinearPlant(model.plant, T, param_scale=kw.get("scale"))
-            res = simulate(model, design, ref, ref.duration, network_of(T, s), library=lib,
+            net = network_of(T, s)
+            if "sensor_share" in kw:
+                net = shared_with_sensor(net, kw["sensor_share"], T, s)
+            res = simulate(model, design, ref, ref.duration, net, library=lib,
                            plant=plant, faults=kw.get("faults"), shaped=shaped, backend=backend)
             if progress:
                 progress(1)

@@ -34,7 +34,7 @@ from ncsgs.symbolic.traits import Actuator
 from .closed_loop import LinearisationCache, Result, simulate
 from .faults import Faults
 from .figures import axis_label, new_figure
-from .network import ConstantDelay, CyclicSchedule, NoDelay
+from .network import ConstantDelay, CyclicSchedule, NoDelay, SensorDelayed, sensor_delays
 from .plant import NonlinearPlant
 from .scenarios import summary
 from .udp_nodes import controller_node, plant_node, relay_node
@@ -64,6 +64,8 @@ class LoopRun:
     realtime: tuple = ()            # the roles that ran under SCHED_FIFO
     planned: int = 0                # samples asked for; more than len(result.t) if interrupted
     node_uncertified: int = 0       # commands the plant's node accepted beyond the certified delay
+    sensor_delay: np.ndarray = None  # (n,) when each sample reached the controller, after kT
+    sensor_configured: np.ndarray = None  # (n,) the delay the relay aimed each sample at
 
     @property
     def interrupted(self) -> bool:
@@ -129,7 +131,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     network = network or NoDelay()
     node = design.actuator
     tau, _ = network.delays(n, T)
-    if design.needs_schedule and not isinstance(network, CyclicSchedule | ConstantDelay | NoDelay):
+    commands = network.command if isinstance(network, SensorDelayed) else network
+    if design.needs_schedule and not isinstance(commands, CyclicSchedule | ConstantDelay | NoDelay):
         raise NetworkError(f"{design.name} is told each delay before it sends: give it a "
                            "cyclic schedule (--network cyclic:...), whose slots are known")
     t = np.arange(n) * T
@@ -146,7 +149,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     key = None if unauthenticated else (os.urandom(wire.KEY_SIZE) if key is None
                                         else wire.check_key(key))
     # what every process needs (passed by fork: the plant, the loaded C, the key)
-    cfg = {"T": T, "n": n, "plant": model.plant, "tau": tau.tolist(), "x0": x0,
+    cfg = {"T": T, "n": n, "plant": model.plant, "tau": tau.tolist(),
+           "tau_sensor": sensor_delays(network, n, T).tolist(), "x0": x0,
            "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
            "design": design, "library": library, "key": key, "safe_after": safe_after,
            "realtime": realtime, "parent": os.getpid()}
@@ -173,7 +177,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
                    rejected, int(ctrl["restarts"]),
                    tuple(role for role in ("plant", "relay", "controller") if logs[role]["fifo"]),
-                   planned, int(plant["uncertified"]))
+                   planned, int(plant["uncertified"]), ctrl["arrived"] - t,
+                   np.asarray(cfg["tau_sensor"][:n], float))
 
 
 def _run_processes(cfg, work, on_start=None) -> dict:
@@ -275,6 +280,16 @@ def replay(model, run: LoopRun, reference, library=None) -> Result:
                     faults=_TraceFaults(run), node=Actuator(0, design.actuator.acknowledges))
 
 
+def _mean(v):
+    v = None if v is None else np.asarray(v, float)[np.isfinite(v)]
+    return float(np.mean(v)) if v is not None and v.size else None
+
+
+def _max(v):
+    v = None if v is None else np.asarray(v, float)[np.isfinite(v)]
+    return float(np.max(v)) if v is not None and v.size else None
+
+
 def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict:
     """What a run measured: tracking, delays against the configuration, jitter, the replay
     of the measured trace and (``ideal``) the simulation of the configured network."""
@@ -316,6 +331,9 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "delays_beyond_certified": beyond, "uncertified_steps": flagged,
         "node_uncertified": run.node_uncertified,
         "longest_loss_run": longest,
+        "sensor_delay_mean_s": _mean(run.sensor_delay),
+        "sensor_delay_max_s": _max(run.sensor_delay),
+        "sensor_delay_configured_mean_s": _mean(run.sensor_configured),
         "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
         "sample_jitter_std_s": float(np.std(jitter)),
         "replay_max_difference": float(np.max(np.abs(replayed.y[both] - res.y[both]))),
@@ -344,6 +362,9 @@ def metric_lines(m: dict, y_unit: str = "") -> list:
              f"{m['node_uncertified']}, by the controller {m['uncertified_steps']} steps"),
             ("safe samples", str(m["safe_samples"])),
             ("delay error mean / max", f"{ms(m['tau_error_mean_s'])} / {ms(m['tau_error_max_s'])}"),
+            ("sensor delay mean / max", f"{ms(m['sensor_delay_mean_s'])} / "
+                                        f"{ms(m['sensor_delay_max_s'])} (configured mean "
+                                        f"{ms(m['sensor_delay_configured_mean_s'])})"),
             ("sample jitter std / max", f"{ms(m['sample_jitter_std_s'])} / "
                                         f"{ms(m['sample_jitter_max_s'])}"),
             ("replay difference", y(m["replay_max_difference"])),

@@ -43,8 +43,10 @@ from ncsgs.pool import die_with_parent
 
 from .plant import NonlinearPlant
 
-#: the controller steps without a measurement when the sample is this late (fraction of T)
+#: the controller steps without a measurement when the sample is this late (fraction of T),
+#: or SAMPLE_MARGIN later than the sensor's delay of that sample (but SAMPLE_MARGIN before T)
 SAMPLE_DEADLINE = 0.5
+SAMPLE_MARGIN = 0.2
 #: the largest datagram read whole (a larger one is truncated, and refused for its size)
 RECV_MAX = 2048
 #: SCHED_FIFO priority of the three processes when they may have it (1..99; low, so that the
@@ -143,23 +145,26 @@ def plant_node(cfg, sock, relay_addr, stop, out):
 
 
 def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
-    """Forward samples at once and commands at t_k + tau_k; drop either with ``loss``."""
+    """Forward samples at t_k + tau_sc[k] (the sensor's delay; at once without one) and
+    commands at t_k + tau_k (the total); drop either with ``loss``."""
     fifo = child_setup(cfg)
     T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
     tau_us = np.round(np.asarray(cfg["tau"], float) * 1e6).astype(np.int64)
+    sensor_us = np.round(np.asarray(cfg["tau_sensor"], float) * 1e6).astype(np.int64)
     period = round(T * 1e6)
     rng = np.random.default_rng(cfg["seed"])
     lose = {wire.SAMPLE: rng.random(n) < cfg["loss"], wire.COMMAND: rng.random(n) < cfg["loss"]}
     dropped = {kind: np.zeros(n, bool) for kind in lose}
     unroutable = 0
-    queue = []                                   # (deliver at [us], arrival order, datagram)
+    queue = []                      # (deliver at [us], arrival order, datagram, to whom)
     order = 0
     end = n * period + 100_000
     while not stop.is_set() and clock() < end:
         timeout = 0.05 if not queue else max(queue[0][0] - clock(), 0) * 1e-6
         ready, _, _ = select.select([sock], [], [], timeout)
         while queue and queue[0][0] <= clock():
-            sock.sendto(heapq.heappop(queue)[2], plant_addr)
+            _, _, datagram, to = heapq.heappop(queue)
+            sock.sendto(datagram, to)
         if not ready:
             continue
         data = sock.recv(RECV_MAX)
@@ -170,12 +175,13 @@ def relay_node(cfg, sock, plant_addr, ctrl_addr, stop, out):
         kind, k = head
         if k < n and lose[kind][k]:
             dropped[kind][k] = True
-        elif kind == wire.SAMPLE:
-            sock.sendto(data, ctrl_addr)
-        else:                                    # a command: at t_k + tau_k (a stranger's: now)
+        else:                 # at t_k + its delay (a stranger's: now; the queue keeps order)
             order += 1
-            at = k * period + tau_us[k] if k < n else clock()
-            heapq.heappush(queue, (at, order, data))
+            if kind == wire.SAMPLE:
+                at, to = (k * period + sensor_us[k] if k < n else clock()), ctrl_addr
+            else:
+                at, to = (k * period + tau_us[k] if k < n else clock()), plant_addr
+            heapq.heappush(queue, (at, order, data, to))
     np.savez(out, dropped_samples=dropped[wire.SAMPLE], dropped_commands=dropped[wire.COMMAND],
              unroutable=unroutable, fifo=fifo)
 
@@ -186,6 +192,7 @@ def controller_node(cfg, sock, relay_addr, stop, out):
     T, n, clock = cfg["T"], cfg["n"], _clock(cfg["t0"])
     period = round(T * 1e6)
     r, tau = np.asarray(cfg["r"], float), np.asarray(cfg["tau"], float)
+    sensor = np.asarray(cfg["tau_sensor"], float)
     lib, design = cfg["library"], cfg["design"]
     link = lib.link(cfg["key"], unauthenticated=cfg["key"] is None)
     build = wire.build_of(lib.card["source_key"])
@@ -195,11 +202,14 @@ def controller_node(cfg, sock, relay_addr, stop, out):
     status = np.zeros(n, int)
     flags = np.zeros(n, int)
     told = np.full(n, np.nan)
+    arrived = np.full(n, np.nan)                 # when each sample reached the controller [s]
     restarts = 0
     sock.setblocking(False)
     got = None
     for k in range(n):
-        deadline = k * period + round(SAMPLE_DEADLINE * period)
+        # a late sample is missing: later than the sensor's delay and a fifth of T after it
+        wait = min(max(SAMPLE_DEADLINE, sensor[k] / T + SAMPLE_MARGIN), 1.0 - SAMPLE_MARGIN)
+        deadline = k * period + round(wait * period)
         while (got is None or got.seq < k) and not stop.is_set():
             left = deadline - clock()
             if left <= 0:
@@ -208,6 +218,8 @@ def controller_node(cfg, sock, relay_addr, stop, out):
             if ready:
                 try:
                     got = link.receive(sock.recv(RECV_MAX))
+                    if got.seq < n:
+                        arrived[got.seq] = clock() * 1e-6
                 except FrameRejected:
                     pass                         # counted by the link
         if stop.is_set():
@@ -230,5 +242,6 @@ def controller_node(cfg, sock, relay_addr, stop, out):
         # answer the sample (none came: the one it would have been, by the node's nominal clock)
         sample = got if measured else wire.Frame(wire.SAMPLE, 0, build, k, 0, k * period, 0, 0.0)
         sock.sendto(link.command(sample, u[k]), relay_addr)
-    np.savez(out, u=u, y=y, status=status, flags=flags, told=told, restarts=restarts,
+    np.savez(out, u=u, y=y, status=status, flags=flags, told=told, arrived=arrived,
+             restarts=restarts,
              rejected=list(link.rejected.values()), fifo=fifo)

@@ -7,7 +7,8 @@ from helpers import ncsgs
 
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NetworkError,
-                                      NoDelay, RandomDelay, parse_network)
+                                      NoDelay, RandomDelay, SensorDelayed, parse_network,
+                                      sensor_delays, with_sensor_delay)
 from ncsgs.simulation.plant import NonlinearPlant
 from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary, top_step
 from ncsgs.simulation.tracking import reference
@@ -64,6 +65,50 @@ def test_network_models():
     with pytest.raises(NetworkError, match="network must be"):
         parse_network("random:1", T)
     assert isinstance(parse_network("cyclic:0.001,0.002:0.0001", T), CyclicSchedule)
+
+
+def test_a_sensor_delay_adds_to_the_commands_and_is_known():
+    """#25: the sample's delay to the controller (known there from its time stamp) plus the
+    command's: the total, which the plant sees and a told design is told, stays within T."""
+    net = SensorDelayed(CyclicSchedule((0.001, 0.004)), RandomDelay(0.0, 0.003, seed=4))
+    total, known = net.delays(100, T)
+    sc = sensor_delays(net, 100, T)
+    assert np.all((sc >= 0) & (sc <= 0.003)) and np.ptp(sc) > 0.002
+    np.testing.assert_array_equal(total, sc + np.resize([0.001, 0.004], 100))
+    np.testing.assert_array_equal(known, total)               # the schedule and the time stamp
+    assert np.array_equal(sensor_delays(RandomDelay(0, T), 5, T), np.zeros(5))
+    assert net.largest(T) == pytest.approx(0.007) and "sensor: random delay in [0, 3] ms" in net.describe()
+    jittered = SensorDelayed(CyclicSchedule((0.004,), jitter=0.001, seed=1), ConstantDelay(0.002))
+    a, k = jittered.delays(50, T)
+    assert np.all(k == 0.006) and not np.array_equal(a, k)    # the schedule's jitter stays unknown
+    with pytest.raises(NetworkError, match=r"total delay \(sensor \+ command\) must be in \[0, T\]"
+                                           r".*0.004 \+ 0.008 = 0.012"):
+        with_sensor_delay(RandomDelay(0, 0.008), "constant:0.004", T)
+    with pytest.raises(NetworkError, match="sensor delay must be none"):
+        with_sensor_delay(NoDelay(), "ndc", T)
+    assert with_sensor_delay(NoDelay(), "none", T) == NoDelay()
+    seeded = with_sensor_delay(RandomDelay(0, 0.005, 3), "random:0:0.005", T, seed=3)
+    assert seeded.sensor.seed == 4                             # not the commands' draws again
+
+
+@pytest.mark.parametrize("design,command,sensor", [
+    ("ndc", RandomDelay(0.0, 0.7 * T, 1), RandomDelay(0.0, 0.3 * T, 2)),
+    ("tv", RandomDelay(0.0, 0.6 * T, 1), RandomDelay(0.0, 0.3 * T, 2)),
+    ("tv", CyclicSchedule((0.0, 0.6 * T)), ConstantDelay(0.3 * T)),      # alternating 0.3T / 0.9T
+    ("robust", RandomDelay(0.0, 0.3 * T, 1), RandomDelay(0.0, 0.2 * T, 2)),
+    ("robust", CyclicSchedule((0.0, 0.3 * T)), ConstantDelay(0.2 * T)),  # alternating 0.2T / T/2
+])
+def test_staircase_tracked_with_a_sensor_delay(ce152_model, lib, design, command, sensor):
+    """#25: every compensating design tracks the staircase on the nonlinear plant when the
+    sample is delayed too, the total within its certified range (robustness.tolerated: no stop
+    touched, every step's tail within 1 % of the range)."""
+    from ncsgs.simulation.robustness import tolerated
+    ref = staircase()
+    res = simulate(ce152_model, design, ref, ref.duration, SensorDelayed(command, sensor),
+                   library=lib)
+    assert tolerated(res), summary(res)
+    hi = {"ndc": 1.0, "tv": 0.9, "robust": 0.5}[design] * T
+    assert np.nanmax(res.tau) <= hi + 1e-12 or design == "ndc"    # the NDC applies at T
 
 
 #: Measured with r as a step (the thesis's controllers, NCSGS_UNSHAPED; seed 1, staircase
@@ -288,3 +333,19 @@ def test_own_staircase_names_each_controller_that_does_not_track(ce152_model, li
     wrong = own_staircase(Model(get_plant("ce152", {"k_f": 1.212e-6})), lib)
     assert all(why is not None for _, why in wrong), wrong
     assert any(why.startswith("touches a stop for") for _, why in wrong), wrong
+
+
+def test_cli_sensor_delay(tmp_path):
+    """--sensor-delay: the run prints both delays; a total beyond T or an NDC-style sensor is
+    one line, exit 2."""
+    r = ncsgs("simulate", "steps", "--controller", "robust", "--network", "random:0:0.003",
+              "--sensor-delay", "random:0:0.002", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "random delay in [0, 3] ms (uniform, seed 1); sensor: random delay in [0, 2] ms " \
+           "(uniform, seed 2)" in r.stdout
+    for sensor, msg in (("constant:0.008", "the total delay (sensor + command) must be in [0, T]"),
+                        ("ndc", "sensor delay must be none")):
+        for cmd in (["simulate", "steps", "--out", str(tmp_path)], ["udp-loop", "--controller", "tv",
+                                                                  "--out", str(tmp_path)]):
+            r = ncsgs(*cmd, "--network", "constant:0.005", "--sensor-delay", sensor)
+            assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1

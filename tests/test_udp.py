@@ -17,7 +17,7 @@ from helpers import ncsgs
 from ncsgs import wire
 from ncsgs.errors import FrameRejected, NetworkError
 from ncsgs.runtime import Library
-from ncsgs.simulation.network import CyclicSchedule, RandomDelay
+from ncsgs.simulation.network import CyclicSchedule, RandomDelay, SensorDelayed
 from ncsgs.simulation.scenarios import staircase
 from ncsgs.simulation.udp_loop import metrics, replay, run_loop
 
@@ -61,6 +61,28 @@ def test_real_time_loop_tracks_and_its_replay_agrees(ce152_model, design, networ
     assert 0 <= m["sample_jitter_mean_s"] < T and np.isfinite(m["sample_jitter_std_s"])
     assert np.all(np.isfinite(run.result.y)) and len(run.result.t) == 250
     assert mp.active_children() == []
+
+
+@pytest.mark.parametrize("design,network", [
+    ("tv", SensorDelayed(CyclicSchedule((0.1 * T, 0.5 * T)), RandomDelay(0.0, 0.3 * T, 2))),
+    ("robust", SensorDelayed(RandomDelay(0.0, 0.25 * T, 1), RandomDelay(0.0, 0.2 * T, 2))),
+])
+def test_real_time_loop_with_a_sensor_delay_tracks(ce152_model, design, network):
+    """#25: the relay delays every sample too; the controller computes when it arrives (its
+    measured delay: never before the configured one, the stack's latency on top), the command
+    still lands at the total delay, and the loop tracks; its replay agrees."""
+    ref = staircase()
+    lib = Library("ce152")
+    run = run_loop(ce152_model, design, ref, 2.5, network, library=lib)
+    m = metrics(run, replay(ce152_model, run, ref, library=lib))
+    assert m["tracked"] and m["replay_max_difference"] < 0.005, m
+    ok = np.isfinite(run.sensor_delay)
+    assert ok.sum() > 240 and np.min(run.sensor_delay[ok] - run.sensor_configured[ok]) > -2e-6
+    assert 0.0 < m["sensor_delay_mean_s"] - m["sensor_delay_configured_mean_s"] < 3e-3, m
+    total = network.delays(250, T)[0]
+    ok = np.isfinite(run.result.tau)
+    np.testing.assert_allclose(run.tau_configured, total)
+    assert np.min(run.result.tau[ok] - total[ok]) > -2e-6      # no command before its total
 
 
 def test_lost_datagrams_go_through_the_fault_api(ce152_model):
