@@ -101,17 +101,21 @@ def run_batch(seeds, backend="process", workers=None, progress=None):
 
 def sim_throughput(substeps=40):
     """Samples per second of the closed loop (nonlinear CE152, tv, random delays), the
-    compiled loop and the Python reference side by side on the same 10 s run."""
+    compiled loop and the Python reference side by side on the same 10 s run, each after a
+    run that warms it."""
     m = Model(ce152())
     lib = Library("ce152")
     plant = NonlinearPlant(m.plant, m.spec.T, substeps)
     out = {"substeps": substeps}
-    for backend, repeat in (("c", 20), ("python", 1)):
-        t0 = time.perf_counter()
-        for seed in range(repeat):
+    for backend, repeat in (("c", 20), ("python", 2)):
+        def run(seed):
             simulate(m, registry.TV, lambda t: 0.5 + 0 * t, 10.0,
                      RandomDelay(0, 0.9 * m.spec.T, seed + 1), library=lib, plant=plant,
                      backend=backend)
+        run(repeat)                  # warm: what is made on a first run is not the loop's cost
+        t0 = time.perf_counter()
+        for seed in range(repeat):
+            run(seed)
         wall = (time.perf_counter() - t0) / repeat
         key = "" if backend == "c" else "_python"
         out[f"wall_10s_s{key}"], out[f"samples_per_s{key}"] = wall, 1000 / wall

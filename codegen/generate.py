@@ -46,7 +46,7 @@ from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.numeric import SERIES_TERMS, SERIES_THRESHOLD
 from ncsgs.symbolic import shaping
-from ncsgs.symbolic.plant import alpha
+from ncsgs.symbolic.plant import alpha, x1, x2
 from ncsgs.symbolic.plants import PLANTS
 from ncsgs.symbolic.spec import DesignSpec
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
@@ -176,13 +176,41 @@ def node_context(model: Model, designs) -> dict:
 SIM_IN_FLIGHT = 64
 
 
+def held_parts(expr, state) -> tuple:
+    """``expr`` with every largest part that does not depend on ``state`` (the symbols of
+    x1, x2) replaced by w[0], w[1], ...: (the new expression, [the parts in order]).  RK4
+    holds u over an interval, so those parts are made once per interval, not four times
+    per sub-step (factors of a product and terms of a sum are grouped)."""
+    state, parts = set(state), []
+
+    def held(e):
+        if e.is_Atom or (e.is_Mul and len(e.args) == 2 and e.args[0] == -1 and e.args[1].is_Atom):
+            return e                         # nothing to save
+        parts.append(e)
+        return sp.Symbol(f"w[{len(parts) - 1}]")
+
+    def split(e):
+        if not e.free_symbols & state:
+            return held(e)
+        if e.is_Atom:                        # x1 or x2
+            return e
+        if e.is_Add or e.is_Mul:
+            free = [a for a in e.args if not a.free_symbols & state]
+            rest = [split(a) for a in e.args if a.free_symbols & state]
+            return e.func(*([held(e.func(*free))] if free else []), *rest, evaluate=False)
+        return e.func(*[split(a) for a in e.args], evaluate=False)
+    return split(expr), parts
+
+
 def sim_context(model: Model, designs) -> dict:
     """The compiled closed loop's plant (in double, its parameters an input, in the plant's
     order) and the step of each design (``templates/sim.*.j2``)."""
     plant = model.plant
     p = {q.symbol: sp.Symbol(f"p[{i}]") for i, q in enumerate(plant.parameters)}
+    f, held = held_parts(plant.f.xreplace(p), (x1, x2))
     return {"parameters": [q.name for q in plant.parameters],
-            "f": ccode_double(plant.f.xreplace(p)), "h": ccode_double(plant.h.xreplace(p)),
+            "f": ccode_double(f), "held": [ccode_double(e) for e in held],
+            "h": ccode_double(plant.h.xreplace(p)),
             "stops": [float(v) for v in plant.x1_range] if plant.x1_range else None,
             "designs": [{"name": d.name, "told": list(d.step_args),
                          "acknowledged": "NO_ACK" in d.step_flags}

@@ -143,13 +143,13 @@ STEP_TRAITS = (
                         "behind the NDC buffer, the middle of the range without an "
                         "acknowledgement [s]"),
     ("hold_mid", "real", "told-tau designs: the delay expected for the next command [s]"),
+    ("certified", "real[2]", "the delays [s] the design is certified on (ncsgs verify): "
+                             "told one outside them, the step sets NCSGS_UNCERTIFIED"),
     ("current", "int", "a current estimator: x^(k) from y(k), u(k-1) known exactly"),
     ("told_prev", "int", "the step is told the previous command's delay (acknowledged; "
                          "NCSGS_NO_ACK allowed)"),
     ("told_tau", "int", "the step is told this command's delay: the model's split, La and the "
                         "plan's hold follow it"),
-    ("certified", "real[2]", "the delays [s] the design is certified on (ncsgs verify): "
-                             "told one outside them, the step sets NCSGS_UNCERTIFIED"),
     ("gamma_at_once", "int", "not told a delay: the command acts at once (else one sample "
                              "late)"),
 )
