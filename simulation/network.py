@@ -41,6 +41,16 @@ class Network:
         """The largest delay it can give a command [s]."""
         return 0.0
 
+    def sensor_delays(self, n: int, T: float) -> np.ndarray:
+        """tau_sc[k], shape (n,): when each sample reaches the controller after kT [s] (here
+        at once: only the commands are delayed)."""
+        return np.zeros(n)
+
+    @property
+    def commands(self) -> "Network":
+        """The network of the commands alone (itself, unless the samples are delayed too)."""
+        return self
+
 
 @dataclass
 class NoDelay(Network):
@@ -152,9 +162,12 @@ class SensorDelayed(Network):
     sensor: Network = field(default_factory=lambda: NoDelay())
     name: ClassVar[str] = "sensor-delayed"
 
-    def sensor_delays(self, n: int, T: float) -> np.ndarray:
-        """tau_sc[k], shape (n,): when each sample reaches the controller after kT [s]."""
+    def sensor_delays(self, n, T):
         return self.sensor.delays(n, T)[0]
+
+    @property
+    def commands(self):
+        return self.command
 
     def delays(self, n, T):
         self.check(T)
@@ -164,21 +177,16 @@ class SensorDelayed(Network):
 
     def check(self, T: float):
         """A ``NetworkError`` unless every total delay it can give lies in [0, T]."""
-        lo, hi = self.sensor.largest(T), self.command.largest(T)
-        if lo + hi > T:
+        sc, ca = self.sensor.largest(T), self.command.largest(T)
+        if sc + ca > T:
             raise NetworkError(f"the total delay (sensor + command) must be in [0, T] = "
-                               f"[0, {T:g}] s, got up to {lo:g} + {hi:g} = {lo + hi:g} s")
+                               f"[0, {T:g}] s, got up to {sc:g} + {ca:g} = {sc + ca:g} s")
 
     def describe(self):
         return f"{self.command.describe()}; sensor: {self.sensor.describe()}"
 
     def largest(self, T):
         return self.sensor.largest(T) + self.command.largest(T)
-
-
-def sensor_delays(network: Network, n: int, T: float) -> np.ndarray:
-    """tau_sc[k] of ``network`` (zeros: a network that delays only the commands)."""
-    return network.sensor_delays(n, T) if isinstance(network, SensorDelayed) else np.zeros(n)
 
 
 def with_sensor_delay(network: Network, sensor: str | None, T: float, seed: int = 0) -> Network:

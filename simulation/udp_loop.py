@@ -34,7 +34,7 @@ from ncsgs.symbolic.traits import Actuator
 from .closed_loop import LinearisationCache, Result, simulate
 from .faults import Faults
 from .figures import axis_label, new_figure
-from .network import ConstantDelay, CyclicSchedule, NoDelay, SensorDelayed, sensor_delays
+from .network import ConstantDelay, CyclicSchedule, NoDelay
 from .plant import NonlinearPlant
 from .scenarios import summary
 from .udp_nodes import controller_node, plant_node, relay_node
@@ -131,8 +131,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     network = network or NoDelay()
     node = design.actuator
     tau, _ = network.delays(n, T)
-    commands = network.command if isinstance(network, SensorDelayed) else network
-    if design.needs_schedule and not isinstance(commands, CyclicSchedule | ConstantDelay | NoDelay):
+    if design.needs_schedule and not isinstance(network.commands,
+                                                CyclicSchedule | ConstantDelay | NoDelay):
         raise NetworkError(f"{design.name} is told each delay before it sends: give it a "
                            "cyclic schedule (--network cyclic:...), whose slots are known")
     t = np.arange(n) * T
@@ -150,7 +150,7 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
                                         else wire.check_key(key))
     # what every process needs (passed by fork: the plant, the loaded C, the key)
     cfg = {"T": T, "n": n, "plant": model.plant, "tau": tau.tolist(),
-           "tau_sensor": sensor_delays(network, n, T).tolist(), "x0": x0,
+           "tau_sensor": network.sensor_delays(n, T).tolist(), "x0": x0,
            "u0": float(lin(a0)[5]), "y0": y0, "r": r.tolist(), "loss": loss, "seed": seed,
            "design": design, "library": library, "key": key, "safe_after": safe_after,
            "realtime": realtime, "parent": os.getpid()}

@@ -8,7 +8,7 @@ from helpers import ncsgs
 from ncsgs.simulation.closed_loop import simulate
 from ncsgs.simulation.network import (ConstantDelay, CyclicSchedule, NetworkError,
                                       NoDelay, RandomDelay, SensorDelayed, parse_network,
-                                      sensor_delays, with_sensor_delay)
+                                      with_sensor_delay)
 from ncsgs.simulation.plant import NonlinearPlant
 from ncsgs.simulation.scenarios import ramp, staircase, step_metrics, summary, top_step
 from ncsgs.simulation.tracking import reference
@@ -72,11 +72,12 @@ def test_a_sensor_delay_adds_to_the_commands_and_is_known():
     command's: the total, which the plant sees and a told design is told, stays within T."""
     net = SensorDelayed(CyclicSchedule((0.001, 0.004)), RandomDelay(0.0, 0.003, seed=4))
     total, known = net.delays(100, T)
-    sc = sensor_delays(net, 100, T)
+    sc = net.sensor_delays(100, T)
     assert np.all((sc >= 0) & (sc <= 0.003)) and np.ptp(sc) > 0.002
     np.testing.assert_array_equal(total, sc + np.resize([0.001, 0.004], 100))
     np.testing.assert_array_equal(known, total)               # the schedule and the time stamp
-    assert np.array_equal(sensor_delays(RandomDelay(0, T), 5, T), np.zeros(5))
+    assert np.array_equal(RandomDelay(0, T).sensor_delays(5, T), np.zeros(5))
+    assert net.commands is net.command and RandomDelay().commands == RandomDelay()
     assert net.largest(T) == pytest.approx(0.007) and "sensor: random delay in [0, 3] ms" in net.describe()
     jittered = SensorDelayed(CyclicSchedule((0.004,), jitter=0.001, seed=1), ConstantDelay(0.002))
     a, k = jittered.delays(50, T)
