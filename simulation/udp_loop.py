@@ -280,14 +280,11 @@ def replay(model, run: LoopRun, reference, library=None) -> Result:
                     faults=_TraceFaults(run), node=Actuator(0, design.actuator.acknowledges))
 
 
-def _mean(v):
-    v = None if v is None else np.asarray(v, float)[np.isfinite(v)]
-    return float(np.mean(v)) if v is not None and v.size else None
-
-
-def _max(v):
-    v = None if v is None else np.asarray(v, float)[np.isfinite(v)]
-    return float(np.max(v)) if v is not None and v.size else None
+def _of_finite(stat, v):
+    """``stat`` (np.mean, np.max) of the finite entries of ``v``; None if there are none."""
+    v = np.asarray([] if v is None else v, float)
+    v = v[np.isfinite(v)]
+    return float(stat(v)) if v.size else None
 
 
 def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict:
@@ -331,9 +328,9 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
         "delays_beyond_certified": beyond, "uncertified_steps": flagged,
         "node_uncertified": run.node_uncertified,
         "longest_loss_run": longest,
-        "sensor_delay_mean_s": _mean(run.sensor_delay),
-        "sensor_delay_max_s": _max(run.sensor_delay),
-        "sensor_delay_configured_mean_s": _mean(run.sensor_configured),
+        "sensor_delay_mean_s": _of_finite(np.mean, run.sensor_delay),
+        "sensor_delay_max_s": _of_finite(np.max, run.sensor_delay),
+        "sensor_delay_configured_mean_s": _of_finite(np.mean, run.sensor_configured),
         "sample_jitter_mean_s": float(np.mean(jitter)), "sample_jitter_max_s": float(np.max(jitter)),
         "sample_jitter_std_s": float(np.std(jitter)),
         "replay_max_difference": float(np.max(np.abs(replayed.y[both] - res.y[both]))),
