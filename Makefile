@@ -79,9 +79,7 @@ demo: demo-deps $(INSTALL)
 	$(BIN)/ncsgs derive --out build/derivation
 	$(BIN)/ncsgs verify --thesis --casadi
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
-	# the pendulum's formulas (its tv is certified up to alpha = 0.4925, not at the top end 0.495:
-	# README, "Switching stability")
-	$(BIN)/ncsgs verify --plant pendulum --no-certify
+	$(BIN)/ncsgs verify --plant pendulum
 	$(BIN)/ncsgs generate --out build/generated
 	diff -r -x __pycache__ generated build/generated && echo "generated/ is up to date"
 	$(BIN)/ncsgs report --out report
@@ -99,7 +97,7 @@ firmware: system-deps $(INSTALL)
 bench: system-deps $(INSTALL)
 	$(BIN)/ncsgs bench --out .
 
-# Re-solve the shipped design's synthesis tables into synthesis/tables/ (after a change of the
+# Re-solve the built-in plants' synthesis tables into synthesis/tables/ (after a change of the
 # solver or of what it is given), then regenerate generated/ from them.
 tables: $(INSTALL)
 	$(BIN)/python -m ncsgs.synthesis.store --into synthesis/tables

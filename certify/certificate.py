@@ -19,6 +19,7 @@ with its own Lyapunov function) supports the claim for the whole range.
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,6 +99,21 @@ class Certificate:
         ``gap`` (without a gap: at some gap)."""
         rows = self.results + self.dense
         return all(r.certified for r in rows) and (not self.burst or self.drops_certified)
+
+    @property
+    def certified_alphas(self) -> tuple | None:
+        """(lo, hi): the widest run of neighbouring alphas (grid and midpoints) all certified,
+        the operating range to narrow a plant's design range to; None if no alpha is."""
+        rows = sorted(self.results + self.dense, key=lambda r: r.alpha)
+        best, start = None, None
+        for i, r in enumerate(rows):
+            if not r.certified:
+                start = None
+                continue
+            start = i if start is None else start
+            if best is None or rows[i].alpha - rows[start].alpha > best[1] - best[0]:
+                best = (rows[start].alpha, rows[i].alpha)
+        return best
 
     @property
     def drops_certified(self) -> bool:
@@ -205,7 +221,11 @@ def normaliser(M, scale):
     S = np.diag(scale)
     Ms = S @ M @ np.linalg.inv(S)
     rho = min(0.5 * (search.spectral_radius(Ms) + 1.0), 0.995)
-    P = sl.solve_discrete_lyapunov((Ms / rho).T, np.eye(M.shape[0]))
+    with warnings.catch_warnings():
+        # a preconditioner only (``check`` proves whatever it gives): SciPy warns about its
+        # Kronecker system for strongly non-normal loops (the pendulum's), P is still usable
+        warnings.simplefilter("ignore", sl.LinAlgWarning)
+        P = sl.solve_discrete_lyapunov((Ms / rho).T, np.eye(M.shape[0]))
     P = 0.5 * (P + P.T)
     return np.linalg.cholesky(P / np.max(np.diag(P))).T @ S
 
@@ -510,6 +530,15 @@ def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress
     return rows
 
 
+def _narrower(cert) -> str:
+    """Where a design is certified when it is not on the whole range: the alphas to keep."""
+    bad = [f"{r.alpha:g}" for r in sorted(cert.results + cert.dense, key=lambda r: r.alpha)
+           if not r.certified]
+    span = cert.certified_alphas
+    keep = "at no alpha" if span is None else f"on alpha in [{span[0]:g}, {span[1]:g}]"
+    return f" at alpha = {', '.join(bad)}; certified {keep} (narrow the plant's alpha_range)"
+
+
 def format_verdicts(rows) -> str:
     head = ("design", "tau range [s]", "max rho upper", "max rho lower", "result")
     body = []
@@ -522,7 +551,7 @@ def format_verdicts(rows) -> str:
             res = ("known failure (certify/known.py): " + r.known_failure["why"]) if r.ok else \
                 "FAIL: the recorded failure no longer fails; update certify/known.py"
         else:
-            res = "certified" if r.ok else "FAIL: not certified"
+            res = "certified" if r.ok else "FAIL: not certified" + _narrower(c)
         name = r.design if len(registry.get(r.design).syntheses) < 2 else \
             f"{r.design} ({c.synthesis})"
         body.append((name, f"[{r.tau[0]:g}, {r.tau[1]:g}]", up, f"{low:.4f}", res))

@@ -9,8 +9,9 @@
 2. from ``$NCSGS_CACHE/synthesis`` when it was solved here before;
 3. solved, in ``RUNS`` contiguous runs of nodes in worker processes, and cached.
 
-``python -m ncsgs.synthesis.store`` (``make tables``) solves the shipped design's tables
-afresh into ``synthesis/tables/`` and removes the ones no shipped design uses.
+``python -m ncsgs.synthesis.store`` (``make tables``) solves the tables of every built-in plant
+(``symbolic.plants.PLANTS``) with the default design afresh into ``synthesis/tables/`` and
+removes the ones none of them uses: the shipped C and ``--plant pendulum`` start from them.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from ncsgs.paths import cache_dir
 from ncsgs.pool import WorkerPool
 from ncsgs.symbolic import designs
 from ncsgs.symbolic.model import Model
-from ncsgs.symbolic.plants import ce152
+from ncsgs.symbolic.plants import PLANTS
 
 from .problem import Problem, problem
 from .switched import solve_run
@@ -135,15 +136,20 @@ def commit(models, into=COMMITTED, log=print) -> list:
     return keep
 
 
+def built_in_models() -> list:
+    """A ``Model`` of every built-in plant with the default design: whose tables are committed."""
+    return [Model(make()) for make in PLANTS.values()]
+
+
 def main(argv=None):
-    """Commit the tables of the shipped design (the default CE152)."""
+    """Commit the tables of the built-in plants with the default design."""
     parser = argparse.ArgumentParser(prog="python -m ncsgs.synthesis.store",
                                      description=main.__doc__)
     parser.add_argument("--into", default=str(COMMITTED),
                         help="the folder of the committed tables (the repository's "
                              "synthesis/tables; default: this package's)")
     args = parser.parse_args(argv)
-    for path in commit([Model(ce152())], args.into):
+    for path in commit(built_in_models(), args.into):
         print(f"kept {path}")
     return 0
 

@@ -120,12 +120,31 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
     assert good < 1.0 and check.proved(planted, verts, E, W) > good
 
 
+@pytest.mark.xdist_group("certificates")     # shares its certificates (certify/store.py)
 @pytest.mark.slow
 def test_verify_certifies_every_shipped_design(ce152_model):
-    rows = {r.design: r for r in verify_designs(ce152_model, alpha_grid=5, workers=1)}
+    # the grid of `ncsgs verify` (11), so that its certificates are shared (and run first)
+    rows = {r.design: r for r in verify_designs(ce152_model, workers=1)}
     assert set(rows) == {"digital", "ndc", "tv", "robust"}
     for r in rows.values():
         assert r.ok and r.known_failure is None and r.certificate.certified, r.design
+
+
+def test_a_failed_verdict_names_the_alphas_to_keep():
+    """#26: a design certified on part of its range says where (the widest run of certified
+    neighbours, grid and midpoints together) instead of refusing the whole plant."""
+    from ncsgs.certify.certificate import AlphaResult, Certificate, DesignVerdict, format_verdicts
+
+    def row(a, up):
+        return AlphaResult(a, 0.7, 0.7, up, search.Growth((0.0,), 0.7))
+    grid = [row(0.0, 0.9), row(0.25, 0.95), row(0.5, None), row(0.75, 0.9), row(1.0, 0.92)]
+    dense = [row(0.125, 0.93), row(0.375, 0.96), row(0.625, None), row(0.875, 0.91)]
+    cert = Certificate("tv", "switched", (0.0, 0.009), grid, dense)
+    assert not cert.certified and cert.certified_alphas == (0.0, 0.375)
+    text = format_verdicts([DesignVerdict("tv", (0.0, 0.009), cert, None)])
+    assert ("FAIL: not certified at alpha = 0.5, 0.625; certified on alpha in [0, 0.375] "
+            "(narrow the plant's alpha_range)") in text
+    assert Certificate("tv", "switched", (0, 0.009), [row(0.0, None)]).certified_alphas is None
 
 
 @pytest.mark.xdist_group("certificates")     # shares its certificates (certify/store.py)

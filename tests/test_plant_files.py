@@ -68,8 +68,10 @@ def test_dc_motor_arm_generates_compiles_and_simulates(tmp_path):
 @pytest.mark.slow
 def test_param_override_gives_the_reference_backends_gains():
     """--param m_k=0.0086: a new plant, the same name and prefix; the C's gains are the
-    NumPy reference backend's, and differ from the shipped ones."""
-    m = Model(get_plant("ce152", {"m_k": "0.0086", "k_f": "0.62e-6"}))
+    NumPy reference backend's, and differ from the shipped ones.  (The tv gains placed, not
+    synthesised: a from-scratch synthesis of the CE152 is test_runtime's, of new plants the
+    tests below.)"""
+    m = Model(get_plant("ce152", {"m_k": "0.0086", "k_f": "0.62e-6"}), DesignSpec(synthesis="poles"))
     src = generated_for(m)
     assert src != generated_dir() and (src / "ncsgs_ce152.h").exists()
     lib, ref, shipped = Library("ce152", source_dir=src), ReferenceLibrary("ce152", src), Library("ce152")

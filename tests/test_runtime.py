@@ -176,13 +176,12 @@ def test_committed_tables_are_those_the_code_poses():
     """synthesis/tables holds exactly the current problems' tables (their keys hash the
     solver's code): a change of that code without ``make tables`` would leave every fresh
     clone solving them again, unnoticed (it did, from 782da66 to this test)."""
-    from ncsgs.synthesis.store import COMMITTED
+    from ncsgs.synthesis.store import COMMITTED, built_in_models
     from ncsgs.synthesis.problem import problem
     from ncsgs.symbolic.designs import REGISTRY
-    from ncsgs.symbolic.model import Model
-    from ncsgs.symbolic.plants import ce152
-    m = Model(ce152())
-    probs = [problem(m, d.synthesis(m.spec)) for d in REGISTRY if d.tabulated(m.spec)]
+    probs = [problem(m, d.synthesis(m.spec)) for m in built_in_models() for d in REGISTRY
+             if d.tabulated(m.spec)]
+    assert {p.name for p in probs} == {"ce152", "pendulum"}
     want = {f"{p.name}-{p.key}.json" for p in probs}
     assert {p.name for p in COMMITTED.glob("*.json")} == want, "run make tables"
 
