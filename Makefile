@@ -26,9 +26,11 @@ EDITABLE := $(VENV)/.editable
 # install over it would hide every later edit), else a real one.
 INSTALL = $(if $(wildcard $(EDITABLE)),$(EDITABLE),$(STAMP))
 
-# A real (non-editable) install: what users get from `pip install .`.
+# A real (non-editable) install: what users get from `pip install .`.  --no-compile: Python
+# compiles what is imported when it is first imported; compiling every installed module up
+# front (SymPy, SciPy, CasADi, Dask, ...) doubled the install (40 s -> 21 s measured).
 $(STAMP): $(SOURCES) | $(BIN)/python
-	$(BIN)/python -m pip install -q ".[test]"
+	$(BIN)/python -m pip install -q --no-compile ".[test]"
 	rm -f $(EDITABLE)
 	touch $@
 
@@ -37,7 +39,7 @@ venv: $(STAMP)
 # An editable install for development: edits under the layer folders take effect at once,
 # and test, test-fast, bench and the rest keep it (make venv goes back to a real install).
 dev: | $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test]"
+	$(BIN)/python -m pip install -q --no-compile -e ".[test]"
 	rm -f $(STAMP)
 	touch $(EDITABLE)
 

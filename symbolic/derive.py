@@ -12,6 +12,7 @@ import sympy as sp
 
 from . import designs
 from . import discretise as dz
+from . import long_delay
 from .model import Model
 
 #: Gains longer than this many operations are shown through Tc^-1 only.
@@ -78,6 +79,23 @@ def derivation(model: Model) -> str:
     Gd0, Gd1 = dz.delay_input()
     lines += _item("(4.11)", "Gd0(tau) = int_0^{T-tau} e^{A s} ds B", Gd0)
     lines += _item("(4.12)", "Gd1(tau) = e^{A (T-tau)} int_0^tau e^{A s} ds B", Gd1)
+
+    lines += ["## Delays beyond one sample (beyond the thesis)", "",
+              "Commands delayed by up to d T, the newest command that arrived in force: "
+              "x(k+1) = Phi x(k) + sum_i Gamma_i u(k-i), i = 0..d.  Command k-i arrives at "
+              "t_i = clamp(tau_{k-i} - i T, 0, T) into the sample and is in force on "
+              "[e_i, e_{i-1}), e_{-1} = T, e_i = min(e_{i-1}, t_i), e_d = 0 (empty when a "
+              "newer command overtook it); e0, e1 below are those boundaries.  d = 1 is "
+              "(4.11)-(4.12) with e0 = tau.", ""]
+    s_, e_ = sp.symbols("s e", real=True)
+    lines += _item("(d T)", "segment: what a constant command over [s, e) adds, "
+                   "Phi(T - e) Gamma(e - s)", long_delay.segment(s_, e_))
+    for i, G in enumerate(long_delay.inputs(2)):
+        lines += _item("(d T)", f"Gamma_{i} for delays up to 2 T", G)
+    A2, B2 = long_delay.augmented(2)
+    lines += _item("(4.16), 2 past commands", "augmented model A, xi = [x1, x2, u(k-1), "
+                   "u(k-2), x_a]", A2)
+    lines += _item("(4.16), 2 past commands", "augmented model B", B2)
 
     for d in designs.REGISTRY:
         st, eq = d.structure, d.equations

@@ -20,6 +20,7 @@ from ncsgs.errors import NcsgsValueError, PlantError
 
 from . import designs
 from . import discretise as dz
+from . import long_delay
 from .numeric import check_sampling, lambdify
 from .plant import Plant, alpha
 from .spec import DesignSpec
@@ -249,6 +250,33 @@ class Model:
         Gd0 = np.moveaxis(np.array(np.broadcast_arrays(*Gd0), float), 0, -1)
         Gd1 = np.moveaxis(np.array(np.broadcast_arrays(*Gd1), float), 0, -1)
         return Gd0, Gd1
+
+    @cached_property
+    def _segment_f(self):
+        s_, e_ = sp.symbols("s e", real=True)
+        return lambdify([dz.a1, dz.a2, dz.b2, dz.T, s_, e_], list(long_delay.segment(s_, e_)))
+
+    def long_delay_inputs(self, a, taus):
+        """The split of the sample among the d + 1 newest commands when commands may be
+        delayed by up to d samples (``long_delay``: the newest command that arrived acts).
+
+        Parameters
+        ----------
+        a : float
+            alpha, in the design range.
+        taus : sequence of float, length d
+            tau_k, ..., tau_{k-d+1} [s], each in [0, d T] (the newest first).
+
+        Returns
+        -------
+        ndarray, shape (d + 1, 2)
+            Gamma_0, ..., Gamma_d: what u(k), ..., u(k-d) add to x(k+1); they sum to Gamma.
+        """
+        a1v, a2v, b2v, _ = (float(v) for v in self.linearisation(self.check_alpha(a)))
+        T = self.spec.T
+        e = np.r_[T, long_delay.boundaries(taus, T), 0.0]
+        G = self._segment_f(a1v, a2v, b2v, T, e[1:], e[:-1])
+        return np.array(np.broadcast_arrays(*G), float).T
 
     def coefficients(self, design) -> dict:
         """{d_i, p_i: coefficient} of the desired polynomials of ``design`` (a ``Design``: its

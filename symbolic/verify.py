@@ -27,7 +27,8 @@ import sympy as sp
 
 from ncsgs.linalg import acker, charpoly
 
-from . import designs
+from . import designs, long_delay
+from . import discretise as dz
 from .canonical import D01, D02, D11, D12
 from .model import Model
 from .numeric import lambdify
@@ -86,6 +87,24 @@ class _Refs:
         Phi_r, _ = self.zoh(a, self.T - tau)
         Gd1 = Phi_r @ self.zoh(a, tau)[1]
         return Gd0, Gd1
+
+    def long_delay(self, a, taus):
+        """[Gamma_0, ..., Gamma_d] (d + 1, 2) by simulating the arrivals: the sample cut at
+        every arrival inside it, on each piece the newest command that has arrived, the
+        state carried across the pieces by expm of [[A, B], [0, 0]], one command at a time."""
+        A, B, _ = self.ab(a)
+        T, d = self.T, len(taus)
+        arrive = [taus[i] - i * T for i in range(d)] + [-np.inf]      # u(k-d): before kT
+        cuts = sorted({0.0, T, *(r for r in arrive if 0.0 < r < T)})
+        M = np.zeros((3, 3))
+        M[:2, :2], M[:2, 2] = A, B
+        G = np.zeros((d + 1, 2))
+        for p, q in zip(cuts[:-1], cuts[1:]):
+            E = sl.expm(M * (q - p))
+            now = min(i for i, r in enumerate(arrive) if r <= 0.5 * (p + q))
+            G = G @ E[:2, :2].T
+            G[now] += E[:2, 2]
+        return G
 
     def augmented(self, design, a, tau=None):
         """(A, B, observer A, observer C) of ``design`` from expm."""
@@ -162,6 +181,36 @@ def run(model: Model) -> list:
     rows.append(Check("Gd0(alpha, tau) vs expm", "(4.11)", grid_at, e0))
     rows.append(Check("Gd1(alpha, tau) vs expm, relative even at tau -> 0", "(4.12)",
                       grid_at, e1))
+
+    # -- delays beyond one sample (long_delay) -----------------------------------
+    e_g = e_aug = 0.0
+    for d in LONG_DELAY_SAMPLES:
+        taus_grid = _long_delay_grid(spec.T, d)
+        A_d, B_d = long_delay.augmented(d)
+        args = [dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *long_delay.boundary_symbols(d)]
+        A_f, B_f = lambdify(args, A_d.tolist()), lambdify(args, B_d.tolist())
+        E = np.array([long_delay.boundaries(taus, spec.T) for taus in taus_grid])
+        for a in A_grid:
+            a1, a2, b2, c1 = (float(v) for v in model.linearisation(a))
+            vals = (a1, a2, b2, c1, spec.T, *E.T)           # every sequence at once
+            A_all, B_all = _batch(A_f(*vals), len(E)), _batch(B_f(*vals), len(E))
+            Phi_r = ref.zoh(a)[0]
+            for taus, A_s, B_s in zip(taus_grid, A_all, B_all):
+                G, G_r = model.long_delay_inputs(a, taus), ref.long_delay(a, taus)
+                e_g = max(e_g, relerr(G, G_r))
+                A_r = np.zeros((3 + d, 3 + d))
+                A_r[:2, :2], A_r[:2, 2:2 + d] = Phi_r, G_r[1:].T
+                A_r[3:2 + d, 2:1 + d] = np.eye(d - 1)
+                A_r[-1, 0], A_r[-1, -1] = c1, 1.0
+                B_r = np.r_[G_r[0], 1.0, np.zeros(d)]
+                e_aug = max(e_aug, _abs_rel(A_s, A_r), _abs_rel(B_s.ravel(), B_r))
+    grid_ld = (grid_a + f" x delays up to d T, d = {', '.join(map(str, LONG_DELAY_SAMPLES))}: "
+               f"{len(_long_delay_grid(spec.T, 2))} sequences each (overtaking, ties, 0, d T)")
+    rows.append(Check("Gamma_0..Gamma_d, delays up to d T vs the arrivals simulated (expm)",
+                      "beyond the thesis (long_delay)", grid_ld, e_g,
+                      note="the newest command that arrived acts: exactly 0 for one overtaken"))
+    rows.append(Check("augmented model with d past commands vs expm construction",
+                      "(4.16) with d past commands", grid_ld, e_aug))
 
     # -- augmented models, canonical forms and gains -----------------------------
     # the thesis's designs, and those a synthesis pairs with another estimator (tv switched)
@@ -247,6 +296,30 @@ def run(model: Model) -> list:
         rows.append(Check(f"{name}: observer char. polynomial = desired", eq["obs_poly"], grid,
                           e_ol, 1e-9))
     return rows
+
+
+#: the longest delays, in samples, whose models ``run`` verifies
+LONG_DELAY_SAMPLES = (1, 2, 3)
+
+
+def _long_delay_grid(T, d, n=16):
+    """Sequences (tau_k, ..., tau_{k-d+1}) in [0, d T]: uniform ones (seeded), all at 0 or
+    d T, every whole sample, and orders in which a command overtakes the one before it."""
+    rng = np.random.default_rng(d)
+    out = [tuple(v) for v in rng.uniform(0.0, d * T, (n, d))]
+    out += [(0.0,) * d, (d * T,) * d, tuple(float(i) * T for i in range(d, 0, -1)),
+            tuple(float(i) * T for i in range(1, d + 1))]
+    if d > 1:
+        out += [(0.1 * T, (d - 0.1) * T) + (0.5 * T,) * (d - 2),       # k overtakes k-1
+                ((d - 0.5) * T,) + (0.3 * T,) * (d - 1),
+                (1.5 * T, 1.5 * T) + (T,) * (d - 2)]                    # a tie
+    return out
+
+
+def _batch(rows, n):
+    """A lambdified matrix evaluated on n points (constant entries broadcast): (n, r, c)."""
+    return np.moveaxis(np.array([[np.broadcast_to(np.asarray(v, float), (n,)) for v in row]
+                                 for row in rows]), -1, 0)
 
 
 def _abs_rel(x, ref):

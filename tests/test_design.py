@@ -22,7 +22,7 @@ def test_verify_passes_every_family(which, request):
     assert not failed
     families = " ".join(r.family for r in rows)
     for name in ("Phi", "Gamma", "Gd0", "Gd1", "transfer function", "augmented", "Tc", "To",
-                 "state feedback", "observer gain"):
+                 "state feedback", "observer gain", "delays up to d T", "d past commands"):
         assert name in families
     for d in designs.REGISTRY:          # a table design has no pole-placement rows
         assert sum(r.family.startswith(d.name + ":") for r in rows) == (7 if d.placed else 4)
