@@ -15,7 +15,11 @@ an empty interval when a newer command arrived first (it overtook, and k-i is dr
 A constant command over [s, e) of the sample adds Phi(T - e) Gamma(e - s) to x(k+1)
 (``segment``), hence
 
-    Gamma_i = Phi(T - e_{i-1}) Gamma(e_{i-1} - e_i),     e_d = 0.
+    Gamma_i = Phi(T - e_{i-1}) Gamma(e_{i-1} - e_i) = Gd0(e_i) - Gd0(e_{i-1}),     e_d = 0,
+
+the second form because Gd0(t) = Gamma(T - t) collects what acts after t (Gd0(T) = 0,
+Gd0(0) = Gamma): the model is affine in Gd0 at the d boundaries, one boundary each, so the
+enclosure of Gd0 over an interval (``synthesis.enclosure``) encloses it over a box of them.
 
 For d = 1 this is the thesis's model: e_0 = tau_k, Gamma_0 = Gamma(T - tau) = Gd0 (4.11),
 Gamma_1 = Phi(T - tau) Gamma(tau) = Gd1 (4.12).  The matrices depend on the d newest

@@ -42,6 +42,10 @@ def test_the_parts_sum_to_gamma_and_match_the_arrivals(ce152_model, d):
             assert G.shape == (d + 1, 2)
             np.testing.assert_allclose(G.sum(axis=0), Gam, rtol=1e-12)
             np.testing.assert_allclose(G, ref.long_delay(a, taus), rtol=1e-11, atol=1e-16)
+            # Gamma_i = Gd0(e_i) - Gd0(e_{i-1}): affine in Gd0 at the boundaries
+            e = np.r_[T, long_delay.boundaries(taus, T), 0.0]
+            Gd0 = m.delay_input(a, e)[0]
+            np.testing.assert_allclose(G, Gd0[1:] - Gd0[:-1], rtol=1e-9, atol=1e-12 * Gam[1])
 
 
 def test_overtaken_commands_and_the_buffered_limit(ce152_model):
