@@ -144,7 +144,10 @@ def test_synthesis_from_scratch_is_certified(ce152_model, lib, design, tmp_path)
     committed = lib.card["designs"][design]["table"]
     fresh = tables(ce152_model, syn, fresh=True)
     assert fresh["key"] == committed["key"] == prob.key and fresh["alpha"] == committed["alpha"]
-    for tab in (fresh, committed):
+    # the same numbers need one proof (13 s a table); on a machine whose solver's last
+    # digits differ, each is proved
+    same = fresh["L"] == committed["L"] and fresh["rho"] == committed["rho"]
+    for tab in (fresh,) if same else (fresh, committed):
         proved = feedback_decay(prob, tab)
         assert np.all(proved <= np.array(tab["rho"])), (proved, tab["rho"])
     np.testing.assert_allclose(fresh["rho_best"], committed["rho_best"], atol=2 * RHO_TOL)
