@@ -573,7 +573,7 @@ def region_state(r: AlphaResult) -> int:
 
 
 def region(model, design, alphas, fractions, source_dir=None, workers=None, progress=None,
-           opts: Options = None, cache=True):
+           opts: Options = None, cache=True, known=()):
     """The certified region: state[i, j] for alpha_i and delays in [0, fractions[j] T].
 
     ``CERTIFIED`` (a decay rate is proved for every sequence), ``REFUTED`` (a
@@ -585,7 +585,9 @@ def region(model, design, alphas, fractions, source_dir=None, workers=None, prog
     alpha the states are found by bisection over the sorted fractions, and the ones between
     are inferred from a certificate or a counterexample actually found (sound, and about
     half the solves of computing every point); only an ``OPEN`` point leaves both sides
-    to compute.
+    to compute.  ``known``: ``Certificate``s of the same C and design on ranges [0, f T]
+    (``verify_designs``'), whose answers at the region's alphas settle the bounds below f
+    (certified) or above it (refuted) before any solve.
     """
     design = registry.get(design)
     opts = opts or Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
@@ -594,7 +596,25 @@ def region(model, design, alphas, fractions, source_dir=None, workers=None, prog
         raise CertifyError(f"fractions must increase, got {list(fractions)}")
     alphas = [float(a) for a in alphas]
     states = np.full((len(alphas), len(fractions)), np.nan)
-    pending = [(i, 0, len(fractions) - 1) for i in range(len(alphas))]   # unknown spans
+    for cert in known:
+        if cert.tau[0] != 0.0:
+            continue
+        f = cert.tau[1] / model.spec.T
+        for r in cert.results + cert.dense:
+            for i, a in enumerate(alphas):
+                if abs(a - r.alpha) <= 1e-12 * max(1.0, abs(a)):
+                    st = region_state(r)
+                    if st == CERTIFIED:
+                        states[i, fractions <= f * (1 + 1e-12)] = CERTIFIED
+                    elif st == REFUTED:
+                        states[i, fractions >= f * (1 - 1e-12)] = REFUTED
+    pending = []                                       # the unknown span of each alpha
+    for i in range(len(alphas)):
+        unknown = np.flatnonzero(np.isnan(states[i]))
+        if len(unknown):
+            pending.append((i, int(unknown[0]), int(unknown[-1])))
+        if progress and len(fractions) - len(unknown):
+            progress(len(fractions) - len(unknown))
     while pending:
         mids = [(i, (lo + hi) // 2) for i, lo, hi in pending]
         jobs = [(alphas[i], (0.0, float(fractions[j]) * model.spec.T), opts) for i, j in mids]

@@ -84,12 +84,18 @@ def section(model, library, out, source_dir=None, progress=None, backend=None):
         loops.append((thesis_model, thesis_lib.source_dir, [registry.TV]))
     verdicts, regions = [], {}
     for m, src, designs in loops:
-        verdicts += verify_designs(m, src, alpha_grid=11, progress=progress, designs=designs)
+        these = {v.design: v for v in verify_designs(m, src, alpha_grid=11, progress=progress,
+                                                      designs=designs)}
+        verdicts += these.values()
         for d in designs:
             name = d.name if len(d.syntheses) < 2 else f"{d.name} ({d.synthesis(m.spec).name})"
             alphas = np.linspace(*(float(v) for v in m.plant.alpha_range), REGION_ALPHAS)
+            # the verdict's alphas (11 on the range) hold the region's 6: its certificate
+            # settles the bounds inside the documented range, its counterexample those above
+            known = [these[d.name].certificate] if d.name in these else []
             regions[name] = (alphas, REGION_FRACTIONS,
-                             region(m, d, alphas, REGION_FRACTIONS, src, progress=progress))
+                             region(m, d, alphas, REGION_FRACTIONS, src, progress=progress,
+                                    known=known))
     figs = [("Certified regions of the designs",
              region_figure(regions, out / "certified_region.png").name)]
     lines = ["## Switching stability: every delay sequence, not each frozen delay", "",

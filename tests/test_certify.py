@@ -269,6 +269,30 @@ def test_region_by_bisection_is_every_point_computed(ce152_model):
         region(ce152_model, ROBUST, (0.0,), (0.5, 0.3))
 
 
+@pytest.mark.slow
+def test_a_finer_certificate_settles_the_region_inside_its_range(ce152_model, monkeypatch):
+    """The report seeds each region with the design's own certificate (verify's finer search):
+    robust certified on [0, T/2] at alpha = 0 and 0.2 settles the bounds 0.05 ... 0.5 there,
+    the OPEN point at 0.2 among them; only 0.7 and 0.9 are solved, as the plain region
+    solves them."""
+    from ncsgs.certify import certificate as cm
+    fractions = (0.05, 0.3, 0.5, 0.7, 0.9)
+    cert = certify(ce152_model, ROBUST, (0.0, 0.5 * T), [0.0, 0.2], dense=False, cache=False)
+    assert cert.certified
+    solved = []
+    answers = cm.answers
+
+    def counted(model, design, jobs, *args, **kw):
+        solved.extend((a, tau[1] / T) for a, tau, _ in jobs)
+        return answers(model, design, jobs, *args, **kw)
+    monkeypatch.setattr(cm, "answers", counted)
+    seeded = cm.region(ce152_model, ROBUST, (0.0, 0.2), fractions, cache=False, known=[cert])
+    assert (seeded[:, :3] == cm.CERTIFIED).all()
+    assert {round(f, 9) for _, f in solved} <= {0.7, 0.9}
+    plain = cm.region(ce152_model, ROBUST, (0.0, 0.2), fractions, cache=False)
+    np.testing.assert_array_equal(seeded[:, 3:], plain[:, 3:])
+
+
 def test_certificates_are_kept_by_content(ce152_model, tmp_path, monkeypatch):
     """One alpha's answer is stored under a key of the C, design, range, options and code:
     the same call reads it back (a planted number comes back, so it was read, not solved),
