@@ -182,35 +182,7 @@ def run(model: Model) -> list:
     rows.append(Check("Gd1(alpha, tau) vs expm, relative even at tau -> 0", "(4.12)",
                       grid_at, e1))
 
-    # -- delays beyond one sample (long_delay) -----------------------------------
-    e_g = e_aug = 0.0
-    for d in LONG_DELAY_SAMPLES:
-        taus_grid = _long_delay_grid(spec.T, d)
-        A_d, B_d = long_delay.augmented(d)
-        args = [dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *long_delay.boundary_symbols(d)]
-        A_f, B_f = lambdify(args, A_d.tolist()), lambdify(args, B_d.tolist())
-        E = np.array([long_delay.boundaries(taus, spec.T) for taus in taus_grid])
-        for a in A_grid:
-            a1, a2, b2, c1 = (float(v) for v in model.linearisation(a))
-            vals = (a1, a2, b2, c1, spec.T, *E.T)           # every sequence at once
-            A_all, B_all = _batch(A_f(*vals), len(E)), _batch(B_f(*vals), len(E))
-            Phi_r = ref.zoh(a)[0]
-            for taus, A_s, B_s in zip(taus_grid, A_all, B_all):
-                G, G_r = model.long_delay_inputs(a, taus), ref.long_delay(a, taus)
-                e_g = max(e_g, relerr(G, G_r))
-                A_r = np.zeros((3 + d, 3 + d))
-                A_r[:2, :2], A_r[:2, 2:2 + d] = Phi_r, G_r[1:].T
-                A_r[3:2 + d, 2:1 + d] = np.eye(d - 1)
-                A_r[-1, 0], A_r[-1, -1] = c1, 1.0
-                B_r = np.r_[G_r[0], 1.0, np.zeros(d)]
-                e_aug = max(e_aug, _abs_rel(A_s, A_r), _abs_rel(B_s.ravel(), B_r))
-    grid_ld = (grid_a + f" x delays up to d T, d = {', '.join(map(str, LONG_DELAY_SAMPLES))}: "
-               f"{len(_long_delay_grid(spec.T, 2))} sequences each (overtaking, ties, 0, d T)")
-    rows.append(Check("Gamma_0..Gamma_d, delays up to d T vs the arrivals simulated (expm)",
-                      "beyond the thesis (long_delay)", grid_ld, e_g,
-                      note="the newest command that arrived acts: exactly 0 for one overtaken"))
-    rows.append(Check("augmented model with d past commands vs expm construction",
-                      "(4.16) with d past commands", grid_ld, e_aug))
+    rows += _long_delay_rows(model, ref, A_grid, grid_a)
 
     # -- augmented models, canonical forms and gains -----------------------------
     # the thesis's designs, and those a synthesis pairs with another estimator (tv switched)
@@ -300,6 +272,42 @@ def run(model: Model) -> list:
 
 #: the longest delays, in samples, whose models ``run`` verifies
 LONG_DELAY_SAMPLES = (1, 2, 3)
+
+
+def _long_delay_rows(model, ref, A_grid, grid_a) -> list:
+    """The two checks of the model with delays beyond one sample (``long_delay``): its
+    Gamma_i against the arrivals simulated, its augmented model against their construction."""
+    T = model.spec.T
+    e_g = e_aug = 0.0
+    sizes = []
+    for d in LONG_DELAY_SAMPLES:
+        taus_grid = _long_delay_grid(T, d)
+        sizes.append(str(len(taus_grid)))
+        A_d, B_d = long_delay.augmented(d)
+        args = [dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *long_delay.boundary_symbols(d)]
+        A_f, B_f = lambdify(args, A_d.tolist()), lambdify(args, B_d.tolist())
+        E = np.array([long_delay.boundaries(taus, T) for taus in taus_grid])
+        for a in A_grid:
+            a1, a2, b2, c1 = (float(v) for v in model.linearisation(a))
+            vals = (a1, a2, b2, c1, T, *E.T)                # every sequence at once
+            A_all, B_all = _batch(A_f(*vals), len(E)), _batch(B_f(*vals), len(E))
+            Phi_r = ref.zoh(a)[0]
+            for taus, A_s, B_s in zip(taus_grid, A_all, B_all):
+                G, G_r = model.long_delay_inputs(a, taus), ref.long_delay(a, taus)
+                e_g = max(e_g, relerr(G, G_r))
+                A_r = np.zeros((3 + d, 3 + d))
+                A_r[:2, :2], A_r[:2, 2:2 + d] = Phi_r, G_r[1:].T
+                A_r[3:2 + d, 2:1 + d] = np.eye(d - 1)
+                A_r[-1, 0], A_r[-1, -1] = c1, 1.0
+                B_r = np.r_[G_r[0], 1.0, np.zeros(d)]
+                e_aug = max(e_aug, _abs_rel(A_s, A_r), _abs_rel(B_s.ravel(), B_r))
+    grid = (grid_a + f" x delays up to d T, d = {', '.join(map(str, LONG_DELAY_SAMPLES))}: "
+            f"{', '.join(sizes)} sequences (overtaking, ties, 0, d T)")
+    return [Check("Gamma_0..Gamma_d, delays up to d T vs the arrivals simulated (expm)",
+                  "beyond the thesis (long_delay)", grid, e_g,
+                  note="the newest command that arrived acts: exactly 0 for one overtaken"),
+            Check("augmented model with d past commands vs expm construction",
+                  "(4.16) with d past commands", grid, e_aug)]
 
 
 def _long_delay_grid(T, d, n=16):
