@@ -101,10 +101,15 @@ class Certificate:
         return all(r.certified for r in rows) and (not self.burst or self.drops_certified)
 
     @property
+    def by_alpha(self) -> list:
+        """The answers at the grid's alphas and the midpoints, in order of alpha."""
+        return sorted(self.results + self.dense, key=lambda r: r.alpha)
+
+    @property
     def certified_alphas(self) -> tuple | None:
         """(lo, hi): the widest run of neighbouring alphas (grid and midpoints) all certified,
         the operating range to narrow a plant's design range to; None if no alpha is."""
-        rows = sorted(self.results + self.dense, key=lambda r: r.alpha)
+        rows = self.by_alpha
         best, start = None, None
         for i, r in enumerate(rows):
             if not r.certified:
@@ -532,8 +537,7 @@ def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress
 
 def _narrower(cert) -> str:
     """Where a design is certified when it is not on the whole range: the alphas to keep."""
-    bad = [f"{r.alpha:g}" for r in sorted(cert.results + cert.dense, key=lambda r: r.alpha)
-           if not r.certified]
+    bad = [f"{r.alpha:g}" for r in cert.by_alpha if not r.certified]
     span = cert.certified_alphas
     keep = "at no alpha" if span is None else f"on alpha in [{span[0]:g}, {span[1]:g}]"
     return f" at alpha = {', '.join(bad)}; certified {keep} (narrow the plant's alpha_range)"

@@ -272,7 +272,7 @@ class Model:
         ndarray, shape (d + 1, 2)
             Gamma_0, ..., Gamma_d: what u(k), ..., u(k-d) add to x(k+1); they sum to Gamma.
         """
-        a1v, a2v, b2v, _ = (float(v) for v in self.linearisation(self.check_alpha(a)))
+        a1v, a2v, b2v, _ = (float(v) for v in self.linearisation(a))
         T = self.spec.T
         e = np.r_[T, long_delay.boundaries(taus, T), 0.0]
         G = self._segment_f(a1v, a2v, b2v, T, e[1:], e[:-1])
