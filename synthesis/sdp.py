@@ -5,6 +5,7 @@
     sdp.lmi(lambda x: P(x) - np.eye(4), [P])  # P >= I (x is a batch: P(x) is (k, 4, 4))
     x = sdp.solve()                          # the variables, or None if infeasible
     P(x)                                     # the matrix
+    sdp.feasible()                           # only whether a strictly feasible point exists
 
 An LMI is any function of the variable vector that is affine and returns a
 symmetric matrix; its coefficients are found by evaluating it, in one batch,
@@ -15,6 +16,12 @@ few hundred LMIs this way takes a fraction of a second where a modelling
 layer spends seconds compiling.
 Clarabel's PSD cone takes the upper triangle by columns with sqrt(2) on the
 off-diagonal entries (``svec``).
+
+``feasible`` answers a yes/no question faster than ``solve``: a feasibility problem's
+iterates satisfy the constraints strictly several iterations before the duality gap
+closes (measured on the switched synthesis: the primal residual is below 1e-9 at iteration
+17 of 22), so it stops there and checks the LMIs at that point itself; where the check
+fails it solves to the end.
 """
 
 from __future__ import annotations
@@ -24,16 +31,20 @@ import numpy as np
 import scipy.sparse as sps
 
 SQRT2 = np.sqrt(2.0)
+#: ``feasible`` stops at this primal residual (Clarabel's scaled measure) and checks
+EARLY_RESIDUAL = 1e-9
 
 #: Clarabel's settings, pinned (the defaults of clarabel 0.11 where not changed): a newer
 #: release with other defaults solves the same problem the same way.  One thread (the
 #: default, 0, uses every core, and a parallel reduction's order moves the last digits) and
-#: the QDLDL factorisation (``auto`` may pick another one where it is installed).
+#: the QDLDL factorisation (``auto`` may pick another one where it is installed).  No
+#: iterative refinement of the KKT solves: a fifth of the time of every SDP of the switched
+#: syntheses, and their tables' decays are the same without it (every node of CE152's).
 SETTINGS = {"verbose": False, "max_threads": 1, "direct_solve_method": "qdldl",
             "max_iter": 200, "presolve_enable": True, "equilibrate_enable": True,
             "equilibrate_max_iter": 10, "chordal_decomposition_enable": True,
             "static_regularization_enable": True, "dynamic_regularization_enable": True,
-            "iterative_refinement_enable": True, "tol_infeas_abs": 1e-8, "tol_infeas_rel": 1e-8,
+            "iterative_refinement_enable": False, "tol_infeas_abs": 1e-8, "tol_infeas_rel": 1e-8,
             "tol_ktratio": 1e-6, "max_step_fraction": 0.99}
 
 
@@ -134,8 +145,7 @@ class SDP:
         self.c = c
 
     # -- solving ---------------------------------------------------------------
-    def solve(self, tol=1e-9):
-        """The variable vector at the solution, or None (infeasible or failed)."""
+    def _solver(self, tol):
         A = sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
                             np.concatenate(self._cols))), shape=(self._m, self.n))
         q = np.zeros(self.n)
@@ -146,11 +156,46 @@ class SDP:
         for name, value in {**SETTINGS, "tol_gap_abs": tol, "tol_gap_rel": tol,
                             "tol_feas": tol}.items():
             setattr(st, name, value)
-        solver = clarabel.DefaultSolver(sps.csc_matrix((self.n, self.n)), q, A,
-                                        np.concatenate(self._b),
-                                        [clarabel.PSDTriangleConeT(k) for k in self._cones], st)
+        return A, clarabel.DefaultSolver(sps.csc_matrix((self.n, self.n)), q, A,
+                                         np.concatenate(self._b),
+                                         [clarabel.PSDTriangleConeT(k) for k in self._cones],
+                                         st)
+
+    def solve(self, tol=1e-9):
+        """The variable vector at the solution, or None (infeasible or failed)."""
+        _, solver = self._solver(tol)
         res = solver.solve()
         self.status = str(res.status)
         if self.status not in ("Solved", "AlmostSolved"):
             return None
         return np.array(res.x)
+
+    def _holds_strictly(self, A, x) -> bool:
+        """Whether every LMI holds strictly at ``x`` (the slacks b - A x, unpacked)."""
+        s = np.concatenate(self._b) - A @ x
+        start, blocks = 0, {}
+        for k in self._cones:
+            r, c, w = svec_index(k)
+            M = np.zeros((k, k))
+            M[r, c] = s[start:start + len(r)] / w
+            M[c, r] = M[r, c]
+            blocks.setdefault(k, []).append(M)
+            start += len(r)
+        return all(np.linalg.eigvalsh(np.array(Ms))[:, 0].min() > 0 for Ms in blocks.values())
+
+    def feasible(self, tol=1e-9) -> bool:
+        """Whether the LMIs have a strictly feasible point (of the objective nothing is asked).
+
+        Stops once the primal residual is below ``EARLY_RESIDUAL`` and keeps that point
+        when every LMI holds strictly there; otherwise as ``solve``.
+        """
+        A, solver = self._solver(tol)
+        solver.set_termination_callback(lambda info: info.res_primal < EARLY_RESIDUAL)
+        res = solver.solve()
+        if str(res.status) == "CallbackTerminated":
+            if self._holds_strictly(A, np.array(res.x)):
+                self.status = "Feasible"
+                return True
+            return self.solve(tol) is not None
+        self.status = str(res.status)
+        return self.status in ("Solved", "AlmostSolved")

@@ -6,16 +6,19 @@ The state feedback of the time-varying design, on its augmented model (4.16)
     A(tau) = [[Phi, Gd1(tau), 0], [0, 0, 0], [C, 0, 1]],   B(tau) = [Gd0(tau); 1; 0]
 
 gets one gain L_i per cell of tau and a switched Lyapunov function
-V = xi^T Q_{c(tau_k)}^-1 xi.  With slack matrices G_i and Y_i = L_i G_i
-(Daafouz & Bernussou, Syst. Control Lett. 2001), for every cell i, every
-vertex (A_v, B_v) of the cell's enclosure (``enclosure.delay_parallelogram``:
-A and B are affine in Gd0) and every successor cell j (neighbouring cells may share
-their Lyapunov matrix: ``Problem.lyapunov_cells``):
+V = xi^T Q_{c(tau_k)}^-1 xi.  With Y_i = L_i Q_i, for every cell i, every vertex
+(A_v, B_v) of the cell's enclosure (``enclosure.delay_parallelogram``: A and B are affine
+in Gd0) and every successor cell j (neighbouring cells may share their Lyapunov matrix:
+``Problem.lyapunov_cells``):
 
-    [[rho^2 (G_i + G_i^T - Q_i), (A_v G_i - B_v Y_i)^T], [A_v G_i - B_v Y_i, Q_j]] >= 0
+    [[rho^2 Q_i, (A_v Q_i - B_v Y_i)^T], [A_v Q_i - B_v Y_i, Q_j]] >= 0
 
 implies (A_v - B_v L_i)^T Q_j^-1 (A_v - B_v L_i) <= rho^2 Q_i^-1: the decay rate rho
-for every delay sequence.  ``switched_gains`` searches rho for the fastest
+for every delay sequence.  (Daafouz & Bernussou's slack G_i in place of Q_i in the
+off-diagonal block, Syst. Control Lett. 2001, is no less conservative here: the cell's
+vertices share Q_i, so a feasible slack point gives its L_i a feasible point of these
+LMIs with Y_i = L_i Q_i; measured, the same decay at every node, with 128 fewer unknowns
+and a tenth of the time.)  ``switched_gains`` searches rho for the fastest
 certified decay (``fastest``), then solves once more a little slower (``RHO_MARGIN``): an
 interior-point solution of a strictly feasible problem sits at its analytic
 centre, away from the boundary, so its gains are moderate and vary gently
@@ -93,22 +96,21 @@ def coordinates(node, digits):
 
 
 def _lmis(cells, rho, common=False, lyapunov_cells=None):
-    """The gains L_i of a feasible point of the LMIs at ``rho``, or None.
+    """The SDP of the LMIs at ``rho`` and a function of its solution that gives the gains.
 
-    ``common``: one gain for every cell (G_i = G, Y_i = Y), for a controller that is not
-    told the delay.  ``lyapunov_cells``: Lyapunov matrices Q over the cells (default one
-    per cell), each shared by neighbouring cells; every successor is one of them.
+    ``common``: one gain for every cell (Y_i = Y; the Lyapunov matrices must then be one,
+    ``lyapunov_cells`` = 1), for a controller that is not told the delay.
+    ``lyapunov_cells``: Lyapunov matrices Q over the cells (default one per cell), each
+    shared by neighbouring cells; every successor is one of them.
     """
     n, N = 4, len(cells)
     groups = lyapunov_cells or N
+    if common and groups != 1:
+        raise ValueError("a common gain needs one common Lyapunov matrix (lyapunov_cells=1)")
     sdp = SDP()
     Qs = [sdp.symmetric(n) for _ in range(groups)]
     Q = [Qs[i * groups // N] for i in range(N)]          # the Lyapunov matrix of cell i
-    if common:
-        G, Y = [sdp.matrix(n, n)] * N, [sdp.matrix(1, n)] * N
-    else:
-        G = [sdp.matrix(n, n) for _ in range(N)]
-        Y = [sdp.matrix(1, n) for _ in range(N)]
+    Y = [sdp.matrix(1, n)] * N if common else [sdp.matrix(1, n) for _ in range(N)]
     eye = np.eye(n)
     r2 = rho * rho
     for q in Qs:
@@ -118,15 +120,14 @@ def _lmis(cells, rho, common=False, lyapunov_cells=None):
         for A, B in cells[i]:
             for q in Qs:                                 # every successor's matrix
                 def F(x, i=i, q=q, A=A, B=B):
-                    Gi = G[i](x)
-                    AG = A @ Gi - B[:, None] * Y[i](x)          # B (n,) times Y (..., 1, n)
-                    return bmat([[r2 * (Gi + T(Gi) - Q[i](x)), T(AG)], [AG, q(x)]])
-                sdp.lmi(F, [Q[i], G[i], Y[i]] + ([] if q is Q[i] else [q]))
-    x = sdp.solve()
-    if x is None:
-        return None
-    return [np.linalg.solve(G[i](x).T, Y[i](x).ravel())                     # L_i = Y_i G_i^-1
-            for i in range(1 if common else N)]
+                    Qi = Q[i](x)
+                    AQ = A @ Qi - B[:, None] * Y[i](x)          # B (n,) times Y (..., 1, n)
+                    return bmat([[r2 * Qi, T(AQ)], [AQ, q(x)]])
+                sdp.lmi(F, [Q[i], Y[i]] + ([] if q is Q[i] else [q]))
+
+    def gains(x):                                        # L_i = Y_i Q_i^-1
+        return [np.linalg.solve(Q[i](x).T, Y[i](x).ravel()) for i in range(1 if common else N)]
+    return sdp, gains
 
 
 def fastest(feasible, floor, guess=None):
@@ -194,9 +195,14 @@ def switched_gains(node, problem, guess=None) -> CellGains | None:
               for A, B in cell] for cell in cell_vertices(node, problem.T, edges)]
 
     def solve(rho):
-        return _lmis(cells, rho, problem.common, problem.lyapunov_cells)
+        sdp, gains = _lmis(cells, rho, problem.common, problem.lyapunov_cells)
+        x = sdp.solve()
+        return None if x is None else gains(x)
 
-    best = fastest(lambda rho: solve(rho) is not None, problem.floor, guess)
+    def feasible(rho):
+        return _lmis(cells, rho, problem.common, problem.lyapunov_cells)[0].feasible()
+
+    best = fastest(feasible, problem.floor, guess)
     if best is None:
         return None
     rho = min(best + RHO_MARGIN, RHO_MAX)
