@@ -51,6 +51,7 @@ from ncsgs.symbolic.plants import PLANTS
 from ncsgs.symbolic.spec import DesignSpec
 from ncsgs.symbolic.supervision import SENSOR_MARGIN, supervision
 from ncsgs.symbolic.traits import STEP_TRAITS
+from ncsgs.synthesis import store
 
 from . import checks
 from .capi import SIM_FIELDS, STATE_FIELDS, api, op_layout, sim_fields
@@ -316,8 +317,13 @@ def generate(model: Model, real: str = "double", check: bool = True,
     """
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
-    if check:
-        checks.check_model(model)
+    given = tables or {}
+    syntheses = [d.synthesis(model.spec) for d in registry.for_spec(model.spec)
+                 if d.tabulated(model.spec) and d.synthesis(model.spec).name not in given]
+    with store.solving(model, syntheses) as solved:      # the SDPs run while it verifies
+        if check:
+            checks.check_model(model)
+        tables = {**solved(), **given}
     ctx = context(model, real, tables)
     if check:
         checks.check_constants({"T": model.spec.T, **{f"supervision {k}": v for k, v in

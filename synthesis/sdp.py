@@ -37,14 +37,15 @@ EARLY_RESIDUAL = 1e-9
 #: Clarabel's settings, pinned (the defaults of clarabel 0.11 where not changed): a newer
 #: release with other defaults solves the same problem the same way.  One thread (the
 #: default, 0, uses every core, and a parallel reduction's order moves the last digits) and
-#: the QDLDL factorisation (``auto`` may pick another one where it is installed).  No
-#: iterative refinement of the KKT solves: a fifth of the time of every SDP of the switched
-#: syntheses, and their tables' decays are the same without it (every node of CE152's).
+#: the QDLDL factorisation (``auto`` may pick another one where it is installed).
+#: Iterative refinement of the KKT solves is each solve's (``refine``): ``feasible`` goes
+#: without, a fifth less time for every SDP of the switched syntheses' searches, with the
+#: same answer at every node of every committed table.
 SETTINGS = {"verbose": False, "max_threads": 1, "direct_solve_method": "qdldl",
             "max_iter": 200, "presolve_enable": True, "equilibrate_enable": True,
             "equilibrate_max_iter": 10, "chordal_decomposition_enable": True,
             "static_regularization_enable": True, "dynamic_regularization_enable": True,
-            "iterative_refinement_enable": False, "tol_infeas_abs": 1e-8, "tol_infeas_rel": 1e-8,
+            "tol_infeas_abs": 1e-8, "tol_infeas_rel": 1e-8,
             "tol_ktratio": 1e-6, "max_step_fraction": 0.99}
 
 
@@ -145,7 +146,7 @@ class SDP:
         self.c = c
 
     # -- solving ---------------------------------------------------------------
-    def _solver(self, tol):
+    def _solver(self, tol, refine):
         A = sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
                             np.concatenate(self._cols))), shape=(self._m, self.n))
         q = np.zeros(self.n)
@@ -154,16 +155,17 @@ class SDP:
                 q[v.idx] += coef
         st = clarabel.DefaultSettings()
         for name, value in {**SETTINGS, "tol_gap_abs": tol, "tol_gap_rel": tol,
-                            "tol_feas": tol}.items():
+                            "tol_feas": tol, "iterative_refinement_enable": refine}.items():
             setattr(st, name, value)
         return A, clarabel.DefaultSolver(sps.csc_matrix((self.n, self.n)), q, A,
                                          np.concatenate(self._b),
                                          [clarabel.PSDTriangleConeT(k) for k in self._cones],
                                          st)
 
-    def solve(self, tol=1e-9):
-        """The variable vector at the solution, or None (infeasible or failed)."""
-        _, solver = self._solver(tol)
+    def solve(self, tol=1e-9, refine=True):
+        """The variable vector at the solution, or None (infeasible or failed); ``refine``:
+        iterative refinement of the KKT solves (Clarabel's default)."""
+        _, solver = self._solver(tol, refine)
         res = solver.solve()
         self.status = str(res.status)
         if self.status not in ("Solved", "AlmostSolved"):
@@ -189,7 +191,7 @@ class SDP:
         Stops once the primal residual is below ``EARLY_RESIDUAL`` and keeps that point
         when every LMI holds strictly there; otherwise as ``solve``.
         """
-        A, solver = self._solver(tol)
+        A, solver = self._solver(tol, refine=False)
         solver.set_termination_callback(lambda info: info.res_primal < EARLY_RESIDUAL)
         res = solver.solve()
         if str(res.status) == "CallbackTerminated":

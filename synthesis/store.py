@@ -20,13 +20,15 @@ import argparse
 import json
 import os
 import sys
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from ncsgs.errors import CertifyError
 from ncsgs.paths import cache_dir
-from ncsgs.pool import WorkerPool
+from ncsgs.pool import WorkerPool, cores
 from ncsgs.symbolic import designs
 from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plants import PLANTS
@@ -46,6 +48,40 @@ def _file(prob: Problem) -> str:
     return f"{prob.name}-{prob.key}.json"
 
 
+def _runs(prob: Problem) -> list:
+    """The jobs of ``solve_run``: (prob, nodes) of each of the ``RUNS`` contiguous runs."""
+    nodes = list(prob.nodes)
+    return [(prob, [nodes[i] for i in chunk])
+            for chunk in np.array_split(np.arange(len(nodes)), RUNS) if len(chunk)]
+
+
+def _run(job) -> tuple:
+    """``solve_run(job)`` in a worker: its answers and the warnings it gave, for the caller to
+    say (a worker's own would print before the caller's checks)."""
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always")
+        rows = solve_run(job)
+    return rows, [(str(w.message), w.category) for w in said]
+
+
+def _say(said):
+    for message, category in said:
+        warnings.warn(message, category, stacklevel=2)
+
+
+def _assembled(prob: Problem, rows: list) -> dict:
+    """The table of ``prob`` from its nodes' answers (``CertifyError`` if one has none)."""
+    bad = [n.alpha for n, r in zip(prob.nodes, rows) if r is None]
+    if bad:
+        lo, hi = prob.edges[0] / prob.T, prob.edges[-1] / prob.T
+        raise CertifyError(f"no gains of the switched synthesis are certified at alpha = "
+                           f"{', '.join(f'{a:g}' for a in bad)} for delays in "
+                           f"[{lo:g} T, {hi:g} T]")
+    return {"key": prob.key, "alpha": [n.alpha for n in prob.nodes], "edges": list(prob.edges),
+            "L": [r["L"] for r in rows], "rho": [r["rho"] for r in rows],
+            "rho_best": [r["rho_best"] for r in rows]}
+
+
 def solve(prob: Problem, workers=None, progress=None) -> dict:
     """Solve ``prob`` at every node: {'alpha', 'edges', 'L' (nodes, cells, 4), 'rho',
     'rho_best', 'key'}.
@@ -56,23 +92,33 @@ def solve(prob: Problem, workers=None, progress=None) -> dict:
         If no certified gains exist at some alpha (the delay range is too long for the
         plant, or the cells too coarse).
     """
-    nodes = list(prob.nodes)
-    runs = [list(chunk) for chunk in np.array_split(np.arange(len(nodes)), RUNS) if len(chunk)]
+    runs = _runs(prob)
     rows = []
     with WorkerPool(min(workers or len(runs), len(runs))) as pool:
-        for r in pool.map(solve_run, [(prob, [nodes[i] for i in run]) for run in runs]):
+        for r, said in pool.map(_run, runs):
+            _say(said)
             rows += r
             if progress:
                 progress(len(r))
-    bad = [n.alpha for n, r in zip(nodes, rows) if r is None]
-    if bad:
-        lo, hi = prob.edges[0] / prob.T, prob.edges[-1] / prob.T
-        raise CertifyError(f"no gains of the switched synthesis are certified at alpha = "
-                           f"{', '.join(f'{a:g}' for a in bad)} for delays in "
-                           f"[{lo:g} T, {hi:g} T]")
-    return {"key": prob.key, "alpha": [n.alpha for n in nodes], "edges": list(prob.edges),
-            "L": [r["L"] for r in rows], "rho": [r["rho"] for r in rows],
-            "rho_best": [r["rho_best"] for r in rows]}
+    return _assembled(prob, rows)
+
+
+def _found(prob: Problem) -> dict | None:
+    """The committed or cached table of ``prob``, or None."""
+    name = _file(prob)
+    for path in (COMMITTED / name, cache_dir() / "synthesis" / name):
+        if path.exists():
+            return {**json.loads(path.read_text()), "key": prob.key}
+    return None
+
+
+def _cached(prob: Problem, out: dict) -> dict:
+    path = cache_dir() / "synthesis" / _file(prob)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(out))
+    os.replace(tmp, path)
+    return out
 
 
 def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
@@ -98,19 +144,59 @@ def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
         'rho_best' (nodes,), 'key'.
     """
     prob = problem(model, synthesis)
-    name = _file(prob)
     if fresh:
         return solve(prob, workers, progress)
-    for path in (COMMITTED / name, cache_dir() / "synthesis" / name):
-        if path.exists():
-            return {**json.loads(path.read_text()), "key": prob.key}
-    out = solve(prob, workers, progress)
-    path = cache_dir() / "synthesis" / name
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(out))
-    os.replace(tmp, path)
-    return out
+    found = _found(prob)
+    return found if found is not None else _cached(prob, solve(prob, workers, progress))
+
+
+@contextmanager
+def solving(model, syntheses, workers=None):
+    """The tables of several ``syntheses`` of ``model``, solved while the caller works.
+
+    Those committed or cached are read at once; the runs of the others start in one pool
+    of worker processes (default: one per core) and the caller goes on.  The context's
+    value is a function that waits for them and returns {synthesis name: tables} (solved
+    ones cached).  Leaving the context without calling it (an exception) ends the workers.
+
+        with store.solving(model, [tv, robust]) as solved:
+            check(model)                      # meanwhile in the workers: the SDPs
+            tabs = solved()
+    """
+    done, todo, failed = {}, [], None
+    # a design that fails the caller's checks may warn or fail here first: what posing the
+    # problems (or the workers) say is said when the tables are asked for, after the checks
+    with warnings.catch_warnings(record=True) as posing:
+        warnings.simplefilter("always")
+        try:
+            for s in {s.name: s for s in syntheses}.values():
+                prob = problem(model, s)
+                found = _found(prob)
+                if found is not None:
+                    done[s.name] = found
+                else:
+                    todo.append((s.name, prob))
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            failed, todo = exc, []
+    said = [(str(w.message), w.category) for w in posing]
+    jobs = [(name, job) for name, prob in todo for job in _runs(prob)]
+    with WorkerPool(min(workers or cores(), max(len(jobs), 1))) as pool:
+        answers = pool.map(_run, [job for _, job in jobs])           # the workers start now
+
+        def solved():
+            _say(said)
+            said.clear()
+            if failed is not None:
+                raise failed
+            rows = {}
+            for (name, _), (r, worker_said) in zip(jobs, answers):
+                _say(worker_said)
+                rows.setdefault(name, []).extend(r)
+            for name, prob in todo:
+                done[name] = _cached(prob, _assembled(prob, rows[name]))
+            todo.clear()
+            return dict(done)
+        yield solved
 
 
 def commit(models, into=COMMITTED, log=print) -> list:

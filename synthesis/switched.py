@@ -17,12 +17,13 @@ implies (A_v - B_v L_i)^T Q_j^-1 (A_v - B_v L_i) <= rho^2 Q_i^-1: the decay rate
 for every delay sequence.  (Daafouz & Bernussou's slack G_i in place of Q_i in the
 off-diagonal block, Syst. Control Lett. 2001, is no less conservative here: the cell's
 vertices share Q_i, so a feasible slack point gives its L_i a feasible point of these
-LMIs with Y_i = L_i Q_i; measured, the same decay at every node, with 128 fewer unknowns
-and a tenth of the time.)  ``switched_gains`` searches rho for the fastest
-certified decay (``fastest``), then solves once more a little slower (``RHO_MARGIN``): an
-interior-point solution of a strictly feasible problem sits at its analytic
-centre, away from the boundary, so its gains are moderate and vary gently
-between cells and operating points.
+LMIs with Y_i = L_i Q_i, and conversely; measured, the same decay at every node, with 128
+fewer unknowns and a tenth of the time.)  ``switched_gains`` searches rho for the fastest
+certified decay (``fastest``, on these LMIs), then solves once more a little slower
+(``RHO_MARGIN``), with the slack: an interior-point solution of a strictly feasible
+problem sits at its analytic centre, away from the boundary, so its gains are moderate and
+vary gently between cells and operating points; the slack form's centre is the one every
+shipped table and certificate was measured on, and keeping it keeps them.
 
 Everything here is numeric and works on a ``problem.Problem`` (the plant at each alpha
 node, rounded to ``problem.INPUT_DIGITS``): the solver sees the same data on every
@@ -95,13 +96,15 @@ def coordinates(node, digits):
     return rounded(np.linalg.cholesky(P / np.max(np.diag(P))).T, digits)
 
 
-def _lmis(cells, rho, common=False, lyapunov_cells=None):
+def _lmis(cells, rho, common=False, lyapunov_cells=None, slack=False):
     """The SDP of the LMIs at ``rho`` and a function of its solution that gives the gains.
 
     ``common``: one gain for every cell (Y_i = Y; the Lyapunov matrices must then be one,
     ``lyapunov_cells`` = 1), for a controller that is not told the delay.
     ``lyapunov_cells``: Lyapunov matrices Q over the cells (default one per cell), each
-    shared by neighbouring cells; every successor is one of them.
+    shared by neighbouring cells; every successor is one of them.  ``slack``: Daafouz &
+    Bernussou's slack G_i in place of Q_i in the off-diagonal block (and rho^2 (G_i + G_i^T
+    - Q_i) in the first), whose analytic centre gives the shipped gains.
     """
     n, N = 4, len(cells)
     groups = lyapunov_cells or N
@@ -110,6 +113,10 @@ def _lmis(cells, rho, common=False, lyapunov_cells=None):
     sdp = SDP()
     Qs = [sdp.symmetric(n) for _ in range(groups)]
     Q = [Qs[i * groups // N] for i in range(N)]          # the Lyapunov matrix of cell i
+    if slack:
+        G = [sdp.matrix(n, n)] * N if common else [sdp.matrix(n, n) for _ in range(N)]
+    else:
+        G = Q
     Y = [sdp.matrix(1, n)] * N if common else [sdp.matrix(1, n) for _ in range(N)]
     eye = np.eye(n)
     r2 = rho * rho
@@ -120,13 +127,15 @@ def _lmis(cells, rho, common=False, lyapunov_cells=None):
         for A, B in cells[i]:
             for q in Qs:                                 # every successor's matrix
                 def F(x, i=i, q=q, A=A, B=B):
-                    Qi = Q[i](x)
-                    AQ = A @ Qi - B[:, None] * Y[i](x)          # B (n,) times Y (..., 1, n)
-                    return bmat([[r2 * Qi, T(AQ)], [AQ, q(x)]])
-                sdp.lmi(F, [Q[i], Y[i]] + ([] if q is Q[i] else [q]))
+                    Gi = G[i](x)
+                    AG = A @ Gi - B[:, None] * Y[i](x)          # B (n,) times Y (..., 1, n)
+                    top = r2 * (Gi + T(Gi) - Q[i](x)) if slack else r2 * Gi
+                    return bmat([[top, T(AG)], [AG, q(x)]])
+                uses = [Q[i], Y[i]] + ([G[i]] if slack else [])
+                sdp.lmi(F, uses + ([] if q is Q[i] else [q]))
 
-    def gains(x):                                        # L_i = Y_i Q_i^-1
-        return [np.linalg.solve(Q[i](x).T, Y[i](x).ravel()) for i in range(1 if common else N)]
+    def gains(x):                                        # L_i = Y_i G_i^-1
+        return [np.linalg.solve(G[i](x).T, Y[i](x).ravel()) for i in range(1 if common else N)]
     return sdp, gains
 
 
@@ -194,8 +203,8 @@ def switched_gains(node, problem, guess=None) -> CellGains | None:
     cells = [[(rounded(W @ A @ Wi, problem.digits), rounded(W @ B, problem.digits))
               for A, B in cell] for cell in cell_vertices(node, problem.T, edges)]
 
-    def solve(rho):
-        sdp, gains = _lmis(cells, rho, problem.common, problem.lyapunov_cells)
+    def solve(rho):                                      # the gains, as before the faster search
+        sdp, gains = _lmis(cells, rho, problem.common, problem.lyapunov_cells, slack=True)
         x = sdp.solve()
         return None if x is None else gains(x)
 

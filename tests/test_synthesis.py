@@ -1,0 +1,68 @@
+"""The switched synthesis' SDPs: the early feasibility answer and the slack-free LMIs."""
+
+import numpy as np
+import pytest
+
+from ncsgs.symbolic import designs
+from ncsgs.synthesis import store, switched
+from ncsgs.synthesis.problem import problem
+from ncsgs.synthesis.sdp import SDP, T, bmat
+
+
+def _box(lo, hi):
+    sdp = SDP()
+    P = sdp.symmetric(3)
+    sdp.lmi(lambda x: P(x) - lo * np.eye(3), [P])
+    sdp.lmi(lambda x: hi * np.eye(3) - P(x), [P])
+    return sdp
+
+
+def test_feasible_stops_at_a_strictly_feasible_point_and_agrees_with_solve():
+    ok = _box(1.0, 5.0)
+    assert ok.feasible() and ok.status == "Feasible"      # stopped early, the point checked
+    assert _box(1.0, 5.0).solve() is not None
+    bad = _box(6.0, 5.0)
+    assert not bad.feasible() and bad.status != "Feasible"
+    assert _box(6.0, 5.0).solve() is None
+
+
+def _with_slack(cells, rho, groups):
+    """Daafouz & Bernussou's LMIs with the slack G_i (the form the synthesis dropped)."""
+    n, N = 4, len(cells)
+    sdp = SDP()
+    Qs = [sdp.symmetric(n) for _ in range(groups)]
+    Q = [Qs[i * groups // N] for i in range(N)]
+    G = [sdp.matrix(n, n) for _ in range(N)]
+    Y = [sdp.matrix(1, n) for _ in range(N)]
+    for q in Qs:
+        sdp.lmi(lambda x, q=q: q(x) - np.eye(n), [q])
+        sdp.lmi(lambda x, q=q: switched.KAPPA * np.eye(n) - q(x), [q])
+    for i in range(N):
+        for A, B in cells[i]:
+            for q in Qs:
+                def F(x, i=i, q=q, A=A, B=B):
+                    Gi = G[i](x)
+                    AG = A @ Gi - B[:, None] * Y[i](x)
+                    return bmat([[rho * rho * (Gi + T(Gi) - Q[i](x)), T(AG)], [AG, q(x)]])
+                sdp.lmi(F, [Q[i], G[i], Y[i]] + ([] if q is Q[i] else [q]))
+    return sdp
+
+
+@pytest.mark.parametrize("node_index", [0, 20], ids=lambda i: f"node{i}")
+def test_the_slack_matrices_add_nothing_at_the_tables_fastest_decay(ce152_model, node_index):
+    """Both forms are feasible at the committed table's fastest decay and infeasible one
+    bisection step faster: dropping G_i lost nothing."""
+    tv = next(d for d in designs.REGISTRY if d.name == "tv")
+    synthesis = tv.synthesis(ce152_model.spec)
+    prob = problem(ce152_model, synthesis)
+    best = store.tables(ce152_model, synthesis)["rho_best"][node_index]
+    node = prob.nodes[node_index]
+    W = switched.coordinates(node, prob.digits)
+    Wi = np.linalg.inv(W)
+    cells = [[(switched.rounded(W @ A @ Wi, prob.digits), switched.rounded(W @ B, prob.digits))
+              for A, B in cell]
+             for cell in switched.cell_vertices(node, prob.T, np.asarray(prob.edges))]
+    for rho, expected in ((best, True), (best - switched.RHO_TOL, False)):
+        plain = switched._lmis(cells, rho, False, prob.lyapunov_cells)[0].feasible()
+        slack = _with_slack(cells, rho, prob.lyapunov_cells).solve() is not None
+        assert plain == slack == expected, (rho, plain, slack)
