@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import UsageError
-from ncsgs.symbolic import thesis, verify
+from ncsgs.symbolic import designs, thesis, verify
+from ncsgs.synthesis import store
 
 from .certificate import format_verdicts, verify_designs
 
@@ -82,8 +83,12 @@ def verification(model, thesis_numbers=False, certificates=True, workers=None,
     """
     if thesis_numbers and model.plant.name != "ce152":
         raise UsageError("--thesis compares with the thesis's CE152 numbers: use --plant ce152")
-    out = Verification(f"ncsgs verify: plant {model.plant.name}, T = {model.spec.T:g} s",
-                       verify.run(model))
+    title = f"ncsgs verify: plant {model.plant.name}, T = {model.spec.T:g} s"
+    # the certificates' C needs the tables: their SDPs run while the formulas are checked
+    syntheses = designs.table_syntheses(model.spec) if certificates else []
+    with store.solving(model, syntheses) as solved:
+        out = Verification(title, verify.run(model))
+        solved()
     if thesis_numbers:
         out.numbers, out.formulas = thesis.printed_numbers(model), thesis.printed_formulas(model)
     if certificates:

@@ -318,8 +318,7 @@ def generate(model: Model, real: str = "double", check: bool = True,
     if real not in REALS:
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
     given = tables or {}
-    syntheses = [d.synthesis(model.spec) for d in registry.for_spec(model.spec)
-                 if d.tabulated(model.spec) and d.synthesis(model.spec).name not in given]
+    syntheses = [s for s in registry.table_syntheses(model.spec) if s.name not in given]
     with store.solving(model, syntheses) as solved:      # the SDPs run while it verifies
         if check:
             checks.check_model(model)

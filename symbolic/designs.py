@@ -558,6 +558,16 @@ def for_spec(spec) -> tuple:
     return tuple(d.resolved(spec) for d in REGISTRY)
 
 
+def table_syntheses(spec) -> list:
+    """The syntheses whose gains are tables (``Synthesis.cells > 0``) among the designs of
+    ``spec``, once each, in registry order: what ``ncsgs.synthesis.store`` solves for it."""
+    out = {}
+    for d in REGISTRY:
+        if d.tabulated(spec):
+            out.setdefault(d.synthesis(spec).name, d.synthesis(spec))
+    return list(out.values())
+
+
 def get(design) -> Design:
     """The registered design of a name.
 

@@ -19,6 +19,7 @@ Tolerances are relative, ``RTOL = 1e-9`` unless a row says otherwise.
 from __future__ import annotations
 
 import warnings
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,8 +123,24 @@ def _tau_grid(model, n=7):
     return np.r_[0.0, 1e-9 * T, 1e-4 * T, np.linspace(0, T, n)[1:]]
 
 
+#: the checks of every model still alive: ``ncsgs verify`` checks the formulas, then generates
+#: the C it certifies, and ``generate`` checks them first (the same model: not twice)
+_DONE = weakref.WeakKeyDictionary()
+
+
 def run(model: Model) -> list:
-    """All checks for ``model``; see the module docstring."""
+    """All checks for ``model`` (see the module docstring), made once per model object.
+
+    Returns
+    -------
+    list of Check
+    """
+    if model not in _DONE:
+        _DONE[model] = _run(model)
+    return list(_DONE[model])
+
+
+def _run(model: Model) -> list:
     ref = _Refs(model)
     spec, plant = model.spec, model.plant
     A_grid, t_grid = _grid(model), _tau_grid(model)

@@ -42,6 +42,8 @@ COMMITTED = Path(__file__).resolve().parent / "tables"
 #: (each run narrows its bisections from the previous node's rate, so the tables must not
 #: depend on how many workers there are)
 RUNS = 2
+#: how much lower the priority of ``solving``'s workers is than their caller's
+BACKGROUND_NICE = 10
 
 
 def _file(prob: Problem) -> str:
@@ -62,6 +64,10 @@ def _run(job) -> tuple:
         warnings.simplefilter("always")
         rows = solve_run(job)
     return rows, [(str(w.message), w.category) for w in said]
+
+
+def _yielding():
+    os.nice(BACKGROUND_NICE)
 
 
 def _say(said):
@@ -180,7 +186,10 @@ def solving(model, syntheses, workers=None):
             failed, todo = exc, []
     said = [(str(w.message), w.category) for w in posing]
     jobs = [(name, job) for name, prob in todo for job in _runs(prob)]
-    with WorkerPool(min(workers or cores(), max(len(jobs), 1))) as pool:
+    # the workers yield to the caller (nice): checks that fail are as quick as without them
+    # (one worker is the caller itself, which must not)
+    n = min(workers or cores(), max(len(jobs), 1))
+    with WorkerPool(n, initializer=_yielding if n > 1 else None) as pool:
         answers = pool.map(_run, [job for _, job in jobs])           # the workers start now
 
         def solved():
@@ -207,13 +216,11 @@ def commit(models, into=COMMITTED, log=print) -> list:
     into.mkdir(parents=True, exist_ok=True)
     keep = []
     for model in models:
-        for d in designs.REGISTRY:
-            if not d.tabulated(model.spec):
-                continue
-            prob = problem(model, d.synthesis(model.spec))
+        for synthesis in designs.table_syntheses(model.spec):
+            prob = problem(model, synthesis)
             path = into / _file(prob)
             if not path.exists():
-                log(f"solving {d.name} ({prob.name}, {len(prob.nodes)} nodes) ...")
+                log(f"solving {synthesis.name} ({prob.name}, {len(prob.nodes)} nodes) ...")
                 path.write_text(json.dumps(solve(prob), indent=1) + "\n")
             keep.append(path)
     for stale in sorted(set(into.glob("*.json")) - set(keep)):
