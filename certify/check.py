@@ -39,8 +39,9 @@ def estimate(P, cells) -> float:
     R = [np.linalg.cholesky(p).T for p in P]
     Ri = [np.linalg.inv(r) for r in R]
     succ = sorted({id(p): j for j, p in enumerate(P)}.values())
-    return max(np.linalg.norm(R[j] @ V @ Ri[i], 2) for i, verts in enumerate(cells)
-               for V in verts for j in succ)
+    X = np.array([R[j] @ V @ Ri[i] for i, verts in enumerate(cells) for V in verts
+                  for j in succ])
+    return float(np.max(np.linalg.norm(X, 2, axis=(-2, -1))))
 
 
 #: unit roundoff of float64

@@ -40,20 +40,28 @@ def spectral_radius(M) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
+def _radii(Ms) -> np.ndarray:
+    """The spectral radius of each matrix of a stack (k, n, n)."""
+    return np.max(np.abs(np.linalg.eigvals(Ms)), axis=-1)
+
+
 def exhaustive(mats, taus, p_max=4) -> Growth:
     """Best periodic sequence of length <= ``p_max`` over the grid (every cyclic word once)."""
     best = Growth((taus[0],), -1.0)
     n = len(mats)
     for p in range(1, p_max + 1):
-        for word in itertools.product(range(n), repeat=p):
-            if p > 1 and (word[0] != min(word) or len(set(word)) == 1):
-                continue                              # rotations and repeats of shorter words
-            M = mats[word[0]]
-            for k in word[1:]:
-                M = mats[k] @ M
-            g = spectral_radius(M) ** (1.0 / p)
-            if g > best.growth:
-                best = Growth(tuple(taus[k] for k in word), g)
+        words = [w for w in itertools.product(range(n), repeat=p)
+                 if p == 1 or (w[0] == min(w) and len(set(w)) > 1)]   # no rotations, repeats
+        if not words:
+            continue
+        W = np.array(words)
+        M = np.asarray(mats)[W[:, 0]]
+        for k in range(1, p):
+            M = np.asarray(mats)[W[:, k]] @ M
+        g = _radii(M) ** (1.0 / p)
+        i = int(np.argmax(g))                        # the first of the largest, as in order
+        if g[i] > best.growth:
+            best = Growth(tuple(taus[k] for k in words[i]), float(g[i]))
     return best
 
 
@@ -63,25 +71,34 @@ def branch_and_bound(mats, taus, depth=12, start: Growth | None = None, tol=1e-3
 
     A product is extended only while its norm (in the coordinates ``scale``
     makes comparable) could still exceed the best growth found by ``tol``.
+    Each length is one stack of products: the words are taken in the order of a
+    depth-by-depth scan, each compared with the best found before it (a running
+    maximum), so the result is that of the scan one word at a time.
     """
     n = len(mats)
     s = np.ones(mats[0].shape[0]) if scale is None else np.asarray(scale, float)
-    A = [m * s[:, None] / s[None, :] for m in mats]       # S M S^-1: a better norm
+    A = np.array([m * s[:, None] / s[None, :] for m in mats])     # S M S^-1: a better norm
     best = start or Growth((taus[0],), spectral_radius(mats[0]))
-    frontier = [((k,), A[k]) for k in range(n)]
+    words, M = [(k,) for k in range(n)], A.copy()
     nodes = 0
     for length in range(1, depth + 1):
-        nxt = []
-        for word, M in frontier:
-            g = spectral_radius(M) ** (1.0 / length)
-            if g > best.growth:
-                best = Growth(tuple(taus[k] for k in primitive(word)), g)
-            if length < depth and np.linalg.norm(M, 2) ** (1.0 / length) > best.growth + tol:
-                nxt.extend((word + (k,), A[k] @ M) for k in range(n))
-            nodes += 1
-            if nodes > max_nodes:
-                return best
-        frontier = nxt
-        if not frontier:
+        stop = nodes + len(words) > max_nodes
+        if stop:                                      # the scan ends after this word
+            words, M = words[:max_nodes - nodes + 1], M[:max_nodes - nodes + 1]
+        g = _radii(M) ** (1.0 / length)
+        running = np.maximum.accumulate(np.maximum(g, best.growth))
+        i = int(np.argmax(g))
+        if g[i] > best.growth:
+            best = Growth(tuple(taus[k] for k in primitive(words[i])), float(g[i]))
+        if stop:
+            return best
+        nodes += len(words)
+        if length == depth:
             break
+        keep = np.linalg.norm(M, 2, axis=(-2, -1)) ** (1.0 / length) > running + tol
+        if not keep.any():
+            break
+        idx = np.flatnonzero(keep)
+        M = (A[None, :, :, :] @ M[idx][:, None, :, :]).reshape(-1, *A.shape[1:])
+        words = [words[j] + (k,) for j in idx for k in range(n)]
     return best

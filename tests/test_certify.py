@@ -329,3 +329,36 @@ def test_certificates_are_kept_by_content(ce152_model, tmp_path, monkeypatch):
     with open(other / "ncsgs_ce152.c", "a") as fh:
         fh.write("/* other gains */\n")
     assert store.c_key(other, "ce152") != store.c_key(generated_dir(), "ce152")
+
+
+def _scan_one_word_at_a_time(mats, taus, depth, tol, max_nodes):
+    """Gripenberg's pruned search as a plain scan (the definition ``branch_and_bound`` keeps)."""
+    best = search.Growth((taus[0],), search.spectral_radius(mats[0]))
+    frontier, nodes = [((k,), m) for k, m in enumerate(mats)], 0
+    for length in range(1, depth + 1):
+        nxt = []
+        for word, M in frontier:
+            g = search.spectral_radius(M) ** (1.0 / length)
+            if g > best.growth:
+                best = search.Growth(tuple(taus[k] for k in search.primitive(word)), g)
+            if length < depth and np.linalg.norm(M, 2) ** (1.0 / length) > best.growth + tol:
+                nxt.extend((word + (k,), mats[k] @ M) for k in range(len(mats)))
+            nodes += 1
+            if nodes > max_nodes:
+                return best
+        frontier = nxt
+    return best
+
+
+@pytest.mark.parametrize("max_nodes", [7, 100, 200_000])
+def test_branch_and_bound_by_lengths_is_the_scan_word_by_word(max_nodes):
+    """The stacked search finds the same sequence and growth, bit for bit, as the scan, up
+    to where the node budget stops it."""
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        mats = [m / max(search.spectral_radius(m), 1e-9) * rng.uniform(0.8, 1.05)
+                for m in rng.normal(size=(4, 4, 4))]
+        taus = [0.0, 0.001, 0.002, 0.003]
+        want = _scan_one_word_at_a_time(mats, taus, 8, 1e-3, max_nodes)
+        got = search.branch_and_bound(mats, taus, 8, tol=1e-3, max_nodes=max_nodes)
+        assert (got.taus, got.growth) == (want.taus, want.growth)
