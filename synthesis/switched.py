@@ -18,7 +18,7 @@ for every delay sequence.  (Daafouz & Bernussou's slack G_i in place of Q_i in t
 off-diagonal block, Syst. Control Lett. 2001, is no less conservative here: the cell's
 vertices share Q_i, so a feasible slack point gives its L_i a feasible point of these
 LMIs with Y_i = L_i Q_i, and conversely; measured, the same decay at every node, with 128
-fewer unknowns and a tenth of the time.)  ``switched_gains`` searches rho for the fastest
+fewer unknowns and a tenth less time per SDP.)  ``switched_gains`` searches rho for the fastest
 certified decay (``fastest``, on these LMIs), then solves once more a little slower
 (``RHO_MARGIN``), with the slack: an interior-point solution of a strictly feasible
 problem sits at its analytic centre, away from the boundary, so its gains are moderate and
