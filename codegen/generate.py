@@ -319,8 +319,13 @@ def generate(model: Model, real: str = "double", check: bool = True,
         raise GenerateError(f"real must be one of {', '.join(REALS)}, got {real!r}")
     given = tables or {}
     syntheses = [s for s in registry.table_syntheses(model.spec) if s.name not in given]
+    # a T that does not fit the plant's speed is most likely refused: checked before any SDP
+    # starts, so a refusal costs no solving (on a busy machine that is time, not just CPU)
+    fits = not checks.why(model)
+    if check and not fits:
+        checks.check_model(model)
     with store.solving(model, syntheses) as solved:      # the SDPs run while it verifies
-        if check:
+        if check and fits:
             checks.check_model(model)
         tables = {**solved(), **given}
     ctx = context(model, real, tables)
