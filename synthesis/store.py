@@ -149,21 +149,21 @@ def tables(model, synthesis, workers=None, progress=None, fresh=False) -> dict:
         'alpha' (nodes,), 'edges' (cells + 1,), 'L' (nodes, gain cells, 4), 'rho' and
         'rho_best' (nodes,), 'key'.
     """
-    prob = problem(model, synthesis)
     if fresh:
-        return solve(prob, workers, progress)
-    found = _found(prob)
-    return found if found is not None else _cached(prob, solve(prob, workers, progress))
+        return solve(problem(model, synthesis), workers, progress)
+    with solving(model, [synthesis], workers, progress) as solved:
+        return solved()[synthesis.name]
 
 
 @contextmanager
-def solving(model, syntheses, workers=None):
+def solving(model, syntheses, workers=None, progress=None):
     """The tables of several ``syntheses`` of ``model``, solved while the caller works.
 
     Those committed or cached are read at once; the runs of the others start in one pool
     of worker processes (default: one per core) and the caller goes on.  The context's
     value is a function that waits for them and returns {synthesis name: tables} (solved
-    ones cached).  Leaving the context without calling it (an exception) ends the workers.
+    ones cached; ``progress`` is called with the number of nodes of each run as it is
+    collected).  Leaving the context without calling it (an exception) ends the workers.
 
         with store.solving(model, [tv, robust]) as solved:
             check(model)                      # meanwhile in the workers: the SDPs
@@ -201,6 +201,8 @@ def solving(model, syntheses, workers=None):
             for (name, _), (r, worker_said) in zip(jobs, answers):
                 _say(worker_said)
                 rows.setdefault(name, []).extend(r)
+                if progress:
+                    progress(len(r))
             for name, prob in todo:
                 done[name] = _cached(prob, _assembled(prob, rows[name]))
             todo.clear()
