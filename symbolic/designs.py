@@ -50,10 +50,12 @@ class Synthesis:
     interpolated linearly in alpha, paired with a current estimator (``estimator``:
     it tolerates plant errors the thesis's prediction observer does not, docs/rig.md).
     ``COMMON``: the same LMIs with one gain for every cell (a controller that is not told
-    the delay).  ``lyapunov_cells`` Lyapunov matrices switch over the cells (each shared by
-    ``cells / lyapunov_cells`` neighbouring cells of the gains): measured on CE152, 4 of them
-    give the tv's gains the same fastest decay as 8 (to the bisection's resolution) at a
-    quarter of the LMIs, and one common matrix the robust design's its same decay.
+    the delay).  ``lyapunov_cells`` Lyapunov matrices switch over the cells in the search
+    for the fastest decay (each shared by ``cells / lyapunov_cells`` neighbouring cells of
+    the gains): measured on CE152, 4 of them find the tv's same fastest decay as 8 (to the
+    bisection's resolution) at a quarter of the LMIs, and one common matrix the robust
+    design's.  The gains themselves are solved with one matrix per cell: with 4, the tv's C
+    no longer proved the ±10 % parameter box at alpha = 0.5 (docs/rig.md).
     """
 
     name: str

@@ -65,7 +65,8 @@ class Problem:
     common : bool
         One gain for every cell (a controller that is not told tau).
     lyapunov_cells : int
-        Lyapunov matrices over the cells, each shared by ``cells / lyapunov_cells`` of them.
+        Lyapunov matrices over the cells in the search for the fastest decay, each shared
+        by ``cells / lyapunov_cells`` of them (the gains: one per cell unless ``common``).
     nodes : tuple of Node
     digits : int
         Significant digits of the solver's inputs (``INPUT_DIGITS``).

@@ -18,12 +18,12 @@ for every delay sequence.  (Daafouz & Bernussou's slack G_i in place of Q_i in t
 off-diagonal block, Syst. Control Lett. 2001, is no less conservative here: the cell's
 vertices share Q_i, so a feasible slack point gives its L_i a feasible point of these
 LMIs with Y_i = L_i Q_i, and conversely; measured, the same decay at every node, with 128
-fewer unknowns and a tenth less time per SDP.)  ``switched_gains`` searches rho for the fastest
-certified decay (``fastest``, on these LMIs), then solves once more a little slower
-(``RHO_MARGIN``), with the slack: an interior-point solution of a strictly feasible
-problem sits at its analytic centre, away from the boundary, so its gains are moderate and
-vary gently between cells and operating points; the slack form's centre is the one every
-shipped table and certificate was measured on, and keeping it keeps them.
+fewer unknowns and a tenth less time per SDP.)  ``switched_gains`` searches rho for the
+fastest certified decay (``fastest``, on these LMIs, with the Lyapunov matrices shared as
+the problem says), then solves once more a little slower (``RHO_MARGIN``), with the slack
+and one Lyapunov matrix per cell (unless the gain is common): an interior-point solution
+of a strictly feasible problem sits at its analytic centre, away from the boundary, so its
+gains are moderate and vary gently between cells and operating points.
 
 Everything here is numeric and works on a ``problem.Problem`` (the plant at each alpha
 node, rounded to ``problem.INPUT_DIGITS``): the solver sees the same data on every
@@ -203,8 +203,11 @@ def switched_gains(node, problem, guess=None) -> CellGains | None:
     cells = [[(rounded(W @ A @ Wi, problem.digits), rounded(W @ B, problem.digits))
               for A, B in cell] for cell in cell_vertices(node, problem.T, edges)]
 
-    def solve(rho):                                      # the gains, as before the faster search
-        sdp, gains = _lmis(cells, rho, problem.common, problem.lyapunov_cells, slack=True)
+    def solve(rho):
+        # The gains, with a Lyapunov matrix per cell: shared ones find the same decay, but
+        # their centre's gains lost the tv's parameter box at alpha = 0.5 (docs/rig.md).
+        sdp, gains = _lmis(cells, rho, problem.common, 1 if problem.common else None,
+                           slack=True)
         x = sdp.solve()
         return None if x is None else gains(x)
 
