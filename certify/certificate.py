@@ -199,6 +199,12 @@ class Options:
     tol: float = 2e-3
     max_split: int = 4             # halvings of a cell whose gain enclosure is unbounded
     drops: int = 0                 # runs of up to this many lost commands or samples (``drops``)
+    burst_search: bool = True      # with drops: also search the burst patterns that grow
+
+
+#: the search over a grid of delay bounds (``region``, ``limits.by_bound``): coarser than
+#: ``certify``'s (one Lyapunov matrix, 4 cells)
+GRID_OPTIONS = Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
 
 
 def _scale(model, a, L):
@@ -346,7 +352,7 @@ def certify_alpha(loop, a, tau_range, opts: Options) -> AlphaResult:
     lost = None
     if opts.drops and proof is not None:
         lost = drop_result(loop, a, tau_range, opts.drops, proof, rho, opts.max_split,
-                           opts.search_grid)
+                           opts.search_grid, search=opts.burst_search)
     return AlphaResult(a, rho_frozen, rho_lower, rho, worst, solves, lost)
 
 
@@ -594,7 +600,7 @@ def region(model, design, alphas, fractions, source_dir=None, workers=None, prog
     (certified) or above it (refuted) before any solve.
     """
     design = registry.get(design)
-    opts = opts or Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
+    opts = opts or GRID_OPTIONS
     fractions = np.asarray(fractions, float)
     if np.any(np.diff(fractions) <= 0):
         raise CertifyError(f"fractions must increase, got {list(fractions)}")

@@ -256,10 +256,11 @@ def broken(loop, a, tau_range, burst, gap_below, grid=9, kinds=tuple(KINDS)):
     return None
 
 
-def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=9) -> DropResult:
+def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=9,
+                search=True) -> DropResult:
     """``DropResult`` at ``a``: for each kind of ``LOSSES``, the lossy transitions' growth in
     the norm of the certificate's ``proof`` (proved rate ``rho``), the gap it proves, and
-    the burst patterns that grow."""
+    (``search``) the burst patterns that grow."""
     cells = {}                           # the enclosure of each lossy transition, made once
     for m in lossy_modes(loop):
         cells[tuple(m.items())] = loop.cells(a, proof.edges, max_split, **m)
@@ -275,7 +276,7 @@ def drop_result(loop, a, tau_range, burst, proof: Proof, rho, max_split=4, grid=
             if g2 is not None and (gap is None or g2 < gap):
                 (gamma, r), gap = better, g2
         found = broken(loop, a, tau_range, burst, GAP_MAX + 1 if gap is None else gap, grid,
-                       patterns)
+                       patterns) if search else None
         out[kind] = Losses(gamma, r, rec, gap,
                            None if gap is None else decay(burst, gap, gamma, r, rec),
                            *(found if found else (None, None, None, ())))

@@ -7,6 +7,10 @@ range inside it), and, at that bound, the longest run of consecutive samples wit
 command or sample that it proves when runs are separated by ``gap`` clean ones (``drops``).  The step functions
 refuse delays beyond T (NCSGS_E_TAU), so T is the end of the search: a bound of T means the
 whole range the C accepts.
+
+``by_bound``: what the C proves at every point of a grid of (alpha, delay bound), and the
+gaps of clean samples it proves between runs of M lost packets there (the report's figures
+of where the network's physics ends).
 """
 
 from __future__ import annotations
@@ -18,8 +22,8 @@ import numpy as np
 from ncsgs.errors import CertifyError
 from ncsgs.symbolic import designs as registry
 
-from .certificate import Options, alpha_points, answers, checked_tau, write_json
-from .drops import largest_burst
+from .certificate import GRID_OPTIONS, Options, alpha_points, answers, checked_tau, write_json
+from .drops import gap_needed, largest_burst
 
 
 @dataclass
@@ -145,3 +149,91 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                        int(largest_burst(gap, v.gamma, v.rho, v.recovery)))
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,
                   span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"])
+
+
+@dataclass
+class ByBound:
+    """``by_bound``'s answer: what the C is proved to do on [0, f T] at each (alpha, f)."""
+
+    design: str
+    T: float
+    alpha: list
+    fractions: list
+    results: list                   # [alpha][fraction]: AlphaResult
+    drops_at: float | None          # the fraction whose answers bound runs of losses
+
+    def envelope(self) -> np.ndarray:
+        """(alpha, fraction) decay proved for every sequence in [0, f T] (NaN: none), the
+        smallest certified at f or at any larger bound (a certificate on [0, b] holds on
+        every [0, a] inside it)."""
+        rho = np.array([[r.rho_upper if r.certified else np.nan for r in row]
+                        for row in self.results], float)
+        out = np.full_like(rho, np.nan)
+        for j in range(rho.shape[1] - 1, -1, -1):
+            right = out[:, j + 1] if j + 1 < rho.shape[1] else np.full(rho.shape[0], np.nan)
+            out[:, j] = np.fmin(rho[:, j], right)
+        return out
+
+    def gaps(self, bursts, kind="any") -> np.ndarray:
+        """(alpha, burst) the clean samples proved enough between runs of M lost commands or
+        samples (``kind``: "any" or "commands"), at ``drops_at`` (NaN: none proved)."""
+        out = np.full((len(self.alpha), len(bursts)), np.nan)
+        if self.drops_at is None:
+            return out
+        j = self.fractions.index(self.drops_at)
+        for i, row in enumerate(self.results):
+            d = row[j].drops
+            v = None if d is None else d.kinds[kind]
+            if v is None or not np.isfinite(v.gamma) or v.rho is None or not v.rho < 1:
+                continue
+            for k, m in enumerate(bursts):
+                g = gap_needed(int(m), v.gamma, v.rho, v.recovery)
+                out[i, k] = np.nan if g is None else g
+        return out
+
+
+def by_bound(model, design, alphas, fractions, drops_at=None, *, source_dir=None,
+             workers=None, progress=None, opts: Options = None, cache=True) -> ByBound:
+    """Every (alpha, bound) answer of a grid: the decay proved on [0, f T], or the growth of a
+    periodic sequence that breaks it, at each alpha and each fraction f.
+
+    ``certificate.region`` finds the states alone with fewer solves (by bisection); this
+    solves every point, for what each proves.
+
+    Parameters
+    ----------
+    model : Model
+    design : Design or str
+    alphas : sequence of float
+    fractions : sequence of float
+        Increasing, each in [0, 1]: the bounds f T of the delays.
+    drops_at : float, optional
+        One of ``fractions`` whose answers also bound runs of lost commands and samples
+        (``Options.drops`` = 1; the growing patterns not searched).
+    source_dir, workers, progress, cache
+        As ``certify``'s.
+    opts : Options, optional
+        The search (default ``GRID_OPTIONS``).
+
+    Returns
+    -------
+    ByBound
+    """
+    design = registry.get(design)
+    opts = opts or GRID_OPTIONS
+    fractions = [float(f) for f in fractions]
+    if any(b <= a for a, b in zip(fractions, fractions[1:])) or not 0 <= fractions[0] \
+            or fractions[-1] > 1:
+        raise CertifyError(f"fractions must increase within [0, 1], got {fractions}")
+    if drops_at is not None and float(drops_at) not in fractions:
+        raise CertifyError(f"drops_at must be one of the fractions, got {drops_at}")
+    lossy = replace(opts, drops=1, burst_search=False)
+    T = model.spec.T
+    alphas = [float(a) for a in alphas]
+    jobs = [(a, (0.0, f * T), lossy if f == drops_at else opts) for a in alphas
+            for f in fractions]
+    found = answers(model, design, jobs, source_dir, workers, progress, cache)
+    n = len(fractions)
+    return ByBound(design.name, T, alphas, fractions,
+                   [found[i * n:(i + 1) * n] for i in range(len(alphas))],
+                   None if drops_at is None else float(drops_at))

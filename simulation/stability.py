@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ncsgs.certify.certificate import CERTIFIED, OPEN, REFUTED, format_verdicts, region, verify_designs
+from ncsgs.certify.certificate import (CERTIFIED, OPEN, REFUTED, format_verdicts, region,
+                                       region_state, verify_designs)
+from ncsgs.certify.limits import by_bound
 from ncsgs.symbolic import designs as registry
 
 from .closed_loop import Variants, simulate
@@ -22,6 +24,8 @@ from .scenarios import scenario, summary
 #: the report's grid of the certified regions: alphas over the design range, tau_max / T
 REGION_ALPHAS = 6
 REGION_FRACTIONS = (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9, 1.0)
+#: runs of M lost packets in the figure of the gaps proved between them
+BURSTS = (1, 2, 3, 4, 5, 6)
 
 
 def region_figure(regions, path):
@@ -38,6 +42,42 @@ def region_figure(regions, path):
     axes[0].set_ylabel("tau_max / T  (delays in [0, tau_max])")
     fig.suptitle("Certified for every delay sequence (green), a growing periodic sequence found "
                  "(red), neither (grey)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def limits_figure(grid, name, path):
+    """Where the network's physics ends for one design (a ``limits.ByBound``): the decay
+    proved against the delay bound at each alpha (a growing periodic sequence: x at its
+    growth), and the clean samples proved enough between runs of M lost packets."""
+    fig = new_figure(figsize=(9.0, 3.6))
+    left, right = fig.subplots(1, 2)
+    f = np.asarray(grid.fractions)
+    rho = grid.envelope()
+    colours = [f"C{i}" for i in range(len(grid.alpha))]
+    for i, (a, c) in enumerate(zip(grid.alpha, colours)):
+        left.plot(f, rho[i], "o-", color=c, ms=3, label=f"alpha = {a:g}")
+        grows = [(fj, r.rho_lower) for fj, r in zip(f, grid.results[i]) if r.rho_lower >= 1]
+        if grows:
+            left.plot(*zip(*grows), "x", color=c, ms=6)
+    left.axhline(1.0, color="k", lw=0.6)
+    left.set_xlabel("delay bound tau_max / T  (delays in [0, tau_max])")
+    left.set_ylabel("decay per sample, every delay sequence")
+    left.set_title("proved (o) or broken by a periodic sequence (x)", fontsize=9)
+    left.legend(fontsize=7)
+    gaps = grid.gaps(BURSTS)
+    if grid.drops_at is not None and np.isfinite(gaps).any():
+        for i, (a, c) in enumerate(zip(grid.alpha, colours)):
+            right.plot(BURSTS, gaps[i], "o-", color=c, ms=3, label=f"alpha = {a:g}")
+        right.set_title(f"delays in [0, {grid.drops_at:g} T]: gap proved after runs of M",
+                        fontsize=9)
+    else:
+        right.text(0.5, 0.5, "no run of losses proved", ha="center", va="center",
+                   transform=right.transAxes)
+    right.set_xlabel("M consecutive lost commands or samples")
+    right.set_ylabel("clean samples between runs")
+    fig.suptitle(f"{name}: how much network the C is certified for", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
@@ -82,7 +122,7 @@ def section(model, library, out, source_dir=None, progress=None, backend=None):
     if model.spec.synthesis != "poles" and len(registry.TV.syntheses) > 1:
         thesis_model, thesis_lib = variants("poles")
         loops.append((thesis_model, thesis_lib.source_dir, [registry.TV]))
-    verdicts, regions = [], {}
+    verdicts, regions, limits = [], {}, []
     for m, src, designs in loops:
         these = {v.design: v for v in verify_designs(m, src, alpha_grid=11, progress=progress,
                                                       designs=designs)}
@@ -90,14 +130,26 @@ def section(model, library, out, source_dir=None, progress=None, backend=None):
         for d in designs:
             name = d.name if len(d.syntheses) < 2 else f"{d.name} ({d.synthesis(m.spec).name})"
             alphas = np.linspace(*(float(v) for v in m.plant.alpha_range), REGION_ALPHAS)
-            # the verdict's alphas (11 on the range) hold the region's 6: its certificate
-            # settles the bounds inside the documented range, its counterexample those above
-            known = [these[d.name].certificate] if d.name in these else []
-            regions[name] = (alphas, REGION_FRACTIONS,
-                             region(m, d, alphas, REGION_FRACTIONS, src, progress=progress,
-                                    known=known))
+            if m is model and d.compensates_delay:
+                # every point solved: the figure of its limits draws what each proves
+                documented = d.delays[1] if d.delays[1] in REGION_FRACTIONS else None
+                grid = by_bound(m, d, alphas, REGION_FRACTIONS, documented, source_dir=src,
+                                progress=progress)
+                limits.append((name, grid))
+                states = np.array([[region_state(r) for r in row] for row in grid.results])
+            else:
+                # the states alone, by bisection: the verdict's alphas (11 on the range) hold
+                # the region's 6, and its certificate settles the bounds inside the documented
+                # range, its counterexample those above
+                known = [these[d.name].certificate] if d.name in these else []
+                states = region(m, d, alphas, REGION_FRACTIONS, src, progress=progress,
+                                known=known)
+            regions[name] = (alphas, REGION_FRACTIONS, states)
     figs = [("Certified regions of the designs",
              region_figure(regions, out / "certified_region.png").name)]
+    figs += [(f"{name}: the decay proved against the delay bound, and the gaps after runs of "
+              "lost packets", limits_figure(grid, name, out / f"limits_{grid.design}.png").name)
+             for name, grid in limits]
     lines = ["## Switching stability: every delay sequence, not each frozen delay", "",
              "Pole placement for each frozen delay says nothing about a loop whose delay changes "
              "every sample. `ncsgs certify` proves a decay rate for every delay sequence in a "
@@ -120,6 +172,15 @@ def section(model, library, out, source_dir=None, progress=None, backend=None):
                          ", ".join(f"{k} {np.sum(col == v)}/{len(col)}" for v, k in mark.items() if k in kinds))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("")
+    if limits:
+        lines += ["Where the network's physics ends, per design (the figures `limits_<design>.png`): "
+                  "the decay proved for every delay sequence in [0, τ_max] at each α of the "
+                  "region's grid (a certificate holds on every range inside its own, so each "
+                  "point is the best proved at that bound or above), × the growth of a periodic "
+                  "sequence that breaks the loop; and, on the design's documented range, the "
+                  "clean samples proved enough between runs of M lost commands or samples (from "
+                  "the grid's certificate, one Lyapunov matrix over 4 cells: `ncsgs certify "
+                  "--drops M` proves shorter gaps).", ""]
     for v in verdicts:
         cx = v.certificate.counterexample
         if cx is None:

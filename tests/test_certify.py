@@ -269,6 +269,34 @@ def test_region_by_bisection_is_every_point_computed(ce152_model):
         region(ce152_model, ROBUST, (0.0,), (0.5, 0.3))
 
 
+def test_by_bound_is_the_region_with_what_each_point_proves(ce152_model):
+    """limits.by_bound solves every (alpha, bound): its states are the region's, its
+    envelope is the smallest decay proved at a bound or above (so it never falls as the
+    bound grows), and the gaps it proves after runs of M losses grow with M."""
+    from ncsgs.certify.certificate import region, region_state
+    from ncsgs.certify.limits import by_bound
+    fractions = (0.3, 0.5, 0.7)
+    grid = by_bound(ce152_model, ROBUST, (0.0, 0.2), fractions, 0.5, cache=False)
+    states = [[region_state(r) for r in row] for row in grid.results]
+    assert region(ce152_model, ROBUST, (0.0, 0.2), fractions, cache=False).tolist() == states
+    env = grid.envelope()
+    for i, row in enumerate(grid.results):
+        for j, r in enumerate(row):
+            if r.certified:
+                assert env[i, j] <= r.rho_upper
+                assert all(env[i, j] <= s.rho_upper for s in row[j:] if s.certified)
+            elif not any(s.certified for s in row[j:]):
+                assert np.isnan(env[i, j])
+    assert np.all(np.diff(env[:, :2], axis=1) >= 0)          # both certified up to T/2
+    gaps = grid.gaps((1, 2, 3))
+    assert np.isfinite(gaps).all() and np.all(np.diff(gaps, axis=1) > 0), gaps
+    assert np.isnan(by_bound(ce152_model, ROBUST, (0.0,), (0.3,), cache=False).gaps((1,))).all()
+    with pytest.raises(CertifyError, match="drops_at must be one of the fractions"):
+        by_bound(ce152_model, ROBUST, (0.0,), fractions, 0.9)
+    with pytest.raises(CertifyError, match="fractions must increase"):
+        by_bound(ce152_model, ROBUST, (0.0,), (0.5, 0.3))
+
+
 @pytest.mark.slow
 def test_a_finer_certificate_settles_the_region_inside_its_range(ce152_model, monkeypatch):
     """The report seeds each region with the design's own certificate (verify's finer search):

@@ -262,10 +262,13 @@ def test_cli_simulate_and_report(tmp_path):
     pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
     # 12 chapter-6 cases (the robust design's two among them), 6.14, 6.15, the top step, the
     # thesis vs certified tv twice, the certified region, the counterexample, latency, the two
-    # tracking figures (one step zoomed, the top step with the coil)
-    assert len(pngs) == 22 and {"certified_region.png", "counterexample_tv.png", "latency.png",
+    # tracking figures (one step zoomed, the top step with the coil), the limits of the three
+    # designs that compensate the delay
+    assert len(pngs) == 25 and {"certified_region.png", "counterexample_tv.png", "latency.png",
                                 "robust_steps.png", "fig6_12_tv_thesis_vs_certified.png",
-                                "tracking_step.png", "tracking_top.png"} <= pngs
+                                "tracking_step.png", "tracking_top.png", "limits_ndc.png",
+                                "limits_tv.png", "limits_robust.png"} <= pngs
+    assert "Where the network's physics ends" in index
     assert "planned (shipped)" in index and "r as a step (as in the thesis)" in index
     assert "| NMPC, told tau (N = 10) | its own optimisation (CasADi) |" in index
     assert "| NMPC, told tau_prev (N = 10) | its own optimisation (CasADi) |" in index
