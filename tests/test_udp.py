@@ -63,6 +63,7 @@ def test_real_time_loop_tracks_and_its_replay_agrees(ce152_model, design, networ
     assert mp.active_children() == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("design,network", [
     ("tv", SensorDelayed(CyclicSchedule((0.1 * T, 0.5 * T)), RandomDelay(0.0, 0.3 * T, 2))),
     ("robust", SensorDelayed(RandomDelay(0.0, 0.25 * T, 1), RandomDelay(0.0, 0.2 * T, 2))),
@@ -98,6 +99,7 @@ def test_lost_datagrams_go_through_the_fault_api(ce152_model):
     assert m["replay_max_difference"] < 0.005, m
 
 
+@pytest.mark.slow     # make test runs it; the quick loop keeps one loop per design
 def test_cli_exit_codes_and_files(tmp_path):
     out = tmp_path / "o"
     r = ncsgs("udp-loop", "--controller", "robust", "--network", "random:0:0.004",
@@ -114,6 +116,7 @@ def test_cli_exit_codes_and_files(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow     # make test runs it; the quick loop keeps one loop per design
 def test_ctrl_c_keeps_the_partial_trace(tmp_path):
     """#29: Ctrl-C during a run: exit 130, no process left, and the samples taken so far
     written (CSV, figure, metrics with interrupted = true) instead of an empty folder."""
@@ -263,6 +266,7 @@ def test_hostile_datagrams_are_refused_counted_and_the_loop_tracks(ce152_model):
     assert mp.active_children() == []
 
 
+@pytest.mark.slow     # make test runs it; the quick loop keeps one loop per design
 def test_key_options_of_the_cli(tmp_path):
     """--key-file reads 16 raw bytes or 32 hex digits; a bad file and --unauthenticated with a
     key are refused in one line, before any process starts."""
