@@ -2,7 +2,9 @@
 
 ``section(model, library, out)`` certifies every design on its documented
 delay range (``ncsgs certify``), maps each design's certified region (alpha
-against the largest delay tau_max of the range [0, tau_max]), simulates the
+against the largest delay tau_max of the range [0, tau_max]), draws for each design
+that compensates the delay where the network's physics ends (the decay proved against
+tau_max, the gaps proved after runs of lost packets: ``limits_figure``), simulates the
 worst periodic delay sequence found on the nonlinear plant, and returns the
 Markdown lines and the figures it wrote.
 """
