@@ -156,7 +156,6 @@ class ByBound:
     """``by_bound``'s answer: what the C is proved to do on [0, f T] at each (alpha, f)."""
 
     design: str
-    T: float
     alpha: list
     fractions: list
     results: list                   # [alpha][fraction]: AlphaResult
@@ -234,6 +233,6 @@ def by_bound(model, design, alphas, fractions, drops_at=None, *, source_dir=None
             for f in fractions]
     found = answers(model, design, jobs, source_dir, workers, progress, cache)
     n = len(fractions)
-    return ByBound(design.name, T, alphas, fractions,
+    return ByBound(design.name, alphas, fractions,
                    [found[i * n:(i + 1) * n] for i in range(len(alphas))],
                    None if drops_at is None else float(drops_at))
