@@ -52,7 +52,7 @@ def _gamma(k):
     return k * U / (1 - k * U)
 
 
-def proved(P, cells, E, transform=None) -> float:
+def proved(P, cells, E, transform=None, successors=None) -> float:
     """The decay rate that ``P`` proves for the vertex matrices ``cells`` (inf if none).
 
     The Cholesky factors R_i of the P_i and their inverses are computed in
@@ -72,6 +72,8 @@ def proved(P, cells, E, transform=None) -> float:
         Entrywise rounding bound per cell, in the loop's own coordinates.
     transform : ndarray (n, n), optional
         The change of coordinates W of ``P`` (its factors are R W).
+    successors : list of sequences of int, optional
+        The cells that may follow each cell (default: every cell).
 
     Returns
     -------
@@ -101,10 +103,11 @@ def proved(P, cells, E, transform=None) -> float:
             factors[id(Pi)] = (Rf, Rif, col, row)
     # |R - Rf| <= U |Rf| and |R^-1 - Rif| <= U |Rif| (rounding to nearest), products of three
     rel = (2 * U + _gamma(2 * n)) * (1 + 8 * U) * 1.01
-    succ = sorted({id(p): j for j, p in enumerate(P)}.values())
+    every = sorted({id(p): j for j, p in enumerate(P)}.values())
     worst = 0.0
     for i, verts in enumerate(cells):
         Rf_i, Rif_i, _, row_i = factors[id(P[i])]
+        succ = every if successors is None else successors[i]
         for V in verts:
             right = V @ Rif_i
             right_abs = np.abs(V) @ np.abs(Rif_i)

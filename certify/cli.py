@@ -13,9 +13,19 @@ from ncsgs.progress import progress_bar
 from ncsgs.symbolic import designs as registry
 
 from .box import box_points, certify_box, parse_box
-from .certificate import Options, certify
+from .certificate import Options, alpha_points, certify
 from .limits import largest_range
+from .long_delay import beyond_T
 from .verification import verification
+
+
+def parse_seconds(text: str, T: float, flag: str) -> float:
+    """Seconds, or sampling periods with a T suffix ('0.9T', '2T')."""
+    p = text.strip()
+    try:
+        return (float(p[:-1] or 1) * T) if p.endswith("T") else float(p)
+    except ValueError:
+        raise UsageError(f"{flag} must be seconds or a multiple of T (e.g. 2T), got {text!r}") from None
 
 
 def parse_tau(text: str, T: float) -> tuple:
@@ -23,14 +33,10 @@ def parse_tau(text: str, T: float) -> tuple:
     parts = text.split(":")
     if len(parts) != 2:
         raise UsageError(f"--tau must be MIN:MAX (seconds, or e.g. 0:0.9T), got {text!r}")
-
-    def one(p):
-        p = p.strip()
-        try:
-            return (float(p[:-1] or 1) * T) if p.endswith("T") else float(p)
-        except ValueError:
-            raise UsageError(f"--tau must be MIN:MAX (seconds, or e.g. 0:0.9T), got {text!r}") from None
-    return one(parts[0]), one(parts[1])
+    try:
+        return tuple(parse_seconds(p, T, "--tau") for p in parts)
+    except UsageError:
+        raise UsageError(f"--tau must be MIN:MAX (seconds, or e.g. 0:0.9T), got {text!r}") from None
 
 
 def add_parser(sub, name, help_):
@@ -73,6 +79,11 @@ def _certify_parser(p):
                    help="report per alpha the largest delay bound the C is certified for (by "
                         "bisection over [MIN, T] to T/64) and the longest run of lost commands or "
                         "samples proved there every --gap clean samples (default 20)")
+    p.add_argument("--delay-max", metavar="SECONDS",
+                   help="with --largest-range: also beyond T, up to this bound (at most 2T, e.g. "
+                        "2T): the largest bound for which a state feedback told what the design "
+                        "is told is proved, with the commands' order as the network makes it "
+                        "(the generated C takes delays up to T; a --tau beyond T is answered so)")
     add_design_args(p)
     p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
@@ -113,9 +124,13 @@ def run_certify(args):
             raise UsageError(f"{flag} must be >= {least}, got {value}")
     if args.largest_range:
         return _run_largest_range(args, model)
+    if args.delay_max is not None:
+        raise UsageError("--delay-max goes with --largest-range (a --tau beyond T needs none)")
     if args.tau is None:
         raise UsageError("--tau MIN:MAX is required (or --largest-range)")
     tau = parse_tau(args.tau, model.spec.T)
+    if tau[1] > model.spec.T and 0 <= tau[0] <= model.spec.T:
+        return _run_beyond(args, model, tau)
     if args.gap is not None and not args.drops:
         raise UsageError("--gap needs --drops M (the bursts it separates)")
     if args.drops and args.param_box:
@@ -157,9 +172,30 @@ def _run_largest_range(args, model):
     gap = 20 if args.gap is None else args.gap
     t0 = time.perf_counter()
     opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
+    delay_max = None if args.delay_max is None else \
+        parse_seconds(args.delay_max, model.spec.T, "--delay-max")
     bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificates")
     lim = largest_range(model, args.controller, args.alpha_grid, tau_min, gap,
                         source_dir=generated_for(model), opts=opts, workers=args.workers,
-                        progress=bar, cache=not args.recompute)
+                        progress=bar, cache=not args.recompute, delay_max=delay_max)
     bar.close()
     return _answer(lim, all(t is not None for t in lim.tau_max), t0, args.json)
+
+
+def _run_beyond(args, model, tau):
+    """``--tau MIN:MAX`` with MAX beyond T: the generated C refuses such delays, so exit 1,
+    with what a state feedback of the design's kind is proved to do there, per alpha."""
+    for flag in ("drops", "param_box", "gap"):
+        if getattr(args, flag):
+            raise UsageError(f"--{flag.replace('_', '-')} is not supported beyond T")
+    T = model.spec.T
+    if tau[1] > 2 * T * (1 + 1e-12):
+        raise UsageError(f"--tau beyond T is answered up to 2T = {2 * T:g} s (commands at most "
+                         f"two samples late), got MAX = {tau[1]:g} s")
+    t0 = time.perf_counter()
+    alphas = alpha_points(model, args.alpha_grid)
+    bar = progress_bar(len(alphas), desc="ncsgs certify beyond T", unit="alpha")
+    b = beyond_T(model, args.controller, alphas, tau[0], tau[1], steps=0, cells=args.cells,
+                 workers=args.workers, progress=bar)
+    bar.close()
+    return _answer(b, False, t0, args.json)

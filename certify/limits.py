@@ -24,6 +24,7 @@ from ncsgs.symbolic import designs as registry
 
 from .certificate import GRID_OPTIONS, Options, alpha_points, answers, checked_tau, write_json
 from .drops import gap_needed, largest_burst
+from .long_delay import GAIN_WORDS, Beyond, beyond_T, checked_delay_max
 
 
 @dataclass
@@ -41,12 +42,14 @@ class Limits:
     rho: list                       # the decay proved at tau_max (None where none)
     drops_max: list                 # the longest run of losses proved at tau_max every ``gap`` clean
     commands_max: list              # ... of lost commands only
+    beyond: Beyond | None = None    # beyond T, where the C is certified up to T (delay_max)
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "synthesis": self.synthesis, "T": self.T,
                 "tau_min": self.tau_min, "gap": self.gap, "resolution": self.resolution,
                 "alpha": self.alpha, "tau_max": self.tau_max, "rho_upper": self.rho,
-                "drops_max": self.drops_max, "commands_max": self.commands_max}
+                "drops_max": self.drops_max, "commands_max": self.commands_max,
+                **({"beyond_T": self.beyond.to_dict()} if self.beyond else {})}
 
     def to_json(self, path):
         write_json(path, self.to_dict())
@@ -69,12 +72,17 @@ class Limits:
         lines.append("the network may delay every command by up to "
                      + (f"{min(known) * 1e3:.3g} ms over the whole range" if len(known) == len(self.tau_max)
                         else "— (not certified at every alpha)"))
+        if self.beyond is not None:
+            lines += ["", f"beyond T, up to {self.beyond.delay_max * 1e3:g} ms, at the alphas "
+                      "where the C is certified up to T, for a state feedback scheduled on "
+                      f"{GAIN_WORDS[self.beyond.gains]} (no C is generated beyond T):"]
+            lines += self.beyond.rows()
         return "\n".join(lines)
 
 
 def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                   source_dir=None, opts: Options = None, workers=None, progress=None,
-                  cache=True) -> Limits:
+                  cache=True, delay_max=None) -> Limits:
     """The largest certified delay bound and burst of lost commands at each alpha.
 
     Parameters
@@ -94,6 +102,10 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
         losses, then each bound found once more with them).
     progress : callable, optional
         Called with 1 after each certificate solved or read.
+    delay_max : float, optional
+        Beyond T, up to this bound (<= 2T): at the alphas where the C is certified up to T,
+        the largest bound a state feedback of the design's kind is proved for
+        (``long_delay.beyond_T``, 3 halvings of [T, delay_max]).
 
     Returns
     -------
@@ -106,6 +118,8 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
         if not (isinstance(v, int) and v >= 1):
             raise CertifyError(f"{name} must be a whole number >= 1, got {v!r}")
     opts = replace(opts or Options(), drops=0)
+    if delay_max is not None:
+        delay_max = checked_delay_max(T, delay_max)
     alphas = alpha_points(model, alpha_grid)
     span = T - lo
     best = [None] * len(alphas)          # (fraction, AlphaResult) of the largest certified
@@ -147,8 +161,13 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
             v = None if r is None or r.drops is None else r.drops.kinds[kind]
             out.append(0 if v is None or not np.isfinite(v.gamma) else
                        int(largest_burst(gap, v.gamma, v.rho, v.recovery)))
+    beyond = None
+    if delay_max is not None:           # on from T where the C reaches it
+        whole = [a for a, t in zip(alphas, tau_max) if t is not None and t >= T]
+        beyond = beyond_T(model, design, whole, lo, delay_max, cells=opts.cells,
+                          workers=workers, progress=progress)
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,
-                  span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"])
+                  span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"], beyond)
 
 
 @dataclass

@@ -39,8 +39,12 @@ class LyapunovSolution:
     blocks: tuple = None   # a block-diagonal P's (P_xi per cell, P_e): P = diag(P_xi, mu P_e)
 
 
-def feasible(cells, rho, lyapunov="switched"):
-    """Lyapunov matrices proving ``rho`` for the vertex matrices ``cells``, or None."""
+def feasible(cells, rho, lyapunov="switched", successors=None):
+    """Lyapunov matrices proving ``rho`` for the vertex matrices ``cells``, or None.
+
+    ``successors``: the cells that may follow each cell (default every cell: arbitrary
+    switching; a constrained switching, as the modes of ``synthesis.long_delay``, lists them).
+    """
     n = cells[0][0].shape[0]
     N = len(cells)
     common = lyapunov == "common" or N == 1
@@ -52,8 +56,8 @@ def feasible(cells, rho, lyapunov="switched"):
         sdp.lmi(lambda x, Pi=Pi: Pi(x) - eye, [Pi])
         sdp.lmi(lambda x, Pi=Pi: KAPPA * eye - Pi(x), [Pi])
     r2 = rho * rho
-    succ = [0] if common else range(N)
     for i, verts in enumerate(cells):
+        succ = [0] if common else (range(N) if successors is None else successors[i])
         for M in verts:
             for j in succ:
                 def F(x, Pi=P[i], Pj=P[j], M=M):

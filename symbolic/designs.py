@@ -214,6 +214,15 @@ class Design:
         return self.knows.told(tau, tau_prev)
 
     @property
+    def feedback_schedule(self) -> str:
+        """What its state feedback can be scheduled on (``synthesis.long_delay.GAINS``): the
+        mode of the delays (told tau_k, it knows tau_{k-1}), the acknowledged tau_{k-1}
+        (``previous``), or nothing (``common``)."""
+        if self.needs_tau:
+            return "mode"
+        return "previous" if self.acknowledged else "common"
+
+    @property
     def needs_schedule(self) -> bool:
         """Told each command's delay before it is sent: the network must know it in advance
         (a cyclic-service schedule)."""

@@ -95,22 +95,25 @@ class Problem:
         return digest([SOLVER], data=text.encode())[:20]
 
 
+def node(model, a, digits=INPUT_DIGITS) -> Node:
+    """The ``Node`` of ``model`` at alpha ``a``, every number rounded to ``digits``."""
+    a1, a2, b2, c1 = (float(v) for v in model.linearisation(a))
+    Phi, Gam = model.zoh(a)
+    K = model.gains(NDC, a)[0]
+    r = rounded([a1, a2, b2, c1], digits)
+    return Node(float(a), *map(float, r), rounded(Phi, digits), rounded(Gam, digits),
+                rounded(K, digits))
+
+
 def problem(model, synthesis) -> Problem:
     """The ``Problem`` of ``synthesis`` (a ``designs.Synthesis`` with cells > 0) for ``model``."""
     d = INPUT_DIGITS
     lo, hi = (float(v) for v in model.plant.alpha_range)
-    nodes = []
-    for a in np.linspace(lo, hi, synthesis.alpha_nodes):
-        a1, a2, b2, c1 = (float(v) for v in model.linearisation(a))
-        Phi, Gam = model.zoh(a)
-        K = model.gains(NDC, a)[0]
-        r = rounded([a1, a2, b2, c1], d)
-        nodes.append(Node(float(a), *map(float, r), rounded(Phi, d), rounded(Gam, d),
-                          rounded(K, d)))
+    nodes = [node(model, a, d) for a in np.linspace(lo, hi, synthesis.alpha_nodes)]
     return Problem(model.plant.name, float(model.spec.T),
                    float(rounded(np.exp(-model.spec.sigma * model.spec.T), d)),
                    tuple(float(v) for v in rounded(synthesis.edges(model.spec.T), d)),
                    bool(synthesis.common_gain), int(synthesis.lyapunov_cells), tuple(nodes), d)
 
 
-__all__ = ["Node", "Problem", "problem", "INPUT_DIGITS"]
+__all__ = ["Node", "Problem", "node", "problem", "INPUT_DIGITS"]

@@ -1,0 +1,242 @@
+"""State feedback for commands up to two samples late: how far the method can go beyond T.
+
+The model of a sample (``ncsgs.symbolic.long_delay``, d = 2): command j arrives at
+jT + tau_j, tau_j in [0, 2T], the actuator applies the newest that has arrived, so
+
+    x(k+1) = Phi x(k) + Gd0(e0) u(k) + (Gd0(e1) - Gd0(e0)) u(k-1) + (Gamma - Gd0(e1)) u(k-2)
+    e0 = min(tau_k, T),   e1 = min(e0, clamp(tau_{k-1} - T, 0, T)),
+
+on the augmented state xi = [x1, x2, u(k-1), u(k-2), x_a] (x_a+ = x_a + c1 x1, as (4.16)).
+The matrices depend on the two newest delays, so the loop switches between *modes*
+(cell of tau_k, class of tau_{k-1}): the class is "arrived" for tau_{k-1} < T (then e1 = 0
+and u(k-2) no longer acts, whatever the cell) or the cell of tau_{k-1} above T.  The next
+mode's class is the cell of this tau_k: a mode's successors are the modes whose class is
+its cell (constrained switching), not every mode.  Over a mode, (A, B) is affine in
+Gd0(e0) and Gd0(e1), each of which lies in the parallelogram that encloses Gd0 over its
+interval (``enclosure.delay_parallelogram``), so the products of their vertices cover it.
+
+The gains are the tv's (u = -L xi, L per mode: told tau_k, it remembers tau_{k-1}), the
+robust design's (L per class of tau_{k-1}, which the actuator acknowledged) or one common
+gain.  For every mode m, vertex (A, B) and successor s, with a Lyapunov matrix Q per mode
+and Daafouz & Bernussou's slack G per gain (so that modes sharing a gain keep their own Q):
+
+    [[rho^2 (G + G^T - Q_m), (A G - B Y)^T], [A G - B Y, Q_s]] >= 0,     L = Y G^-1
+
+proves the decay rho of the state feedback for every delay sequence in [lo, hi].  Nothing
+is trusted: ``ncsgs.certify.long_delay`` proves the gains again outside the solver.  The
+observer does not change the answer: a current estimator told the delays (tv told tau_k,
+robust acknowledged tau_{k-1}) predicts with the exact split, so its error
+e+ = (I - H C Phi) e is autonomous and the loop is a cascade of two stable systems.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+import scipy.linalg as sl
+
+from ncsgs.errors import NcsgsValueError
+
+from .enclosure import delay_parallelogram
+from .sdp import SDP, T as transpose, bmat
+from .switched import KAPPA, fastest, rounded
+
+#: augmented state [x1, x2, u(k-1), u(k-2), x_a]
+N_STATE = 5
+#: the gains a design can be scheduled on (what its step is told)
+GAINS = ("mode", "previous", "common")
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode of the loop: tau_k in cell ``cell``, tau_{k-1} in class ``before``
+    (-1: arrived before kT; else the cell of tau_{k-1}, above T)."""
+
+    cell: int
+    before: int
+    vertices: tuple          # ((A (5, 5), B (5,)), ...)
+    successors: tuple        # indices of the modes that can follow
+
+
+@dataclass
+class LongDelayGains:
+    """The synthesis at one alpha."""
+
+    edges: np.ndarray        # (N + 1,) cells of tau [s]
+    modes: list              # [Mode]
+    L: np.ndarray            # (modes, 5) the gain of each mode
+    rho: float               # the rate its LMIs were solved for
+    rho_best: float          # the fastest feasible rate found
+
+
+def check_edges(edges, T) -> np.ndarray:
+    """``edges`` as an increasing array within [0, 2T] (NcsgsValueError otherwise)."""
+    e = np.asarray(edges, float)
+    if e.ndim != 1 or len(e) < 2 or np.any(np.diff(e) <= 0):
+        raise NcsgsValueError(f"edges must be increasing, got {list(e)}")
+    if e[0] < 0 or e[-1] > 2 * T * (1 + 1e-12):
+        raise NcsgsValueError(f"edges must lie in [0, 2T] = [0, {2 * T:g}] s, got "
+                              f"[{e[0]:g}, {e[-1]:g}]")
+    return e
+
+
+def _clamp(t, T):
+    return min(max(t, 0.0), T)
+
+
+def _gd0_vertices(node, T, lo, hi):
+    """Points enclosing Gd0 over [lo, hi] in [0, T]: Gamma at 0 and 0 at T exactly, else the
+    parallelogram's four vertices."""
+    if hi <= 0.0:
+        return [np.asarray(node.Gam, float)]
+    if lo >= T:
+        return [np.zeros(2)]
+    return list(delay_parallelogram(node.a1, node.a2, node.b2, T, lo, hi))
+
+
+def plant_matrices(node, g0, g1):
+    """(A, B) of the augmented model (module docstring) for Gd0(e0) = g0, Gd0(e1) = g1."""
+    A, B = np.zeros((N_STATE, N_STATE)), np.zeros(N_STATE)
+    A[:2, :2] = node.Phi
+    A[:2, 2], A[:2, 3] = g1 - g0, np.asarray(node.Gam, float) - g1
+    A[3, 2], A[4, 0], A[4, 4] = 1.0, node.c1, 1.0
+    B[:2], B[2] = g0, 1.0
+    return A, B
+
+
+def modes(node, T, edges) -> list:
+    """Every ``Mode`` of the loop over the cells ``edges`` (in [0, 2T]) at ``node``."""
+    edges = check_edges(edges, T)
+    cells = list(zip(edges[:-1], edges[1:]))
+    late = [j for j, (lo, hi) in enumerate(cells) if hi > T]    # can arrive after the next kT
+    classes = ([-1] if cells[0][0] < T else []) + late
+    out = []
+    for i, (lo, hi) in enumerate(cells):
+        e0 = (_clamp(lo, T), _clamp(hi, T))
+        for c in classes:
+            if c == -1:
+                e1 = (0.0, 0.0)
+            else:
+                lj, hj = cells[c]
+                e1 = (min(e0[0], _clamp(lj - T, T)), min(e0[1], _clamp(hj - T, T)))
+            verts = tuple(plant_matrices(node, g0, g1) for g0, g1 in
+                          product(_gd0_vertices(node, T, *e0), _gd0_vertices(node, T, *e1)))
+            out.append((i, c, verts))
+    # tau_k in cell i makes the next class i if that cell reaches beyond T, "arrived" if it
+    # lies below (a cell across T can be either)
+    index = {(i, c): n for n, (i, c, _) in enumerate(out)}
+    result = []
+    for i, c, verts in out:
+        lo, hi = cells[i]
+        nxt = ([i] if hi > T else []) + ([-1] if lo < T else [])
+        succ = tuple(index[(m, k)] for m in range(len(cells)) for k in nxt)
+        result.append(Mode(i, c, verts, succ))
+    return result
+
+
+def coordinates(node) -> np.ndarray:
+    """W (5, 5): well-conditioned LMI coordinates W xi, from the NDC design's loop (the
+    Lyapunov matrix of ``switched.coordinates`` on [x1, x2, u(k-1), x_a], u(k-2) weighted
+    like u(k-1))."""
+    A = np.zeros((4, 4))
+    A[:2, :2], A[:2, 2], A[3, 0], A[3, 3] = node.Phi, node.Gam, node.c1, 1.0
+    Acl = A - np.outer([0.0, 0.0, 1.0, 0.0], node.K_ndc)
+    rho = 0.5 * (np.max(np.abs(np.linalg.eigvals(Acl))) + 1.0)
+    P = sl.solve_discrete_lyapunov((Acl / rho).T, np.eye(4))
+    P = 0.5 * (P + P.T)
+    W4 = np.linalg.cholesky(P / np.max(np.diag(P))).T
+    W = np.zeros((N_STATE, N_STATE))
+    keep = [0, 1, 2, 4]
+    W[np.ix_(keep, keep)] = W4
+    W[3, 3] = W4[2, 2]
+    return rounded(W, 12)
+
+
+def gain_groups(mode_list, gains) -> list:
+    """The gain index of every mode: its own (``mode``), its class of tau_{k-1}
+    (``previous``) or one for all (``common``)."""
+    if gains not in GAINS:
+        raise NcsgsValueError(f"gains must be one of {', '.join(GAINS)}, got {gains!r}")
+    if gains == "mode":
+        return list(range(len(mode_list)))
+    if gains == "common":
+        return [0] * len(mode_list)
+    keys = sorted({m.before for m in mode_list})
+    return [keys.index(m.before) for m in mode_list]
+
+
+def lmis(scaled, mode_list, rho, groups):
+    """The SDP of the LMIs (module docstring) at ``rho``, on the vertices ``scaled`` (per
+    mode, in LMI coordinates), and a function of its solution giving each group's gain."""
+    n = N_STATE
+    sdp = SDP()
+    Q = [sdp.symmetric(n) for _ in mode_list]
+    ng = max(groups) + 1
+    G = [sdp.matrix(n, n) for _ in range(ng)]
+    Y = [sdp.matrix(1, n) for _ in range(ng)]
+    eye, r2 = np.eye(n), rho * rho
+    for q in Q:
+        sdp.lmi(lambda x, q=q: q(x) - eye, [q])
+        sdp.lmi(lambda x, q=q: KAPPA * eye - q(x), [q])
+    for m, mode in enumerate(mode_list):
+        g = groups[m]
+        for A, B in scaled[m]:
+            for s in mode.successors:
+                def F(x, m=m, g=g, s=s, A=A, B=B):
+                    Gx = G[g](x)
+                    AG = A @ Gx - B[:, None] * Y[g](x)
+                    return bmat([[r2 * (Gx + transpose(Gx) - Q[m](x)), transpose(AG)],
+                                 [AG, Q[s](x)]])
+                sdp.lmi(F, [Q[m], G[g], Y[g]] + ([] if s == m else [Q[s]]))
+
+    def gains(x):
+        return [np.linalg.solve(G[g](x).T, Y[g](x).ravel()) for g in range(ng)]
+    return sdp, gains
+
+
+def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDelayGains | None:
+    """The fastest certifiable decay's gains (+ ``margin``) at ``node``, or None.
+
+    Parameters
+    ----------
+    node : synthesis.problem.Node
+        The plant at one operating point.
+    T : float
+        Sampling period [s].
+    edges : array_like, shape (N + 1,)
+        The cells of tau [s], within [0, 2T].
+    gains : {'mode', 'previous', 'common'}
+        What the gain is scheduled on (``gain_groups``).
+    floor : float
+        The fastest decay looked for.
+    margin : float
+        The gains are solved this much slower than the fastest decay (their analytic
+        centre is then away from the boundary).
+
+    Returns
+    -------
+    LongDelayGains or None
+        None when no decay below ``switched.RHO_MAX`` is feasible.
+    """
+    mode_list = modes(node, T, edges)
+    groups = gain_groups(mode_list, gains)
+    W = coordinates(node)
+    Wi = np.linalg.inv(W)
+    scaled = [[(W @ A @ Wi, W @ B) for A, B in m.vertices] for m in mode_list]
+    best = fastest(lambda r: lmis(scaled, mode_list, r, groups)[0].feasible(), floor)
+    if best is None:
+        return None
+    for rho in (min(best + margin, 0.999), best):
+        sdp, gain_of = lmis(scaled, mode_list, rho, groups)
+        x = sdp.solve()
+        if x is not None:
+            L = np.array(gain_of(x)) @ W
+            return LongDelayGains(np.asarray(edges, float), mode_list,
+                                  rounded(L[groups], 9), rho, best)
+    return None
+
+
+__all__ = ["Mode", "LongDelayGains", "modes", "synthesise", "gain_groups", "plant_matrices",
+           "N_STATE", "GAINS"]

@@ -1,0 +1,172 @@
+"""Beyond one sample: the state feedback for commands up to 2T late (synthesis/long_delay.py)
+and what it is proved to do (certify/long_delay.py), against the model of symbolic/long_delay.py
+and the loop simulated with the delays."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ncsgs.errors import CertifyError, NcsgsValueError
+from ncsgs.symbolic import discretise as dz
+from ncsgs.symbolic import long_delay as model_2T
+from ncsgs.symbolic.numeric import lambdify
+from ncsgs.synthesis import long_delay as ld
+from ncsgs.synthesis.problem import node
+from ncsgs.certify import check, long_delay as cl
+
+T = 0.01
+
+
+def mode_of(modes, edges, tau, tau_prev):
+    """The index of the mode a pair of delays is in (the first cell that holds each)."""
+    cell = lambda t: min(int(np.searchsorted(edges, t, side="right")) - 1, len(edges) - 2)
+    before = -1 if tau_prev < T else cell(tau_prev)
+    return next(n for n, m in enumerate(modes) if m.cell == cell(tau) and m.before == before)
+
+
+def test_the_modes_hold_the_model_and_its_successors(ce152_model):
+    """For delay pairs in [0, 2T], the augmented model at the exact Gd0 of its boundaries
+    equals symbolic/long_delay.py's (A, B) with d = 2 and lies in its mode's vertex hull (its
+    Gd0's are in the parallelograms, checked by barycentric weights), and the next pair's mode
+    is among the mode's successors."""
+    m = ce152_model
+    A_f = lambdify([dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *model_2T.boundary_symbols(2)],
+                   list(model_2T.augmented(2)))
+    rng = np.random.default_rng(5)
+    for a in (0.0, 0.6):
+        nd = node(m, a)
+        edges = np.linspace(0, 2 * T, 7)
+        modes = ld.modes(nd, T, edges)
+        assert len(modes) == 6 * (1 + 3)          # cells x (arrived + the 3 cells above T)
+        taus = rng.uniform(0, 2 * T, 60)
+        taus[::7] = 2 * T                         # the ends and the pattern (2T, 0)
+        taus[1::7] = 0.0
+        for k in range(1, len(taus) - 1):
+            e = model_2T.boundaries([taus[k], taus[k - 1]], T)
+            g0, g1 = (m.delay_input(a, t)[0] for t in e)
+            A, B = ld.plant_matrices(nd, np.asarray(g0), np.asarray(g1))
+            A_s, B_s = (np.array(M, float) for M in
+                        A_f(*(float(v) for v in m.linearisation(a)), T, *e))
+            np.testing.assert_allclose(A, A_s, rtol=1e-9, atol=1e-10)
+            np.testing.assert_allclose(B, B_s.ravel(), rtol=1e-9, atol=1e-10)
+            i = mode_of(modes, edges, taus[k], taus[k - 1])
+            assert mode_of(modes, edges, taus[k + 1], taus[k]) in modes[i].successors
+            # the exact (A, B) is a convex combination of the vertices (least squares on the
+            # affine hull, weights >= 0 within rounding)
+            V = np.array([np.r_[Av.ravel(), Bv] for Av, Bv in modes[i].vertices])
+            target = np.r_[A.ravel(), B]
+            if len(V) == 1:
+                np.testing.assert_allclose(V[0], target, atol=1e-10)
+                continue
+            from scipy.optimize import nnls
+            w, res = nnls(np.vstack([V.T, np.ones(len(V))]), np.r_[target, 1.0])
+            assert res < 1e-9, (k, res)
+
+
+def test_bad_edges_and_gains_are_refused(ce152_model):
+    nd = node(ce152_model, 0.5)
+    with pytest.raises(NcsgsValueError, match="edges must lie in"):
+        ld.modes(nd, T, [0.0, 3 * T])
+    with pytest.raises(NcsgsValueError, match="increasing"):
+        ld.modes(nd, T, [0.0, 0.0])
+    with pytest.raises(NcsgsValueError, match="gains must be one of"):
+        ld.gain_groups(ld.modes(nd, T, [0.0, T, 2 * T]), "told")
+    with pytest.raises(CertifyError, match=r"delay_max must be in \(T, 2T\]"):
+        cl.beyond_T(ce152_model, "tv", [0.5], delay_max=T)
+    for name in ("digital", "ndc"):
+        with pytest.raises(CertifyError, match="does not schedule on the delay"):
+            cl.beyond_T(ce152_model, name, [0.5])
+
+
+def test_constrained_successors_prove_no_less():
+    """check.proved with the successors listed bounds a subset of the products it bounds
+    with every successor: never a larger rate."""
+    rng = np.random.default_rng(1)
+    P = [np.eye(3) * s for s in (1.0, 2.0)]
+    cells = [[0.3 * rng.standard_normal((3, 3))] for _ in range(2)]
+    E = [np.zeros((3, 3))] * 2
+    assert check.proved(P, cells, E, successors=[[0], [1]]) <= check.proved(P, cells, E)
+
+
+def simulate(m, a, gains, taus, x0):
+    """|xi_k| of the exact linear loop (symbolic/long_delay.py's split, the mode's gain)."""
+    nd = node(m, a)
+    Phi = nd.Phi
+    xi = np.asarray(x0, float)
+    out = [np.linalg.norm(xi)]
+    for k in range(1, len(taus)):
+        i = mode_of(gains.modes, gains.edges, taus[k], taus[k - 1])
+        u = -gains.L[i] @ xi
+        G0, G1, G2 = m.long_delay_inputs(a, [taus[k], taus[k - 1]])
+        x = Phi @ xi[:2] + G0 * u + G1 * xi[2] + G2 * xi[3]
+        xi = np.r_[x, u, xi[2], xi[4] + nd.c1 * xi[0]]
+        out.append(np.linalg.norm(xi))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_tv_feedback_on_two_samples_is_proved_and_decays(ce152_model):
+    """At alpha = 0 the tv's feedback on [0, 2T] (4 cells) is proved outside the solver at a
+    rate within 0.02 of the one it was solved for, and the exact loop decays under a random
+    sequence and the adversary's (2T, 0) pattern (every other command overtaken and dropped)
+    at about that rate."""
+    m = ce152_model
+    a = 0.0
+    nd = node(m, a)
+    g = ld.synthesise(nd, T, np.linspace(0, 2 * T, 5), "mode",
+                      floor=float(np.exp(-m.spec.sigma * T)))
+    assert g is not None and g.rho < 1
+    rho = cl.proved_decay(nd, T, g)
+    assert rho < 1 and rho <= g.rho + 0.02, (rho, g.rho)
+    n = 300
+    rng = np.random.default_rng(0)
+    for taus in (rng.uniform(0, 2 * T, n), np.tile([2 * T, 0.0], n // 2),
+                 np.tile([2 * T, 1.5 * T, 0.2 * T], n // 3)):
+        norms = simulate(m, a, g, taus, [1e-3, 0.0, 0.1, -0.1, 0.0])
+        assert norms[-1] < norms[0] * 1e-3, norms[-1] / norms[0]
+        # no faster than proved would allow would be wrong; no slower than rho with the
+        # Lyapunov function's condition (<= KAPPA) as the constant
+        k = np.arange(n)
+        assert np.all(norms <= norms[0] * np.sqrt(ld.KAPPA) * rho ** k * 1.0001)
+
+
+@pytest.mark.slow
+def test_certify_beyond_T_says_the_C_is_not_certified_and_what_the_physics_is(tmp_path):
+    """``ncsgs certify --tau 0:2T`` exits 1 (the generated C refuses delays beyond T) and
+    prints what the state feedback is proved to do there; a bad --delay-max exits 2."""
+    r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
+                        "--tau", "0:1.1T", "--alpha-grid", "1", "--cells", "3",
+                        "--json", str(tmp_path / "b.json")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1, r.stderr
+    assert "takes delays up to T" in r.stdout and "rho" in r.stdout
+    import json
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["generated_c"] is False and data["alpha"] == [0.5]
+    assert data["tau_max"][0] in (None, pytest.approx(0.011))
+    r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
+                        "--largest-range", "--delay-max", "3T"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2 and "delay_max must be in (T, 2T]" in r.stderr, r.stderr
+
+
+@pytest.mark.slow
+def test_largest_range_goes_on_beyond_T_where_the_C_reaches_T(ce152_model):
+    """With ``delay_max`` the limit mode adds, at the alphas where the C is certified up to
+    T, the bound the state feedback is proved for beyond T (here the whole [0, 1.1T]), and
+    its JSON says so; a delay_max outside (T, 2T] is refused before any solve."""
+    from ncsgs.certify.certificate import Options
+    from ncsgs.certify.limits import largest_range
+    from ncsgs.codegen.cache import generated_for
+    m = ce152_model
+    lim = largest_range(m, "tv", [0.0], steps=1, opts=Options(cells=3),
+                        source_dir=generated_for(m), delay_max=1.1 * T)
+    assert lim.tau_max == [pytest.approx(T)]
+    assert lim.beyond.tau_max == [pytest.approx(1.1 * T)] and lim.beyond.rho[0] < 1
+    d = lim.to_dict()
+    assert d["beyond_T"]["generated_c"] is False and d["beyond_T"]["alpha"] == [0.0]
+    assert "beyond T, up to 11 ms" in lim.table()
+    with pytest.raises(CertifyError, match="delay_max"):
+        largest_range(m, "tv", [0.0], delay_max=0.5 * T)
