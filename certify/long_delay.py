@@ -3,8 +3,8 @@
 The step functions of the generated C take delays up to T.  Beyond T the question a user
 asks ("can my network run this rig?") is answered by the physics of the loop: at each alpha,
 the largest bound b in [T, delay_max] (delay_max <= 2T) for which a state feedback scheduled
-on what the design is told (``synthesis.long_delay``: the tv per mode, the robust design on
-the acknowledged delay, others one gain) is proved to decay for every delay sequence in
+on what the design is told (``synthesis.long_delay``: the tv's per mode of the two newest
+delays, the robust design's per acknowledged delay) is proved to decay for every delay sequence in
 [tau_min, b], commands overtaking each other included.  The gains come from the solver; the
 decay is proved again here outside it (``lmi`` for Lyapunov matrices of its own, ``check``
 for what they prove, with the modes' constrained successors), so an answer is a certificate
@@ -42,7 +42,7 @@ def edges(lo, hi, cells=CELLS) -> np.ndarray:
 
 def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
     """The decay rate proved for ``gains`` at ``node`` (inf if none below 1): first at the
-    rate they were solved for, then at the rates ``lmi.candidates`` tries."""
+    rate they were solved for, then at the rates ``lmi.targets`` gives."""
     mode_list = gains.modes
     cells, E = [], []
     for mode, L in zip(mode_list, gains.L):
@@ -58,8 +58,9 @@ def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
         rho = check.proved(P, cells, E, W, succ)
         if rho < 1.0:
             return rho
-    rho_lower = max(search.spectral_radius(M) for m, c in zip(mode_list, cells)
-                    if mode_list.index(m) in m.successors for M in c)
+    # a mode that may follow itself repeats: its vertices' spectral radii bound rho below
+    rho_lower = max((search.spectral_radius(M) for i, (m, c) in enumerate(zip(mode_list, cells))
+                     if i in m.successors for M in c), default=0.0)
     for rho_try in lmi.targets(rho_lower):
         P = lmi.feasible(scaled, rho_try, "switched", succ)
         if P is not None:
@@ -72,10 +73,8 @@ def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
 def feasible_bound(node, T, lo, hi, gains, cells=CELLS) -> bool:
     """Whether the LMIs of ``synthesis.long_delay`` are feasible on [lo, hi] at RHO_MAX."""
     mode_list = ld.modes(node, T, edges(lo, hi, cells))
-    W = ld.coordinates(node)
-    Wi = np.linalg.inv(W)
-    scaled = [[(W @ A @ Wi, W @ B) for A, B in m.vertices] for m in mode_list]
-    return ld.lmis(scaled, mode_list, RHO_MAX, ld.gain_groups(mode_list, gains))[0].feasible()
+    return ld.lmis(ld.scaled(node, mode_list), mode_list, RHO_MAX,
+                   ld.gain_groups(mode_list, gains))[0].feasible()
 
 
 def node_bound(args):

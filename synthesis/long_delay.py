@@ -41,7 +41,7 @@ from ncsgs.errors import NcsgsValueError
 
 from .enclosure import delay_parallelogram
 from .sdp import SDP, T as transpose, bmat
-from .switched import KAPPA, fastest, rounded
+from .switched import KAPPA, RHO_MAX, fastest, rounded
 
 #: augmented state [x1, x2, u(k-1), u(k-2), x_a]
 N_STATE = 5
@@ -154,6 +154,13 @@ def coordinates(node) -> np.ndarray:
     return rounded(W, 12)
 
 
+def scaled(node, mode_list) -> list:
+    """Every mode's vertices (A, B) in the LMI coordinates W xi (``coordinates``)."""
+    W = coordinates(node)
+    Wi = np.linalg.inv(W)
+    return [[(W @ A @ Wi, W @ B) for A, B in m.vertices] for m in mode_list]
+
+
 def gain_groups(mode_list, gains) -> list:
     """The gain index of every mode: its own (``mode``), its class of tau_{k-1}
     (``previous``) or one for all (``common``)."""
@@ -218,25 +225,23 @@ def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDela
     Returns
     -------
     LongDelayGains or None
-        None when no decay below ``switched.RHO_MAX`` is feasible.
+        None when no decay up to ``switched.RHO_MAX`` is feasible.
     """
     mode_list = modes(node, T, edges)
     groups = gain_groups(mode_list, gains)
-    W = coordinates(node)
-    Wi = np.linalg.inv(W)
-    scaled = [[(W @ A @ Wi, W @ B) for A, B in m.vertices] for m in mode_list]
-    best = fastest(lambda r: lmis(scaled, mode_list, r, groups)[0].feasible(), floor)
+    vertices = scaled(node, mode_list)
+    best = fastest(lambda r: lmis(vertices, mode_list, r, groups)[0].feasible(), floor)
     if best is None:
         return None
-    for rho in (min(best + margin, 0.999), best):
-        sdp, gain_of = lmis(scaled, mode_list, rho, groups)
+    for rho in (min(best + margin, RHO_MAX), best):
+        sdp, gain_of = lmis(vertices, mode_list, rho, groups)
         x = sdp.solve()
         if x is not None:
-            L = np.array(gain_of(x)) @ W
+            L = np.array(gain_of(x)) @ coordinates(node)
             return LongDelayGains(np.asarray(edges, float), mode_list,
                                   rounded(L[groups], 9), rho, best)
     return None
 
 
-__all__ = ["Mode", "LongDelayGains", "modes", "synthesise", "gain_groups", "plant_matrices",
-           "N_STATE", "GAINS"]
+__all__ = ["Mode", "LongDelayGains", "modes", "scaled", "synthesise", "gain_groups",
+           "plant_matrices", "N_STATE", "GAINS"]
