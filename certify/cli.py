@@ -15,7 +15,7 @@ from ncsgs.symbolic import designs as registry
 from .box import box_points, certify_box, parse_box
 from .certificate import Options, alpha_points, certify
 from .limits import largest_range
-from .long_delay import beyond_T
+from .long_delay import MAX_SAMPLES, beyond_T
 from .verification import verification
 
 
@@ -80,7 +80,7 @@ def _certify_parser(p):
                         "bisection over [MIN, T] to T/64) and the longest run of lost commands or "
                         "samples proved there every --gap clean samples (default 20)")
     p.add_argument("--delay-max", metavar="SECONDS",
-                   help="with --largest-range: also beyond T, up to this bound (at most 2T, e.g. "
+                   help="with --largest-range: also beyond T, up to this bound (at most 5T, e.g. "
                         "2T): the largest bound for which a state feedback told what the design "
                         "is told is proved, with the commands' order as the network makes it "
                         "(the generated C takes delays up to T; a --tau beyond T is answered so)")
@@ -188,10 +188,10 @@ def _run_beyond(args, model, tau):
     for flag in ("drops", "param_box", "gap"):
         if getattr(args, flag):
             raise UsageError(f"--{flag.replace('_', '-')} is not supported beyond T")
-    T = model.spec.T
-    if tau[1] > 2 * T * (1 + 1e-12):
-        raise UsageError(f"--tau beyond T is answered up to 2T = {2 * T:g} s (commands at most "
-                         f"two samples late), got MAX = {tau[1]:g} s")
+    top = MAX_SAMPLES * model.spec.T
+    if tau[1] > top * (1 + 1e-12):
+        raise UsageError(f"--tau beyond T is answered up to {MAX_SAMPLES}T = {top:g} s (commands "
+                         f"at most {MAX_SAMPLES} samples late), got MAX = {tau[1]:g} s")
     t0 = time.perf_counter()
     alphas = alpha_points(model, args.alpha_grid)
     bar = progress_bar(len(alphas), desc="ncsgs certify beyond T", unit="alpha")

@@ -2,7 +2,7 @@
 
 The step functions of the generated C take delays up to T.  Beyond T the question a user
 asks ("can my network run this rig?") is answered by the physics of the loop: at each alpha,
-the largest bound b in [T, delay_max] (delay_max <= 2T) for which a state feedback scheduled
+the largest bound b in [T, delay_max] (delay_max <= 5T, ``synthesis.long_delay``) for which a state feedback scheduled
 on what the design is told (``synthesis.long_delay``: the tv's per mode of the two newest
 delays, the robust design's per acknowledged delay) is proved to decay for every delay sequence in
 [tau_min, b], commands overtaking each other included.  The gains come from the solver; the
@@ -33,6 +33,8 @@ from .feedback import ROUNDING
 #: prove nothing above T, 8 over the range prove [0, 1.25T]; the LMIs grow with the
 #: cube of the cells (8 on [0, 2T]: 40 modes)
 CELLS = 8
+#: the longest delay answered, in samples
+MAX_SAMPLES = ld.MAX_SAMPLES
 
 
 def edges(lo, hi, cells=CELLS) -> np.ndarray:
@@ -49,11 +51,12 @@ def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
         cells.append([A - np.outer(B, L) for A, B in mode.vertices])
         E.append(ROUNDING * np.max([np.abs(A) + np.outer(np.abs(B), np.abs(L))
                                     for A, B in mode.vertices], axis=0))
-    succ = [m.successors for m in mode_list]
-    W = ld.coordinates(node)
+    common = len({m.lyapunov for m in mode_list}) == 1
+    kind, succ = ("common", None) if common else ("switched", [m.successors for m in mode_list])
+    W = ld.coordinates(node, ld.state_size(mode_list) - 3)
     Wi = np.linalg.inv(W)
     scaled = [[W @ M @ Wi for M in c] for c in cells]
-    P = lmi.feasible(scaled, float(gains.rho), "switched", succ)
+    P = lmi.feasible(scaled, float(gains.rho), kind, succ)
     if P is not None:
         rho = check.proved(P, cells, E, W, succ)
         if rho < 1.0:
@@ -62,7 +65,7 @@ def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
     rho_lower = max((search.spectral_radius(M) for i, (m, c) in enumerate(zip(mode_list, cells))
                      if i in m.successors for M in c), default=0.0)
     for rho_try in lmi.targets(rho_lower):
-        P = lmi.feasible(scaled, rho_try, "switched", succ)
+        P = lmi.feasible(scaled, rho_try, kind, succ)
         if P is not None:
             rho = check.proved(P, cells, E, W, succ)
             if rho < 1.0:
@@ -136,23 +139,25 @@ class Beyond:
         head = [f"beyond T: the generated C of {self.controller} takes delays up to T = "
                 f"{self.T * 1e3:g} ms (a delay beyond: NCSGS_E_TAU), so it is not certified on "
                 f"[{self.tau_min * 1e3:g}, {self.delay_max * 1e3:g}] ms.",
-                f"What a state feedback on [x, u(k-1), u(k-2), x_a] scheduled on "
+                f"What a state feedback on [x, u(k-1), ..., u(k-d), x_a] scheduled on "
                 f"{GAIN_WORDS[self.gains]} is proved to do there (every delay sequence, "
                 "commands overtaking each other; the physics of the loop):"]
         return "\n".join(head + self.rows())
 
 
 #: what each kind of gain is scheduled on, in words
-GAIN_WORDS = {"mode": "tau_k and tau_(k-1) (told, as tv)",
+GAIN_WORDS = {"mode": "the delays it is told (as tv: tau_k, and up to 2T tau_(k-1))",
               "previous": "the acknowledged tau_(k-1) (as robust)",
               "common": "nothing (one gain)"}
 
 
 def checked_delay_max(T, delay_max) -> float:
-    """``delay_max`` as a float in (T, 2T], or a ``CertifyError``."""
+    """``delay_max`` as a float in (T, MAX_SAMPLES T], or a ``CertifyError``."""
     d = float(delay_max)
-    if not (T < d <= 2 * T * (1 + 1e-12)):
-        raise CertifyError(f"delay_max must be in (T, 2T] = ({T:g}, {2 * T:g}] s, got {d:g}")
+    top = MAX_SAMPLES * T
+    if not (T < d <= top * (1 + 1e-12)):
+        raise CertifyError(f"delay_max must be in (T, {MAX_SAMPLES}T] = ({T:g}, {top:g}] s, "
+                           f"got {d:g}")
     return d
 
 
@@ -171,7 +176,7 @@ def beyond_T(model, design, alphas, tau_min=0.0, delay_max=None, steps=3, cells=
     tau_min : float
         The smallest delay [s], 0 <= tau_min <= T.
     delay_max : float, optional
-        The largest bound tried [s], T < delay_max <= 2T (default 2T).
+        The largest bound tried [s], T < delay_max <= MAX_SAMPLES T (default 2T).
     steps : int
         Halvings of [T, delay_max] when delay_max itself is not proved.
     cells : int

@@ -1,24 +1,30 @@
-"""State feedback for commands up to two samples late: how far the method can go beyond T.
+"""State feedback for commands up to d samples late: how far the method can go beyond T.
 
-The model of a sample (``ncsgs.symbolic.long_delay``, d = 2): command j arrives at
-jT + tau_j, tau_j in [0, 2T], the actuator applies the newest that has arrived, so
+The model of a sample (``ncsgs.symbolic.long_delay``): command j arrives at jT + tau_j,
+tau_j in [0, d T], the actuator applies the newest that has arrived, so with the boundaries
+e_0 >= ... >= e_{d-1} of the sample (e_0 = min(tau_k, T), e_i = min(e_{i-1},
+clamp(tau_{k-i} - i T, 0, T)))
 
-    x(k+1) = Phi x(k) + Gd0(e0) u(k) + (Gd0(e1) - Gd0(e0)) u(k-1) + (Gamma - Gd0(e1)) u(k-2)
-    e0 = min(tau_k, T),   e1 = min(e0, clamp(tau_{k-1} - T, 0, T)),
+    x(k+1) = Phi x(k) + Gd0(e0) u(k) + sum_{i=1..d} (Gd0(e_i) - Gd0(e_{i-1})) u(k-i),
 
-on the augmented state xi = [x1, x2, u(k-1), u(k-2), x_a] (x_a+ = x_a + c1 x1, as (4.16)).
-The matrices depend on the two newest delays, so the loop switches between *modes*
-(cell of tau_k, class of tau_{k-1}): the class is "arrived" for tau_{k-1} < T (then e1 = 0
-and u(k-2) no longer acts, whatever the cell) or the cell of tau_{k-1} above T.  The next
-mode's class is the cell of this tau_k: a mode's successors are the modes whose class is
-its cell (constrained switching), not every mode.  Over a mode, (A, B) is affine in
-Gd0(e0) and Gd0(e1), each of which lies in the parallelogram that encloses Gd0 over its
-interval (``enclosure.delay_parallelogram``), so the products of their vertices cover it.
+e_d = 0 (Gd0(0) = Gamma), on the augmented state xi = [x1, x2, u(k-1), ..., u(k-d), x_a]
+(x_a+ = x_a + c1 x1, as (4.16)).  For d = 2 the matrices depend on the two newest delays,
+so the loop switches between *modes* (cell of tau_k, class of tau_{k-1}): the class is
+"arrived" for tau_{k-1} < T (then e1 = 0 and u(k-2) no longer acts, whatever the cell) or
+the cell of tau_{k-1} above T.  The next mode's class is the cell of this tau_k: a mode's
+successors are the modes whose class is its cell (constrained switching).  For d > 2 the
+history would multiply the modes, so a mode is the cell of tau_k alone, every older
+boundary ranges over [0, e_0] and one Lyapunov matrix serves every mode (``Mode.lyapunov``;
+for slow plants, whose delay the method has room for).  Over a mode, (A, B) is affine in
+each Gd0(e_i), each of which lies in the parallelogram that encloses Gd0 over its interval
+(``enclosure.delay_parallelogram``), so the products of their vertices cover it (4^d of
+them for d > 2: ``MAX_SAMPLES``).
 
 The gains are the tv's (u = -L xi, L per mode: told tau_k, it remembers tau_{k-1}), the
 robust design's (L per class of tau_{k-1}, which the actuator acknowledged) or one common
 gain.  For every mode m, vertex (A, B) and successor s, with a Lyapunov matrix Q per mode
-and Daafouz & Bernussou's slack G per gain (so that modes sharing a gain keep their own Q):
+(or one) and Daafouz & Bernussou's slack G per gain (so that modes sharing a gain keep their
+own Q):
 
     [[rho^2 (G + G^T - Q_m), (A G - B Y)^T], [A G - B Y, Q_s]] >= 0,     L = Y G^-1
 
@@ -43,8 +49,8 @@ from .enclosure import delay_parallelogram
 from .sdp import SDP, T as transpose, bmat
 from .switched import KAPPA, RHO_MAX, fastest, rounded
 
-#: augmented state [x1, x2, u(k-1), u(k-2), x_a]
-N_STATE = 5
+#: the most samples of delay (4^d vertices a mode beyond 2)
+MAX_SAMPLES = 5
 #: the gains a design can be scheduled on (what its step is told)
 GAINS = ("mode", "previous", "common")
 
@@ -52,12 +58,13 @@ GAINS = ("mode", "previous", "common")
 @dataclass(frozen=True)
 class Mode:
     """One mode of the loop: tau_k in cell ``cell``, tau_{k-1} in class ``before``
-    (-1: arrived before kT; else the cell of tau_{k-1}, above T)."""
+    (-1: arrived before kT, or not told apart (d > 2); else the cell of tau_{k-1}, above T)."""
 
     cell: int
     before: int
-    vertices: tuple          # ((A (5, 5), B (5,)), ...)
+    vertices: tuple          # ((A (3 + d, 3 + d), B (3 + d,)), ...)
     successors: tuple        # indices of the modes that can follow
+    lyapunov: int            # the index of its Lyapunov matrix
 
 
 @dataclass
@@ -66,20 +73,26 @@ class LongDelayGains:
 
     edges: np.ndarray        # (N + 1,) cells of tau [s]
     modes: list              # [Mode]
-    L: np.ndarray            # (modes, 5) the gain of each mode
+    L: np.ndarray            # (modes, 3 + d) the gain of each mode
     rho: float               # the rate its LMIs were solved for
     rho_best: float          # the fastest feasible rate found
 
 
 def check_edges(edges, T) -> np.ndarray:
-    """``edges`` as an increasing array within [0, 2T] (NcsgsValueError otherwise)."""
+    """``edges`` as an increasing array within [0, MAX_SAMPLES T] (NcsgsValueError otherwise)."""
     e = np.asarray(edges, float)
     if e.ndim != 1 or len(e) < 2 or np.any(np.diff(e) <= 0):
         raise NcsgsValueError(f"edges must be increasing, got {list(e)}")
-    if e[0] < 0 or e[-1] > 2 * T * (1 + 1e-12):
-        raise NcsgsValueError(f"edges must lie in [0, 2T] = [0, {2 * T:g}] s, got "
+    top = MAX_SAMPLES * T
+    if e[0] < 0 or e[-1] > top * (1 + 1e-12):
+        raise NcsgsValueError(f"edges must lie in [0, {MAX_SAMPLES}T] = [0, {top:g}] s, got "
                               f"[{e[0]:g}, {e[-1]:g}]")
     return e
+
+
+def samples(edges, T) -> int:
+    """d: the samples of delay the cells reach (at least 2: the state keeps u(k-2))."""
+    return max(2, int(np.ceil(edges[-1] / T - 1e-9)))
 
 
 def _clamp(t, T):
@@ -96,20 +109,38 @@ def _gd0_vertices(node, T, lo, hi):
     return list(delay_parallelogram(node.a1, node.a2, node.b2, T, lo, hi))
 
 
-def plant_matrices(node, g0, g1):
-    """(A, B) of the augmented model (module docstring) for Gd0(e0) = g0, Gd0(e1) = g1."""
-    A, B = np.zeros((N_STATE, N_STATE)), np.zeros(N_STATE)
+def plant_matrices(node, gs):
+    """(A, B) of the augmented model (module docstring) for [Gd0(e_0), ..., Gd0(e_{d-1})]
+    = ``gs``: A (3 + d, 3 + d), B (3 + d,)."""
+    d = len(gs)
+    n = 3 + d
+    A, B = np.zeros((n, n)), np.zeros(n)
     A[:2, :2] = node.Phi
-    A[:2, 2], A[:2, 3] = g1 - g0, np.asarray(node.Gam, float) - g1
-    A[3, 2], A[4, 0], A[4, 4] = 1.0, node.c1, 1.0
-    B[:2], B[2] = g0, 1.0
+    full = [np.asarray(g, float) for g in gs] + [np.asarray(node.Gam, float)]
+    for i in range(1, d + 1):                    # u(k-i) acts over [e_i, e_{i-1})
+        A[:2, 1 + i] = full[i] - full[i - 1]
+    for i in range(1, d):                        # u(k-i) becomes u(k-i-1)
+        A[2 + i, 1 + i] = 1.0
+    A[n - 1, 0], A[n - 1, n - 1] = node.c1, 1.0
+    B[:2], B[2] = full[0], 1.0
     return A, B
 
 
 def modes(node, T, edges) -> list:
-    """Every ``Mode`` of the loop over the cells ``edges`` (in [0, 2T]) at ``node``."""
+    """Every ``Mode`` of the loop over the cells ``edges`` (in [0, MAX_SAMPLES T]) at ``node``
+    (module docstring: by the two newest delays up to 2T, by tau_k alone beyond)."""
     edges = check_edges(edges, T)
+    d = samples(edges, T)
     cells = list(zip(edges[:-1], edges[1:]))
+    if d > 2:
+        out = []
+        for i, (lo, hi) in enumerate(cells):
+            e0 = (_clamp(lo, T), _clamp(hi, T))
+            older = _gd0_vertices(node, T, 0.0, e0[1])
+            verts = tuple(plant_matrices(node, (g0, *rest)) for g0 in
+                          _gd0_vertices(node, T, *e0) for rest in product(older, repeat=d - 1))
+            out.append(Mode(i, -1, verts, tuple(range(len(cells))), 0))
+        return out
     late = [j for j, (lo, hi) in enumerate(cells) if hi > T]    # can arrive after the next kT
     classes = ([-1] if cells[0][0] < T else []) + late
     out = []
@@ -121,25 +152,25 @@ def modes(node, T, edges) -> list:
             else:
                 lj, hj = cells[c]
                 e1 = (min(e0[0], _clamp(lj - T, T)), min(e0[1], _clamp(hj - T, T)))
-            verts = tuple(plant_matrices(node, g0, g1) for g0, g1 in
+            verts = tuple(plant_matrices(node, (g0, g1)) for g0, g1 in
                           product(_gd0_vertices(node, T, *e0), _gd0_vertices(node, T, *e1)))
             out.append((i, c, verts))
     # tau_k in cell i makes the next class i if that cell reaches beyond T, "arrived" if it
     # lies below (a cell across T can be either)
     index = {(i, c): n for n, (i, c, _) in enumerate(out)}
     result = []
-    for i, c, verts in out:
+    for n, (i, c, verts) in enumerate(out):
         lo, hi = cells[i]
         nxt = ([i] if hi > T else []) + ([-1] if lo < T else [])
         succ = tuple(index[(m, k)] for m in range(len(cells)) for k in nxt)
-        result.append(Mode(i, c, verts, succ))
+        result.append(Mode(i, c, verts, succ, n))
     return result
 
 
-def coordinates(node) -> np.ndarray:
-    """W (5, 5): well-conditioned LMI coordinates W xi, from the NDC design's loop (the
-    Lyapunov matrix of ``switched.coordinates`` on [x1, x2, u(k-1), x_a], u(k-2) weighted
-    like u(k-1))."""
+def coordinates(node, d=2) -> np.ndarray:
+    """W (3 + d, 3 + d): well-conditioned LMI coordinates W xi, from the NDC design's loop (the
+    Lyapunov matrix of ``switched.coordinates`` on [x1, x2, u(k-1), x_a], every older command
+    weighted like u(k-1))."""
     A = np.zeros((4, 4))
     A[:2, :2], A[:2, 2], A[3, 0], A[3, 3] = node.Phi, node.Gam, node.c1, 1.0
     Acl = A - np.outer([0.0, 0.0, 1.0, 0.0], node.K_ndc)
@@ -147,16 +178,23 @@ def coordinates(node) -> np.ndarray:
     P = sl.solve_discrete_lyapunov((Acl / rho).T, np.eye(4))
     P = 0.5 * (P + P.T)
     W4 = np.linalg.cholesky(P / np.max(np.diag(P))).T
-    W = np.zeros((N_STATE, N_STATE))
-    keep = [0, 1, 2, 4]
+    n = 3 + d
+    W = np.zeros((n, n))
+    keep = [0, 1, 2, n - 1]
     W[np.ix_(keep, keep)] = W4
-    W[3, 3] = W4[2, 2]
+    for i in range(3, n - 1):
+        W[i, i] = W4[2, 2]
     return rounded(W, 12)
+
+
+def state_size(mode_list) -> int:
+    """3 + d: the augmented state's size of these modes."""
+    return mode_list[0].vertices[0][0].shape[0]
 
 
 def scaled(node, mode_list) -> list:
     """Every mode's vertices (A, B) in the LMI coordinates W xi (``coordinates``)."""
-    W = coordinates(node)
+    W = coordinates(node, state_size(mode_list) - 3)
     Wi = np.linalg.inv(W)
     return [[(W @ A @ Wi, W @ B) for A, B in m.vertices] for m in mode_list]
 
@@ -177,9 +215,9 @@ def gain_groups(mode_list, gains) -> list:
 def lmis(scaled, mode_list, rho, groups):
     """The SDP of the LMIs (module docstring) at ``rho``, on the vertices ``scaled`` (per
     mode, in LMI coordinates), and a function of its solution giving each group's gain."""
-    n = N_STATE
+    n = state_size(mode_list)
     sdp = SDP()
-    Q = [sdp.symmetric(n) for _ in mode_list]
+    Q = [sdp.symmetric(n) for _ in range(max(m.lyapunov for m in mode_list) + 1)]
     ng = max(groups) + 1
     G = [sdp.matrix(n, n) for _ in range(ng)]
     Y = [sdp.matrix(1, n) for _ in range(ng)]
@@ -188,15 +226,16 @@ def lmis(scaled, mode_list, rho, groups):
         sdp.lmi(lambda x, q=q: q(x) - eye, [q])
         sdp.lmi(lambda x, q=q: KAPPA * eye - q(x), [q])
     for m, mode in enumerate(mode_list):
-        g = groups[m]
+        g, qm = groups[m], Q[mode.lyapunov]
         for A, B in scaled[m]:
-            for s in mode.successors:
-                def F(x, m=m, g=g, s=s, A=A, B=B):
+            for qs in {mode_list[s].lyapunov: Q[mode_list[s].lyapunov]
+                       for s in mode.successors}.values():
+                def F(x, g=g, qm=qm, qs=qs, A=A, B=B):
                     Gx = G[g](x)
                     AG = A @ Gx - B[:, None] * Y[g](x)
-                    return bmat([[r2 * (Gx + transpose(Gx) - Q[m](x)), transpose(AG)],
-                                 [AG, Q[s](x)]])
-                sdp.lmi(F, [Q[m], G[g], Y[g]] + ([] if s == m else [Q[s]]))
+                    return bmat([[r2 * (Gx + transpose(Gx) - qm(x)), transpose(AG)],
+                                 [AG, qs(x)]])
+                sdp.lmi(F, [qm, G[g], Y[g]] + ([] if qs is qm else [qs]))
 
     def gains(x):
         return [np.linalg.solve(G[g](x).T, Y[g](x).ravel()) for g in range(ng)]
@@ -213,7 +252,7 @@ def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDela
     T : float
         Sampling period [s].
     edges : array_like, shape (N + 1,)
-        The cells of tau [s], within [0, 2T].
+        The cells of tau [s], within [0, MAX_SAMPLES T].
     gains : {'mode', 'previous', 'common'}
         What the gain is scheduled on (``gain_groups``).
     floor : float
@@ -237,11 +276,11 @@ def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDela
         sdp, gain_of = lmis(vertices, mode_list, rho, groups)
         x = sdp.solve()
         if x is not None:
-            L = np.array(gain_of(x)) @ coordinates(node)
+            L = np.array(gain_of(x)) @ coordinates(node, state_size(mode_list) - 3)
             return LongDelayGains(np.asarray(edges, float), mode_list,
                                   rounded(L[groups], 9), rho, best)
     return None
 
 
 __all__ = ["Mode", "LongDelayGains", "modes", "scaled", "synthesise", "gain_groups",
-           "plant_matrices", "N_STATE", "GAINS"]
+           "plant_matrices", "samples", "state_size", "MAX_SAMPLES", "GAINS"]

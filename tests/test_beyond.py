@@ -1,4 +1,4 @@
-"""Beyond one sample: the state feedback for commands up to 2T late (synthesis/long_delay.py)
+"""Beyond one sample: the state feedback for commands up to d T late (synthesis/long_delay.py)
 and what it is proved to do (certify/long_delay.py), against the model of symbolic/long_delay.py
 and the loop simulated with the delays."""
 
@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.optimize import nnls
 
 from ncsgs.errors import CertifyError, NcsgsValueError
 from ncsgs.symbolic import discretise as dz
@@ -20,47 +21,45 @@ T = 0.01
 
 
 def mode_of(modes, edges, tau, tau_prev):
-    """The index of the mode a pair of delays is in (the first cell that holds each)."""
+    """The index of the mode a pair of delays is in (the first cell that holds each; beyond
+    2T a mode is the cell of tau alone)."""
     cell = lambda t: min(int(np.searchsorted(edges, t, side="right")) - 1, len(edges) - 2)
-    before = -1 if tau_prev < T else cell(tau_prev)
+    before = -1 if tau_prev < T or edges[-1] > 2 * T else cell(tau_prev)
     return next(n for n, m in enumerate(modes) if m.cell == cell(tau) and m.before == before)
 
 
-def test_the_modes_hold_the_model_and_its_successors(ce152_model):
-    """For delay pairs in [0, 2T], the augmented model at the exact Gd0 of its boundaries
-    equals symbolic/long_delay.py's (A, B) with d = 2 and lies in its mode's vertex hull (its
-    Gd0's are in the parallelograms, checked by barycentric weights), and the next pair's mode
-    is among the mode's successors."""
+@pytest.mark.parametrize("d, cells", [(2, 6), (3, 3)])
+def test_the_modes_hold_the_model_and_its_successors(ce152_model, d, cells):
+    """For delays in [0, d T], the augmented model at the exact Gd0 of its boundaries equals
+    symbolic/long_delay.py's (A, B) and lies in its mode's vertex hull (barycentric weights
+    by non-negative least squares), and the next sample's mode is among the mode's
+    successors (d = 2: the modes of the two newest delays; d = 3: of tau_k alone)."""
     m = ce152_model
-    A_f = lambdify([dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *model_2T.boundary_symbols(2)],
-                   list(model_2T.augmented(2)))
+    A_f = lambdify([dz.a1, dz.a2, dz.b2, dz.c1, dz.T, *model_2T.boundary_symbols(d)],
+                   list(model_2T.augmented(d)))
     rng = np.random.default_rng(5)
     for a in (0.0, 0.6):
         nd = node(m, a)
-        edges = np.linspace(0, 2 * T, 7)
+        edges = np.linspace(0, d * T, cells + 1)
         modes = ld.modes(nd, T, edges)
-        assert len(modes) == 6 * (1 + 3)          # cells x (arrived + the 3 cells above T)
-        taus = rng.uniform(0, 2 * T, 60)
-        taus[::7] = 2 * T                         # the ends and the pattern (2T, 0)
+        assert len(modes) == (cells * (1 + cells // 2) if d == 2 else cells)
+        taus = rng.uniform(0, d * T, 60)
+        taus[::7] = d * T                         # the ends and the pattern (dT, 0)
         taus[1::7] = 0.0
-        for k in range(1, len(taus) - 1):
-            e = model_2T.boundaries([taus[k], taus[k - 1]], T)
-            g0, g1 = (m.delay_input(a, t)[0] for t in e)
-            A, B = ld.plant_matrices(nd, np.asarray(g0), np.asarray(g1))
+        for k in range(d - 1, len(taus) - 1):
+            e = model_2T.boundaries(taus[k - d + 1:k + 1][::-1], T)
+            A, B = ld.plant_matrices(nd, [m.delay_input(a, t)[0] for t in e])
             A_s, B_s = (np.array(M, float) for M in
                         A_f(*(float(v) for v in m.linearisation(a)), T, *e))
             np.testing.assert_allclose(A, A_s, rtol=1e-9, atol=1e-10)
             np.testing.assert_allclose(B, B_s.ravel(), rtol=1e-9, atol=1e-10)
             i = mode_of(modes, edges, taus[k], taus[k - 1])
             assert mode_of(modes, edges, taus[k + 1], taus[k]) in modes[i].successors
-            # the exact (A, B) is a convex combination of the vertices (least squares on the
-            # affine hull, weights >= 0 within rounding)
             V = np.array([np.r_[Av.ravel(), Bv] for Av, Bv in modes[i].vertices])
             target = np.r_[A.ravel(), B]
             if len(V) == 1:
                 np.testing.assert_allclose(V[0], target, atol=1e-10)
                 continue
-            from scipy.optimize import nnls
             w, res = nnls(np.vstack([V.T, np.ones(len(V))]), np.r_[target, 1.0])
             assert res < 1e-9, (k, res)
 
@@ -68,12 +67,12 @@ def test_the_modes_hold_the_model_and_its_successors(ce152_model):
 def test_bad_edges_and_gains_are_refused(ce152_model):
     nd = node(ce152_model, 0.5)
     with pytest.raises(NcsgsValueError, match="edges must lie in"):
-        ld.modes(nd, T, [0.0, 3 * T])
+        ld.modes(nd, T, [0.0, 6 * T])
     with pytest.raises(NcsgsValueError, match="increasing"):
         ld.modes(nd, T, [0.0, 0.0])
     with pytest.raises(NcsgsValueError, match="gains must be one of"):
         ld.gain_groups(ld.modes(nd, T, [0.0, T, 2 * T]), "told")
-    with pytest.raises(CertifyError, match=r"delay_max must be in \(T, 2T\]"):
+    with pytest.raises(CertifyError, match=r"delay_max must be in \(T, 5T\]"):
         cl.beyond_T(ce152_model, "tv", [0.5], delay_max=T)
     for name in ("digital", "ndc"):
         with pytest.raises(CertifyError, match="does not schedule on the delay"):
@@ -91,17 +90,18 @@ def test_constrained_successors_prove_no_less():
 
 
 def simulate(m, a, gains, taus, x0):
-    """|xi_k| of the exact linear loop (symbolic/long_delay.py's split, the mode's gain)."""
+    """|xi_k| of the exact linear loop (symbolic/long_delay.py's split of the d newest
+    delays, the mode's gain) from sample d - 1 on."""
     nd = node(m, a)
-    Phi = nd.Phi
+    d = len(x0) - 3
     xi = np.asarray(x0, float)
     out = [np.linalg.norm(xi)]
-    for k in range(1, len(taus)):
+    for k in range(d - 1, len(taus)):
         i = mode_of(gains.modes, gains.edges, taus[k], taus[k - 1])
         u = -gains.L[i] @ xi
-        G0, G1, G2 = m.long_delay_inputs(a, [taus[k], taus[k - 1]])
-        x = Phi @ xi[:2] + G0 * u + G1 * xi[2] + G2 * xi[3]
-        xi = np.r_[x, u, xi[2], xi[4] + nd.c1 * xi[0]]
+        G = m.long_delay_inputs(a, taus[k - d + 1:k + 1][::-1])
+        x = nd.Phi @ xi[:2] + G[0] * u + sum(G[j] * xi[1 + j] for j in range(1, d + 1))
+        xi = np.r_[x, u, xi[2:2 + d - 1], xi[-1] + nd.c1 * xi[0]]
         out.append(np.linalg.norm(xi))
     return np.array(out)
 
@@ -128,7 +128,7 @@ def test_tv_feedback_on_two_samples_is_proved_and_decays(ce152_model):
         assert norms[-1] < norms[0] * 1e-3, norms[-1] / norms[0]
         # no faster than proved would allow would be wrong; no slower than rho with the
         # Lyapunov function's condition (<= KAPPA) as the constant
-        k = np.arange(n)
+        k = np.arange(len(norms))
         assert np.all(norms <= norms[0] * np.sqrt(ld.KAPPA) * rho ** k * 1.0001)
 
 
@@ -147,9 +147,9 @@ def test_certify_beyond_T_says_the_C_is_not_certified_and_what_the_physics_is(tm
     assert data["generated_c"] is False and data["alpha"] == [0.5]
     assert data["tau_max"][0] in (None, pytest.approx(0.011))
     r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
-                        "--largest-range", "--delay-max", "3T"], capture_output=True, text=True,
+                        "--largest-range", "--delay-max", "6T"], capture_output=True, text=True,
                        timeout=120)
-    assert r.returncode == 2 and "delay_max must be in (T, 2T]" in r.stderr, r.stderr
+    assert r.returncode == 2 and "delay_max must be in (T, 5T]" in r.stderr, r.stderr
 
 
 @pytest.mark.slow
@@ -170,3 +170,24 @@ def test_largest_range_goes_on_beyond_T_where_the_C_reaches_T(ce152_model):
     assert "beyond T, up to 11 ms" in lim.table()
     with pytest.raises(CertifyError, match="delay_max"):
         largest_range(m, "tv", [0.0], delay_max=0.5 * T)
+
+
+@pytest.mark.slow
+def test_a_slow_plant_is_proved_three_samples_late():
+    """The DC-motor arm (examples/plants) on [0, 3T] with one mode and one Lyapunov matrix:
+    proved below 1, and the exact loop with three past commands decays under random delays
+    and under (3T, 0, 1.5T) (commands overtaken)."""
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import get_plant
+    from helpers import ROOT
+    m = Model(get_plant(str(ROOT / "examples" / "plants" / "dc_motor_arm.toml")))
+    T_ = m.spec.T
+    nd = node(m, 0.5)
+    g = ld.synthesise(nd, T_, [0.0, 3 * T_], "mode", floor=float(np.exp(-m.spec.sigma * T_)))
+    assert g is not None and g.L.shape == (1, 6)
+    rho = cl.proved_decay(nd, T_, g)
+    assert rho < 1, rho
+    rng = np.random.default_rng(3)
+    for taus in (rng.uniform(0, 3 * T_, 1500), np.tile([3 * T_, 0.0, 1.5 * T_], 500)):
+        norms = simulate(m, 0.5, g, taus, [0.05, 0.0, 0.5, -0.5, 0.2, 0.0])
+        assert norms[-1] < norms[0] * 1e-2, norms[-1] / norms[0]
