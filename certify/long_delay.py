@@ -2,9 +2,9 @@
 
 The step functions of the generated C take delays up to T.  Beyond T the question a user
 asks ("can my network run this rig?") is answered by the physics of the loop: at each alpha,
-the largest bound b in [T, delay_max] (delay_max <= 5T, ``synthesis.long_delay``) for which a state feedback scheduled
-on what the design is told (``synthesis.long_delay``: the tv's per mode of the two newest
-delays, the robust design's per acknowledged delay) is proved to decay for every delay sequence in
+the largest bound b in [T, delay_max] (delay_max <= 5T) for which a state feedback
+scheduled on what the design is told (``synthesis.long_delay``: the tv's per mode of the
+delays, the robust design's per acknowledged delay) is proved to decay for every sequence in
 [tau_min, b], commands overtaking each other included.  The gains come from the solver; the
 decay is proved again here outside it (``lmi`` for Lyapunov matrices of its own, ``check``
 for what they prove, with the modes' constrained successors), so an answer is a certificate
@@ -202,8 +202,8 @@ def beyond_T(model, design, alphas, tau_min=0.0, delay_max=None, steps=3, cells=
     floor = float(np.exp(-model.spec.sigma * T))
     if not (isinstance(cells, (int, np.integer)) and cells >= 1):
         raise CertifyError(f"cells must be a whole number >= 1, got {cells!r}")
-    jobs = [(node(model, a), T, float(tau_min), delay_max, int(steps), design.feedback_schedule, floor,
-             int(cells)) for a in alphas]
+    jobs = [(node(model, a), T, float(tau_min), delay_max, int(steps),
+             design.feedback_schedule, floor, int(cells)) for a in alphas]
     out = []
     with WorkerPool(max(1, min(workers or cores(), len(jobs)))) as pool:
         for r in pool.map(node_bound, jobs):
