@@ -76,7 +76,8 @@ class Limits:
             lines += ["", f"beyond T, up to {self.beyond.delay_max * 1e3:g} ms, at the alphas "
                       "where the C is certified up to T, for a state feedback scheduled on "
                       f"{GAIN_WORDS[self.beyond.gains]} (no C is generated beyond T):"]
-            lines += self.beyond.rows()
+            lines += (self.beyond.rows() if self.beyond.alpha else
+                      ["  none: the C is certified up to T at no alpha"])
         return "\n".join(lines)
 
 
