@@ -3,6 +3,7 @@ certificate of a design over a delay range."""
 
 from __future__ import annotations
 
+import sys
 import time
 
 from ncsgs.cliargs import add_design_args, model_from_args
@@ -15,7 +16,7 @@ from ncsgs.symbolic import designs as registry
 from .box import box_points, certify_box, parse_box
 from .certificate import Options, alpha_points, certify
 from .limits import largest_range
-from .long_delay import MAX_SAMPLES, beyond_T
+from .long_delay import MAX_SAMPLES, beyond_T, checked
 from .verification import verification
 
 
@@ -194,6 +195,10 @@ def _run_beyond(args, model, tau):
                          f"at most {MAX_SAMPLES} samples late), got MAX = {tau[1]:g} s")
     t0 = time.perf_counter()
     alphas = alpha_points(model, args.alpha_grid)
+    checked(model, args.controller, tau[0], tau[1], args.cells)
+    print(f"ncsgs: beyond T: {len(alphas)} alphas, each minutes with --cells {args.cells} (the "
+          "LMIs grow with the cube of the cells; --alpha-grid 5 for a first look)",
+          file=sys.stderr)
     bar = progress_bar(len(alphas), desc="ncsgs certify beyond T", unit="alpha")
     b = beyond_T(model, args.controller, alphas, tau[0], tau[1], steps=0, cells=args.cells,
                  workers=args.workers, progress=bar)

@@ -161,6 +161,23 @@ def checked_delay_max(T, delay_max) -> float:
     return d
 
 
+def checked(model, design, tau_min=0.0, delay_max=None, cells=CELLS):
+    """(design, delay_max) of a ``beyond_T`` job, or a ``CertifyError`` naming what is wrong
+    (before anything is solved)."""
+    design = registry.get(design)
+    T = float(model.spec.T)
+    delay_max = checked_delay_max(T, 2 * T if delay_max is None else delay_max)
+    if not (0.0 <= tau_min <= T):
+        raise CertifyError(f"tau_min must be in [0, T] = [0, {T:g}] s, got {tau_min:g}")
+    if not design.depends_on_tau:
+        raise CertifyError(f"design {design.name} does not schedule on the delay (the digital "
+                           "design ignores it, the NDC buffers every command to a whole number "
+                           "of samples): nothing of it to certify over delays beyond T")
+    if not (isinstance(cells, (int, np.integer)) and cells >= 1):
+        raise CertifyError(f"cells must be a whole number >= 1, got {cells!r}")
+    return design, delay_max
+
+
 def beyond_T(model, design, alphas, tau_min=0.0, delay_max=None, steps=3, cells=CELLS,
              workers=None, progress=None) -> Beyond:
     """The largest delay bound in (T, delay_max] a state feedback of ``design``'s kind is
@@ -190,18 +207,9 @@ def beyond_T(model, design, alphas, tau_min=0.0, delay_max=None, steps=3, cells=
     -------
     Beyond
     """
-    design = registry.get(design)
+    design, delay_max = checked(model, design, tau_min, delay_max, cells)
     T = float(model.spec.T)
-    delay_max = checked_delay_max(T, 2 * T if delay_max is None else delay_max)
-    if not (0.0 <= tau_min <= T):
-        raise CertifyError(f"tau_min must be in [0, T] = [0, {T:g}] s, got {tau_min:g}")
-    if not design.depends_on_tau:
-        raise CertifyError(f"design {design.name} does not schedule on the delay (the digital "
-                           "design ignores it, the NDC buffers every command to a whole number "
-                           "of samples): nothing of it to certify over delays beyond T")
     floor = float(np.exp(-model.spec.sigma * T))
-    if not (isinstance(cells, (int, np.integer)) and cells >= 1):
-        raise CertifyError(f"cells must be a whole number >= 1, got {cells!r}")
     jobs = [(node(model, a), T, float(tau_min), delay_max, int(steps),
              design.feedback_schedule, floor, int(cells)) for a in alphas]
     out = []
