@@ -79,8 +79,9 @@ def targets(rho_lower, rho_max=0.9995):
     return sorted({tight, min(0.5 * (tight + 1.0), rho_max), rho_max})
 
 
-def candidates(cells, lyapunov="switched", rho_lower=0.0):
-    """Lyapunov matrices for each feasible target of ``targets(rho_lower)``, tightest first.
+def candidates(cells, lyapunov="switched", rho_lower=0.0, successors=None):
+    """Lyapunov matrices for each feasible target of ``targets(rho_lower)``, tightest first
+    (``successors`` as ``feasible``'s).
 
     A generator: the caller checks each and stops at the first that proves enough
     (a solver's "solved" at a tight target can still violate the LMIs slightly).
@@ -88,7 +89,7 @@ def candidates(cells, lyapunov="switched", rho_lower=0.0):
     solves = 0
     for rho in targets(rho_lower):
         solves += 1
-        P = feasible(cells, rho, lyapunov)
+        P = feasible(cells, rho, lyapunov, successors)
         if P is not None:
             yield LyapunovSolution(P, rho, solves)
 

@@ -25,9 +25,9 @@ from ncsgs.synthesis import long_delay as ld
 from ncsgs.synthesis.problem import node
 from ncsgs.synthesis.switched import RHO_MAX
 
-from . import check, lmi, search
+from . import search
 from .certificate import write_json
-from .feedback import ROUNDING
+from .feedback import closed_loops, proved_rate
 
 #: cells of tau over [tau_min, bound]: measured on the CE152 at alpha = 1, 2 cells a sample
 #: prove nothing above T, 8 over the range prove [0, 1.25T]; the LMIs grow with the
@@ -44,33 +44,17 @@ def edges(lo, hi, cells=CELLS) -> np.ndarray:
 
 def proved_decay(node, T, gains: ld.LongDelayGains) -> float:
     """The decay rate proved for ``gains`` at ``node`` (inf if none below 1): first at the
-    rate they were solved for, then at the rates ``lmi.targets`` gives."""
+    rate they were solved for, then at the rates ``lmi.targets`` gives
+    (``feedback.proved_rate``, with the modes' successors)."""
     mode_list = gains.modes
-    cells, E = [], []
-    for mode, L in zip(mode_list, gains.L):
-        cells.append([A - np.outer(B, L) for A, B in mode.vertices])
-        E.append(ROUNDING * np.max([np.abs(A) + np.outer(np.abs(B), np.abs(L))
-                                    for A, B in mode.vertices], axis=0))
+    cells, E = closed_loops([m.vertices for m in mode_list], gains.L)
     common = len({m.lyapunov for m in mode_list}) == 1
     kind, succ = ("common", None) if common else ("switched", [m.successors for m in mode_list])
-    W = ld.coordinates(node, ld.state_size(mode_list) - 3)
-    Wi = np.linalg.inv(W)
-    scaled = [[W @ M @ Wi for M in c] for c in cells]
-    P = lmi.feasible(scaled, float(gains.rho), kind, succ)
-    if P is not None:
-        rho = check.proved(P, cells, E, W, succ)
-        if rho < 1.0:
-            return rho
     # a mode that may follow itself repeats: its vertices' spectral radii bound rho below
     rho_lower = max((search.spectral_radius(M) for i, (m, c) in enumerate(zip(mode_list, cells))
                      if i in m.successors for M in c), default=0.0)
-    for rho_try in lmi.targets(rho_lower):
-        P = lmi.feasible(scaled, rho_try, kind, succ)
-        if P is not None:
-            rho = check.proved(P, cells, E, W, succ)
-            if rho < 1.0:
-                return rho
-    return float("inf")
+    W = ld.coordinates(node, ld.state_size(mode_list) - 3)
+    return proved_rate(cells, E, W, gains.rho, rho_lower, kind, succ)
 
 
 def feasible_bound(node, T, lo, hi, gains, cells=CELLS) -> bool:

@@ -41,13 +41,13 @@ from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
-import scipy.linalg as sl
 
 from ncsgs.errors import NcsgsValueError
 
 from .enclosure import delay_parallelogram
 from .sdp import SDP, T as transpose, bmat
 from .switched import KAPPA, RHO_MAX, fastest, rounded
+from .switched import coordinates as switched_coordinates
 
 #: the most samples of delay (4^d vertices a mode beyond 2)
 MAX_SAMPLES = 5
@@ -168,23 +168,17 @@ def modes(node, T, edges) -> list:
 
 
 def coordinates(node, d=2) -> np.ndarray:
-    """W (3 + d, 3 + d): well-conditioned LMI coordinates W xi, from the NDC design's loop (the
-    Lyapunov matrix of ``switched.coordinates`` on [x1, x2, u(k-1), x_a], every older command
-    weighted like u(k-1))."""
-    A = np.zeros((4, 4))
-    A[:2, :2], A[:2, 2], A[3, 0], A[3, 3] = node.Phi, node.Gam, node.c1, 1.0
-    Acl = A - np.outer([0.0, 0.0, 1.0, 0.0], node.K_ndc)
-    rho = 0.5 * (np.max(np.abs(np.linalg.eigvals(Acl))) + 1.0)
-    P = sl.solve_discrete_lyapunov((Acl / rho).T, np.eye(4))
-    P = 0.5 * (P + P.T)
-    W4 = np.linalg.cholesky(P / np.max(np.diag(P))).T
+    """W (3 + d, 3 + d): well-conditioned LMI coordinates W xi, ``switched.coordinates`` (from
+    the NDC design's loop on [x1, x2, u(k-1), x_a]) with every older command weighted like
+    u(k-1)."""
+    W4 = switched_coordinates(node, 12)
     n = 3 + d
     W = np.zeros((n, n))
     keep = [0, 1, 2, n - 1]
     W[np.ix_(keep, keep)] = W4
     for i in range(3, n - 1):
         W[i, i] = W4[2, 2]
-    return rounded(W, 12)
+    return W
 
 
 def state_size(mode_list) -> int:
