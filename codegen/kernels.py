@@ -44,7 +44,9 @@ def gain_assignments(model, design: Design):
     st = design.structure
     cm = {k: sp.Float(v, 17) for k, v in model.coefficients(design).items()}
     ren = {s: sp.Symbol(c) for s, c in ENTRY_C.items()}
-    H = [(f"H[{i}]", h.subs(ren)) for i, h in enumerate(st.H.subs(cm))]
+    # xreplace, not subs: symbols for numbers or symbols need no pattern matching (the same
+    # expressions; generated/ is unchanged), in a fraction of the time
+    H = [(f"H[{i}]", h.xreplace(ren)) for i, h in enumerate(st.H.xreplace(cm))]
     if st.feedback is None:                    # a table design: only the observer is closed form
         return H
     Tc = st.feedback.Tc
@@ -53,12 +55,12 @@ def gain_assignments(model, design: Design):
     adj = tsym.adjugate(method="berkowitz")
     # det by Laplace expansion along the first column, from the cofactors adj holds
     det = sum(tsym[i, 0] * adj[0, i] for i in range(Tc.rows))
-    Kx = st.feedback.Kx.subs(cm)
+    Kx = st.feedback.Kx.xreplace(cm)
     back = {tsym[i, j]: Tc[i, j] for i in range(Tc.rows) for j in range(Tc.cols)
             if not Tc[i, j].is_number}
-    K = [(sum(Kx[k] * adj[k, j] for k in range(Tc.rows)) / det).subs(back)
+    K = [(sum(Kx[k] * adj[k, j] for k in range(Tc.rows)) / det).xreplace(back)
          for j in range(Tc.cols)]
-    out = [(f"K[{i}]", k.subs(ren)) for i, k in enumerate(K)] + H
+    out = [(f"K[{i}]", k.xreplace(ren)) for i, k in enumerate(K)] + H
     return out
 
 

@@ -287,7 +287,8 @@ class Model:
         """(K, H) of ``design`` in its entry symbols, coefficients substituted."""
         d = designs.get(design)
         cm = {k: sp.Float(v) for k, v in self.coefficients(d).items()}
-        return d.structure.K.subs(cm), d.structure.H.subs(cm)
+        # symbols for numbers: xreplace does what subs does here without its pattern matching
+        return d.structure.K.xreplace(cm), d.structure.H.xreplace(cm)
 
     def _gain_f(self, d):
         if d not in self._gain_fs:          # a Design is one object per variant (resolved)
