@@ -5,11 +5,16 @@ convex hull of vertices M_iv, a mode-dependent Lyapunov function
 V(k) = z_k^T P_{c(tau_k)} z_k (Daafouz & Bernussou, 2001) proves the decay
 rate rho for every delay sequence when
 
-    [[rho^2 P_i, M_iv^T P_j], [P_j M_iv, P_j]] >= 0     for all i, v and every successor j,
+    rho^2 P_i - M_iv^T P_j M_iv >= 0     for all i, v and every successor j;
 
-i.e. M_iv^T P_j M_iv <= rho^2 P_i; the condition is affine in M, so the
-vertices cover the cells.  ``lyapunov='common'`` uses one P for every cell
-(N V constraints instead of N^2 V).
+the condition is convex in M (M^T P M is), so the vertices cover the cells.  The
+matrices M are numbers here, so the condition is linear in the P's as it stands: an
+n x n LMI, not the 2n x 2n Schur complement [[rho^2 P_i, M^T P_j], [P_j M, P_j]] that a
+synthesis needs (where M holds unknowns).  The same condition for every P_j > 0, a
+quarter of the entries: measured on the parameter box at alpha = 0.5 (1024 LMIs of the
+7-state loop) 4-5 s an SDP instead of 27 s, and the proved rates the same or better
+in the fourth digit (0.94825 against 0.9485).  ``lyapunov='common'`` uses one P for
+every cell (N V constraints instead of N^2 V).
 
 ``candidates`` tries a few target rates, tightest first (just above a known
 lower bound, then halfway to 1, then just below 1), one feasibility SDP each
@@ -23,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ncsgs.synthesis.sdp import SDP, T, bmat
+from ncsgs.synthesis.sdp import SDP
 
 #: condition-number bound of every Lyapunov matrix: I <= P_i <= KAPPA I
 KAPPA = 1e8
@@ -61,9 +66,7 @@ def feasible(cells, rho, lyapunov="switched", successors=None):
         for M in verts:
             for j in succ:
                 def F(x, Pi=P[i], Pj=P[j], M=M):
-                    Pjx = Pj(x)
-                    PM = Pjx @ M
-                    return bmat([[r2 * Pi(x), T(PM)], [PM, Pjx]])
+                    return r2 * Pi(x) - M.T @ Pj(x) @ M
                 sdp.lmi(F, [P[i]] if P[i] is P[j] else [P[i], P[j]])
     x = sdp.solve()
     if x is None:
