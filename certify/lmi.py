@@ -68,7 +68,7 @@ def feasible(cells, rho, lyapunov="switched", successors=None):
                 def F(x, Pi=P[i], Pj=P[j], M=M):
                     return r2 * Pi(x) - M.T @ Pj(x) @ M
                 sdp.lmi(F, [P[i]] if P[i] is P[j] else [P[i], P[j]])
-    x = sdp.solve()
+    x = sdp.point()                # what it proves is ``check``'s to say, not the solver's
     if x is None:
         return None
     if common:                     # one object for every cell: check sees one P
