@@ -10,7 +10,7 @@ import pytest
 
 from helpers import ncsgs
 
-from ncsgs.certify import check, search
+from ncsgs.certify import check, lmi, search
 from ncsgs.certify.certificate import Options, certify, certify_alpha, loop_for, verify_designs
 from ncsgs.synthesis.enclosure import delay_parallelogram
 from ncsgs.certify.known import KNOWN_FAILURES
@@ -26,6 +26,48 @@ NCSGS = str(Path(sys.executable).with_name("ncsgs"))
 def poles_dir(poles_model):
     from ncsgs.codegen.cache import generated_for
     return generated_for(poles_model)
+
+
+def _schur_feasible(cells, rho):
+    """The proof's LMIs as the 2n x 2n Schur complements [[rho^2 P_i, M^T P_j], [P_j M, P_j]]
+    (the form certify/lmi.py used before its n x n one): feasible or not."""
+    from ncsgs.synthesis.sdp import SDP, T as tr, bmat
+    n = cells[0][0].shape[0]
+    sdp = SDP()
+    P = [sdp.symmetric(n) for _ in cells]
+    for Pi in P:
+        sdp.lmi(lambda x, Pi=Pi: Pi(x) - np.eye(n), [Pi])
+        sdp.lmi(lambda x, Pi=Pi: lmi.KAPPA * np.eye(n) - Pi(x), [Pi])
+    for i, verts in enumerate(cells):
+        for M in verts:
+            for j in range(len(cells)):
+                def F(x, Pi=P[i], Pj=P[j], M=M):
+                    PM = Pj(x) @ M
+                    return bmat([[rho * rho * Pi(x), tr(PM)], [PM, Pj(x)]])
+                sdp.lmi(F, [P[i]] if i == j else [P[i], P[j]])
+    return sdp.solve() is not None
+
+
+def test_proof_lmis_in_n_by_n_form_decide_as_the_schur_complements_do():
+    """lmi.feasible poses rho^2 P_i - M^T P_j M >= 0 (M a number): on random switched
+    systems it is feasible exactly where the Schur form is (a margin from the fastest rate
+    either way), and its matrices satisfy the inequality it stands for."""
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        base = rng.normal(size=(3, 3))
+        base *= 0.8 / max(abs(np.linalg.eigvals(base)))
+        cells = [[base + 0.15 * rng.normal(size=(3, 3)) for _ in range(2)] for _ in range(2)]
+        lo, hi = 0.0, 3.0
+        for _ in range(14):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if lmi.feasible(cells, mid) is not None else (mid, hi)
+        assert _schur_feasible(cells, 1.02 * hi) and not _schur_feasible(cells, 0.98 * hi)
+        P = lmi.feasible(cells, 1.02 * hi)
+        for i, verts in enumerate(cells):
+            for M in verts:
+                for Pj in P:
+                    gap = (1.02 * hi) ** 2 * P[i] - M.T @ Pj @ M
+                    assert np.linalg.eigvalsh(gap)[0] > 0
 
 
 def test_enclosure_contains_the_delay_curve(ce152_model, pendulum_model):

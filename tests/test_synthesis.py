@@ -20,6 +20,13 @@ def _box(lo, hi):
 def test_feasible_stops_at_a_strictly_feasible_point_and_agrees_with_solve():
     ok = _box(1.0, 5.0)
     assert ok.feasible() and ok.status == "Feasible"      # stopped early, the point checked
+    sdp = SDP()                                           # the point itself: inside the box
+    P = sdp.symmetric(3)
+    sdp.lmi(lambda x: P(x) - np.eye(3), [P])
+    sdp.lmi(lambda x: 5.0 * np.eye(3) - P(x), [P])
+    eig = np.linalg.eigvalsh(P(sdp.point()))
+    assert 1.0 < eig[0] and eig[-1] < 5.0 and sdp.status == "Feasible"
+    assert _box(6.0, 5.0).point() is None
     assert _box(1.0, 5.0).solve() is not None
     bad = _box(6.0, 5.0)
     assert not bad.feasible() and bad.status != "Feasible"
