@@ -156,6 +156,13 @@ class BoxCertificate:
                      else "certified for alpha in " + (", ".join(
                          f"{a:g}" for a, v in zip(self.alpha, ok) if v) or "none")
                      + "; not elsewhere")
+        open_ = [f"{a:g}" for j, a in enumerate(self.alpha)
+                 if not ok[j] and self.rho_lower[:, j].max() < 1.0]
+        if open_:
+            # neither proved nor broken: a finer tiling often proves it (docs/rig.md: ±5 % at
+            # alpha = 1 needs 3 sub-boxes per parameter)
+            lines.append(f"open at alpha = {', '.join(open_)} (no growing sequence found "
+                         f"either): --box-splits {self.splits + 1} or a smaller box may prove it")
         return "\n".join(lines)
 
 

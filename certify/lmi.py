@@ -76,10 +76,14 @@ def feasible(cells, rho, lyapunov="switched", successors=None):
     return [p(x) for p in P]
 
 
-def targets(rho_lower, rho_max=0.9995):
-    """The rates tried, tightest first: just above the lower bound, halfway to 1, just below 1."""
+def targets(rho_lower, rho_max=0.9995, closest=False):
+    """The rates tried, tightest first: just above the lower bound, halfway to 1, just below 1;
+    ``closest``: first a rate closer still (0.2 % above the bound)."""
     tight = min(rho_lower * 1.01 + 0.003, rho_max)
-    return sorted({tight, min(0.5 * (tight + 1.0), rho_max), rho_max})
+    out = {tight, min(0.5 * (tight + 1.0), rho_max), rho_max}
+    if closest:
+        out.add(min(rho_lower * 1.002 + 0.0005, rho_max))
+    return sorted(out)
 
 
 def candidates(cells, lyapunov="switched", rho_lower=0.0, successors=None):
@@ -87,10 +91,15 @@ def candidates(cells, lyapunov="switched", rho_lower=0.0, successors=None):
     (``successors`` as ``feasible``'s).
 
     A generator: the caller checks each and stops at the first that proves enough
-    (a solver's "solved" at a tight target can still violate the LMIs slightly).
+    (a solver's "solved" at a tight target can still violate the LMIs slightly).  With one
+    Lyapunov matrix for every cell the SDP is small and, where the loop hardly switches
+    (digital, ndc), its rate is the loop's own: the closest target goes first (measured on
+    the CE152 at the worst alpha: digital 0.6773 -> 0.6719, ndc 0.6780 -> 0.6721).  A switched
+    function is asked it too rarely to pay (tv's never reach it: +80 % time).
     """
     solves = 0
-    for rho in targets(rho_lower):
+    common = lyapunov == "common" or len(cells) == 1
+    for rho in targets(rho_lower, closest=common):
         solves += 1
         P = feasible(cells, rho, lyapunov, successors)
         if P is not None:

@@ -295,6 +295,20 @@ def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path
 
 
 @pytest.mark.slow
+def test_param_box_of_five_percent_at_the_coil_needs_the_finer_tiling(ce152_model):
+    """docs/rig.md: ±5 % of m_k and k_f at alpha = 1 is open with 2 sub-boxes per parameter
+    (no proof, no growing sequence; the table says what to try) and proved with 3."""
+    from ncsgs.certify.box import certify_box
+    box = {"m_k": 0.05, "k_f": 0.05}
+    two = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0], splits=2)
+    assert not two.certified and np.max(two.rho_lower) < 1.0
+    assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in two.table()
+    three = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0], splits=3)
+    assert three.certified and three.rho_upper[0] < 0.96, three.table()
+    assert "open at" not in three.table()
+
+
+@pytest.mark.slow
 def test_region_by_bisection_is_every_point_computed(ce152_model):
     """The certified region found by bisection over the delay bounds (the rest inferred from
     a certificate or a counterexample) equals every point computed on its own, an OPEN point
