@@ -307,10 +307,10 @@ def lower_bound(loop, a, tau_range, opts: Options):
     """(rho_frozen, worst periodic sequence found, rho_lower) of ``loop`` at ``a``."""
     lo, hi = tau_range
     taus = np.linspace(lo, hi, opts.frozen_grid) if hi > lo else np.array([lo])
-    rho_frozen = max(search.spectral_radius(loop.matrix(a, t)) for t in taus)
+    rho_frozen = float(np.max(search.radii(np.array(loop.matrices(a, taus)))))
     grid = np.linspace(lo, hi, opts.search_grid) if hi > lo and not loop.time_invariant \
         else np.array([lo])
-    mats = [loop.matrix(a, t) for t in grid]
+    mats = loop.matrices(a, grid)
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
         worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst,

@@ -165,6 +165,7 @@ class PredictionLoop:
         self.eps = C_ROUNDING[real]
         self.arith = ARITHMETIC[real]
         self._sym = None
+        self._plants = {}
         # gains from tables: constant on each cell of tau; the C picks the cell by
         # (int)(tau CELLS / T), which rounding can move across an edge by a few ulps
         self.tabulated = design.tabulated(model.spec)
@@ -182,9 +183,14 @@ class PredictionLoop:
 
     # -- the plant and the controller at a point ------------------------------
     def _plant(self, a):
-        a1, a2, b2, c1 = (float(v) for v in self.model.linearisation(a))
-        Phi, Gam = self.model.zoh(a)
-        return (a1, a2, b2, c1), Phi, Gam
+        # kept per alpha: the searches ask for hundreds of matrices at one alpha, and the
+        # closed forms cost more than the loop matrix built from them
+        key = float(a)
+        if key not in self._plants:
+            a1, a2, b2, c1 = (float(v) for v in self.model.linearisation(a))
+            Phi, Gam = self.model.zoh(a)
+            self._plants[key] = ((a1, a2, b2, c1), Phi, Gam)
+        return self._plants[key]
 
     def plant_tau(self, tau):
         """The delay the plant sees when the network delays the command by ``tau``."""
@@ -233,12 +239,18 @@ class PredictionLoop:
         """The loop matrix at alpha ``a`` for a command delayed by ``tau`` (the C's gains), or
         for one that is lost (``lost``: the controller was told ``tau``), with sample k or
         sample k+1 lost (``flags``)."""
+        return self.matrices(a, [tau], lost, sample_lost, next_lost)[0]
+
+    def matrices(self, a, taus, lost=False, sample_lost=False, next_lost=False) -> list:
+        """``matrix(a, tau, ...)`` for each of ``taus``, the plant's split of all of them in one
+        evaluation of its closed forms (a search asks for hundreds at one alpha)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
-        G0p = self.model.delay_input(a, self.plant_tau(tau))[0]
+        G0s = self.model.delay_input(a, np.array([self.plant_tau(t) for t in taus], float))[0]
         fl = self.flags(sample_lost, next_lost)
-        return loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(tau, fl["acknowledged"])),
-                           Gam, current=self.design.current, c1c=self.controller_c1(a), lost=lost,
-                           corrected=fl["corrected"], integrated=fl["integrated"])
+        return [loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(t, fl["acknowledged"])),
+                            Gam, current=self.design.current, c1c=self.controller_c1(a),
+                            lost=lost, corrected=fl["corrected"], integrated=fl["integrated"])
+                for t, G0p in zip(taus, G0s)]
 
     def controller_c1(self, a):
         """The controller's c1 at ``a`` (None: the plant's; they differ on another plant)."""

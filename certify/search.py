@@ -40,7 +40,7 @@ def spectral_radius(M) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-def _radii(Ms) -> np.ndarray:
+def radii(Ms) -> np.ndarray:
     """The spectral radius of each matrix of a stack (k, n, n)."""
     return np.max(np.abs(np.linalg.eigvals(Ms)), axis=-1)
 
@@ -58,7 +58,7 @@ def exhaustive(mats, taus, p_max=4) -> Growth:
         M = np.asarray(mats)[W[:, 0]]
         for k in range(1, p):
             M = np.asarray(mats)[W[:, k]] @ M
-        g = _radii(M) ** (1.0 / p)
+        g = radii(M) ** (1.0 / p)
         i = int(np.argmax(g))                        # the first of the largest, as in order
         if g[i] > best.growth:
             best = Growth(tuple(taus[k] for k in words[i]), float(g[i]))
@@ -85,7 +85,7 @@ def branch_and_bound(mats, taus, depth=12, start: Growth | None = None, tol=1e-3
         stop = nodes + len(words) > max_nodes
         if stop:                                      # the scan ends after this word
             words, M = words[:max_nodes - nodes + 1], M[:max_nodes - nodes + 1]
-        g = _radii(M) ** (1.0 / length)
+        g = radii(M) ** (1.0 / length)
         running = np.maximum.accumulate(np.maximum(g, best.growth))
         i = int(np.argmax(g))
         if g[i] > best.growth:
