@@ -19,9 +19,9 @@ off-diagonal entries (``svec``).
 
 ``point`` (and ``feasible``, whether it found one) answers faster than ``solve``: a
 feasibility problem's iterates satisfy the constraints strictly several iterations before
-the duality gap closes (measured on the switched synthesis: the primal residual is below 1e-9 at iteration
-17 of 22), so it stops there and checks the LMIs at that point itself; where the check
-fails it solves to the end.
+the duality gap closes (measured on the switched synthesis: the primal residual is below
+1e-9 at iteration 17 of 22), so it stops there and checks the LMIs at that point itself;
+where the check fails it solves to the end.
 """
 
 from __future__ import annotations
@@ -191,8 +191,8 @@ class SDP:
         Stops once the primal residual is below ``EARLY_RESIDUAL`` and keeps that point when
         every LMI holds strictly there; otherwise as ``solve``.  With no objective the
         iterates are near the analytic centre by then: a certificate's Lyapunov matrices
-        from here prove the same rates as the solution's (to 1e-9, measured on the
-        parameter box), at three quarters of the iterations.
+        from here prove the rates the solution's do to within 3e-4 (measured on the CE152's
+        certificates and its parameter box), in three quarters of the iterations.
         """
         A, solver = self._solver(tol, refine=False)
         solver.set_termination_callback(lambda info: info.res_primal < EARLY_RESIDUAL)
