@@ -143,12 +143,15 @@ class BoxCertificate:
                  "sub-boxes)",
                  f"{'alpha':>7}  {'rho upper':>10}  {'rho lower':>10}  verdict (worst corner)",
                  "-" * 72]
+        open_ = []                   # neither proved nor broken
         for j, a in enumerate(self.alpha):
             u = self.rho_upper[j]
             i = int(np.argmax(self.rho_lower[:, j]))
             low = float(self.rho_lower[i, j])
             verdict = ("certified for the whole box" if u < 1 else
                        "NOT stable" if low >= 1 else "not certified")
+            if verdict == "not certified":
+                open_.append(f"{a:g}")
             lines.append(f"{a:7.3f}  {('—' if np.isnan(u) else f'{u:.4f}'):>10}  {low:10.4f}  "
                          f"{verdict} ({self.points[i]})")
         ok = self.certified_at()
@@ -156,8 +159,6 @@ class BoxCertificate:
                      else "certified for alpha in " + (", ".join(
                          f"{a:g}" for a, v in zip(self.alpha, ok) if v) or "none")
                      + "; not elsewhere")
-        open_ = [f"{a:g}" for j, a in enumerate(self.alpha)
-                 if not ok[j] and self.rho_lower[:, j].max() < 1.0]
         if open_:
             # neither proved nor broken: a finer tiling often proves it (docs/rig.md: ±5 % at
             # alpha = 1 needs 3 sub-boxes per parameter)

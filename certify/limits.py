@@ -104,7 +104,7 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     progress : callable, optional
         Called with 1 after each certificate solved or read.
     delay_max : float, optional
-        Beyond T, up to this bound (<= 2T): at the alphas where the C is certified up to T,
+        Beyond T, up to this bound (<= 5T, ``long_delay.MAX_SAMPLES``): at the alphas where the C is certified up to T,
         the largest bound a state feedback of the design's kind is proved for
         (``long_delay.beyond_T``, 3 halvings of [T, delay_max]).
 

@@ -44,6 +44,11 @@ class LyapunovSolution:
     blocks: tuple = None   # a block-diagonal P's (P_xi per cell, P_e): P = diag(P_xi, mu P_e)
 
 
+def _one_matrix(cells, lyapunov) -> bool:
+    """Whether one Lyapunov matrix serves every cell (asked for, or one cell)."""
+    return lyapunov == "common" or len(cells) == 1
+
+
 def feasible(cells, rho, lyapunov="switched", successors=None):
     """Lyapunov matrices proving ``rho`` for the vertex matrices ``cells``, or None.
 
@@ -52,7 +57,7 @@ def feasible(cells, rho, lyapunov="switched", successors=None):
     """
     n = cells[0][0].shape[0]
     N = len(cells)
-    common = lyapunov == "common" or N == 1
+    common = _one_matrix(cells, lyapunov)
     sdp = SDP()
     P = [sdp.symmetric(n)]
     P = P * N if common else P + [sdp.symmetric(n) for _ in range(N - 1)]
@@ -98,8 +103,7 @@ def candidates(cells, lyapunov="switched", rho_lower=0.0, successors=None):
     function is asked it too rarely to pay (tv's never reach it: +80 % time).
     """
     solves = 0
-    common = lyapunov == "common" or len(cells) == 1
-    for rho in targets(rho_lower, closest=common):
+    for rho in targets(rho_lower, closest=_one_matrix(cells, lyapunov)):
         solves += 1
         P = feasible(cells, rho, lyapunov, successors)
         if P is not None:
