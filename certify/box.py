@@ -384,7 +384,7 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     """
     design = registry.get(design)
     opts = opts or Options()
-    lo, hi = checked_tau(model, tau_range)
+    lo, hi = checked_tau(model, tau_range, design)
     if int(splits) < 1:
         raise CertifyError(f"--box-splits must be >= 1, got {splits}")
     points = box_points(box)

@@ -207,20 +207,31 @@ class Options:
 GRID_OPTIONS = Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
 
 
-def _scale(model, a, L):
-    """Diagonal scaling of the loop's coordinates to comparable units (MU, MU per sample)."""
+def _scale(model, a, L, n=7):
+    """Diagonal scaling of the loop's ``n`` coordinates to comparable units (MU, MU per
+    sample; the commands in an NDC buffer beyond the seven as u)."""
     c1 = float(model.linearisation(a)[3])
     T = model.spec.T
     la = abs(L[3]) if L[3] != 0 else 1.0
-    return np.array([c1, c1 * T, 1.0, c1, c1 * T, 1.0, la])
+    return np.r_[c1, c1 * T, 1.0, c1, c1 * T, 1.0, la, np.ones(n - 7)]
 
 
-#: Coordinates (x1, x2, u_h, x_a, e1, e2, e_u) with e = x - x^, e_u = u_h - u^p: the loop is
-#: block triangular in them when the observer's error does not depend on the state
-#: (it is told the delay the plant sees, or there is none).
-ERROR_COORDINATES = np.array([[1, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0, 0],
-                              [0, 0, 0, 0, 0, 0, 1], [1, 0, 0, -1, 0, 0, 0], [0, 1, 0, 0, -1, 0, 0],
-                              [0, 0, 1, 0, 0, -1, 0]], float)
+def error_coordinates(n=7) -> np.ndarray:
+    """E: coordinates (x1, x2, u_h, x_a, the buffer's q, e1, e2, e_u) = E z with e = x - x^,
+    e_u = u_h - u^p.  The loop is block triangular in them when the observer's error does not
+    depend on the state (it is told the delay the plant sees, or there is none)."""
+    E = np.zeros((n, n))
+    E[0, 0] = E[1, 1] = E[2, 2] = E[3, 6] = 1.0
+    for j in range(n - 7):
+        E[4 + j, 7 + j] = 1.0
+    for i in range(3):
+        E[n - 3 + i, i], E[n - 3 + i, 3 + i] = 1.0, -1.0
+    return E
+
+
+def error_order(n=7) -> list:
+    """The indices of ``_scale``'s vector in ``error_coordinates``' order."""
+    return [0, 1, 2, 6, *range(7, n), 3, 4, 5]
 #: relative size below which a block counts as zero (rounding of exact cancellations)
 DECOUPLED = 1e-10
 
@@ -251,8 +262,9 @@ def _cascade(verts, lyapunov, rho_lower):
     (chosen in float64; ``check`` then proves what the combination gives).
     Yields candidates, tightest first.
     """
-    xi = [[V[:4, :4] for V in c] for c in verts]
-    err = [[V[4:, 4:] for c in verts for V in c]]
+    nb = verts[0][0].shape[0] - 3            # the plant-and-controller block
+    xi = [[V[:nb, :nb] for V in c] for c in verts]
+    err = [[V[nb:, nb:] for c in verts for V in c]]
     rho_xi = max(search.spectral_radius(m) for c in xi for m in c)
     for a in lmi.candidates(xi, lyapunov, max(rho_lower, rho_xi)):
         b = lmi.solve(err, "common", a.rho / 1.01)
@@ -260,7 +272,7 @@ def _cascade(verts, lyapunov, rho_lower):
             continue
         best = None
         for mu in np.logspace(-2, 6, 17):
-            P = [np.block([[Pi, np.zeros((4, 3))], [np.zeros((3, 4)), mu * b.P[0]]])
+            P = [np.block([[Pi, np.zeros((nb, 3))], [np.zeros((3, nb)), mu * b.P[0]]])
                  for Pi in a.P]
             if a.P[0] is a.P[-1]:
                 P = [P[0]] * len(P)
@@ -277,15 +289,18 @@ def _lyapunov(cells, scale, lyapunov, rho_lower):
     """
     mid = cells[len(cells) // 2]
     centre = np.mean(mid.vertices, axis=0)
-    E, Ei = ERROR_COORDINATES, np.linalg.inv(ERROR_COORDINATES)
+    n = centre.shape[0]
+    nb = n - 3                               # the plant-and-controller block
+    E = error_coordinates(n)
+    Ei = np.linalg.inv(E)
     err = [[E @ V @ Ei for V in c.vertices] for c in cells]
     size = max(np.max(np.abs(V)) for c in err for V in c)
-    if max(np.max(np.abs(V[4:, :4])) for c in err for V in c) <= DECOUPLED * size:
-        se = scale[ERROR_ORDER]
+    if max(np.max(np.abs(V[nb:, :nb])) for c in err for V in c) <= DECOUPLED * size:
+        se = scale[error_order(n)]
         Ce = E @ centre @ Ei
-        W = np.zeros((7, 7))
-        W[:4, :4] = normaliser(Ce[:4, :4], se[:4])
-        W[4:, 4:] = normaliser(Ce[4:, 4:], se[4:])
+        W = np.zeros((n, n))
+        W[:nb, :nb] = normaliser(Ce[:nb, :nb], se[:nb])
+        W[nb:, nb:] = normaliser(Ce[nb:, nb:], se[nb:])
         W = W @ E
         Wi = np.linalg.inv(W)
         for sol in _cascade([[W @ V @ Wi for V in c.vertices] for c in cells], lyapunov,
@@ -299,8 +314,6 @@ def _lyapunov(cells, scale, lyapunov, rho_lower):
         yield sol, W
 
 
-#: the scaling vector of the error coordinates (x_a takes La's scale, e takes x's)
-ERROR_ORDER = [0, 1, 2, 6, 3, 4, 5]
 
 
 def lower_bound(loop, a, tau_range, opts: Options):
@@ -314,7 +327,8 @@ def lower_bound(loop, a, tau_range, opts: Options):
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
         worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst,
-                                        scale=_scale(loop.model, a, loop.controller(a, lo)[3]),
+                                        scale=_scale(loop.model, a, loop.controller(a, lo)[3],
+                                                     loop.n_state),
                                         max_nodes=opts.bnb_nodes)
     return rho_frozen, worst, max(worst.growth, rho_frozen)
 
@@ -329,7 +343,7 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
         return None, 0, None
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
-    scale = _scale(loop.model, a, loop.controller(a, lo)[3])
+    scale = _scale(loop.model, a, loop.controller(a, lo)[3], loop.n_state)
     solves = 0
     lyapunov = opts.lyapunov
     if lyapunov == "auto":          # switched where the loop moves with the delay it is told
@@ -406,24 +420,37 @@ def answers(model, design, jobs, source_dir=None, workers=None, progress=None, c
 
 def loop_for(model, backend, design, real="double"):
     """The loop model of ``design`` (every design with a step function in the C) as the
-    backend's C was generated: with the synthesis its model card records (the estimator
-    and the gains' form follow it), whatever ``model.spec`` asks."""
+    backend's C was generated: with the synthesis and the NDC buffer its model card records
+    (the estimator, the gains' form and the loop's states follow them), whatever
+    ``model.spec`` asks."""
     if not design.has_step:
         raise CertifyError(f"design {design.name} has no sampled loop to certify (it runs as "
                            "analog dynamics)")
     built = getattr(backend, "design", None)
-    if built is not None and built(design.name).synthesis != design.synthesis(model.spec).name:
-        model = Model(model.plant, model.spec.replace(synthesis=built(design.name).synthesis))
+    if built is not None:
+        info = built(design.name)
+        changes = {}
+        if info.synthesis != design.synthesis(model.spec).name:
+            changes["synthesis"] = info.synthesis
+        buffer = (info.traits or {}).get("buffer", 0)
+        if buffer >= 1 and buffer != model.spec.buffer:    # the C's NDC buffer, not the spec's
+            changes["delay_max"] = buffer * model.spec.T if buffer > 1 else None
+        if changes:
+            model = Model(model.plant, model.spec.replace(**changes))
     return PredictionLoop(model, backend, design.resolved(model.spec), real)
 
 
-def checked_tau(model, tau_range) -> tuple:
-    """(tau_min, tau_max) in seconds, or a ``CertifyError`` unless 0 <= min <= max <= T."""
+def checked_tau(model, tau_range, design=None) -> tuple:
+    """(tau_min, tau_max) in seconds, or a ``CertifyError`` unless 0 <= min <= max <= T (d T
+    for ``design`` behind an NDC buffer of d samples: ``model.spec.delay_max``)."""
     T = model.spec.T
+    reach = T if design is None else design.resolved(model.spec).actuator.deadline(T)
     lo, hi = (float(v) for v in tau_range)
-    if not (0.0 <= lo <= hi <= T) or not np.isfinite([lo, hi]).all():
-        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= T = {T:g} s, got [{lo:g}, {hi:g}]")
-    return lo, hi
+    if not (0.0 <= lo <= hi <= reach * (1 + 1e-12)) or not np.isfinite([lo, hi]).all():
+        bound = "T" if reach == T else f"{reach / T:g}T (the NDC buffer)"
+        raise CertifyError(f"tau must satisfy 0 <= MIN <= MAX <= {bound} = {reach:g} s, got "
+                           f"[{lo:g}, {hi:g}]")
+    return lo, min(hi, reach)
 
 
 def alpha_points(model, alpha_grid) -> list:
@@ -473,7 +500,7 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
     """
     design = registry.get(design)
     opts = opts or Options()
-    lo, hi = checked_tau(model, tau_range)
+    lo, hi = checked_tau(model, tau_range, design)
     if not (isinstance(opts.drops, int) and opts.drops >= 0):
         raise CertifyError(f"drops must be a whole number >= 0, got {opts.drops!r}")
     if gap is not None and not (isinstance(gap, int) and gap >= 1):
@@ -530,6 +557,7 @@ def verify_designs(model, source_dir=None, alpha_grid=11, workers=None, progress
     """
     rows = []
     for d in designs or registry.REGISTRY:
+        d = d.resolved(model.spec)              # the NDC on [0, d T] behind its buffer
         if d.delays is None or not d.has_step:
             continue
         tau = (d.delays[0] * model.spec.T, d.delays[1] * model.spec.T)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 import time
 
-from ncsgs.cliargs import add_design_args, model_from_args
+from ncsgs.cliargs import add_design_args, model_from_args, parse_seconds
 from ncsgs.codegen.cache import generated_for
 from ncsgs.errors import UsageError
 from ncsgs.interop import casadi_check
@@ -18,15 +18,6 @@ from .certificate import Options, alpha_points, certify
 from .limits import largest_range
 from .long_delay import MAX_SAMPLES, beyond_T, checked
 from .verification import verification
-
-
-def parse_seconds(text: str, T: float, flag: str) -> float:
-    """Seconds, or sampling periods with a T suffix ('0.9T', '2T')."""
-    p = text.strip()
-    try:
-        return (float(p[:-1] or 1) * T) if p.endswith("T") else float(p)
-    except ValueError:
-        raise UsageError(f"{flag} must be seconds or a multiple of T (e.g. 2T), got {text!r}") from None
 
 
 def parse_tau(text: str, T: float) -> tuple:
@@ -80,11 +71,6 @@ def _certify_parser(p):
                    help="report per alpha the largest delay bound the C is certified for (by "
                         "bisection over [MIN, T] to T/64) and the longest run of lost commands or "
                         "samples proved there every --gap clean samples (default 20)")
-    p.add_argument("--delay-max", metavar="SECONDS",
-                   help="with --largest-range: also beyond T, up to this bound (at most 5T, e.g. "
-                        "2T): the largest bound for which a state feedback told what the design "
-                        "is told is proved, with the commands' order as the network makes it "
-                        "(the generated C takes delays up to T; a --tau beyond T is answered so)")
     add_design_args(p)
     p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
@@ -125,12 +111,11 @@ def run_certify(args):
             raise UsageError(f"{flag} must be >= {least}, got {value}")
     if args.largest_range:
         return _run_largest_range(args, model)
-    if args.delay_max is not None:
-        raise UsageError("--delay-max goes with --largest-range (a --tau beyond T needs none)")
     if args.tau is None:
         raise UsageError("--tau MIN:MAX is required (or --largest-range)")
     tau = parse_tau(args.tau, model.spec.T)
-    if tau[1] > model.spec.T and 0 <= tau[0] <= model.spec.T:
+    reach = registry.get(args.controller).resolved(model.spec).actuator.deadline(model.spec.T)
+    if tau[1] > reach * (1 + 1e-12) and 0 <= tau[0] <= model.spec.T:
         return _run_beyond(args, model, tau)
     if args.gap is not None and not args.drops:
         raise UsageError("--gap needs --drops M (the bursts it separates)")
@@ -173,8 +158,9 @@ def _run_largest_range(args, model):
     gap = 20 if args.gap is None else args.gap
     t0 = time.perf_counter()
     opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
-    delay_max = None if args.delay_max is None else \
-        parse_seconds(args.delay_max, model.spec.T, "--delay-max")
+    delay_max = model.spec.delay_max
+    if delay_max is not None and delay_max <= model.spec.T:
+        delay_max = None
     bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificates")
     lim = largest_range(model, args.controller, args.alpha_grid, tau_min, gap,
                         source_dir=generated_for(model), opts=opts, workers=args.workers,

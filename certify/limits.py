@@ -93,7 +93,8 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     alpha_grid : int or sequence of float
         As ``certify``'s.
     tau_min : float
-        The smallest delay of the network (seconds), 0 <= tau_min <= T.
+        The smallest delay of the network (seconds), 0 <= tau_min <= T (d T for the NDC
+        behind a buffer of d samples, whose bisection runs over [tau_min, d T]).
     gap : int
         Clean samples between two runs of losses (``drops_max``).
     steps : int
@@ -114,15 +115,18 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     """
     design = registry.get(design)
     T = model.spec.T
-    lo, _ = checked_tau(model, (tau_min, T))
+    reach = design.resolved(model.spec).actuator.deadline(T)    # d T behind an NDC buffer
+    lo, _ = checked_tau(model, (tau_min, reach), design)
     for name, v in (("gap", gap), ("steps", steps)):
         if not (isinstance(v, int) and v >= 1):
             raise CertifyError(f"{name} must be a whole number >= 1, got {v!r}")
     opts = replace(opts or Options(), drops=0)
     if delay_max is not None:
         delay_max = checked_delay_max(T, delay_max)
+        if delay_max <= reach:          # the C itself takes such delays: nothing beyond it
+            delay_max = None
     alphas = alpha_points(model, alpha_grid)
-    span = T - lo
+    span = reach - lo
     best = [None] * len(alphas)          # (fraction, AlphaResult) of the largest certified
     bad = [None] * len(alphas)           # the smallest refuted or open fraction
 
@@ -164,7 +168,7 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                        int(largest_burst(gap, v.gamma, v.rho, v.recovery)))
     beyond = None
     if delay_max is not None:           # on from T where the C reaches it
-        whole = [a for a, t in zip(alphas, tau_max) if t is not None and t >= T]
+        whole = [a for a, t in zip(alphas, tau_max) if t is not None and t >= reach]
         beyond = beyond_T(model, design, whole, lo, delay_max, cells=opts.cells,
                           workers=workers, progress=progress)
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,

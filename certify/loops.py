@@ -135,6 +135,60 @@ def loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, absolute=False, current=
     return M
 
 
+def buffered_loop_matrix(Phi, c1, Phi_c, Gam_c, L, H, Gam, buffer, absolute=False, c1c=None,
+                         lost=False, corrected=True, integrated=True):
+    """The loop matrix of one sample behind an NDC buffer of ``buffer`` = d > 1 samples.
+
+    State: ``loop_matrix``'s seven, then the d - 1 commands in the buffer, q_0 (in force
+    from the next sample) ... q_(d-2) (the last sent).  The step (``codegen`` source, the
+    ``buffer`` trait) runs the law on the state predicted for (k + d - 1) T:
+
+        p     = Phi^ x^ + Gamma^ u^p + H[0..1] e,   e = c1 x1 - c1^ x1^   (x^+ = p)
+        s     = p, then s = Phi^ s + Gamma^ q_j for j = 0 .. d - 3
+        u     = -L1 s1 - L2 s2 - Ld q_(d-2) - La x_a
+        x+    = Phi x + Gamma u_h,  u_h+ = q_0,  u^p+ = q_0 (known exactly),  q+ = (q_1 .. u)
+        x_a+  = x_a + c1^ s1 + e
+
+    A lost command (``lost``): q_0 never arrives, the actuator holds u_h and the next step
+    is told (u_h+ = u^p+ = u_h).  A lost sample: e = 0 (``corrected``) and the integral holds
+    (``integrated``).  With ``absolute=True`` every product and sum is taken of absolute
+    values (a bound on what relative errors of the inputs can move each entry).
+
+    Returns
+    -------
+    ndarray, shape (7 + d - 1, 7 + d - 1)
+    """
+    f = np.abs if absolute else (lambda v: v)
+    c1c = c1 if c1c is None else c1c
+    d = int(buffer)
+    n = N_STATE + d - 1
+    unit = np.eye(n)
+    q = [N_STATE + j for j in range(d - 1)]
+    e = np.zeros(n)
+    if corrected:
+        e[0], e[3] = f(c1), f(-c1c)
+    p = f(Phi_c) @ unit[3:5] + np.outer(f(Gam_c), unit[5]) + np.outer(f(H[:2]), e)
+    S = p
+    for j in range(d - 2):
+        S = f(Phi_c) @ S + np.outer(f(Gam_c), unit[q[j]])
+    sign = 1.0 if absolute else -1.0        # u = -L . (s, q_(d-2), x_a)
+    k = sign * (f(L[0]) * S[0] + f(L[1]) * S[1] + f(L[2]) * unit[q[-1]] + f(L[3]) * unit[6])
+    M = np.zeros((n, n))
+    M[0:2, 0:2] = f(Phi)
+    M[0:2, 2] = f(Gam)
+    nxt = unit[2] if lost else unit[q[0]]
+    M[2] = nxt
+    M[3:5] = p
+    M[5] = nxt
+    M[6, 6] = 1.0
+    if integrated:
+        M[6] += f(c1c) * S[0] + e
+    for j in range(d - 2):
+        M[q[j]] = unit[q[j + 1]]
+    M[q[-1]] = k
+    return M
+
+
 @dataclass
 class Cell:
     """One interval of tau with the loop matrices at the vertices of its enclosure."""
@@ -172,6 +226,10 @@ class PredictionLoop:
         self.per_cell = self.tabulated and design.needs_tau      # a gain per cell of tau
         self.table_edges = design.synthesis(model.spec).edges(self.T) if self.per_cell else None
         self.edge_slack = 8 * np.finfo(np.float32 if real == "float" else np.float64).eps * self.T
+        #: the NDC buffer's d (``buffered_loop_matrix`` for d > 1), 0 for a design without one
+        self.buffer = design.actuator.buffer
+        #: the loop's state dimension
+        self.n_state = N_STATE + max(self.buffer - 1, 0)
 
     def cell_edges(self, lo, hi, n_cells):
         """Edges of the certificate's cells over [lo, hi]: the tables' cells where the gains
@@ -245,8 +303,14 @@ class PredictionLoop:
         """``matrix(a, tau, ...)`` for each of ``taus``, the plant's split of all of them in one
         evaluation of its closed forms (a search asks for hundreds at one alpha)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
-        G0s = self.model.delay_input(a, np.array([self.plant_tau(t) for t in taus], float))[0]
         fl = self.flags(sample_lost, next_lost)
+        if self.buffer > 1:          # time-invariant: every delay up to d T gives one loop
+            Phi_c, _, Gam_c, L, H = self.controller(a, self.T)
+            M = buffered_loop_matrix(Phi, c1, Phi_c, Gam_c, L, H, Gam, self.buffer,
+                                     c1c=self.controller_c1(a), lost=lost,
+                                     corrected=fl["corrected"], integrated=fl["integrated"])
+            return [M] * len(taus)
+        G0s = self.model.delay_input(a, np.array([self.plant_tau(t) for t in taus], float))[0]
         return [loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(t, fl["acknowledged"])),
                             Gam, current=self.design.current, c1c=self.controller_c1(a),
                             lost=lost, corrected=fl["corrected"], integrated=fl["integrated"])
@@ -295,6 +359,9 @@ class PredictionLoop:
         ``lost``, ``sample_lost``, ``next_lost``: the loop of a lost command (its controller
         told a delay in the cell), of a lost sample k or k+1 (``matrix``).
         """
+        if self.buffer > 1:
+            return [self._buffered_cell(a, lo, hi, lost, sample_lost, next_lost)
+                    for lo, hi in zip(edges[:-1], edges[1:])]
         out = []
         todo = [(lo, hi, 0) for lo, hi in zip(edges[:-1], edges[1:])]
         cur = self.design.current
@@ -332,6 +399,33 @@ class PredictionLoop:
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
+
+    def _buffered_cell(self, a, lo, hi, lost, sample_lost, next_lost) -> Cell:
+        """The one loop behind a buffer of d > 1 samples, with a bound on its rounding: the
+        plant's rows as ``_rounding``'s; each controller row is a sum of products of at most
+        d + 3 quantities of the C (gains, H, Phi^ and Gamma^ up to d - 1 times, c1), each
+        within its relative bound (``C_ROUNDING``), and of the step's arithmetic, which
+        grows with the prediction's d - 1 stages."""
+        fl = self.flags(sample_lost, next_lost)
+        fl.pop("acknowledged")
+        Phi_c, _, Gam_c, L, H = self.controller(a, self.T)
+        c1c = self.controller_c1(a)
+        eps = max(self.eps.values())
+        n = self.n_state
+        verts, R = [], np.zeros((n, n))
+        for Phi, Gam, c1, _ in self.plant_vertices(a, lo, hi):
+            args = (Phi, c1, Phi_c, Gam_c, L, H, Gam, self.buffer)
+            verts.append(buffered_loop_matrix(*args, c1c=c1c, lost=lost, **fl))
+            M_abs = buffered_loop_matrix(*args, absolute=True, c1c=c1c, lost=lost, **fl)
+            Rv = self.arith * (self.buffer + 1) * M_abs
+            Rv[0:2] = (self.arith + 3.0 * PLANT_ROUNDING) * M_abs[0:2]
+            Rv[3:] += ((1.0 + eps) ** (self.buffer + 3) - 1.0) * M_abs[3:]
+            R = np.maximum(R, Rv)
+        # what the plant's vertices miss: a bound on the seven states' rows and columns (the
+        # plant's rows read x and u_h only; the bound of the seven covers them)
+        margin = np.broadcast_to(self.plant_margin(a, L, H), (N_STATE, N_STATE))
+        R[:N_STATE, :N_STATE] += margin
+        return Cell(lo, hi, verts, R)
 
     def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None, mode=None):
         """Entrywise bound on what rounding moves in the loop matrix.

@@ -111,8 +111,9 @@ def differences(card: dict, model) -> list:
         mine = [float(v) for v in getattr(model.plant, name)]
         if len(mine) != len(card.get(name, ())) or not all(map(close, mine, card[name])):
             out.append(f"{name}: {mine} here, {card.get(name)} in the C")
-    for k, v in model.spec.as_dict().items():
-        c = card.get("design", {}).get(k)
-        if (c != v) if isinstance(v, str) else (c is None or not close(v, c)):
+    mine, theirs = model.spec.as_dict(), card.get("design", {})
+    for k in [*mine, *(k for k in theirs if k not in mine)]:
+        v, c = mine.get(k), theirs.get(k)
+        if (c != v) if isinstance(v, str) or v is None or c is None else not close(v, c):
             out.append(f"{k}: {v} here, {c} in the C")
     return out

@@ -240,6 +240,20 @@ STATE_FIELDS = (
 )
 
 
+#: The struct's fields of a buffer of d samples (the NDC's), d - 1 each, oldest first:
+#: arrays even for one entry (the step loops over them); absent for d = 1.
+QUEUE_FIELDS = (
+    ("queue", "the commands sent and not in force yet, oldest first: u(k-d+1) ... u(k-1), "
+              "in force from the next sample on (u_last: the one due now)"),
+    ("plan_queue", "the plan's commands of the same samples"),
+)
+
+
+def state_fields(queue: int) -> tuple:
+    """``STATE_FIELDS`` and, for a buffer of ``queue`` + 1 samples, ``QUEUE_FIELDS``."""
+    return STATE_FIELDS + tuple((n, queue, doc) for n, doc in QUEUE_FIELDS if queue)
+
+
 def op_layout(n_tau_cache: int) -> list:
     """The alpha-only cache ``ctrl.op``: [(NAME, offset, size, comment)] and its length.
 

@@ -54,7 +54,7 @@ from ncsgs.symbolic.traits import STEP_TRAITS
 from ncsgs.synthesis import store
 
 from . import checks
-from .capi import SIM_FIELDS, STATE_FIELDS, api, op_layout, sim_fields
+from .capi import QUEUE_FIELDS, SIM_FIELDS, api, op_layout, sim_fields, state_fields
 from .cprinter import ccode_double, cse_block
 from .kernels import kernel
 
@@ -252,6 +252,7 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
     width = max(len(d.name) for d in designs)
 
     step = [k for k in kernels if k.design.has_step]
+    queue = max(d.actuator.buffer for d in designs if d.has_step) - 1
     key = source_key(model)
     return dict(
         prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
@@ -259,7 +260,8 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         u_range=[float(v) for v in plant.u_range], nop=nop, layout=layout,
         series=series_context(model), designs=designs, width=width, api=protos,
         sig={f.name: f.prototype(prefix)[:-1] for f in fns}, state_fields=[
-            (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in STATE_FIELDS],
+            (n, c, doc.format(u=plant.units.get("u", ""))) for n, c, doc in state_fields(queue)],
+        queue=queue, arrays=[n for n, _ in QUEUE_FIELDS],
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
         tau_kernels=[k for k in step if k.step_macro],
         told={f.name[5:]: (f.told or (None,))[0] for f in fns if f.name.startswith("step_")},
@@ -392,7 +394,7 @@ def model_card(model: Model, ctx: dict) -> str:
         "sim": {"parameters": ctx["sim"]["parameters"], "in_flight": ctx["sim"]["in_flight"],
                 "fields": [[n, t] for n, t, _ in SIM_FIELDS]},
         "api": [f.card() for f in ctx["functions"]],
-        "state_fields": [[n, c] for n, c, _ in STATE_FIELDS],
+        "state_fields": [[n, c] for n, c, _ in ctx["state_fields"]],
         "plan": {"substeps": ctx["plan_substeps"], "snap": ctx["plan_snap"],
                  "f": pr.doprint(shaping.dynamics(plant))},
         "numpy": {k: pr.doprint(v) for k, v in (("a1", lin["a1"]), ("a2", lin["a2"]),

@@ -125,6 +125,7 @@ class NodeTwin:
         self.t_sample = [0] * card.history
         self.pending = []               # [(seq, delay_us, due_us, u)], in due order
         self.samples = self.accepted = self.applied_seq = self.applied_delay_us = self.silent = 0
+        self.seen = 0                   # bit i: command accepted - 1 - i was accepted
         self.safe = False
         #: commands accepted with a delay beyond the design's certified range
         self.uncertified = 0
@@ -181,7 +182,7 @@ class NodeTwin:
             return self._refuse(Status.E_FRAME_VALUE)
         if f.seq >= self.samples:
             return self._refuse(Status.E_FRAME_FUTURE)
-        if f.seq < self.accepted or self.samples - f.seq > self.card.history:
+        if self.samples - f.seq > self.card.history or not self._fresh(f.seq):
             return self._refuse(Status.E_FRAME_STALE)
         t_k = self.t_sample[f.seq % self.card.history]
         if f.t_us != t_k:
@@ -192,12 +193,28 @@ class NodeTwin:
             return self._refuse(Status.E_FRAME_STALE)
         due = t_k + self.buffer * self.card.period_us if self.buffer else t_us
         self.pending.append((f.seq, due - t_k, due, f.value))
-        self.accepted, self.silent = f.seq + 1, 0
+        self.pending.sort()          # in due order: the due instants grow with k
+        if f.seq >= self.accepted:
+            shift = f.seq + 1 - self.accepted
+            self.seen = ((self.seen << shift) & 0xFFFFFFFF if shift < 32 else 0) | 1
+            self.accepted = f.seq + 1
+        else:
+            self.seen |= 1 << (self.accepted - 1 - f.seq)
+        self.silent = 0
         self._advance(t_us)
         if t_us - t_k > self.certified_us:
             self.uncertified = min(self.uncertified + 1, 2**32 - 1)
             return int(Status.UNCERTIFIED)
         return int(Status.OK)
+
+    def _fresh(self, k) -> bool:
+        """The C's ``fresh``: command k never accepted (a window of 32 below the newest) and
+        newer than every one accepted, or behind a buffer newer than the one in force."""
+        if k >= self.accepted:
+            return True
+        if not self.buffer or k < self.applied_seq or self.accepted - 1 - k >= 32:
+            return False
+        return not (self.seen >> (self.accepted - 1 - k)) & 1
 
     def command(self, t_us: int):
         """(status, the command in force at ``t_us``); ``Status.SAFE``: the safe command."""

@@ -143,6 +143,9 @@ class ReferenceLibrary(Backend):
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
                  plan_tau=0.0, plan_rest=1.0, tau_last=0.0, uncertified=0.0)
+        for name in ("queue", "plan_queue"):        # a buffer of d > 1 samples: d - 1 each
+            if name in s:
+                s[name] = np.full(np.size(s[name]), m["uss"])
         return Status.CLAMPED if a != r0 else Status.OK
 
     def stepper(self, info):
@@ -219,6 +222,10 @@ class ReferenceLibrary(Backend):
             dv, ul, zu = self._held_back(s)
         else:
             dv, ul, zu = s["dev"].copy(), s["u_last"], s["plan_u"]
+        d = tr.get("buffer", 0)
+        # the buffer's commands and the plan's, oldest first (d > 1)
+        q = np.atleast_1d(s["queue"]).copy() if d > 1 else None
+        pq = np.atleast_1d(s["plan_queue"]).copy() if d > 1 else None
         # the plan at kT, advanced with the delay its last command landed with
         z, zh = s["plan"].copy(), s["plan_held"]
         tl = (tau if told else tr["assumed"]) if tr["told_prev"] else s["plan_tau"]
@@ -248,6 +255,8 @@ class ReferenceLibrary(Backend):
         if not shaped:         # the plan is the equilibrium of alpha: dev absorbs its move
             dv += np.r_[z[0] - m["x1ss"], z[1], zu - m["uss"]]
             z, zu = np.array([m["x1ss"], 0.0]), m["uss"]
+            if d > 1:
+                pq[:] = m["uss"]
         if not shaped and a != s["alpha"]:   # bumpless: the reference acts through w only
             w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
         elif tr["told_tau"] and a == s["alpha"] and La != s["la"] and s["la"] != 0.0:
@@ -277,16 +286,29 @@ class ReferenceLibrary(Backend):
         u_p, tl = m["uss"], 0.0
         if shaped and not resting:
             tl = tau if tr["told_tau"] else tr["assumed"]
-            zl = self._plan_advance(z, zu, tl)
+            if d > 1:        # it lands at (k + d) T; the plan's commands switch at the ends
+                zl = self._plan_advance(z, zu, self.T)
+                for v in pq[:d - 1]:
+                    zl = self._plan_advance(zl, v, self.T)
+                tl = self.T
+            else:
+                zl = self._plan_advance(z, zu, tl)
             hold = self.T - tl + tr["hold_mid"] if tr["told_tau"] else self.T
             F = self._plan_gain(m, hold, tr["shaping"])
             u_p = m["uss"] - F[0] * (zl[0] - m["x1ss"]) - F[1] * zl[1]
             u_p = min(max(u_p, ulo), uhi) if np.isfinite(u_p) else m["uss"]
-        u_raw = u_p - L1 * dv[0] - L2 * dv[1] - Ld * dv[2] + w
+        s0, s1, sq = dv
+        if d > 1:            # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
+            Phi_T, Gam_T = self._block(m, self.T)
+            sx = Phi_T @ dv[:2] + Gam_T * dv[2] + Hs[:2] * e
+            for j in range(d - 2):
+                sx = Phi_T @ sx + Gam_T * (q[j] - pq[j])
+            (s0, s1), sq = sx, q[d - 2] - pq[d - 2]
+        u_raw = u_p - L1 * s0 - L2 * s1 - Ld * sq + w
         u = min(max(u_raw, ulo), uhi)
         if u != u_raw:
             status |= Status.CLAMPED
-        inc = -La * (y - yp) if measured else 0.0
+        inc = (-La * (m["c1"] * s0 + e if d > 1 else y - yp)) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
         w = min(max(w + inc, -sup["w_max"]), sup["w_max"])
@@ -294,18 +316,30 @@ class ReferenceLibrary(Backend):
             dn = np.r_[Phi @ dv[:2] + Gam * dv[2], u - u_p]
         else:
             dn = np.r_[Phi @ dv[:2] + D1 * dv[2] + D0 * (u - u_p) + Hs[:2] * e,
-                       u - u_p + Hs[2] * e]
+                       u - u_p + Hs[2] * e if d <= 1 else q[0] - pq[0]]
         if not resting:       # arrived within PLAN_SNAP of the equilibrium: it rests
             snap = self.card["plan"]["snap"]
             g = m["c1"] * self._block(m, self.T)[1][0]     # a command's effect over a sample
             arrived = (abs(yp - a) <= snap and abs(m["c1"] * self.T * z[1]) <= snap
-                       and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap)
+                       and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap
+                       and (d <= 1 or all(abs(g * (v - m["uss"])) <= snap for v in pq[:d - 1])))
             if arrived:
                 z, u_p = np.array([m["x1ss"], 0.0]), m["uss"]
                 zu = u_p
-            s.update(plan=z, plan_held=zu, plan_u=u_p, plan_tau=tl, plan_rest=float(arrived))
+                if d > 1:
+                    pq[:] = u_p
+            if d > 1:        # the buffer moves on a sample: the oldest is due next
+                s.update(plan_u=pq[0], plan_queue=np.r_[pq[1:], u_p])
+            else:
+                s.update(plan_u=u_p)
+            s.update(plan=z, plan_held=zu, plan_tau=tl, plan_rest=float(arrived))
+        if d > 1:
+            u_next, q = q[0], np.r_[q[1:], u]
+            s.update(queue=q)
+        else:
+            u_next = u
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
-                 g0=np.array(D0, float), u_held=ul, u_last=u, rejects=rejects,
+                 g0=np.array(D0, float), u_held=ul, u_last=u_next, rejects=rejects,
                  envelope=envelope, uncertified=s["uncertified"] + float(uncertified),
                  tau_last=tau if tr["current"] and not tr["told_prev"] else s["tau_last"])
         return status, u

@@ -129,7 +129,8 @@ def run_simulate(args):
                    model.spec.settling_time / DesignSpec().settling_time)
     design = registry.get(args.controller) if args.controller else case.design
     net = parse_network(args.network, T, args.seed) if args.network else case.network
-    net = with_sensor_delay(net, args.sensor_delay, T, args.seed)
+    net = with_sensor_delay(net, args.sensor_delay, T, args.seed,
+                            design.resolved(model.spec).actuator.deadline(T))
     warning = misfit(design, net)
     if warning:
         print(f"ncsgs: warning: {warning}", file=sys.stderr)
@@ -197,7 +198,8 @@ def run_udp(args):
     model = model_from_args(args)
     design = registry.get(args.controller)
     net = with_sensor_delay(parse_network(args.network, model.spec.T, args.seed),
-                            args.sensor_delay, model.spec.T, args.seed)
+                            args.sensor_delay, model.spec.T, args.seed,
+                            design.resolved(model.spec).actuator.deadline(model.spec.T))
     ref = scenario(args.scenario, model.plant.alpha_range)
     duration = args.duration or ref.duration
     if not duration > 0:
@@ -207,7 +209,7 @@ def run_udp(args):
     key = wire.read_key(args.key_file) if args.key_file else None
     out = out_dir(args.out)
     print(f"{design.name} over UDP on {net.describe()} (the plant node "
-          f"{design.actuator.describe()}; frames "
+          f"{design.resolved(model.spec).actuator.describe()}; frames "
           f"{'UNAUTHENTICATED' if args.unauthenticated else 'authenticated'}): "
           f"{duration:g} s in real time ...")
     m = udp_loop.study(model, design, ref, duration, net, out, args.loss, args.seed,

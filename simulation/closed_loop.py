@@ -122,7 +122,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         Simulated time in seconds (rounded to whole samples).
     network : Network
         Forward channel (default: no delay); the actuator node applies what arrives as the
-        design needs (``Design.actuator``: on arrival, or buffered to T for the NDC).
+        design needs (``Design.actuator``: on arrival, or buffered to d T for the NDC, d of
+        ``model.spec.delay_max``).
     library : runtime backend, optional
         ``ncsgs.runtime.Library`` (default: the C generated for ``model``, from the
         content-keyed cache unless it is the shipped one).
@@ -181,8 +182,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
             raise FaultError("faults apply to the discrete designs: "
                              f"{', '.join(registry.names(step_only=True))}")
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
-    actuator = node or design.actuator
-    actual, known = network.delays(n, T)
+    actuator = node or design.resolved(model.spec).actuator
+    actual, known = network.delays(n, T, actuator.deadline(T))
     deadline = None
     if faults is not None:
         f = faults.draw(n, T, actual, known, buffer=actuator.buffer)

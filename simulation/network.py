@@ -20,17 +20,22 @@ import numpy as np
 from ncsgs.errors import NetworkError
 
 
-def _check_tau(name, v, T):
-    if not np.all(np.isfinite(v)) or np.any(np.asarray(v) < 0) or np.any(np.asarray(v) > T):
-        raise NetworkError(f"{name} must be in [0, T] = [0, {T:g}] s, got {v!r}")
+def _check_tau(name, v, T, reach=None):
+    """A ``NetworkError`` unless every delay of ``v`` lies in [0, reach] (default T)."""
+    reach = T if reach is None else reach
+    if not np.all(np.isfinite(v)) or np.any(np.asarray(v) < 0) or np.any(np.asarray(v) > reach):
+        bound = "T" if reach == T else f"{reach / T:g}T"
+        raise NetworkError(f"{name} must be in [0, {bound}] = [0, {reach:g}] s, got {v!r}")
 
 
 class Network:
-    """Base class: ``delays(n, T)`` -> (actual, known), arrays of shape (n,)."""
+    """Base class: ``delays(n, T, reach)`` -> (actual, known), arrays of shape (n,): delays in
+    [0, reach] (default T; behind an NDC buffer of d samples the loop takes up to d T), a
+    ``NetworkError`` for a model that gives longer ones."""
 
     name: ClassVar[str] = "none"
 
-    def delays(self, n: int, T: float):
+    def delays(self, n: int, T: float, reach: float | None = None):
         z = np.zeros(n)
         return z, z.copy()
 
@@ -62,8 +67,8 @@ class ConstantDelay(Network):
     tau: float = 0.0
     name: ClassVar[str] = "constant"
 
-    def delays(self, n, T):
-        _check_tau("tau", self.tau, T)
+    def delays(self, n, T, reach=None):
+        _check_tau("tau", self.tau, T, reach)
         return np.full(n, float(self.tau)), np.full(n, float(self.tau))
 
     def describe(self):
@@ -87,9 +92,9 @@ class RandomDelay(Network):
     distribution: Callable | None = None
     name: ClassVar[str] = "random"
 
-    def delays(self, n, T):
-        _check_tau("tau_min", self.tau_min, T)
-        _check_tau("tau_max", self.tau_max, T)
+    def delays(self, n, T, reach=None):
+        _check_tau("tau_min", self.tau_min, T, reach)
+        _check_tau("tau_max", self.tau_max, T, reach)
         if self.tau_min > self.tau_max:
             raise NetworkError(f"tau_min ({self.tau_min:g}) must not exceed tau_max ({self.tau_max:g})")
         rng = np.random.default_rng(self.seed)
@@ -124,15 +129,16 @@ class CyclicSchedule(Network):
     seed: int = 0
     name: ClassVar[str] = "cyclic"
 
-    def delays(self, n, T):
+    def delays(self, n, T, reach=None):
+        reach = T if reach is None else reach
         if len(self.slots) == 0:
             raise NetworkError("slots must not be empty")
-        _check_tau("slots", np.asarray(self.slots, float), T)
+        _check_tau("slots", np.asarray(self.slots, float), T, reach)
         if not (np.isfinite(self.jitter) and 0 <= self.jitter <= T):
             raise NetworkError(f"jitter must be in [0, T], got {self.jitter!r}")
         known = np.resize(np.asarray(self.slots, float), n)
         rng = np.random.default_rng(self.seed)
-        actual = np.clip(known + rng.uniform(-self.jitter, self.jitter, n), 0.0, T)
+        actual = np.clip(known + rng.uniform(-self.jitter, self.jitter, n), 0.0, reach)
         return actual, known
 
     def describe(self):
@@ -169,18 +175,21 @@ class SensorDelayed(Network):
     def commands(self):
         return self.command
 
-    def delays(self, n, T):
-        self.check(T)
-        sc = self.sensor_delays(n, T)
-        ca, known = self.command.delays(n, T)
+    def delays(self, n, T, reach=None):
+        self.check(T, reach)
+        sc = self.sensor.delays(n, T, reach)[0]
+        ca, known = self.command.delays(n, T, reach)
         return sc + ca, sc + known
 
-    def check(self, T: float):
-        """A ``NetworkError`` unless every total delay it can give lies in [0, T]."""
+    def check(self, T: float, reach: float | None = None):
+        """A ``NetworkError`` unless every total delay it can give lies in [0, reach]
+        (default T)."""
+        reach = T if reach is None else reach
         sc, ca = self.sensor.largest(T), self.command.largest(T)
-        if sc + ca > T:
-            raise NetworkError(f"the total delay (sensor + command) must be in [0, T] = "
-                               f"[0, {T:g}] s, got up to {sc:g} + {ca:g} = {sc + ca:g} s")
+        if sc + ca > reach:
+            bound = "T" if reach == T else f"{reach / T:g}T"
+            raise NetworkError(f"the total delay (sensor + command) must be in [0, {bound}] = "
+                               f"[0, {reach:g}] s, got up to {sc:g} + {ca:g} = {sc + ca:g} s")
 
     def describe(self):
         return f"{self.command.describe()}; sensor: {self.sensor.describe()}"
@@ -189,17 +198,19 @@ class SensorDelayed(Network):
         return self.sensor.largest(T) + self.command.largest(T)
 
 
-def with_sensor_delay(network: Network, sensor: str | None, T: float, seed: int = 0) -> Network:
+def with_sensor_delay(network: Network, sensor: str | None, T: float, seed: int = 0,
+                      reach: float | None = None) -> Network:
     """``network`` with each sample delayed as well by the CLI string ``sensor`` (none |
     constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER]; its random delays from seed + 1),
-    a ``SensorDelayed`` checked against T; ``network`` itself for None or none."""
+    a ``SensorDelayed`` checked against ``reach`` (default T); ``network`` itself for None or
+    none."""
     if sensor is None or sensor == "none":
         return network
     if sensor.startswith("ndc"):
         raise NetworkError(f"sensor delay must be none | constant:TAU | random:MIN:MAX | "
                            f"cyclic:S1,S2,...[:JITTER] (seconds), got {sensor!r}")
     out = SensorDelayed(network, parse_network(sensor, T, seed + 1))
-    out.check(T)
+    out.check(T, reach)
     return out
 
 

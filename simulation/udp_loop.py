@@ -129,8 +129,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     if n < 2:
         raise NetworkError(f"duration must be at least 2 T = {2 * T:g} s, got {duration!r}")
     network = network or NoDelay()
-    node = design.actuator
-    tau, _ = network.delays(n, T)
+    node = design.resolved(model.spec).actuator
+    tau, _ = network.delays(n, T, node.deadline(T))
     if design.needs_schedule and not isinstance(network.commands,
                                                 CyclicSchedule | ConstantDelay | NoDelay):
         raise NetworkError(f"{design.name} is told each delay before it sends: give it a "

@@ -141,6 +141,11 @@ class Design:
         real part of the dominant pair; s = -beta zeta omega_n, as ``real_pole``): how fast
         a change of r is planned (``symbolic.shaping``).  Chosen by measurement
         (docs/tracking.md).
+    buffer : int
+        A buffered design's d: every command is applied d T after its sampling instant
+        (``DesignSpec.buffer``; ``resolved`` sets it).  Its gains are those of d = 1 and act
+        on the state predicted d - 1 samples on, which the commands still in the buffer
+        determine (the loop's poles are those of d = 1 and zeros).
     """
 
     name: str
@@ -154,6 +159,7 @@ class Design:
     observer_delay_pole_at_zero: bool = False
     estimator: Estimator = Estimator.PREDICTION
     shaping: tuple = (1.75, 1.75)
+    buffer: int = 1
 
     def __repr__(self):
         return f"Design({self.name!r}, {self.estimator.value} estimator)"
@@ -231,7 +237,8 @@ class Design:
     @property
     def actuator(self) -> Actuator:
         """What the node at the plant must do with the commands for this design's model."""
-        return Actuator(self.split.buffer if self.split else 0, self.knows.acknowledged)
+        return Actuator(self.buffer if self.split is Split.BUFFERED else 0,
+                        self.knows.acknowledged)
 
     @property
     def compensates_delay(self) -> bool:
@@ -256,14 +263,15 @@ class Design:
             {name: value} of ``traits.STEP_TRAITS``, in its order: what the generated C's
             design table, the model card and the NumPy twin read.
         """
-        land = self.split.landing(spec.T)
+        land = self.split.landing(spec.T, self.buffer)
         values = {"shaping": [float(v) for v in self.shaping_poles(spec)],
                   "assumed": self.mid_delay(spec.T) if land is None else land,
                   "hold_mid": self.mid_delay(spec.T) if self.needs_tau else 0.0,
                   "current": int(self.current), "told_prev": int(self.acknowledged),
                   "told_tau": int(self.needs_tau),
                   "certified": list(self.certified_delays(spec.T)),
-                  "gamma_at_once": int(self.split is Split.NO_DELAY)}
+                  "gamma_at_once": int(self.split is Split.NO_DELAY),
+                  "buffer": self.actuator.buffer}
         return {name: values[name] for name, _, _ in STEP_TRAITS}
 
     def observer_form(self) -> str:
@@ -273,15 +281,20 @@ class Design:
         return "delay" if self.delay_state else "plain"
 
     def resolved(self, spec) -> "Design":
-        """The design as ``spec`` generates it: with the estimator of its synthesis."""
-        est = self.synthesis(spec).estimator
-        if est is None or est is self.estimator:
+        """The design as ``spec`` generates it: with the estimator of its synthesis, and a
+        buffered design with the buffer of the spec's ``delay_max`` (its documented range
+        [0, d T])."""
+        est = self.synthesis(spec).estimator or self.estimator
+        buffer = spec.buffer if self.split is Split.BUFFERED else self.buffer
+        if est is self.estimator and buffer == self.buffer:
             return self
-        key = (self.name, est)
+        key = (self.name, est, buffer)
         if key not in _RESOLVED:
             eq = {**self.equations, **(CURRENT_EQUATIONS if est is Estimator.CURRENT else {})}
             current = est is Estimator.CURRENT
-            _RESOLVED[key] = replace(self, estimator=est, equations=eq,
+            delays = self.delays if buffer == self.buffer else (0.0, float(buffer))
+            _RESOLVED[key] = replace(self, estimator=est, equations=eq, buffer=buffer,
+                                     delays=delays,
                                      observer_delay_pole_at_zero=self.observer_delay_pole_at_zero
                                      and not current)
         return _RESOLVED[key]

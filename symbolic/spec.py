@@ -17,6 +17,9 @@ from ncsgs.errors import DesignSpecError, check_finite_range
 from . import tomlfile
 from .designs import TV
 
+#: the longest NDC buffer a spec may ask for, in samples (``DesignSpec.delay_max``)
+MAX_BUFFER = 5
+
 
 @dataclass(frozen=True)
 class DesignSpec:
@@ -45,6 +48,10 @@ class DesignSpec:
         How the time-varying design's gains are made: 'switched' (default: a
         gain per cell of tau, stable for every delay sequence) or 'poles' (the
         thesis's pole placement for each frozen delay).
+    delay_max : float or None
+        The longest total delay (sensor's plus command's) the network may give a
+        command, in seconds, at most ``MAX_BUFFER`` T (None: T).  The NDC buffers every
+        command to d T, d = ``buffer``; the other designs take delays up to T.
     """
 
     overshoot: float = 0.05
@@ -56,6 +63,7 @@ class DesignSpec:
     beta3: float = 10.0
     beta4: float = 40.0
     synthesis: str = "switched"
+    delay_max: float | None = None
 
     def __post_init__(self):
         E = DesignSpecError
@@ -68,6 +76,9 @@ class DesignSpec:
             "settling_time", self.settling_time, 0.0, None, lo_open=True, error=E))
         object.__setattr__(self, "T", check_finite_range(
             "T", self.T, 0.0, None, lo_open=True, error=E))
+        if self.delay_max is not None:
+            object.__setattr__(self, "delay_max", check_finite_range(
+                "delay_max", self.delay_max, 0.0, MAX_BUFFER * self.T, lo_open=True, error=E))
         for name in ("beta0", "beta1", "beta2", "beta3", "beta4"):
             object.__setattr__(self, name, check_finite_range(
                 name, getattr(self, name), 1.0, 1000.0, lo_open=True, error=E))
@@ -78,6 +89,14 @@ class DesignSpec:
         if self.omega_d * self.T >= math.pi:
             raise E(f"omega_d * T = {self.omega_d * self.T:.4g} must be < pi: "
                     "sample faster (smaller T) or relax settling_time")
+
+    @property
+    def buffer(self) -> int:
+        """d: the samples the NDC holds every command, ceil(delay_max / T) and at least 1 (a
+        delay_max within a few ulps of a whole number of samples is that number)."""
+        if self.delay_max is None:
+            return 1
+        return max(1, math.ceil(self.delay_max / self.T * (1.0 - 1e-12)))
 
     # -- prototype second-order ------------------------------------------
     @property
@@ -119,7 +138,12 @@ class DesignSpec:
 
     # -- I/O -----------------------------------------------------------------
     def as_dict(self) -> dict:
-        return asdict(self)
+        """The fields by name; ``delay_max`` only when set (a spec without it is the one of
+        every key made before it existed)."""
+        out = asdict(self)
+        if out["delay_max"] is None:
+            del out["delay_max"]
+        return out
 
     def replace(self, **changes) -> "DesignSpec":
         unknown = set(changes) - {f.name for f in fields(self)}

@@ -46,11 +46,6 @@ class Split(enum.Enum):
         """The model's matrices depend on the delay tau (Gd0, Gd1)."""
         return self is Split.SCHEDULED
 
-    @property
-    def buffer(self) -> int:
-        """Samples the actuator holds every command after its sampling instant (NDC: 1)."""
-        return 1 if self is Split.BUFFERED else 0
-
     def input_split(self):
         """(g0, g1) in entry symbols: the parts of the command acting at once and one sample
         late, (4.7); the NDC's delay buffered to tau = T: Gd0 = 0, Gd1 = Gamma (4.17)."""
@@ -60,10 +55,10 @@ class Split(enum.Enum):
             return sp.zeros(2, 1), sp.Matrix([G1, G2])
         return sp.Matrix([D01, D02]), sp.Matrix([D11, D12])
 
-    def landing(self, T: float) -> float:
-        """The delay a command of a design that is not told it lands with (0, or T behind the
-        buffer); a scheduled design's commands land with their own tau (None)."""
-        return {Split.NO_DELAY: 0.0, Split.BUFFERED: float(T)}.get(self)
+    def landing(self, T: float, buffer: int = 1) -> float:
+        """The delay a command of a design that is not told it lands with (0, or ``buffer`` T
+        behind the buffer); a scheduled design's commands land with their own tau (None)."""
+        return {Split.NO_DELAY: 0.0, Split.BUFFERED: float(buffer * T)}.get(self)
 
 
 class Knows(enum.Enum):
@@ -152,4 +147,6 @@ STEP_TRAITS = (
                         "plan's hold follow it"),
     ("gamma_at_once", "int", "not told a delay: the command acts at once (else one sample "
                              "late)"),
+    ("buffer", "int", "samples the node holds every command (the NDC's d; 0: applied on "
+                      "arrival): the law acts on the state predicted d - 1 samples on"),
 )

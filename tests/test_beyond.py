@@ -149,7 +149,7 @@ def test_certify_beyond_T_says_the_C_is_not_certified_and_what_the_physics_is(tm
     r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
                         "--largest-range", "--delay-max", "6T"], capture_output=True, text=True,
                        timeout=120)
-    assert r.returncode == 2 and "delay_max must be in (T, 5T]" in r.stderr, r.stderr
+    assert r.returncode == 2 and "delay_max must be in (0, 0.05]" in r.stderr, r.stderr
 
 
 @pytest.mark.slow

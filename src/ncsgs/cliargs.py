@@ -45,18 +45,35 @@ def add_design_args(p):
     p.add_argument("--design", metavar="FILE.toml", help="design parameters in TOML")
     for name, help_ in SPEC_FLAGS:
         p.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=help_)
+    p.add_argument("--delay-max", metavar="SECONDS",
+                   help="the longest total delay of a command, seconds or in T (e.g. 2T; "
+                        "default T): the NDC buffers every command to ceil(delay-max / T) T")
     p.add_argument("--synthesis", choices=tuple(s.name for s in TV.syntheses),
                    help="how the time-varying design's gains are made: switched (default; "
                         "certified for every delay sequence) or poles (the thesis's frozen-delay "
                         "pole placement)")
 
 
+def parse_seconds(text: str, T: float, flag: str) -> float:
+    """Seconds, or sampling periods with a T suffix ('0.9T', '2T'), or a ``UsageError``
+    naming ``flag``."""
+    p = text.strip()
+    try:
+        return (float(p[:-1] or 1) * T) if p.endswith("T") else float(p)
+    except ValueError:
+        raise UsageError(f"{flag} must be seconds or a multiple of T (e.g. 2T), got {text!r}") from None
+
+
 def spec_from_args(args) -> DesignSpec:
-    """The ``DesignSpec`` of ``--design FILE`` and the flags of ``add_design_args``."""
+    """The ``DesignSpec`` of ``--design FILE`` and the flags of ``add_design_args`` (a
+    ``--delay-max`` in T is of the T they give)."""
     spec = DesignSpec.from_toml(args.design) if getattr(args, "design", None) else DesignSpec()
     changes = {k: getattr(args, k) for k, _ in SPEC_FLAGS + (("synthesis", ""),)
                if getattr(args, k, None) is not None}
-    return spec.replace(**changes) if changes else spec
+    spec = spec.replace(**changes) if changes else spec
+    if getattr(args, "delay_max", None) is not None:
+        spec = spec.replace(delay_max=parse_seconds(args.delay_max, spec.T, "--delay-max"))
+    return spec
 
 
 def model_from_args(args, refuse_misfit: bool = False) -> Model:

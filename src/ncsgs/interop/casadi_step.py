@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from ncsgs.codegen.capi import STATE_FIELDS
+from ncsgs.codegen.capi import state_fields
 from ncsgs.codes import Flag, Status
 from ncsgs.symbolic import shaping
 from ncsgs.symbolic.supervision import supervision
@@ -29,6 +29,9 @@ class _Consts:
         self.sup = supervision(plant)
         self.substeps = shaping.PLAN_SUBSTEPS
         self.snap = shaping.PLAN_SNAP * (self.alpha_max - self.alpha_min)
+        #: the struct's fields: the commands in an NDC buffer of d > 1 samples too
+        self.fields = state_fields(ex.model.spec.buffer - 1)
+        self.size = sum(n for _, n, _ in self.fields)
 
 
 def _all(ca, *conds):
@@ -61,17 +64,17 @@ def _select(ca, c, a, b):
     return [ca.if_else(c, x, y) for x, y in zip(a, b)]
 
 
-def _fields(state):
-    """{name: [SX, ...]} of the flat state vector (``STATE_FIELDS`` order)."""
+def _fields(state, layout):
+    """{name: [SX, ...]} of the flat state vector (``layout``: ``state_fields``' order)."""
     out, k = {}, 0
-    for name, n, _ in STATE_FIELDS:
+    for name, n, _ in layout:
         out[name] = [state[k + i] for i in range(n)]
         k += n
     return out
 
 
-def _flat(ca, fields):
-    return ca.vertcat(*[v for name, _, _ in STATE_FIELDS for v in fields[name]])
+def _flat(ca, fields, layout):
+    return ca.vertcat(*[v for name, _, _ in layout for v in fields[name]])
 
 
 class _Plan:
@@ -126,9 +129,11 @@ def _init(ex, k: _Consts):
          "plan_u": [m["uss"]], "plan_held": [m["uss"]], "plan_tau": [0.0], "tau_last": [0.0],
          "uncertified": [0.0],
          "plan_rest": [1.0]}
+    for name, n, _ in k.fields[len(s):]:      # the buffer's commands, at rest
+        s[name] = [m["uss"]] * n
     ok = ca.logic_and(_finite(ca, y0), _finite(ca, r0))
     nan = ca.SX(math.nan)
-    state = ca.if_else(ok, _flat(ca, s), ca.repmat(nan, sum(n for _, n, _ in STATE_FIELDS), 1))
+    state = ca.if_else(ok, _flat(ca, s, k.fields), ca.repmat(nan, k.size, 1))
     status = ca.if_else(ok, ca.if_else(a != r0, int(Status.CLAMPED), int(Status.OK)),
                         int(Status.E_NONFINITE))
     return ca.Function("init", [y0, r0], [state, status], ["y0", "r0"], ["state", "status"])
@@ -140,7 +145,10 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     no = ca.logic_not
     tr = design.step_traits(ex.model.spec)
     sup, T = k.sup, k.T
-    s = _fields(state)
+    s = _fields(state, k.fields)
+    nb = tr["buffer"]                # behind an NDC buffer of nb > 1 samples: the queues
+    q = s["queue"] if nb > 1 else []
+    pq = s["plan_queue"] if nb > 1 else []
     measured = no(_bit(ca, flags, Flag.NO_MEASUREMENT))
     shaped = no(_bit(ca, flags, Flag.UNSHAPED))
     told = no(_bit(ca, flags, Flag.NO_ACK))
@@ -202,6 +210,7 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     dv = _select(ca, no(shaped), [dv[0] + z[0] - m["x1ss"], dv[1] + z[1], dv[2] + zu - m["uss"]], dv)
     z = _select(ca, no(shaped), [m["x1ss"], 0.0], z)
     zu = ca.if_else(no(shaped), m["uss"], zu)
+    pq = [ca.if_else(no(shaped), m["uss"], v) for v in pq]
     w = s["w"][0]
     bump = w + (s["uss"][0] - m["uss"]) * (1.0 + L[2]) + L[0] * (s["x1ss"][0] - m["x1ss"])
     if tr["told_tau"]:
@@ -231,19 +240,34 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
 
     # the plan's command, for the instant it lands
     go = _all(ca, shaped, no(resting))
-    tl = ca.if_else(go, tau if tr["told_tau"] else tr["assumed"], 0.0)
-    zl = plan.advance(z, zu, tau if tr["told_tau"] else tr["assumed"])
+    if nb > 1:             # it lands at (k + d) T; the plan's commands switch at the ends
+        tl = ca.if_else(go, T, 0.0)
+        zl = plan.advance(z, zu, T)
+        for v in pq:
+            zl = plan.advance(zl, v, T)
+    else:
+        tl = ca.if_else(go, tau if tr["told_tau"] else tr["assumed"], 0.0)
+        zl = plan.advance(z, zu, tau if tr["told_tau"] else tr["assumed"])
     F = (plan.gain(m, T - tau + tr["hold_mid"], tr["shaping"]) if tr["told_tau"]
          else plan.gain(m, T, tr["shaping"]))
     u_p = m["uss"] - F[0] * (zl[0] - m["x1ss"]) - F[1] * zl[1]
     u_p = ca.if_else(go, ca.if_else(_finite(ca, u_p), _clamp(ca, u_p, k.u_min, k.u_max), m["uss"]),
                      m["uss"])
-    u_raw = u_p - L[0] * dv[0] - L[1] * dv[1] - L[2] * dv[2] + w
+    s0, s1, sq = dv
+    if nb > 1:             # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
+        s0 = Phi[0] * dv[0] + Phi[1] * dv[1] + Gam[0] * dv[2] + H[0] * e
+        s1 = Phi[2] * dv[0] + Phi[3] * dv[1] + Gam[1] * dv[2] + H[1] * e
+        for j in range(nb - 2):
+            dq = q[j] - pq[j]
+            s0, s1 = (Phi[0] * s0 + Phi[1] * s1 + Gam[0] * dq,
+                      Phi[2] * s0 + Phi[3] * s1 + Gam[1] * dq)
+        sq = q[nb - 2] - pq[nb - 2]
+    u_raw = u_p - L[0] * s0 - L[1] * s1 - L[2] * sq + w
     u_cmd = _clamp(ca, u_raw, k.u_min, k.u_max)
     clamped = ca.logic_or(clamped, u_cmd != u_raw)
 
     # integral action with anti-windup
-    inc = ca.if_else(measured, -L[3] * (y - yp), 0.0)
+    inc = ca.if_else(measured, -L[3] * (m["c1"] * s0 + e if nb > 1 else y - yp), 0.0)
     inc = ca.if_else(_any(ca, _all(ca, u_raw > k.u_max, inc > 0.0), _all(ca, u_raw < k.u_min, inc < 0.0)),
                      0.0, inc)
     w = _clamp(ca, w + inc, -sup.w_max, sup.w_max)
@@ -255,22 +279,29 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     else:
         nxt = [Phi[0] * dv[0] + Phi[1] * dv[1] + D1[0] * dv[2] + D0[0] * (u_cmd - u_p) + H[0] * e,
                Phi[2] * dv[0] + Phi[3] * dv[1] + D1[1] * dv[2] + D0[1] * (u_cmd - u_p) + H[1] * e,
-               u_cmd - u_p + H[2] * e]
+               u_cmd - u_p + H[2] * e if nb <= 1 else q[0] - pq[0]]
     blown = no(_finite(ca, u_cmd + nxt[0] + nxt[1] + nxt[2] + w + z[1] + u_p))
 
     # the plan has arrived within PLAN_SNAP of the equilibrium: it rests
     gg = m["c1"] * Gam[0]
     arrived = _all(ca, ca.fabs(yp - a) <= k.snap, ca.fabs(m["c1"] * T * z[1]) <= k.snap,
-                   ca.fabs(gg * (u_p - m["uss"])) <= k.snap, ca.fabs(gg * (zu - m["uss"])) <= k.snap)
+                   ca.fabs(gg * (u_p - m["uss"])) <= k.snap, ca.fabs(gg * (zu - m["uss"])) <= k.snap,
+                   *(ca.fabs(gg * (v - m["uss"])) <= k.snap for v in pq))
     z = _select(ca, arrived, [m["x1ss"], 0.0], z)
     u_p = ca.if_else(arrived, m["uss"], u_p)
     zu = ca.if_else(arrived, u_p, zu)
+    pq = [ca.if_else(arrived, u_p, v) for v in pq]
     new = dict(s)
-    for name, v in (("plan_rest", [ca.if_else(arrived, 1.0, 0.0)]), ("plan", z), ("plan_held", [zu]),
-                    ("plan_u", [u_p]), ("plan_tau", [tl])):
+    planned = [("plan_rest", [ca.if_else(arrived, 1.0, 0.0)]), ("plan", z), ("plan_held", [zu]),
+               ("plan_u", [pq[0] if nb > 1 else u_p]), ("plan_tau", [tl])]
+    if nb > 1:             # the buffer moves on a sample: the oldest is due next
+        planned.append(("plan_queue", pq[1:] + [u_p]))
+        new["queue"] = q[1:] + [u_cmd]
+    for name, v in planned:
         new[name] = _select(ca, resting, s[name], v)
     new.update(dev=nxt, w=[w], la=[L[3]], rejects=[rejects], envelope=[envelope], alpha=[a],
-               x1ss=[m["x1ss"]], uss=[m["uss"]], g0=list(D0), u_held=[ul], u_last=[u_cmd],
+               x1ss=[m["x1ss"]], uss=[m["uss"]], g0=list(D0), u_held=[ul],
+               u_last=[q[0] if nb > 1 else u_cmd],
                uncertified=[s["uncertified"][0] + ca.if_else(uncertified, 1.0, 0.0)])
     if tr["current"] and not tr["told_prev"]:
         new["tau_last"] = [tau]
@@ -283,7 +314,7 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
         nonfinite, int(Status.E_NONFINITE), ca.if_else(
             bad_tau, int(Status.E_TAU), ca.if_else(blown, int(Status.E_NONFINITE), 0))))
     failed = error != 0
-    return (ca.if_else(failed, math.nan, u_cmd), ca.if_else(failed, state, _flat(ca, new)),
+    return (ca.if_else(failed, math.nan, u_cmd), ca.if_else(failed, state, _flat(ca, new, k.fields)),
             ca.if_else(failed, error, status))
 
 
@@ -292,7 +323,7 @@ def step_functions(ex, gains) -> dict:
     ca = ex.ca
     k = _Consts(ex)
     out = {"init": _init(ex, k)}
-    n = sum(c for _, c, _ in STATE_FIELDS)
+    n = k.size
     for d in gains.values():
         d = d.design
         if not d.has_step:

@@ -1,0 +1,255 @@
+"""The NDC behind a buffer of d > 1 samples (``--delay-max``): the C, its twins, the loop the
+certificate proves, the node that buffers, and the nonlinear plant with delays up to d T."""
+
+import random
+
+import numpy as np
+import pytest
+
+from helpers import ncsgs
+from ncsgs.certify.certificate import certify, loop_for
+from ncsgs.codes import Status
+from ncsgs.errors import CertifyError, DesignSpecError, NetworkError
+from ncsgs.runtime import Library
+from ncsgs.runtime.node import NodeCard
+from ncsgs.runtime.reference import ReferenceLibrary
+from ncsgs.simulation.closed_loop import simulate
+from ncsgs.simulation.network import RandomDelay
+from ncsgs.simulation.robustness import tolerated
+from ncsgs.simulation.scenarios import scenario, summary
+from ncsgs.symbolic.designs import NDC
+from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.plants import ce152
+from ncsgs.symbolic.spec import DesignSpec
+
+T = 0.01
+
+
+@pytest.fixture(scope="module", params=[2, 3], ids=lambda d: f"d{d}")
+def buffered(request):
+    """(d, model, the C generated for delay_max = d T) from the content-keyed cache."""
+    from ncsgs.codegen.cache import generated_for
+    d = request.param
+    model = Model(ce152(), DesignSpec(delay_max=d * T))
+    return d, model, Library("ce152", source_dir=generated_for(model))
+
+
+def test_the_spec_says_the_buffer_and_refuses_what_it_cannot_buffer():
+    assert [DesignSpec(delay_max=v).buffer for v in (0.003, 0.01, 0.0100000001, 0.02, 0.05)] \
+        == [1, 1, 2, 2, 5]
+    assert DesignSpec().buffer == 1 and "delay_max" not in DesignSpec().as_dict()
+    assert NDC.resolved(DesignSpec(delay_max=0.03)).actuator.deadline(T) == pytest.approx(3 * T)
+    assert NDC.resolved(DesignSpec(delay_max=0.03)).delays == (0.0, 3.0)
+    for bad in (0.0, -0.01, 0.0500001, float("nan")):
+        with pytest.raises(DesignSpecError, match="delay_max must be"):
+            DesignSpec(delay_max=bad)
+    r = ncsgs("generate", "--delay-max", "6T", "--out", "/nonexistent")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "delay_max must be in (0, 0.05]" in r.stderr
+    r = ncsgs("generate", "--delay-max", "two", "--out", "/nonexistent")
+    assert r.returncode == 2 and "--delay-max must be seconds or a multiple of T" in r.stderr
+
+
+def test_the_header_and_card_carry_the_buffer(buffered):
+    d, model, lib = buffered
+    header = (lib.source_dir / "ncsgs_ce152.h").read_text()
+    assert f"#define NCSGS_CE152_QUEUE {d - 1}" in header
+    assert dict(lib.state_fields)["queue"] == d - 1
+    assert lib.design("ndc").traits["buffer"] == d and lib.design("tv").traits["buffer"] == 0
+    assert NodeCard(lib.card).design("ndc").deadline_us == d * 10_000
+    shipped = (Library("ce152").source_dir / "ncsgs_ce152.h").read_text()
+    assert "QUEUE" not in shipped                         # d = 1: the struct of old
+
+
+class BufferedPlant:
+    """The nonlinear plant behind an actuator that applies u(k - d): ``samples(n)`` gives (y,
+    r, measured, lost) of each sample (steps in r, noise, a tenth of the samples missing and
+    of the commands lost when due, which the step is told), ``apply(u)`` sends its command."""
+
+    def __init__(self, lib, d, rng, u0):
+        from ncsgs.simulation.plant import NonlinearPlant
+        self.plant, self.T, self.d, self.rng = NonlinearPlant(ce152(), lib.T), lib.T, d, rng
+        self.x = np.array([0.2 / (0.2 * 797.4603), 0.0])
+        self.queue, self.held, self.lost = [u0] * d, u0, False
+
+    def samples(self, n):
+        for k in range(n):
+            r = 0.2 + 0.1 * (k >= 40) + 0.3 * (k >= 150) - 0.2 * (k >= 260)
+            self.lost = k > self.d and self.rng.random() < 0.1
+            yield (self.plant.output(self.x) + 1e-3 * self.rng.standard_normal(), r,
+                   self.rng.random() > 0.1, self.lost)
+
+    def apply(self, u):
+        self.queue.append(u)
+        due = self.queue.pop(0)                   # u(k - d), due at kT
+        self.held = self.held if self.lost else due
+        self.x = self.plant.advance(self.x, self.held, self.T)
+
+
+def test_the_step_is_its_numpy_twin(buffered):
+    """C and NumPy step for step behind the buffer (shaped and not, lost samples and commands,
+    steps of r): the same u, status and state (the queues too) to 1e-10."""
+    d, model, lib = buffered
+    ref = ReferenceLibrary("ce152", source_dir=lib.source_dir)
+    for shaped in (True, False):
+        rng = np.random.default_rng(d)
+        c = lib.controller("ndc", 0.2, 0.2, shaped=shaped)
+        r = ref.controller("ndc", 0.2, 0.2, shaped=shaped)
+        run = BufferedPlant(lib, d, rng, c.state["uss"])
+        for y, rr, measured, lost in run.samples(330):
+            uc = c.step(y, rr, measured=measured, lost=lost)
+            ur = r.step(y, rr, measured=measured, lost=lost)
+            assert uc == pytest.approx(ur, rel=1e-10, abs=1e-12)
+            assert c.status == r.status
+            cs, rs = c.state, r.state
+            for name in cs:
+                np.testing.assert_allclose(cs[name], rs[name], rtol=1e-10, atol=1e-13, err_msg=name)
+            r.load_state(cs)
+            run.apply(uc)
+        assert np.ndim(cs["queue"]) <= 1 and np.size(cs["queue"]) == d - 1
+
+
+def test_the_loop_the_certificate_proves_is_what_the_c_does(buffered):
+    """The C in the loop of the exact linear plant behind the buffer (the actuator applies
+    u(k - d); a quarter of the commands lost when due, the next step told; a quarter of the
+    samples lost): the plant's trajectory is the product of the loop matrices' to 1e-9."""
+    d, model, lib = buffered
+    a = 0.6
+    loop = loop_for(model, lib, NDC)
+    assert loop.n_state == 7 + d - 1
+    c1 = float(model.linearisation(a)[3])
+    Phi, Gam = model.zoh(a)
+    rng = np.random.default_rng(5)
+    n = 24
+    lost = rng.random(n) < 0.25           # the command due at (k + 1) T never arrives
+    missing = rng.random(n) < 0.25
+    lost[:d] = missing[0] = False
+    ctrl = lib.controller("ndc", a, a, shaped=False)
+    uss = ctrl.state["uss"]
+    # the losses make the loop grow (the faster the longer the buffer): it must not saturate
+    x0 = np.array([2e-7, -1e-6]) * 0.02 ** (d - 2)
+    x, uh, queue, xs_c = x0.copy(), 0.0, [0.0] * (d - 1), []   # sent, due from (k + 1) T
+    for k in range(n):
+        u = ctrl.step(np.nan if missing[k] else a + c1 * x[0], a, measured=not missing[k],
+                      lost=bool(k and lost[k - 1])) - uss
+        assert ctrl.status & ~int(Status.PREDICTED) == 0, (k, ctrl.status)
+        x = Phi @ x + Gam * uh
+        queue.append(u)
+        due = queue.pop(0)
+        uh = uh if lost[k] else due
+        xs_c.append(x)
+    z = np.zeros(loop.n_state)
+    z[:2] = x0
+    xs_m = []
+    for k in range(n):
+        z = loop.matrix(a, d * T, lost=bool(lost[k]), sample_lost=bool(missing[k])) @ z
+        xs_m.append(z[:2].copy())
+    xs_c, xs_m = np.array(xs_c), np.array(xs_m)
+    assert np.max(np.abs(xs_c - xs_m) / np.max(np.abs(xs_c), axis=0)) < 1e-9
+    assert lost.sum() >= 4 and missing.sum() >= 4
+
+
+def test_the_prediction_keeps_the_poles_of_one_sample(buffered, ce152_model, lib):
+    """Behind d samples the loop's characteristic polynomial is that of the NDC of one sample
+    (its placed poles, some of them double) times z^(d - 1): the law acts on the state the
+    buffer determines."""
+    d, model, blib = buffered
+    one = loop_for(ce152_model, lib, NDC)
+    more = loop_for(model, blib, NDC)
+    for a in (0.0, 0.5, 1.0):
+        p1 = np.real(np.poly(one.matrix(a, T)))
+        pd = np.real(np.poly(more.matrix(a, d * T)))
+        np.testing.assert_allclose(pd, np.r_[p1, np.zeros(d - 1)], atol=1e-9)
+
+
+def test_certified_for_every_delay_up_to_d_samples(buffered):
+    d, model, lib = buffered
+    cert = certify(model, NDC, (0.0, d * T), 3, source_dir=lib.source_dir, workers=1, cache=False)
+    assert cert.certified
+    assert max(r.rho_upper for r in cert.by_alpha) < 0.68          # 0.6703 frozen, as d = 1
+    with pytest.raises(CertifyError, match=rf"MAX <= {d}T \(the NDC buffer\)"):
+        certify(model, NDC, (0.0, (d + 0.5) * T), 1, source_dir=lib.source_dir, workers=1)
+
+
+def test_tracks_the_staircase_with_delays_up_to_d_samples(buffered):
+    """On the nonlinear plant, random delays in [0, d T] (commands overtake each other; the
+    node applies each at t_k + d T): every step tolerated, no overshoot, the settling time
+    of d = 1 (0.10 s) plus the extra samples; the compiled loop is the Python one."""
+    d, model, lib = buffered
+    r = scenario("steps", model.plant.alpha_range)
+    res = simulate(model, NDC, r, r.duration, RandomDelay(0.0, d * T, 3), library=lib)
+    s = summary(res)
+    assert tolerated(res) and s["overshoot"] <= 0.01
+    assert s["settling"] <= 0.1 + (d - 1) * T + 1e-9
+    assert np.allclose(res.tau[:-d], d * T)                  # every command applied at d T
+    py = simulate(model, NDC, r, 1.0, RandomDelay(0.0, d * T, 3), library=lib, backend="python")
+    assert np.max(np.abs(py.y - res.y[:len(py.y)])) < 1e-9
+    with pytest.raises(NetworkError, match=rf"tau_max must be in \[0, {d}T\]"):
+        simulate(model, NDC, r, 1.0, RandomDelay(0.0, (d + 0.5) * T, 3), library=lib)
+
+
+def test_the_node_applies_an_overtaken_command_in_its_turn(buffered):
+    """Behind the buffer, a command that arrives after a newer one is still applied in its
+    turn (C and twin alike, hostile frames between); a replay of it, or one older than the
+    command in force, is STALE."""
+    from test_wire import Driver, both, command_frame, hostile
+    d, model, lib = buffered
+    card = NodeCard(lib.card)
+    P = card.period_us
+    drv = Driver(both(lib, card, "ndc", safe_after=0), card)
+    for k in range(3):
+        drv.sample(k * P, 0.5)
+    # commands 2 and 1 arrive in that order, both before their due instants
+    assert drv.receive(command_frame(card, 2, 2 * P, 0.30), 2 * P + 100) == Status.OK
+    assert drv.receive(command_frame(card, 1, P, 0.20), 2 * P + 200) == Status.OK
+    assert drv.receive(command_frame(card, 1, P, 0.20), 2 * P + 300) == Status.E_FRAME_STALE
+    (_, u), _, applied, _ = drv.command((1 + d) * P)
+    assert (u, applied) == (0.20, (1, d * P))
+    (_, u), _, applied, _ = drv.command((2 + d) * P)
+    assert (u, applied) == (0.30, (2, d * P))
+    drv.sample((2 + d) * P + 1, 0.5)
+    assert drv.receive(command_frame(card, 0, 0, 0.1), (2 + d) * P + 2) == Status.E_FRAME_STALE
+    # random arrivals within d T and hostile frames: C and twin answer alike throughout
+    rng = random.Random(d)
+    good = []
+    events, order = [], 0
+    for i in range(300):
+        t = (3 + d + i) * P
+        for at, _, f in sorted(e for e in events if e[0] < t):
+            drv.command(at) if f is None else drv.receive(f, at)
+        events = [e for e in events if e[0] >= t]
+        drv.sample(t, 0.5)
+        f = command_frame(card, len(drv.samples) - 1, t, rng.uniform(0, 0.5))
+        good.append(f)
+        for at, g in ((t + rng.randrange(0, d * P + 1), f),
+                      (t + rng.randrange(0, P), hostile(rng, card, drv, good[-20:])),
+                      (t + rng.randrange(0, P), None)):
+            order += 1
+            events.append((at, order, g))
+    counts = drv.same(lambda n: n.rejected)
+    assert counts["stale"] > 0 and sum(counts.values()) > 100
+
+
+def test_casadi_step_is_the_c_behind_the_buffer(buffered):
+    """CasADi's step_ndc of the same spec gives the C's u, state and status to 1e-12."""
+    pytest.importorskip("casadi")
+    import casadi as ca
+    from ncsgs.codes import Flag
+    from ncsgs.interop.casadi import functions
+    d, model, lib = buffered
+    fns = functions("ce152", delay_max=d * T)
+    c = lib.new_state()
+    lib.init(c, 0.2, 0.2)
+    np.testing.assert_allclose(np.asarray(ca.DM(fns["init"](0.2, 0.2)[0]).full()).ravel(),
+                               lib.state_values(c), rtol=1e-15)
+    step = lib.stepper(lib.design("ndc"))
+    run = BufferedPlant(lib, d, np.random.default_rng(d), float(lib.state_view(lib.state_values(c))["uss"]))
+    for y, r, measured, lost in run.samples(200):
+        flags = (0 if measured else Flag.NO_MEASUREMENT) | (Flag.COMMAND_LOST if lost else 0)
+        before = lib.state_values(c)
+        st, u = step(c, y, r, (), int(flags))
+        uc, sc, stc = fns["step_ndc_ex"](before, y, r, int(flags))
+        assert int(ca.DM(stc)) == st
+        assert float(uc) == pytest.approx(u, rel=1e-12, abs=1e-13)
+        np.testing.assert_allclose(np.asarray(ca.DM(sc).full()).ravel(), lib.state_values(c),
+                                   rtol=1e-12, atol=1e-13)
+        run.apply(u)
