@@ -28,6 +28,7 @@ from ncsgs.runtime.node import NodeCard, NodeTwin
 from ncsgs.runtime.sim import SimRun, run as run_compiled
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
+from ncsgs.symbolic.traits import Actuator
 
 from .network import Network, NoDelay
 from .plant import NonlinearPlant, rk4_step
@@ -182,7 +183,9 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
             raise FaultError("faults apply to the discrete designs: "
                              f"{', '.join(registry.names(step_only=True))}")
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
-    actuator = node or design.resolved(model.spec).actuator
+    card = NodeCard(library.card)
+    # the node the library's C was generated for (its NDC buffer), unless told another
+    actuator = node or Actuator(card.design(design).buffer, design.actuator.acknowledges)
     actual, known = network.delays(n, T, actuator.deadline(T))
     deadline = None
     if faults is not None:
@@ -200,11 +203,12 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         glitch = np.zeros(n)
     # the error of what a design is told beyond what the node measured (Faults' tau_error)
     told_error = told - known
-    # the controller is told at step k that command k-1 was lost (Faults' notify)
+    # the controller is told at step k that the command due at kT was lost (Faults' notify):
+    # command k - 1, or k - d behind a buffer of d samples
     notified = np.zeros(n, bool)
-    if faults is not None and faults.notify:
-        notified[1:] = np.asarray(failed[:-1], bool)
-    card = NodeCard(library.card)
+    lag = max(actuator.buffer, 1)
+    if faults is not None and faults.notify and n > lag:
+        notified[lag:] = np.asarray(failed[:-lag], bool)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
     if _compiled(backend, library, plant):
         node_design = card.design(design)

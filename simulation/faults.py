@@ -91,8 +91,9 @@ class Faults:
         lost = self._events(rng, n, self.loss, self.burst)
         lost[[int(k) for k in self.lost_at if k < n]] = True
         late = rng.random(n) < self.late
-        delay = np.where(late, T + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
-        if self.late_policy == "drop" or buffer:     # an NDC buffer cannot apply it at T
+        reach = max(buffer, 1) * T            # the node's deadline: T, or d T behind a buffer
+        delay = np.where(late, reach + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
+        if self.late_policy == "drop" or buffer:     # an NDC buffer cannot apply it at d T
             dropped = late
         else:
             dropped = np.zeros(n, bool)

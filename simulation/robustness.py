@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -40,6 +40,16 @@ class Contender:
     network: Callable            # (T, seed) -> network
     synthesis: str | None = None  # a DesignSpec.synthesis; None: the model's own
     shaped: bool = True           # False: r as a step (NCSGS_UNSHAPED), the thesis's controllers
+
+    def at(self, spec) -> "Contender":
+        """The contender as ``spec`` generates its design: the NDC behind a buffer of d > 1
+        samples meets random delays up to d T (its documented range)."""
+        d = self.design.resolved(spec)
+        if d.delays == self.design.delays:
+            return self
+        lo, hi = d.delays
+        return replace(self, name=f"{d.name.upper()} (random delay <= {hi:g}T)", design=d,
+                       network=lambda T, s: RandomDelay(lo * T, hi * T, s))
 
 
 CONTROLLERS = (

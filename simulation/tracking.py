@@ -91,7 +91,7 @@ def own_staircase(model, library, seed=1, backend=None) -> list:
     r = scenario("steps", model.plant.alpha_range, model.spec.settling_time / 0.1)
     y_unit = model.plant.units.get("y", "")
     out = []
-    for c in SHIPPED:
+    for c in (c.at(model.spec) for c in SHIPPED):
         if c.synthesis not in (None, model.spec.synthesis):
             continue                     # another library's gains (the robustness study's)
         res = simulate(model, c.design, r, r.duration, c.network(model.spec.T, seed),

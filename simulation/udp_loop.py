@@ -66,6 +66,7 @@ class LoopRun:
     node_uncertified: int = 0       # commands the plant's node accepted beyond the certified delay
     sensor_delay: np.ndarray = None  # (n,) when each sample reached the controller, after kT
     sensor_configured: np.ndarray = None  # (n,) the delay the relay aimed each sample at
+    certified: tuple | None = None  # the delays [s] the design's C is certified on (verify)
 
     @property
     def interrupted(self) -> bool:
@@ -129,7 +130,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     if n < 2:
         raise NetworkError(f"duration must be at least 2 T = {2 * T:g} s, got {duration!r}")
     network = network or NoDelay()
-    node = design.resolved(model.spec).actuator
+    resolved = design.resolved(model.spec)          # the NDC behind its buffer of d samples
+    node = resolved.actuator
     tau, _ = network.delays(n, T, node.deadline(T))
     if design.needs_schedule and not isinstance(network.commands,
                                                 CyclicSchedule | ConstantDelay | NoDelay):
@@ -178,7 +180,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
                    rejected, int(ctrl["restarts"]),
                    tuple(role for role in ("plant", "relay", "controller") if logs[role]["fifo"]),
                    planned, int(plant["uncertified"]), ctrl["arrived"] - t,
-                   np.asarray(cfg["tau_sensor"][:n], float))
+                   np.asarray(cfg["tau_sensor"][:n], float),
+                   certified=None if resolved.delays is None else resolved.certified_delays(T))
 
 
 def _run_processes(cfg, work, on_start=None) -> dict:
@@ -302,8 +305,7 @@ def metrics(run: LoopRun, replayed: Result, ideal: Result | None = None) -> dict
     # where the run left what `ncsgs verify` certifies: delays outside the design's documented
     # range (as measured, and as the controller flagged what it was told), and the longest
     # run of samples that lost their command or sample
-    design = registry.get(res.design)
-    certified = None if design.delays is None else design.certified_delays(T)
+    certified = run.certified
     beyond = 0 if certified is None else int(np.sum(
         (res.tau[ok] < certified[0] - 1e-9) | (res.tau[ok] > certified[1] + 1e-9)))
     status = np.asarray(res.status, int)

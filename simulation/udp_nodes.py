@@ -40,6 +40,7 @@ from ncsgs import wire
 from ncsgs.codes import Flag, Status
 from ncsgs.errors import FrameRejected
 from ncsgs.pool import die_with_parent
+from ncsgs.runtime.node import NodeCard
 
 from .plant import NonlinearPlant
 
@@ -195,6 +196,8 @@ def controller_node(cfg, sock, relay_addr, stop, out):
     sensor = np.asarray(cfg["tau_sensor"], float)
     lib, design = cfg["library"], cfg["design"]
     link = lib.link(cfg["key"], unauthenticated=cfg["key"] is None)
+    # the command due at t_k: u(k-1), or u(k-d) behind the C's NDC buffer of d samples
+    lag = max(NodeCard(lib.card).design(design).buffer, 1)
     build = wire.build_of(lib.card["source_key"])
     ctrl = lib.controller(design, cfg["y0"], r[0])
     u = np.full(n, np.nan)
@@ -225,14 +228,14 @@ def controller_node(cfg, sock, relay_addr, stop, out):
         if stop.is_set():
             break
         measured = got is not None and got.seq == k
-        acked = measured and bool(got.flags & wire.ACK) and got.ack_seq == k - 1
+        acked = measured and bool(got.flags & wire.ACK) and got.ack_seq == k - lag
         if measured and got.flags & wire.SAFE:
             ctrl.reset(got.value, r[k])
             restarts += 1
         y[k] = got.value if measured else np.nan
         tau_prev = got.ack_delay_us * 1e-6 if acked else None
-        # the node applied nothing newer than u(k-2) by t_k: u(k-1) was lost (or came late)
-        lost = measured and k > 0 and not acked
+        # the node applied nothing newer than u(k-lag-1) by t_k: u(k-lag) was lost (or late)
+        lost = measured and k >= lag and not acked
         said = design.told(tau[k], 0.0 if k == 0 else tau_prev)
         told[k] = np.nan if said is None else said
         u[k] = ctrl.step(y[k] if measured else float("nan"), r[k], said, measured, lost=lost)

@@ -187,6 +187,21 @@ def test_tracks_the_staircase_with_delays_up_to_d_samples(buffered):
         simulate(model, NDC, r, 1.0, RandomDelay(0.0, (d + 0.5) * T, 3), library=lib)
 
 
+def test_lost_samples_and_commands_behind_the_buffer(buffered):
+    """A fifth of the samples lost: tracked at d = 2 and 3; a tenth of the commands lost (the
+    step told at the instant each was due, u(k - d)): tracked at d = 2, and the compiled loop
+    is the Python one (1e-9) either way."""
+    from ncsgs.simulation.faults import Faults
+    d, model, lib = buffered
+    r = scenario("steps", model.plant.alpha_range)
+    cases = [Faults(sensor_loss=0.2, seed=2)] + ([Faults(loss=0.1, seed=2)] if d == 2 else [])
+    for faults in cases:
+        runs = [simulate(model, NDC, r, r.duration, RandomDelay(0.0, d * T, 1), library=lib,
+                         faults=faults, backend=b) for b in ("c", "python")]
+        assert tolerated(runs[0]), faults.describe()
+        assert np.max(np.abs(runs[0].y - runs[1].y)) < 1e-9
+
+
 def test_the_node_applies_an_overtaken_command_in_its_turn(buffered):
     """Behind the buffer, a command that arrives after a newer one is still applied in its
     turn (C and twin alike, hostile frames between); a replay of it, or one older than the

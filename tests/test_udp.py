@@ -20,6 +20,7 @@ from ncsgs.runtime import Library
 from ncsgs.simulation.network import CyclicSchedule, RandomDelay, SensorDelayed
 from ncsgs.simulation.scenarios import staircase
 from ncsgs.simulation.udp_loop import metrics, replay, run_loop
+from ncsgs.symbolic.designs import get
 
 #: every test here runs against the wall clock: make test runs them on their own
 pytestmark = pytest.mark.realtime
@@ -84,6 +85,29 @@ def test_real_time_loop_with_a_sensor_delay_tracks(ce152_model, design, network)
     ok = np.isfinite(run.result.tau)
     np.testing.assert_allclose(run.tau_configured, total)
     assert np.min(run.result.tau[ok] - total[ok]) > -2e-6      # no command before its total
+
+
+def test_real_time_ndc_beyond_one_sample_with_a_sensor_delay_tracks():
+    """#25: the NDC generated for --delay-max 2T over real sockets, every sample delayed up to
+    T/2 and every command up to 1.5 T on top (totals up to 2 T; commands overtake each
+    other): each applied 2 T after its sampling instant, none outside the certified [0, 2T],
+    the staircase tracked, the replay within 0.005 MU."""
+    from ncsgs.codegen.cache import generated_for
+    from ncsgs.symbolic.model import Model
+    from ncsgs.symbolic.plants import ce152
+    from ncsgs.symbolic.spec import DesignSpec
+    model = Model(ce152(), DesignSpec(delay_max=2 * T))
+    lib = Library("ce152", source_dir=generated_for(model))
+    ref = staircase()
+    network = SensorDelayed(RandomDelay(0.0, 1.5 * T, 1), RandomDelay(0.0, 0.5 * T, 2))
+    run = run_loop(model, "ndc", ref, 2.5, network, library=lib)
+    m = metrics(run, replay(model, run, ref, library=lib))
+    assert m["tracked"] and m["replay_max_difference"] < 0.005, m
+    assert m["certified_delays_s"] == [0.0, 2 * T] and m["delays_beyond_certified"] == 0
+    ok = np.isfinite(run.result.tau)
+    assert ok.sum() >= 240 and np.allclose(run.result.tau[ok], 2 * T, atol=1e-6)
+    assert np.max(network.delays(250, T, 2 * T)[0]) > 1.5 * T      # beyond one sample, often
+    assert mp.active_children() == []
 
 
 def test_lost_datagrams_go_through_the_fault_api(ce152_model):
@@ -299,7 +323,8 @@ def test_metrics_say_where_a_run_left_the_certificate(ce152_model, lib):
     lost[[10, 11, 40]] = True
     missing[[12, 60]] = True                 # 10, 11, 12: a run of three
     run = LoopRun(res, res.tau, np.zeros(n), missing, lost, np.zeros(n), np.full(n, np.nan),
-                  rejected={"plant": {}, "controller": {}, "relay": 0}, planned=n)
+                  rejected={"plant": {}, "controller": {}, "relay": 0}, planned=n,
+                  certified=get("robust").certified_delays(0.01))
     m = metrics(run, res)
     beyond = int(np.sum(res.tau[np.isfinite(res.tau)] > 0.005 + 1e-9))
     assert m["certified_delays_s"] == [0.0, 0.005] and m["delays_beyond_certified"] == beyond > 20

@@ -51,7 +51,8 @@ FLAGS = (
     ("NO_MEASUREMENT", 0x1, "no sample this period (lost, or sensor fault): y is ignored"),
     ("NO_ACK", 0x2, "step_robust: no acknowledgement of the last command, its delay is "
                     "unknown (tau_prev is ignored, may be NaN)"),
-    ("COMMAND_LOST", 0x4, "the last command never reached the actuator (as command_lost)"),
+    ("COMMAND_LOST", 0x4, "the command due now (the last one sent; u(k - d) behind an NDC "
+                          "buffer of d samples) never reached the actuator (as command_lost)"),
     ("UNSHAPED", 0x8, "no reference plan: r acts as a step (the thesis's controllers)"),
 )
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ncsgs.certify.loops import N_STATE, PredictionLoop
+from ncsgs.certify.loops import PredictionLoop
 from ncsgs.codegen.cache import library_for
 from ncsgs.errors import NcsgsValueError
 from ncsgs.symbolic import designs as registry
@@ -97,7 +97,8 @@ def closed_loop(model, design, alpha, tau=None, library=None):
     Returns
     -------
     control.StateSpace
-        7 states, input the reference step about alpha, output y - alpha, dt = T.
+        7 states (7 + d - 1 behind an NDC buffer of d samples: ``model.spec.delay_max``),
+        input the reference step about alpha, output y - alpha, dt = T.
     """
     ct = _control()
     design = registry.get(design)
@@ -112,8 +113,8 @@ def closed_loop(model, design, alpha, tau=None, library=None):
     loop = PredictionLoop(model, library, design.resolved(model.spec))
     A = loop.matrix(alpha, tau)
     c1 = float(model.linearisation(alpha)[3])
-    B = np.zeros((N_STATE, 1))
+    B = np.zeros((loop.n_state, 1))
     B[6, 0] = -1.0                       # x_a+ = x_a + c1 x1 - (r - alpha)
-    C = np.zeros((1, N_STATE))
+    C = np.zeros((1, loop.n_state))
     C[0, 0] = c1
     return ct.ss(A, B, C, [[0.0]], model.spec.T)
