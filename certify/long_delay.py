@@ -153,10 +153,14 @@ def checked(model, design, tau_min=0.0, delay_max=None, cells=CELLS):
     delay_max = checked_delay_max(T, 2 * T if delay_max is None else delay_max)
     if not (0.0 <= tau_min <= T):
         raise CertifyError(f"tau_min must be in [0, T] = [0, {T:g}] s, got {tau_min:g}")
+    if design.actuator.buffer:
+        d = max(2, int(np.ceil(delay_max / T * (1 - 1e-12))))
+        raise CertifyError(f"design {design.name} buffers every command to a whole number of "
+                           f"samples: its C for delays up to {d}T is generated with --delay-max "
+                           f"{d}T (certify it with that option)")
     if not design.depends_on_tau:
-        raise CertifyError(f"design {design.name} does not schedule on the delay (the digital "
-                           "design ignores it, the NDC buffers every command to a whole number "
-                           "of samples): nothing of it to certify over delays beyond T")
+        raise CertifyError(f"design {design.name} does not schedule on the delay (it ignores "
+                           "it): nothing of it to certify over delays beyond T")
     if not (isinstance(cells, (int, np.integer)) and cells >= 1):
         raise CertifyError(f"cells must be a whole number >= 1, got {cells!r}")
     return design, delay_max

@@ -74,9 +74,10 @@ def test_bad_edges_and_gains_are_refused(ce152_model):
         ld.gain_groups(ld.modes(nd, T, [0.0, T, 2 * T]), "told")
     with pytest.raises(CertifyError, match=r"delay_max must be in \(T, 5T\]"):
         cl.beyond_T(ce152_model, "tv", [0.5], delay_max=T)
-    for name in ("digital", "ndc"):
-        with pytest.raises(CertifyError, match="does not schedule on the delay"):
-            cl.beyond_T(ce152_model, name, [0.5])
+    with pytest.raises(CertifyError, match="does not schedule on the delay"):
+        cl.beyond_T(ce152_model, "digital", [0.5])
+    with pytest.raises(CertifyError, match="generated with --delay-max 2T"):
+        cl.beyond_T(ce152_model, "ndc", [0.5])
 
 
 def test_constrained_successors_prove_no_less():

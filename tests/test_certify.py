@@ -222,7 +222,8 @@ def test_cli_exit_codes_and_json(tmp_path):
     assert all(v is None for v in data["rho_upper"])
     for args, msg in ((["--tau", "0.5T:0.2T"], "tau must satisfy 0 <= MIN <= MAX"),
                       (["--tau", "nope"], "--tau must be MIN:MAX"),
-                      (["--tau", "0:2T"], "ndc does not schedule on the delay"),
+                      (["--tau", "0:2T"], "generated with --delay-max 2T"),
+                      (["--delay-max", "2T", "--tau", "0:2.5T"], "generated with --delay-max 3T"),
                       (["--tau", "0:6T"], "answered up to 5T")):
         r = ncsgs("certify", "--controller", "ndc", *args)
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
