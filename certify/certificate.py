@@ -232,6 +232,8 @@ def error_coordinates(n=7) -> np.ndarray:
 def error_order(n=7) -> list:
     """The indices of ``_scale``'s vector in ``error_coordinates``' order."""
     return [0, 1, 2, 6, *range(7, n), 3, 4, 5]
+
+
 #: relative size below which a block counts as zero (rounding of exact cancellations)
 DECOUPLED = 1e-10
 
@@ -312,8 +314,6 @@ def _lyapunov(cells, scale, lyapunov, rho_lower):
     for sol in lmi.candidates([[W @ V @ Wi for V in c.vertices] for c in cells], lyapunov,
                               rho_lower):
         yield sol, W
-
-
 
 
 def lower_bound(loop, a, tau_range, opts: Options):
