@@ -253,6 +253,8 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
 
     step = [k for k in kernels if k.design.has_step]
     queue = max(d.actuator.buffer for d in designs if d.has_step) - 1
+    # the C's design table holds the traits its step reads: the buffer's only behind one
+    read = {n for n, _, _ in STEP_TRAITS if n != "buffer" or queue}
     key = source_key(model)
     return dict(
         prefix=prefix, P=prefix.upper(), plant=plant, spec=spec, real=real, version=__version__,
@@ -265,8 +267,9 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
         math=MATH, lin=cse_block(lin_assignments(model)), kernels=kernels, step_kernels=step,
         tau_kernels=[k for k in step if k.step_macro],
         told={f.name[5:]: (f.told or (None,))[0] for f in fns if f.name.startswith("step_")},
-        trait_fields=[(n, *C_TRAIT_TYPES[t], doc) for n, t, doc in STEP_TRAITS],
-        traits=[{n: _c_value(v) for n, v in k.design.step_traits(spec).items()} for k in step],
+        trait_fields=[(n, *C_TRAIT_TYPES[t], doc) for n, t, doc in STEP_TRAITS if n in read],
+        traits=[{n: _c_value(v) for n, v in k.design.step_traits(spec).items() if n in read}
+                for k in step],
         status_codes=STATUS, flag_codes=FLAGS, observer_forms=registry.observer_forms(designs),
         acknowledged=[d for d in designs if "NO_ACK" in d.step_flags],
         f=cse_block([("f", shaping.dynamics(plant))]), plan_substeps=shaping.PLAN_SUBSTEPS,

@@ -268,3 +268,34 @@ def test_casadi_step_is_the_c_behind_the_buffer(buffered):
         np.testing.assert_allclose(np.asarray(ca.DM(sc).full()).ravel(), lib.state_values(c),
                                    rtol=1e-12, atol=1e-13)
         run.apply(u)
+
+
+def test_the_buffered_c_compiles_strictly(buffered, tmp_path):
+    """gcc -std=c99 with every warning an error, double and float (the queue's loops too)."""
+    from helpers import STRICT, cc
+    d, model, lib = buffered
+    for real in ("double", "float"):
+        for source in ("ncsgs_ce152.c", "ncsgs_ce152_node.c", "ncsgs_ce152_sim.c"):
+            cc(*STRICT, "-O2", f"-DNCSGS_REAL={real}", f"-I{lib.source_dir}", "-c",
+               lib.source_dir / source, "-o", tmp_path / f"{real}_{source}.o")
+
+
+@pytest.mark.slow
+def test_the_buffered_c_is_clean_under_the_analysers(buffered):
+    """cppcheck and clang-tidy's analyser find nothing in the C behind the buffer (as in the
+    shipped one: tests/test_faults.py)."""
+    import subprocess
+    from helpers import require
+    d, model, lib = buffered
+    src = lib.source_dir
+    files = [str(src / f) for f in ("ncsgs_ce152.c", "ncsgs_ce152_node.c", "ncsgs_ce152_sim.c")]
+    r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
+                        "--std=c99", "--error-exitcode=1", "--inline-suppr", "--quiet",
+                        f"-I{src}", *files], capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+    for real in ("double", "float"):
+        for f in files:
+            r = subprocess.run([require("clang-tidy"), "-header-filter=.*ncsgs_.*", f, "--",
+                                "-std=c99", f"-DNCSGS_REAL={real}", f"-I{src}"],
+                               capture_output=True, text=True)
+            assert r.returncode == 0 and "warning:" not in r.stdout, (f, r.stdout[-3000:])
