@@ -128,9 +128,9 @@ def run_simulate(args):
     case = resolve(args.scenario, T, args.seed, model.plant.alpha_range,
                    model.spec.settling_time / DesignSpec().settling_time)
     design = registry.get(args.controller) if args.controller else case.design
-    net = parse_network(args.network, T, args.seed) if args.network else case.network
-    net = with_sensor_delay(net, args.sensor_delay, T, args.seed,
-                            design.resolved(model.spec).actuator.deadline(T))
+    reach = design.resolved(model.spec).actuator.deadline(T)    # d T behind an NDC buffer
+    net = parse_network(args.network, T, args.seed, reach) if args.network else case.network
+    net = with_sensor_delay(net, args.sensor_delay, T, args.seed, reach)
     warning = misfit(design, net)
     if warning:
         print(f"ncsgs: warning: {warning}", file=sys.stderr)
@@ -197,9 +197,9 @@ def _udp_parser(p):
 def run_udp(args):
     model = model_from_args(args)
     design = registry.get(args.controller)
-    net = with_sensor_delay(parse_network(args.network, model.spec.T, args.seed),
-                            args.sensor_delay, model.spec.T, args.seed,
-                            design.resolved(model.spec).actuator.deadline(model.spec.T))
+    reach = design.resolved(model.spec).actuator.deadline(model.spec.T)
+    net = with_sensor_delay(parse_network(args.network, model.spec.T, args.seed, reach),
+                            args.sensor_delay, model.spec.T, args.seed, reach)
     ref = scenario(args.scenario, model.plant.alpha_range)
     duration = args.duration or ref.duration
     if not duration > 0:

@@ -214,10 +214,11 @@ def with_sensor_delay(network: Network, sensor: str | None, T: float, seed: int 
     return out
 
 
-def parse_network(spec: str, T: float, seed: int = 0) -> Network:
+def parse_network(spec: str, T: float, seed: int = 0, reach: float | None = None) -> Network:
     """Network from a CLI string: none | constant:TAU | random:MIN:MAX | cyclic:S1,S2,..[:JITTER] |
-    ndc[:MIN:MAX] (the random delays in [MIN, MAX], default [0, T], behind an NDC buffer: the
-    buffer is the NDC design's node, so this is random:MIN:MAX by another name).
+    ndc[:MIN:MAX] (the random delays in [MIN, MAX], default [0, reach] (reach: T, or d T
+    behind the NDC's buffer of d samples), behind an NDC buffer: the buffer is the NDC
+    design's node, so this is random:MIN:MAX by another name).
 
     Delays are in seconds.
     """
@@ -234,7 +235,8 @@ def parse_network(spec: str, T: float, seed: int = 0) -> Network:
             return CyclicSchedule(tuple(float(v) for v in args[0].split(",")),
                                   float(args[1]) if len(args) == 2 else 0.0, seed)
         if kind == "ndc" and len(args) in (0, 2):
-            return RandomDelay(float(args[0]), float(args[1]), seed) if args else RandomDelay(0, T, seed)
+            return RandomDelay(float(args[0]), float(args[1]), seed) if args else \
+                RandomDelay(0.0, T if reach is None else reach, seed)
     except ValueError:
         pass
     raise NetworkError(f"network must be none | constant:TAU | random:MIN:MAX | "

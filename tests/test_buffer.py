@@ -14,7 +14,7 @@ from ncsgs.runtime import Library
 from ncsgs.runtime.node import NodeCard
 from ncsgs.runtime.reference import ReferenceLibrary
 from ncsgs.simulation.closed_loop import simulate
-from ncsgs.simulation.network import RandomDelay
+from ncsgs.simulation.network import RandomDelay, parse_network
 from ncsgs.simulation.robustness import tolerated
 from ncsgs.simulation.scenarios import scenario, summary
 from ncsgs.symbolic.designs import NDC
@@ -185,6 +185,7 @@ def test_tracks_the_staircase_with_delays_up_to_d_samples(buffered):
     assert np.max(np.abs(py.y - res.y[:len(py.y)])) < 1e-9
     with pytest.raises(NetworkError, match=rf"tau_max must be in \[0, {d}T\]"):
         simulate(model, NDC, r, 1.0, RandomDelay(0.0, (d + 0.5) * T, 3), library=lib)
+    assert parse_network("ndc", T, 3, d * T).tau_max == d * T        # the CLI's default
 
 
 def test_lost_samples_and_commands_behind_the_buffer(buffered):
