@@ -300,3 +300,29 @@ def test_the_buffered_c_is_clean_under_the_analysers(buffered):
                                 "-std=c99", f"-DNCSGS_REAL={real}", f"-I{src}"],
                                capture_output=True, text=True)
             assert r.returncode == 0 and "warning:" not in r.stdout, (f, r.stdout[-3000:])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("harness,source,runs", [
+    ("fuzz_api.c", "ncsgs_ce152.c", 200_000),           # the steps with the queues
+    ("fuzz_frame.c", "ncsgs_ce152_node.c", 200_000),    # the node's window behind a buffer
+])
+def test_libfuzzer_under_sanitizers_behind_the_buffer(buffered, tmp_path, harness, source, runs):
+    """The harnesses of tests/test_faults.py (every invariant they check: a refused frame
+    changes one counter, the command in force is one accepted, no step error changes state)
+    on the C generated for the buffer, under ASan and UBSan."""
+    import subprocess
+    from helpers import ROOT, cc
+    d, model, lib = buffered
+    exe = tmp_path / "fuzz"
+    cc("-std=c99", "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
+       f"-I{lib.source_dir}", ROOT / "tests" / "c" / harness, lib.source_dir / source, "-lm",
+       "-o", exe, compiler="clang")
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    r = subprocess.run([str(exe), f"-runs={runs}", "-max_len=2000", "-seed=1",
+                        "-print_final_stats=1", str(corpus)], capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"stat::number_of_executed_units: {runs}" in r.stderr
+    assert "ERROR" not in r.stderr and "runtime error" not in r.stderr
