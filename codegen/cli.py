@@ -42,5 +42,10 @@ def run(args):
         print(f"ncsgs: warning: written with --force: {line}", file=sys.stderr)
     for path in write(files, out_dir(args.out)):
         print(f"wrote {path}")
+    spec = model.spec
+    if spec.delay_max is not None and spec.delay_max > spec.T:
+        print(f"ncsgs: note: the NDC buffers every command to {spec.buffer}T "
+              f"(--delay-max {spec.delay_max:g} s); tv and robust still take delays up to T, "
+              "their C beyond T is not generated yet", file=sys.stderr)
     print(f"generated in {time.perf_counter() - t0:.1f} s")
     return 0

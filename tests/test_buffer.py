@@ -326,3 +326,13 @@ def test_libfuzzer_under_sanitizers_behind_the_buffer(buffered, tmp_path, harnes
     assert r.returncode == 0, r.stderr[-3000:]
     assert f"stat::number_of_executed_units: {runs}" in r.stderr
     assert "ERROR" not in r.stderr and "runtime error" not in r.stderr
+
+
+def test_generate_says_what_the_buffer_covers(tmp_path):
+    """``ncsgs generate --delay-max 2T`` writes the C (its header: QUEUE 1) and says in one
+    line that tv and robust still take delays up to T."""
+    r = ncsgs("generate", "--delay-max", "2T", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "NCSGS_CE152_QUEUE 1" in (tmp_path / "ncsgs_ce152.h").read_text()
+    note = [line for line in r.stderr.splitlines() if line.startswith("ncsgs: note:")]
+    assert len(note) == 1 and "buffers every command to 2T" in note[0] and "up to T" in note[0]
