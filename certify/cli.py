@@ -14,6 +14,7 @@ from ncsgs.progress import progress_bar
 from ncsgs.symbolic import designs as registry
 
 from .box import box_points, certify_box, parse_box
+from .buffer import largest_buffer
 from .certificate import Options, alpha_points, certify
 from .limits import largest_range
 from .long_delay import MAX_SAMPLES, beyond_T, checked
@@ -70,7 +71,9 @@ def _certify_parser(p):
     p.add_argument("--largest-range", action="store_true",
                    help="report per alpha the largest delay bound the C is certified for (by "
                         "bisection over [MIN, T] to T/64) and the longest run of lost commands or "
-                        "samples proved there every --gap clean samples (default 20)")
+                        "samples proved there every --gap clean samples (default 20); for ndc "
+                        "with --param-box: the largest buffer d (delays up to d T) proved over "
+                        "the box")
     add_design_args(p)
     p.add_argument("--alpha-grid", type=int, default=21, metavar="N",
                    help="alphas over the design range (default 21; the midpoints are re-checked too)")
@@ -151,6 +154,8 @@ def _answer(answer, ok, t0, json_path) -> int:
 
 
 def _run_largest_range(args, model):
+    if args.param_box and registry.get(args.controller).actuator.buffer:
+        return _run_largest_buffer(args, model)
     for flag in ("drops", "param_box"):
         if getattr(args, flag):
             raise UsageError(f"--largest-range reports the bursts itself; drop --{flag.replace('_', '-')}")
@@ -167,6 +172,20 @@ def _run_largest_range(args, model):
                         progress=bar, cache=not args.recompute, delay_max=delay_max)
     bar.close()
     return _answer(lim, all(t is not None for t in lim.tau_max), t0, args.json)
+
+
+def _run_largest_buffer(args, model):
+    """``--largest-range --param-box`` for the NDC: the largest buffer d (delays up to d T)
+    whose C is proved over the box, per alpha."""
+    if args.drops:
+        raise UsageError("--largest-range with --param-box reports the buffer; drop --drops")
+    t0 = time.perf_counter()
+    box = parse_box(args.param_box)
+    bar = progress_bar(None, desc="ncsgs certify --largest-range --param-box", unit="job")
+    lim = largest_buffer(model, box, args.alpha_grid, splits=args.box_splits,
+                         workers=args.workers, progress=bar)
+    bar.close()
+    return _answer(lim, all(d >= 1 for d in lim.buffer_max), t0, args.json)
 
 
 def _run_beyond(args, model, tau):

@@ -45,6 +45,9 @@ def test_the_spec_says_the_buffer_and_refuses_what_it_cannot_buffer():
             DesignSpec(delay_max=bad)
     r = ncsgs("generate", "--delay-max", "6T", "--out", "/nonexistent")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "delay_max must be in (0, 0.05]" in r.stderr
+    from ncsgs.certify.buffer import largest_buffer
+    with pytest.raises(CertifyError, match=r"top must be a whole number in \[1, 5\]"):
+        largest_buffer(Model(ce152()), {"m_k": 0.02}, top=6)
     r = ncsgs("generate", "--delay-max", "two", "--out", "/nonexistent")
     assert r.returncode == 2 and "--delay-max must be seconds or a multiple of T" in r.stderr
 
@@ -336,3 +339,23 @@ def test_generate_says_what_the_buffer_covers(tmp_path):
     assert "NCSGS_CE152_QUEUE 1" in (tmp_path / "ncsgs_ce152.h").read_text()
     note = [line for line in r.stderr.splitlines() if line.startswith("ncsgs: note:")]
     assert len(note) == 1 and "buffers every command to 2T" in note[0] and "up to T" in note[0]
+
+
+@pytest.mark.slow
+def test_the_largest_buffer_over_a_box_falls_towards_the_coil(tmp_path):
+    """The limit mode of the NDC with a parameter box: at ±2 % the C of d = 3 is proved at
+    alpha = 0 but not at alpha = 1, where d = 2 is and a corner of d = 3 grows; its JSON and
+    the CLI say the same."""
+    import json
+    from ncsgs.certify.buffer import largest_buffer
+    model = Model(ce152())
+    lim = largest_buffer(model, {"m_k": 0.02, "k_f": 0.02}, [0.0, 1.0], top=3)
+    assert lim.buffer_max == [3, 2] and lim.tried == 3
+    assert lim.rho[0] < 1 and lim.rho[1] < 1 and lim.next_growth[1] > 1.0
+    assert "a corner grows" in lim.table()
+    out = tmp_path / "b.json"
+    r = ncsgs("certify", "--controller", "ndc", "--largest-range", "--param-box",
+              "m_k=0.02,k_f=0.02", "--alpha-grid", "1", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert data["alpha"] == [0.5] and data["buffer_max"] == [4] and data["delay_max"] == [0.04]
