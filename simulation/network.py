@@ -186,7 +186,7 @@ class SensorDelayed(Network):
         (default T)."""
         reach = T if reach is None else reach
         sc, ca = self.sensor.largest(T), self.command.largest(T)
-        if sc + ca > reach:
+        if sc + ca > reach * (1 + 1e-12):          # 0.005 + 0.025 is 0.030000000000000002
             bound = "T" if reach == T else f"{reach / T:g}T"
             raise NetworkError(f"the total delay (sensor + command) must be in [0, {bound}] = "
                                f"[0, {reach:g}] s, got up to {sc:g} + {ca:g} = {sc + ca:g} s")

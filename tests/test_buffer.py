@@ -14,7 +14,7 @@ from ncsgs.runtime import Library
 from ncsgs.runtime.node import NodeCard
 from ncsgs.runtime.reference import ReferenceLibrary
 from ncsgs.simulation.closed_loop import simulate
-from ncsgs.simulation.network import RandomDelay, parse_network
+from ncsgs.simulation.network import CyclicSchedule, RandomDelay, SensorDelayed, parse_network
 from ncsgs.simulation.robustness import tolerated
 from ncsgs.simulation.scenarios import scenario, summary
 from ncsgs.symbolic.designs import NDC
@@ -189,6 +189,14 @@ def test_tracks_the_staircase_with_delays_up_to_d_samples(buffered):
     with pytest.raises(NetworkError, match=rf"tau_max must be in \[0, {d}T\]"):
         simulate(model, NDC, r, 1.0, RandomDelay(0.0, (d + 0.5) * T, 3), library=lib)
     assert parse_network("ndc", T, 3, d * T).tau_max == d * T        # the CLI's default
+    # an adversarial schedule (0, d T alternating) and a sensor delay on top: the buffer
+    # applies every command at t_k + d T all the same, so the run is the same run (to the
+    # integrator: an arrival splits the plant's RK4 steps of its sample)
+    for other in (CyclicSchedule((0.0, d * T)),
+                  SensorDelayed(RandomDelay(0.0, (d - 0.5) * T, 4), RandomDelay(0.0, 0.5 * T, 5))):
+        res2 = simulate(model, NDC, r, r.duration, other, library=lib)
+        assert np.max(np.abs(res2.y - res.y)) < 1e-9, other.describe()
+        assert np.array_equal(res2.tau[:-d], res.tau[:-d])
 
 
 def test_lost_samples_and_commands_behind_the_buffer(buffered):
