@@ -1,6 +1,7 @@
 """The NDC behind a buffer of d > 1 samples (``--delay-max``): the C, its twins, the loop the
 certificate proves, the node that buffers, and the nonlinear plant with delays up to d T."""
 
+import functools
 import random
 
 import numpy as np
@@ -25,13 +26,23 @@ from ncsgs.symbolic.spec import DesignSpec
 T = 0.01
 
 
-@pytest.fixture(scope="module", params=[2, 3], ids=lambda d: f"d{d}")
-def buffered(request):
+@functools.lru_cache(maxsize=None)
+def _buffered(d):
     """(d, model, the C generated for delay_max = d T) from the content-keyed cache."""
     from ncsgs.codegen.cache import generated_for
-    d = request.param
     model = Model(ce152(), DesignSpec(delay_max=d * T))
     return d, model, Library("ce152", source_dir=generated_for(model))
+
+
+@pytest.fixture(scope="module", params=[2, 3], ids=lambda d: f"d{d}")
+def buffered(request):
+    return _buffered(request.param)
+
+
+@pytest.fixture(scope="module")
+def buffered3():
+    """d = 3 alone, for the slow checks (its queue's loops are those of every d > 2)."""
+    return _buffered(3)
 
 
 def test_the_spec_says_the_buffer_and_refuses_what_it_cannot_buffer():
@@ -293,12 +304,12 @@ def test_the_buffered_c_compiles_strictly(buffered, tmp_path):
 
 
 @pytest.mark.slow
-def test_the_buffered_c_is_clean_under_the_analysers(buffered):
+def test_the_buffered_c_is_clean_under_the_analysers(buffered3):
     """cppcheck and clang-tidy's analyser find nothing in the C behind the buffer (as in the
     shipped one: tests/test_faults.py)."""
     import subprocess
     from helpers import require
-    d, model, lib = buffered
+    d, model, lib = buffered3
     src = lib.source_dir
     files = [str(src / f) for f in ("ncsgs_ce152.c", "ncsgs_ce152_node.c", "ncsgs_ce152_sim.c")]
     r = subprocess.run([require("cppcheck"), "--enable=warning,style,performance,portability",
@@ -318,13 +329,13 @@ def test_the_buffered_c_is_clean_under_the_analysers(buffered):
     ("fuzz_api.c", "ncsgs_ce152.c", 200_000),           # the steps with the queues
     ("fuzz_frame.c", "ncsgs_ce152_node.c", 200_000),    # the node's window behind a buffer
 ])
-def test_libfuzzer_under_sanitizers_behind_the_buffer(buffered, tmp_path, harness, source, runs):
+def test_libfuzzer_under_sanitizers_behind_the_buffer(buffered3, tmp_path, harness, source, runs):
     """The harnesses of tests/test_faults.py (every invariant they check: a refused frame
     changes one counter, the command in force is one accepted, no step error changes state)
     on the C generated for the buffer, under ASan and UBSan."""
     import subprocess
     from helpers import ROOT, cc
-    d, model, lib = buffered
+    d, model, lib = buffered3
     exe = tmp_path / "fuzz"
     cc("-std=c99", "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
        f"-I{lib.source_dir}", ROOT / "tests" / "c" / harness, lib.source_dir / source, "-lm",
