@@ -444,7 +444,7 @@ def checked_tau(model, tau_range, design=None) -> tuple:
     """(tau_min, tau_max) in seconds, or a ``CertifyError`` unless 0 <= min <= max <= T (d T
     for ``design`` behind an NDC buffer of d samples: ``model.spec.delay_max``)."""
     T = model.spec.T
-    reach = T if design is None else design.resolved(model.spec).actuator.deadline(T)
+    reach = T if design is None else design.reach(model.spec)
     lo, hi = (float(v) for v in tau_range)
     if not (0.0 <= lo <= hi <= reach * (1 + 1e-12)) or not np.isfinite([lo, hi]).all():
         bound = "T" if reach == T else f"{reach / T:g}T (the NDC buffer)"

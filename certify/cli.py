@@ -117,7 +117,7 @@ def run_certify(args):
     if args.tau is None:
         raise UsageError("--tau MIN:MAX is required (or --largest-range)")
     tau = parse_tau(args.tau, model.spec.T)
-    reach = registry.get(args.controller).resolved(model.spec).actuator.deadline(model.spec.T)
+    reach = registry.get(args.controller).reach(model.spec)
     if tau[1] > reach * (1 + 1e-12) and 0 <= tau[0] <= model.spec.T:
         return _run_beyond(args, model, tau)
     if args.gap is not None and not args.drops:

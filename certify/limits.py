@@ -115,7 +115,7 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     """
     design = registry.get(design)
     T = model.spec.T
-    reach = design.resolved(model.spec).actuator.deadline(T)    # d T behind an NDC buffer
+    reach = design.reach(model.spec)                # d T behind an NDC buffer
     lo, _ = checked_tau(model, (tau_min, reach), design)
     for name, v in (("gap", gap), ("steps", steps)):
         if not (isinstance(v, int) and v >= 1):

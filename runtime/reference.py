@@ -299,10 +299,10 @@ class ReferenceLibrary(Backend):
             u_p = min(max(u_p, ulo), uhi) if np.isfinite(u_p) else m["uss"]
         s0, s1, sq = dv
         if d > 1:            # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
-            Phi_T, Gam_T = self._block(m, self.T)
-            sx = Phi_T @ dv[:2] + Gam_T * dv[2] + Hs[:2] * e
+            # (behind the buffer the split is (Phi, 0, Gamma): D1 is Gamma)
+            sx = Phi @ dv[:2] + D1 * dv[2] + Hs[:2] * e
             for j in range(d - 2):
-                sx = Phi_T @ sx + Gam_T * (q[j] - pq[j])
+                sx = Phi @ sx + D1 * (q[j] - pq[j])
             (s0, s1), sq = sx, q[d - 2] - pq[d - 2]
         u_raw = u_p - L1 * s0 - L2 * s1 - Ld * sq + w
         u = min(max(u_raw, ulo), uhi)

@@ -128,7 +128,7 @@ def run_simulate(args):
     case = resolve(args.scenario, T, args.seed, model.plant.alpha_range,
                    model.spec.settling_time / DesignSpec().settling_time)
     design = registry.get(args.controller) if args.controller else case.design
-    reach = design.resolved(model.spec).actuator.deadline(T)    # d T behind an NDC buffer
+    reach = design.reach(model.spec)                # d T behind an NDC buffer
     net = parse_network(args.network, T, args.seed, reach) if args.network else case.network
     net = with_sensor_delay(net, args.sensor_delay, T, args.seed, reach)
     warning = misfit(design, net)
@@ -197,7 +197,7 @@ def _udp_parser(p):
 def run_udp(args):
     model = model_from_args(args)
     design = registry.get(args.controller)
-    reach = design.resolved(model.spec).actuator.deadline(model.spec.T)
+    reach = design.reach(model.spec)
     net = with_sensor_delay(parse_network(args.network, model.spec.T, args.seed, reach),
                             args.sensor_delay, model.spec.T, args.seed, reach)
     ref = scenario(args.scenario, model.plant.alpha_range)

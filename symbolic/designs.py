@@ -240,6 +240,11 @@ class Design:
         return Actuator(self.buffer if self.split is Split.BUFFERED else 0,
                         self.knows.acknowledged)
 
+    def reach(self, spec) -> float:
+        """The longest delay [s] its C takes as ``spec`` generates it: T, or d T behind the
+        NDC's buffer of d samples (``Actuator.deadline``)."""
+        return self.resolved(spec).actuator.deadline(spec.T)
+
     @property
     def compensates_delay(self) -> bool:
         """Designed for a link that delays the commands (not the digital or analog design)."""
