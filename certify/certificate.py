@@ -207,13 +207,17 @@ class Options:
 GRID_OPTIONS = Options(cells=4, lyapunov="common", bnb_depth=8, max_split=1)
 
 
-def _scale(model, a, L, n=7):
-    """Diagonal scaling of the loop's ``n`` coordinates to comparable units (MU, MU per
-    sample; the commands in an NDC buffer beyond the seven as u)."""
+def _scale(loop, a, lo):
+    """Diagonal scaling of ``loop``'s coordinates at ``a`` to comparable units (MU, MU per
+    sample; beyond the seven the commands in an NDC buffer as u, the x1 of the tv's hold as
+    x1), with the gains of a command delayed by ``lo``."""
+    model = loop.model
+    L = loop.controller(a, loop.plant_tau(lo))[3]
     c1 = float(model.linearisation(a)[3])
     T = model.spec.T
     la = abs(L[3]) if L[3] != 0 else 1.0
-    return np.r_[c1, c1 * T, 1.0, c1, c1 * T, 1.0, la, np.ones(n - 7)]
+    extra = c1 if loop.held else 1.0
+    return np.r_[c1, c1 * T, 1.0, c1, c1 * T, 1.0, la, np.full(loop.n_state - 7, extra)]
 
 
 def error_coordinates(n=7) -> np.ndarray:
@@ -327,8 +331,7 @@ def lower_bound(loop, a, tau_range, opts: Options):
     worst = search.exhaustive(mats, list(grid), min(opts.exhaustive_period, 4 if len(grid) <= 9 else 3))
     if len(grid) > 1:
         worst = search.branch_and_bound(mats, list(grid), opts.bnb_depth, worst,
-                                        scale=_scale(loop.model, a, loop.controller(a, lo)[3],
-                                                     loop.n_state),
+                                        scale=_scale(loop, a, lo),
                                         max_nodes=opts.bnb_nodes)
     return rho_frozen, worst, max(worst.growth, rho_frozen)
 
@@ -343,7 +346,7 @@ def upper_bound(loop, a, tau_range, opts: Options, rho_lower):
     if any(not c.vertices for c in cells):              # an unbounded enclosure: no certificate
         return None, 0, None
     vertices, rounding = [c.vertices for c in cells], [c.rounding for c in cells]
-    scale = _scale(loop.model, a, loop.controller(a, lo)[3], loop.n_state)
+    scale = _scale(loop, a, lo)
     solves = 0
     lyapunov = opts.lyapunov
     if lyapunov == "auto":          # switched where the loop moves with the delay it is told
@@ -432,8 +435,9 @@ def loop_for(model, backend, design, real="double"):
         changes = {}
         if info.synthesis != design.synthesis(model.spec).name:
             changes["synthesis"] = info.synthesis
-        buffer = (info.traits or {}).get("buffer", 0)
-        if buffer >= 1 and buffer != model.spec.buffer:    # the C's NDC buffer, not the spec's
+        # the C's d (its NDC buffer or tv hold; none: 1), not the spec's
+        buffer = max((info.traits or {}).get("buffer", 0), 1)
+        if design.buffers and buffer != model.spec.buffer:
             changes["delay_max"] = buffer * model.spec.T if buffer > 1 else None
         if changes:
             model = Model(model.plant, model.spec.replace(**changes))

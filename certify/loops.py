@@ -53,6 +53,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
+from ncsgs.errors import CertifyError
 from ncsgs.symbolic.designs import Design, Split
 
 from ncsgs.synthesis.enclosure import Dual, centred, delay_parallelogram, delay_slope_box
@@ -189,6 +190,77 @@ def buffered_loop_matrix(Phi, c1, Phi_c, Gam_c, L, H, Gam, buffer, absolute=Fals
     return M
 
 
+def held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, buffer, absolute=False,
+                     c1c=None, corrected=True, integrated=True):
+    """The loop matrix of one sample of the tv behind a hold of d - 1 > 0 samples.
+
+    The node applies command k at (k + d - 1) T + sigma_k (sigma_k = max(tau_k - (d - 1) T,
+    0) in [0, T]), so the commands never overtake each other and the plant's state d - 1
+    samples on is fixed by the commands already sent.  The step (``codegen`` source, the
+    ``held`` design) keeps the predictions of x1 at kT ... (k + d - 2) T and of the state at
+    (k + d - 1) T; with them and the plant's the loop depends on sigma_k alone.  State:
+
+        z = [X1, X2, u_h, P1, P2, u^p, x_a, x1(k) ... x1(k+d-2), p(k) ... p(k+d-2)]
+
+    X the plant's state at (k + d - 1) T, u_h = u(k-1) (the command that lands just before
+    it), P the prediction of X (the step's dev, completed), u^p = u_h (known exactly),
+    x_a the integral, x1(k + j) the plant's x1 and p(k + j) their predictions.  One step:
+
+        e     = c1 x1(k) - c1^ p(k)                      (the innovation; 0 without a sample)
+        P~    = P + Phi^(d-1) H e,   p~(k+j) = p(k+j) + (Phi^j H)_1 e
+        u     = -L1 P~1 - L2 P~2 - Ld u^p - La x_a
+        X+    = Phi X + Gd0(sigma) u + Gd1(sigma) u_h,   P+ = Phi^ P~ + D0 u + D1 u^p
+        u_h+  = u^p+ = u,   x_a+ = x_a + c1^ P~1 + e   (held without a sample)
+        x1+   = (x1(k+1) ... x1(k+d-2), X1),   p+ = (p~(k+1) ... p~(k+d-2), P~1)
+
+    With ``absolute=True`` every product and sum is taken of absolute values, the C's
+    completion of P (Phi^ P~ + Gamma^ u^p + Gd0 (u - u^p)) included (a bound on what relative
+    errors of the inputs can move each entry).
+
+    Returns
+    -------
+    ndarray, shape (7 + 2 (d - 1), 7 + 2 (d - 1))
+    """
+    f = np.abs if absolute else (lambda v: v)
+    c1c = c1 if c1c is None else c1c
+    d = int(buffer)
+    n = N_STATE + 2 * (d - 1)
+    unit = np.eye(n)
+    px = [N_STATE + j for j in range(d - 1)]            # the plant's x1(k + j)
+    pc = [N_STATE + d - 1 + j for j in range(d - 1)]    # their predictions
+    e = np.zeros(n)
+    if corrected:
+        e[px[0]], e[pc[0]] = f(c1), f(-c1c)
+    h = [np.asarray(H[:2], float)]
+    for _ in range(d - 1):
+        h.append(Phi_c @ h[-1])
+    if absolute:                  # the C's Phi^j H, each product of absolute values
+        h = [np.abs(H[:2])]
+        for _ in range(d - 1):
+            h.append(np.abs(Phi_c) @ h[-1])
+    Pt = unit[3:5] + np.outer(h[d - 1], e)             # the corrected prediction P~
+    sign = 1.0 if absolute else -1.0
+    k = sign * (f(L[0]) * Pt[0] + f(L[1]) * Pt[1] + f(L[2]) * unit[5] + f(L[3]) * unit[6])
+    M = np.zeros((n, n))
+    M[0:2] = f(Phi) @ unit[0:2] + np.outer(f(G0p), k) + np.outer(f(Gam - G0p), unit[2])
+    M[2] = k
+    if absolute:                  # as the C completes it: Gamma^ u^p + Gd0 (u - u^p)
+        M[3:5] = (f(Phi_c) @ Pt + np.outer(np.abs(D0) + np.abs(D1), unit[5])
+                  + np.outer(np.abs(D0), k + unit[5]))
+    else:
+        M[3:5] = Phi_c @ Pt + np.outer(D0, k) + np.outer(D1, unit[5])
+    M[5] = k
+    M[6, 6] = 1.0
+    if integrated:
+        M[6] += f(c1c) * Pt[0] + e
+    for j in range(d - 2):
+        M[px[j]] = unit[px[j + 1]]
+        M[pc[j]] = unit[pc[j + 1]] + f(h[j + 1][0]) * e
+    M[px[-1]] = unit[0]
+    M[pc[-1]] = Pt[0]
+    return M
+
+
 @dataclass
 class Cell:
     """One interval of tau with the loop matrices at the vertices of its enclosure."""
@@ -226,17 +298,20 @@ class PredictionLoop:
         self.per_cell = self.tabulated and design.needs_tau      # a gain per cell of tau
         self.table_edges = design.synthesis(model.spec).edges(self.T) if self.per_cell else None
         self.edge_slack = 8 * np.finfo(np.float32 if real == "float" else np.float64).eps * self.T
-        #: the NDC buffer's d (``buffered_loop_matrix`` for d > 1), 0 for a design without one
-        self.buffer = design.actuator.buffer
+        #: the d of the NDC's buffer (``buffered_loop_matrix`` for d > 1) or of the tv's hold
+        #: (``held``: ``held_loop_matrix``), 0 for a design without one
+        self.buffer = design.step_traits(model.spec)["buffer"]
+        self.held = design.held
         #: the loop's state dimension
-        self.n_state = N_STATE + max(self.buffer - 1, 0)
+        self.n_state = N_STATE + (2 if self.held else 1) * max(self.buffer - 1, 0)
 
     def cell_edges(self, lo, hi, n_cells):
         """Edges of the certificate's cells over [lo, hi]: the tables' cells where the gains
         are tabulated (they are constant there), else ``n_cells`` equal ones."""
         if not self.per_cell:
             return np.linspace(lo, hi, n_cells + 1)
-        inner = [e for e in self.table_edges if lo < e < hi]
+        hold = self.T * (self.buffer - 1) if self.held else 0.0   # tau = hold + sigma
+        inner = [hold + e for e in self.table_edges if lo < hold + e < hi]
         return np.array([lo, *inner, hi])
 
     # -- the plant and the controller at a point ------------------------------
@@ -251,8 +326,9 @@ class PredictionLoop:
         return self._plants[key]
 
     def plant_tau(self, tau):
-        """The delay the plant sees when the network delays the command by ``tau``."""
-        return self.T if self.design.split is Split.BUFFERED else tau
+        """The delay within its sample the plant sees when the network delays the command by
+        ``tau``: T behind the NDC's buffer, sigma behind the tv's hold."""
+        return self.T if self.design.split is Split.BUFFERED else self.design.sigma(tau, self.T)
 
     def controller(self, a, tau):
         """(Phi^, D0, D1, L (4,), H (3,)) as the C computes them for a command of delay ``tau``
@@ -282,7 +358,7 @@ class PredictionLoop:
         """``loop_matrix``'s (corrected, integrated) of the transition k -> k+1 when sample k
         (``sample_lost``) or sample k+1 (``next_lost``) is lost, and whether tau_k is
         acknowledged to a design told it one sample late (see the module docstring)."""
-        if self.reads_next_sample:
+        if self.reads_next_sample and not self.held:
             return {"corrected": not next_lost, "integrated": not sample_lost,
                     "acknowledged": not next_lost}
         return {"corrected": not sample_lost, "integrated": not sample_lost, "acknowledged": True}
@@ -304,13 +380,21 @@ class PredictionLoop:
         evaluation of its closed forms (a search asks for hundreds at one alpha)."""
         (a1, a2, b2, c1), Phi, Gam = self._plant(a)
         fl = self.flags(sample_lost, next_lost)
-        if self.buffer > 1:          # time-invariant: every delay up to d T gives one loop
+        if self.buffer > 1 and not self.held:   # time-invariant: every delay to d T, one loop
             Phi_c, _, Gam_c, L, H = self.controller(a, self.T)
             M = buffered_loop_matrix(Phi, c1, Phi_c, Gam_c, L, H, Gam, self.buffer,
                                      c1c=self.controller_c1(a), lost=lost,
                                      corrected=fl["corrected"], integrated=fl["integrated"])
             return [M] * len(taus)
         G0s = self.model.delay_input(a, np.array([self.plant_tau(t) for t in taus], float))[0]
+        if self.held:
+            fl.pop("acknowledged")
+            out = []
+            for t, G0p in zip(taus, G0s):
+                Phi_c, D0, D1, L, H = self.controller(a, self.plant_tau(t))
+                out.append(held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, self.buffer,
+                                            c1c=self.controller_c1(a), **fl))
+            return out
         return [loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(t, fl["acknowledged"])),
                             Gam, current=self.design.current, c1c=self.controller_c1(a),
                             lost=lost, corrected=fl["corrected"], integrated=fl["integrated"])
@@ -359,6 +443,11 @@ class PredictionLoop:
         ``lost``, ``sample_lost``, ``next_lost``: the loop of a lost command (its controller
         told a delay in the cell), of a lost sample k or k+1 (``matrix``).
         """
+        if self.held:
+            if lost:
+                raise CertifyError("behind the tv's hold a lost command is not modelled (its "
+                                   "step does not correct for it): no --drops")
+            return [self._held_cell(a, lo, hi, sample_lost) for lo, hi in zip(edges[:-1], edges[1:])]
         if self.buffer > 1:
             return [self._buffered_cell(a, lo, hi, lost, sample_lost, next_lost)
                     for lo, hi in zip(edges[:-1], edges[1:])]
@@ -423,6 +512,36 @@ class PredictionLoop:
             R = np.maximum(R, Rv)
         # what the plant's vertices miss: a bound on the seven states' rows and columns (the
         # plant's rows read x and u_h only; the bound of the seven covers them)
+        margin = np.broadcast_to(self.plant_margin(a, L, H), (N_STATE, N_STATE))
+        R[:N_STATE, :N_STATE] += margin
+        return Cell(lo, hi, verts, R)
+
+    def _held_cell(self, a, lo, hi, sample_lost) -> Cell:
+        """The loop behind the tv's hold over the delays [lo, hi] (sigma over the cell's
+        image, within one cell of the gains' table), with a bound on its rounding: the plant's
+        rows as ``_rounding``'s; each controller row a sum of products of at most d + 3
+        quantities of the C (the gains, H, Phi^ up to d - 1 times, Gd0, c1), each within its
+        relative bound (``C_ROUNDING``), and of the step's arithmetic over the d - 1 stages."""
+        fl = self.flags(sample_lost)
+        fl.pop("acknowledged")
+        s_lo, s_hi = self.plant_tau(lo), self.plant_tau(hi)
+        Phi_c, _, _, L, H = self.controller(a, 0.5 * (s_lo + s_hi))
+        c1c = self.controller_c1(a)
+        eps = max(self.eps.values())
+        n, d = self.n_state, self.buffer
+        # the delays the C may give these gains (its cell index rounds across an edge by ulps)
+        e_lo, e_hi = max(0.0, s_lo - self.edge_slack), min(self.T, s_hi + self.edge_slack)
+        verts, R = [], np.zeros((n, n))
+        for Phi, Gam, c1, G0s in self.plant_vertices(a, e_lo, e_hi):
+            for G0 in G0s:
+                # told tau: the C's split is the plant's to rounding
+                args = (Phi, G0, c1, Phi_c, G0, Gam - G0, L, H, Gam, d)
+                verts.append(held_loop_matrix(*args, c1c=c1c, **fl))
+                M_abs = held_loop_matrix(*args, absolute=True, c1c=c1c, **fl)
+                Rv = self.arith * (d + 2) * M_abs
+                Rv[0:2] = (self.arith + 3.0 * PLANT_ROUNDING) * M_abs[0:2]
+                Rv[3:] += ((1.0 + eps) ** (d + 3) - 1.0) * M_abs[3:]
+                R = np.maximum(R, Rv)
         margin = np.broadcast_to(self.plant_margin(a, L, H), (N_STATE, N_STATE))
         R[:N_STATE, :N_STATE] += margin
         return Cell(lo, hi, verts, R)

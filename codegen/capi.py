@@ -230,7 +230,7 @@ STATE_FIELDS = (
     ("la", 1, "La of the last step: w = -La x_a is rescaled when La changes at a fixed alpha"),
     ("rejects", 1, "samples in a row without an accepted one: rejected by the gate or missing (a count)"),
     ("envelope", 1, "envelope of the accepted innovations |e| (decays by GATE_DECAY a step)"),
-    ("plan", 2, "the reference plan at the last sample: x1, x2"),
+    ("plan", 2, "the reference plan at the last sample (the tv behind a hold: d - 1 samples on): x1, x2"),
     ("plan_u", 1, "the plan's last command u_p(k-1) (the feed-forward) [{u}]"),
     ("plan_held", 1, "the plan's command before it, u_p(k-2)"),
     ("plan_tau", 1, "the delay the plan's last command lands with (robust: told at the next step)"),
@@ -240,12 +240,16 @@ STATE_FIELDS = (
 )
 
 
-#: The struct's fields of a buffer of d samples (the NDC's), d - 1 each, oldest first:
-#: arrays even for one entry (the step loops over them); absent for d = 1.
+#: The struct's fields of a spec with d > 1 (``DesignSpec.delay_max``), d - 1 each, oldest
+#: first: arrays even for one entry (the step loops over them); absent for d = 1.
 QUEUE_FIELDS = (
-    ("queue", "the commands sent and not in force yet, oldest first: u(k-d+1) ... u(k-1), "
-              "in force from the next sample on (u_last: the one due now)"),
+    ("queue", "the NDC's buffer of d samples: the commands sent and not in force yet, oldest "
+              "first: u(k-d+1) ... u(k-1), in force from the next sample on (u_last: the one "
+              "due now)"),
     ("plan_queue", "the plan's commands of the same samples"),
+    ("ahead", "the tv's hold of d - 1 samples: x1^ minus the plan's x1 predicted for kT ... "
+              "(k+d-2)T (dev: (k+d-1)T)"),
+    ("plan_ahead", "the plan's x1 at the same instants (plan: at (k+d-1)T)"),
 )
 
 

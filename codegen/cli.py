@@ -7,6 +7,7 @@ import time
 
 from ncsgs.cliargs import add_design_args, model_from_args, out_dir
 from ncsgs.errors import UsageError
+from ncsgs.symbolic import designs as registry
 from ncsgs.simulation.tracking import own_staircase
 
 from .cache import library_for
@@ -44,8 +45,26 @@ def run(args):
         print(f"wrote {path}")
     spec = model.spec
     if spec.delay_max is not None and spec.delay_max > spec.T:
-        print(f"ncsgs: note: the NDC buffers every command to {spec.buffer}T "
-              f"(--delay-max {spec.delay_max:g} s); tv and robust still take delays up to T, "
-              "their C beyond T is not generated yet", file=sys.stderr)
+        print(f"ncsgs: note: {reach_note(spec)}", file=sys.stderr)
     print(f"generated in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def reach_note(spec) -> str:
+    """One line: which designs take delays up to the spec's d T, how their nodes get there,
+    and which still take delays up to T."""
+    d = spec.buffer
+    how, short = [], []
+    for x in registry.for_spec(spec):
+        if not x.compensates_delay:
+            continue
+        act = x.resolved(spec).actuator
+        if act.deadline(spec.T) < d * spec.T:
+            short.append(x.name)
+        else:
+            how.append(f"{x.name} ({'buffered to' if act.buffer >= act.reach else 'held to'} "
+                       f"{act.buffer}T)")
+    line = f"delays up to {d}T (--delay-max {spec.delay_max:g} s) for {' and '.join(how)}"
+    if short:
+        line += f"; {' and '.join(short)} still take{'s' if len(short) == 1 else ''} delays up to T"
+    return line

@@ -169,7 +169,8 @@ def node_context(model: Model, designs) -> dict:
                      "certified_us": round(d.certified_delays(T)[1] * 1e6),
                      "acknowledges": act.acknowledges})
     return {"period_us": period_us, "safe_u": model.plant.safe_command, "safe_after": SAFE_AFTER,
-            "history": NODE_HISTORY, "pending": max(r["buffer"] for r in rows) + 1,
+            "history": NODE_HISTORY,
+            "pending": max(d.actuator.reach for d in designs if d.has_step) + 1,
             "designs": rows, "width": max(len(r["name"]) for r in rows)}
 
 
@@ -252,7 +253,8 @@ def context(model: Model, real: str, tables: dict | None = None) -> dict:
     width = max(len(d.name) for d in designs)
 
     step = [k for k in kernels if k.design.has_step]
-    queue = max(d.actuator.buffer for d in designs if d.has_step) - 1
+    queue = max(d.step_traits(spec)["buffer"] for d in designs if d.has_step) - 1
+    queue = max(queue, 0)
     # the C's design table holds the traits its step reads: the buffer's only behind one
     read = {n for n, _, _ in STEP_TRAITS if n != "buffer" or queue}
     key = source_key(model)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ncsgs.codes import Flag
-from ncsgs.errors import MissingGeneratedError, NcsgsValueError, UnknownDesignError
+from ncsgs.codes import Flag, Status
+from ncsgs.errors import FlagsError, MissingGeneratedError, NcsgsValueError, UnknownDesignError
 
 from .build import build_shared
 from .node import Link, Node
@@ -92,6 +92,17 @@ class DesignInfo:
     synthesis: str = "poles"
     table: dict | None = None
     traits: dict | None = None
+
+    @property
+    def held(self) -> bool:
+        """The tv behind a hold of d - 1 > 0 samples (``traits``: told tau, buffer d > 1): told
+        delays up to d T, it does not correct for a lost command."""
+        t = self.traits or {}
+        return bool(t.get("told_tau")) and t.get("buffer", 0) > 1
+
+    def tau_max(self, T: float) -> float:
+        """The longest delay [s] its step is told: d T behind the hold, else T."""
+        return self.traits["buffer"] * T if self.held else T
 
     @classmethod
     def from_card(cls, name, d):
@@ -398,6 +409,7 @@ class Controller:
         self.handle = backend.new_state()
         self._step = backend.stepper(design)
         self._what = f"{backend.prefix}_step_{design.name}"
+        self._limits = {**backend.limits, "tau": (0.0, design.tau_max(backend.T))}
         st = backend.init(self.handle, y0, r0)
         check(st, f"{backend.prefix}_init", {"y0": y0, "r0": r0}, backend.limits)
         self.status = st
@@ -454,7 +466,7 @@ class Controller:
         st, u = self._step(self.handle, y, r, extra, int(flags))
         if st < 0:
             args = {"y": y, "r": r, **dict(zip(names, extra))}
-            check(st, self._what, args, self.backend.limits)
+            check(st, self._what, args, self._limits)
         self.status = st
         if self.warn:
             warn_clamped(st, self._what)
@@ -480,6 +492,9 @@ class Controller:
     def command_lost(self):
         """Tell the controller its last command never reached the actuator."""
         st = self.backend.command_lost(self.handle)
+        if st == Status.E_FLAGS:
+            raise FlagsError(f"{self.backend.prefix}_command_lost: behind the tv's hold a lost "
+                             "command is not corrected for")
         check(st, f"{self.backend.prefix}_command_lost", {}, self.backend.limits)
 
     def state_bytes(self) -> bytes:

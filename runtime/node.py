@@ -191,7 +191,7 @@ class NodeTwin:
             return self._refuse(Status.E_FRAME_LATE)
         if len(self.pending) >= self.card.pending:
             return self._refuse(Status.E_FRAME_STALE)
-        due = t_k + self.buffer * self.card.period_us if self.buffer else t_us
+        due = max(t_us, t_k + self.buffer * self.card.period_us)   # on arrival, not before
         self.pending.append((f.seq, due - t_k, due, f.value))
         self.pending.sort()          # in due order: the due instants grow with k
         if f.seq >= self.accepted:

@@ -143,9 +143,11 @@ class ReferenceLibrary(Backend):
                  u_held=m["uss"], la=0.0, rejects=0.0, envelope=self.supervision["gate"],
                  plan=np.array([m["x1ss"], 0.0]), plan_u=m["uss"], plan_held=m["uss"],
                  plan_tau=0.0, plan_rest=1.0, tau_last=0.0, uncertified=0.0)
-        for name in ("queue", "plan_queue"):        # a buffer of d > 1 samples: d - 1 each
+        fill = {"queue": m["uss"], "plan_queue": m["uss"], "ahead": s["dev"][0],
+                "plan_ahead": m["x1ss"]}
+        for name, v in fill.items():                # a buffer of d > 1 samples: d - 1 each
             if name in s:
-                s[name] = np.full(np.size(s[name]), m["uss"])
+                s[name] = np.full(np.size(s[name]), v)
         return Status.CLAMPED if a != r0 else Status.OK
 
     def stepper(self, info):
@@ -161,6 +163,8 @@ class ReferenceLibrary(Backend):
         return s["dev"] + np.r_[s["g0"] * d, d], s["u_held"], s["plan_held"]
 
     def command_lost(self, s):
+        if s.get("_held"):        # as the C: behind the tv's hold (its last step's design)
+            return Status.E_FLAGS
         s["dev"], s["u_last"], s["plan_u"] = self._held_back(s)
         return Status.OK
 
@@ -203,13 +207,17 @@ class ReferenceLibrary(Backend):
         measured = not flags & Flag.NO_MEASUREMENT
         told = not flags & Flag.NO_ACK
         shaped = not flags & Flag.UNSHAPED
-        allowed = (Flag.NO_MEASUREMENT | Flag.COMMAND_LOST | Flag.UNSHAPED
+        d = tr.get("buffer", 0)
+        held = bool(tr["told_tau"]) and d > 1      # the tv behind a hold of d - 1 samples
+        queued = d > 1 and not held                 # the NDC behind a buffer of d samples
+        allowed = (Flag.NO_MEASUREMENT | Flag.UNSHAPED | (0 if held else Flag.COMMAND_LOST)
                    | (Flag.NO_ACK if tr["told_prev"] else 0))
         if flags & ~allowed:
             return Status.E_FLAGS, 0.0
+        s["_held"] = held         # the C's op_design: command_lost asks it
         if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
             return Status.E_NONFINITE, 0.0
-        if told and not 0.0 <= tau <= self.T:
+        if told and not 0.0 <= tau <= (d if held else 1) * self.T:
             return Status.E_TAU, 0.0
         lo, hi = self.alpha_range
         a = min(max(r, lo), hi)
@@ -222,10 +230,15 @@ class ReferenceLibrary(Backend):
             dv, ul, zu = self._held_back(s)
         else:
             dv, ul, zu = s["dev"].copy(), s["u_last"], s["plan_u"]
-        d = tr.get("buffer", 0)
         # the buffer's commands and the plan's, oldest first (d > 1)
-        q = np.atleast_1d(s["queue"]).copy() if d > 1 else None
-        pq = np.atleast_1d(s["plan_queue"]).copy() if d > 1 else None
+        q = np.atleast_1d(s["queue"]).copy() if queued else None
+        pq = np.atleast_1d(s["plan_queue"]).copy() if queued else None
+        # behind the hold: the predicted x1 and the plan's at kT ... (k + d - 2) T, and the
+        # part of the delay beyond the hold (the split, the gains and the plan follow it)
+        ah = np.atleast_1d(s["ahead"]).copy() if held else None
+        pa = np.atleast_1d(s["plan_ahead"]).copy() if held else None
+        if held:
+            tau = min(max(tau - (d - 1) * self.T, 0.0), self.T)
         # the plan at kT, advanced with the delay its last command landed with
         z, zh = s["plan"].copy(), s["plan_held"]
         tl = (tau if told else tr["assumed"]) if tr["told_prev"] else s["plan_tau"]
@@ -255,19 +268,23 @@ class ReferenceLibrary(Backend):
         if not shaped:         # the plan is the equilibrium of alpha: dev absorbs its move
             dv += np.r_[z[0] - m["x1ss"], z[1], zu - m["uss"]]
             z, zu = np.array([m["x1ss"], 0.0]), m["uss"]
-            if d > 1:
+            if queued:
                 pq[:] = m["uss"]
+            if held:
+                ah += pa - m["x1ss"]
+                pa[:] = m["x1ss"]
         if not shaped and a != s["alpha"]:   # bumpless: the reference acts through w only
             w = s["w"] + (s["uss"] - m["uss"]) * (1 + Ld) + L1 * (s["x1ss"] - m["x1ss"])
         elif tr["told_tau"] and a == s["alpha"] and La != s["la"] and s["la"] != 0.0:
             w = s["w"] * (La / s["la"])      # a new cell's La: x_a = -w / La carries over
         else:
             w = s["w"]
-        yp = a if resting else a + m["c1"] * (z[0] - m["x1ss"])
+        # the plan's output at kT (behind the hold: d - 1 samples behind its state z)
+        yp = a if resting else a + m["c1"] * ((pa[0] if held else z[0]) - m["x1ss"])
         sup = self.supervision
         e, rejects, envelope = 0.0, s["rejects"], sup["decay"] * s["envelope"]
         if measured:           # the sensor's range, the widening gate, REACQUIRE: a real jump
-            e = y - yp - m["c1"] * dv[0]
+            e = y - yp - m["c1"] * (ah[0] if held else dv[0])
             if not sup["y_min"] <= y <= sup["y_max"]:
                 measured = False
             elif (abs(e) > sup["gate"] and abs(e) > sup["widen"] * envelope
@@ -279,14 +296,20 @@ class ReferenceLibrary(Backend):
                 e, status = 0.0, status | Status.REJECTED | Status.PREDICTED
         elif rejects < sup["reacquire"]:   # a missing sample: the prediction drifts as well
             rejects += 1.0
-        if tr["current"]:      # correct with y(k)
+        if held:               # correct every prediction with y(k): Phi^j H e at (k + j) T
+            h = Hs[:2].copy()
+            for j in range(d - 1):
+                ah[j] += h[0] * e
+                h = Phi @ h
+            dv[:2] += h * e
+        elif tr["current"]:    # correct with y(k)
             dv[:2] += Hs[:2] * e
         # the plan's command, for the instant it lands
         ulo, uhi = self.u_range
         u_p, tl = m["uss"], 0.0
         if shaped and not resting:
             tl = tau if tr["told_tau"] else tr["assumed"]
-            if d > 1:        # it lands at (k + d) T; the plan's commands switch at the ends
+            if queued:        # it lands at (k + d) T; the plan's commands switch at the ends
                 zl = self._plan_advance(z, zu, self.T)
                 for v in pq[:d - 1]:
                     zl = self._plan_advance(zl, v, self.T)
@@ -298,7 +321,7 @@ class ReferenceLibrary(Backend):
             u_p = m["uss"] - F[0] * (zl[0] - m["x1ss"]) - F[1] * zl[1]
             u_p = min(max(u_p, ulo), uhi) if np.isfinite(u_p) else m["uss"]
         s0, s1, sq = dv
-        if d > 1:            # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
+        if queued:   # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
             # (behind the buffer the split is (Phi, 0, Gamma): D1 is Gamma)
             sx = Phi @ dv[:2] + D1 * dv[2] + Hs[:2] * e
             for j in range(d - 2):
@@ -308,6 +331,7 @@ class ReferenceLibrary(Backend):
         u = min(max(u_raw, ulo), uhi)
         if u != u_raw:
             status |= Status.CLAMPED
+        # behind a buffer or hold: the output predicted d - 1 samples on plus the innovation
         inc = (-La * (m["c1"] * s0 + e if d > 1 else y - yp)) if measured else 0.0
         if (u_raw > uhi and inc > 0) or (u_raw < ulo and inc < 0):
             inc = 0.0
@@ -316,28 +340,36 @@ class ReferenceLibrary(Backend):
             dn = np.r_[Phi @ dv[:2] + Gam * dv[2], u - u_p]
         else:
             dn = np.r_[Phi @ dv[:2] + D1 * dv[2] + D0 * (u - u_p) + Hs[:2] * e,
-                       u - u_p + Hs[2] * e if d <= 1 else q[0] - pq[0]]
+                       u - u_p + Hs[2] * e if not queued else q[0] - pq[0]]
         if not resting:       # arrived within PLAN_SNAP of the equilibrium: it rests
             snap = self.card["plan"]["snap"]
             g = m["c1"] * self._block(m, self.T)[1][0]     # a command's effect over a sample
             arrived = (abs(yp - a) <= snap and abs(m["c1"] * self.T * z[1]) <= snap
                        and abs(g * (u_p - m["uss"])) <= snap and abs(g * (zu - m["uss"])) <= snap
-                       and (d <= 1 or all(abs(g * (v - m["uss"])) <= snap for v in pq[:d - 1])))
+                       and (not queued or all(abs(g * (v - m["uss"])) <= snap for v in pq[:d - 1]))
+                       and (not held or all(abs(m["c1"] * (v - m["x1ss"])) <= snap
+                                            for v in (*pa, z[0]))))
             if arrived:
                 z, u_p = np.array([m["x1ss"], 0.0]), m["uss"]
                 zu = u_p
-                if d > 1:
+                if queued:
                     pq[:] = u_p
-            if d > 1:        # the buffer moves on a sample: the oldest is due next
+                if held:
+                    pa[:] = m["x1ss"]
+            if held:         # the plan's x1 one sample on: z is the newest
+                s.update(plan_ahead=np.r_[pa[1:], z[0]])
+            if queued:        # the buffer moves on a sample: the oldest is due next
                 s.update(plan_u=pq[0], plan_queue=np.r_[pq[1:], u_p])
             else:
                 s.update(plan_u=u_p)
             s.update(plan=z, plan_held=zu, plan_tau=tl, plan_rest=float(arrived))
-        if d > 1:
+        if queued:
             u_next, q = q[0], np.r_[q[1:], u]
             s.update(queue=q)
         else:
             u_next = u
+        if held:             # the predictions one sample on: the newest is the corrected dv
+            s.update(ahead=np.r_[ah[1:], dv[0]])
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u_next, rejects=rejects,
                  envelope=envelope, uncertified=s["uncertified"] + float(uncertified),

@@ -184,12 +184,14 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
                              f"{', '.join(registry.names(step_only=True))}")
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
     card = NodeCard(library.card)
-    # the node the library's C was generated for (its NDC buffer), unless told another
-    actuator = node or Actuator(card.design(design).buffer, design.actuator.acknowledges)
+    # the node the library's C was generated for (its buffer or hold), unless told another
+    nd = card.design(design)
+    actuator = node or Actuator(nd.buffer, design.actuator.acknowledges,
+                                max(1, round(nd.deadline_us / card.period_us)))
     actual, known = network.delays(n, T, actuator.deadline(T))
     deadline = None
     if faults is not None:
-        f = faults.draw(n, T, actual, known, buffer=actuator.buffer)
+        f = faults.draw(n, T, actual, known, actuator)
         delay, told, sensor_lost, noise, failed, ack_lost, glitch = (
             f["delay"], f["told"], f["sensor_lost"], f["noise"], f["failed"], f["ack_lost"],
             f["glitch"])
@@ -204,10 +206,11 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
     # the error of what a design is told beyond what the node measured (Faults' tau_error)
     told_error = told - known
     # the controller is told at step k that the command due at kT was lost (Faults' notify):
-    # command k - 1, or k - d behind a buffer of d samples
+    # command k - 1, or k - d behind a buffer of d samples; the tv behind a hold is not told
+    # (its step does not correct for it: its innovation does)
     notified = np.zeros(n, bool)
     lag = max(actuator.buffer, 1)
-    if faults is not None and faults.notify and n > lag:
+    if faults is not None and faults.notify and n > lag and not library.design(design.name).held:
         notified[lag:] = np.asarray(failed[:-lag], bool)
     net = network.describe() + ("" if faults is None else f"; {faults.describe()}")
     if _compiled(backend, library, plant):

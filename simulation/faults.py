@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ncsgs.errors import FaultError
+from ncsgs.symbolic.traits import Actuator
 
 
 @dataclass
@@ -84,22 +85,23 @@ class Faults:
             lost[s:s + length] = True
         return lost
 
-    def draw(self, n, T, actual, known, buffer=0):
+    def draw(self, n, T, actual, known, node=Actuator()):
         """dict of arrays: delay (inf = never arrives), told tau, sample lost, noise, ...; and
-        the node's deadline [s] (None: the design's)."""
+        the node's deadline [s] (None: the design's).  ``node``: the design's ``Actuator``."""
         rng = np.random.default_rng(self.seed)
         lost = self._events(rng, n, self.loss, self.burst)
         lost[[int(k) for k in self.lost_at if k < n]] = True
         late = rng.random(n) < self.late
-        reach = max(buffer, 1) * T            # the node's deadline: T, or d T behind a buffer
+        reach = node.deadline(T)              # T, or d T behind a buffer or a hold
+        buffer = node.buffer
         delay = np.where(late, reach + rng.uniform(0, T, n) * (1 - 1e-12) + 1e-12 * T, actual)
-        if self.late_policy == "drop" or buffer:     # an NDC buffer cannot apply it at d T
+        if self.late_policy == "drop" or buffer:     # a buffer or hold cannot apply it later
             dropped = late
         else:
             dropped = np.zeros(n, bool)
         delay = np.where(lost | dropped, np.inf, delay)
         told = np.clip(known + self.tau_bias + rng.uniform(-self.tau_error, self.tau_error, n)
-                       * (self.tau_error > 0), 0.0, T)
+                       * (self.tau_error > 0), 0.0, reach)
         sensor_lost = self._events(rng, n, self.sensor_loss, self.sensor_burst)
         noise = rng.normal(0.0, self.noise, n) if self.noise > 0 else np.zeros(n)
         # drawn last: the other faults of a seed stay what they were without this one

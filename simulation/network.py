@@ -146,7 +146,8 @@ class CyclicSchedule(Network):
         return f"cyclic schedule [{s}] ms" + (f", jitter {self.jitter * 1e3:g} ms" if self.jitter else "")
 
     def largest(self, T):
-        return min(float(max(self.slots)) + float(self.jitter), float(T))
+        # an upper bound: its delays are clipped to the reach ``delays`` is given
+        return float(max(self.slots)) + float(self.jitter)
 
 
 @dataclass

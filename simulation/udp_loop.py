@@ -130,7 +130,7 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     if n < 2:
         raise NetworkError(f"duration must be at least 2 T = {2 * T:g} s, got {duration!r}")
     network = network or NoDelay()
-    resolved = design.resolved(model.spec)          # the NDC behind its buffer of d samples
+    resolved = design.resolved(model.spec)          # behind the NDC's buffer or tv's hold
     node = resolved.actuator
     tau, _ = network.delays(n, T, node.deadline(T))
     if design.needs_schedule and not isinstance(network.commands,
@@ -174,7 +174,8 @@ def run_loop(model, design, reference, duration, network=None, loss=0.0, seed=1,
     rejected = {"plant": counts_by_reason(plant["rejected"]),
                 "controller": counts_by_reason(ctrl["rejected"]),
                 "relay": int(relay["unroutable"])}
-    return LoopRun(res, tau if not node.buffer else np.full(n, node.buffer * T), plant["sent_at"] - t,
+    # what the network planned, as the node applies it: on arrival, not before its buffer
+    return LoopRun(res, np.maximum(tau, node.buffer * T), plant["sent_at"] - t,
                    ~np.isfinite(ctrl["y"]), ~np.isfinite(applied), ctrl["flags"], ctrl["told"],
                    (int(relay["dropped_samples"].sum()), int(relay["dropped_commands"].sum())),
                    rejected, int(ctrl["restarts"]),
@@ -255,7 +256,7 @@ class _TraceFaults:
     def __init__(self, run: LoopRun):
         self.run = run
 
-    def draw(self, n, T, actual, known, buffer=0):
+    def draw(self, n, T, actual, known, node=None):
         run = self.run
         told = np.nan_to_num(run.told)
         ack_lost = np.ones(n, bool)

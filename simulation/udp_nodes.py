@@ -196,8 +196,11 @@ def controller_node(cfg, sock, relay_addr, stop, out):
     sensor = np.asarray(cfg["tau_sensor"], float)
     lib, design = cfg["library"], cfg["design"]
     link = lib.link(cfg["key"], unauthenticated=cfg["key"] is None)
-    # the command due at t_k: u(k-1), or u(k-d) behind the C's NDC buffer of d samples
-    lag = max(NodeCard(lib.card).design(design).buffer, 1)
+    # the newest command applied by t_k: u(k-1), or u(k-d) behind the C's NDC buffer or tv
+    # hold for delays up to d T (the tv's step, behind the hold, is not told a lost one)
+    card = NodeCard(lib.card)
+    lag = max(round(card.design(design).deadline_us / card.period_us), 1)
+    tells_lost = not lib.design(design.name).held
     build = wire.build_of(lib.card["source_key"])
     ctrl = lib.controller(design, cfg["y0"], r[0])
     u = np.full(n, np.nan)
@@ -235,7 +238,7 @@ def controller_node(cfg, sock, relay_addr, stop, out):
         y[k] = got.value if measured else np.nan
         tau_prev = got.ack_delay_us * 1e-6 if acked else None
         # the node applied nothing newer than u(k-lag-1) by t_k: u(k-lag) was lost (or late)
-        lost = measured and k >= lag and not acked
+        lost = measured and k >= lag and not acked and tells_lost
         said = design.told(tau[k], 0.0 if k == 0 else tau_prev)
         told[k] = np.nan if said is None else said
         u[k] = ctrl.step(y[k] if measured else float("nan"), r[k], said, measured, lost=lost)

@@ -142,10 +142,10 @@ class Design:
         a change of r is planned (``symbolic.shaping``).  Chosen by measurement
         (docs/tracking.md).
     buffer : int
-        A buffered design's d: every command is applied d T after its sampling instant
-        (``DesignSpec.buffer``; ``resolved`` sets it).  Its gains are those of d = 1 and act
-        on the state predicted d - 1 samples on, which the commands still in the buffer
-        determine (the loop's poles are those of d = 1 and zeros).
+        d of a design that ``buffers`` (``DesignSpec.buffer``; ``resolved`` sets it): it takes
+        delays up to d T.  Its gains are those of d = 1 and act on the state predicted d - 1
+        samples on, which the commands sent and not yet in force determine (the NDC: the
+        loop's poles are those of d = 1 and zeros; the tv: see ``held``).
     """
 
     name: str
@@ -235,14 +235,40 @@ class Design:
         return self.knows is Knows.DELAY
 
     @property
+    def buffers(self) -> bool:
+        """Takes a spec's ``delay_max`` beyond T (``DesignSpec.buffer`` = d): the NDC, whose
+        node buffers every command to d T, and the tv, told delays up to d T, whose node
+        holds every command to (d - 1) T at least (``actuator``; with its switched synthesis,
+        ``resolved``).  Its C predicts the state d - 1 samples on."""
+        return self.split is Split.BUFFERED or self.needs_tau
+
+    @property
+    def held(self) -> bool:
+        """The tv behind a hold of d - 1 > 0 samples: told tau in [0, d T], its gains and its
+        model's split follow sigma = max(tau - (d - 1) T, 0), the part of the delay beyond
+        the hold (``sigma``)."""
+        return self.needs_tau and self.buffer > 1
+
+    def sigma(self, tau, T: float) -> float:
+        """The delay within its sample of a command delayed by ``tau`` [s]: tau, or behind
+        the tv's hold of d - 1 samples max(tau - (d - 1) T, 0) (``held``)."""
+        if not self.held:
+            return float(tau)
+        return min(max(float(tau) - (self.buffer - 1) * T, 0.0), float(T))
+
+    @property
     def actuator(self) -> Actuator:
         """What the node at the plant must do with the commands for this design's model."""
-        return Actuator(self.buffer if self.split is Split.BUFFERED else 0,
-                        self.knows.acknowledged)
+        ack = self.knows.acknowledged
+        if self.split is Split.BUFFERED:
+            return Actuator(self.buffer, ack, self.buffer)
+        if self.held:
+            return Actuator(self.buffer - 1, ack, self.buffer)
+        return Actuator(0, ack)
 
     def reach(self, spec) -> float:
         """The longest delay [s] its C takes as ``spec`` generates it: T, or d T behind the
-        NDC's buffer of d samples (``Actuator.deadline``)."""
+        NDC's buffer or the tv's hold (``Actuator.deadline``)."""
         return self.resolved(spec).actuator.deadline(spec.T)
 
     @property
@@ -269,14 +295,16 @@ class Design:
             design table, the model card and the NumPy twin read.
         """
         land = self.split.landing(spec.T, self.buffer)
+        # the hold a told-tau plan expects next: the middle of its range, sigma's behind a hold
+        mid = 0.5 * spec.T if self.held else self.mid_delay(spec.T)
         values = {"shaping": [float(v) for v in self.shaping_poles(spec)],
                   "assumed": self.mid_delay(spec.T) if land is None else land,
-                  "hold_mid": self.mid_delay(spec.T) if self.needs_tau else 0.0,
+                  "hold_mid": mid if self.needs_tau else 0.0,
                   "current": int(self.current), "told_prev": int(self.acknowledged),
                   "told_tau": int(self.needs_tau),
                   "certified": list(self.certified_delays(spec.T)),
                   "gamma_at_once": int(self.split is Split.NO_DELAY),
-                  "buffer": self.actuator.buffer}
+                  "buffer": self.buffer if self.split is Split.BUFFERED or self.held else 0}
         return {name: values[name] for name, _, _ in STEP_TRAITS}
 
     def observer_form(self) -> str:
@@ -286,11 +314,13 @@ class Design:
         return "delay" if self.delay_state else "plain"
 
     def resolved(self, spec) -> "Design":
-        """The design as ``spec`` generates it: with the estimator of its synthesis, and a
-        buffered design with the buffer of the spec's ``delay_max`` (its documented range
+        """The design as ``spec`` generates it: with the estimator of its synthesis, and one
+        that ``buffers`` with the d of the spec's ``delay_max`` (its documented range
         [0, d T])."""
         est = self.synthesis(spec).estimator or self.estimator
-        buffer = spec.buffer if self.split is Split.BUFFERED else self.buffer
+        # the tv's hold needs its current estimator (the switched synthesis'), not poles'
+        takes = self.split is Split.BUFFERED or (self.buffers and est is Estimator.CURRENT)
+        buffer = spec.buffer if takes else self.buffer
         if est is self.estimator and buffer == self.buffer:
             return self
         key = (self.name, est, buffer)

@@ -51,7 +51,8 @@ class DesignSpec:
     delay_max : float or None
         The longest total delay (sensor's plus command's) the network may give a
         command, in seconds, at most ``MAX_BUFFER`` T (None: T).  The NDC buffers every
-        command to d T, d = ``buffer``; the other designs take delays up to T.
+        command to d T, d = ``buffer``; the tv (switched synthesis) is told delays up to
+        d T, its node holding every command to (d - 1) T; the others take delays up to T.
     """
 
     overshoot: float = 0.05
@@ -92,7 +93,7 @@ class DesignSpec:
 
     @property
     def buffer(self) -> int:
-        """d: the samples the NDC holds every command, ceil(delay_max / T) and at least 1 (a
+        """d: the delay_max in whole samples, ceil(delay_max / T) and at least 1 (a
         delay_max within a few ulps of a whole number of samples is that number)."""
         if self.delay_max is None:
             return 1

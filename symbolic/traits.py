@@ -109,8 +109,13 @@ class Actuator:
     Attributes
     ----------
     buffer : int
-        0: every command is applied when it arrives; d > 0: at t_k + d T, from a buffer (the
-        NDC).  Either way a command not newer than the newest accepted is dropped.
+        Samples the node holds every command: it applies command k at max(its arrival,
+        t_k + buffer T), from a buffer when it came early (0: on arrival).  The NDC behind d
+        samples holds d (every command lands at t_k + d T); the tv told delays up to d T holds
+        d - 1 (a command lands at t_k + (d - 1) T + sigma, sigma in [0, T]).  Either way a
+        command not newer than the one in force is dropped.
+    reach : int
+        The latest delay a command may arrive with and still be applied, in samples.
     acknowledges : bool
         The design is told the delay each applied command saw (the node acknowledges every
         command with the next sample; this design needs it).
@@ -118,15 +123,22 @@ class Actuator:
 
     buffer: int = 0
     acknowledges: bool = False
+    reach: int = 1
 
     def deadline(self, T: float) -> float:
-        """The latest delay a command may arrive with and still be applied [s]: the buffer's
-        d T, else T (the step functions' range of tau); a later one is dropped."""
-        return max(self.buffer, 1) * T
+        """The latest delay a command may arrive with and still be applied [s]: ``reach`` T
+        (T for a node without a buffer: the step functions' range of tau); a later one is
+        dropped."""
+        return max(self.reach, self.buffer, 1) * T
 
     def describe(self) -> str:
-        what = "applies each command on arrival" if self.buffer == 0 else \
-            f"applies each command {self.buffer} T after its sampling instant (NDC buffer)"
+        if self.buffer == 0:
+            what = "applies each command on arrival"
+        elif self.buffer >= self.reach:
+            what = f"applies each command {self.buffer} T after its sampling instant (NDC buffer)"
+        else:
+            what = (f"applies each command on arrival, but not before {self.buffer} T after its "
+                    f"sampling instant (a hold; delays up to {self.reach} T)")
         return what + (", acknowledges its delay" if self.acknowledges else "")
 
 
@@ -147,6 +159,7 @@ STEP_TRAITS = (
                         "plan's hold follow it"),
     ("gamma_at_once", "int", "not told a delay: the command acts at once (else one sample "
                              "late)"),
-    ("buffer", "int", "samples the node holds every command (the NDC's d; 0: applied on "
-                      "arrival): the law acts on the state predicted d - 1 samples on"),
+    ("buffer", "int", "d > 1: the law acts on the state predicted d - 1 samples on (the NDC's "
+                      "buffer of d samples; the tv's hold of d - 1, told delays up to d T); 0 "
+                      "or 1: none"),
 )

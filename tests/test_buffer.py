@@ -68,7 +68,8 @@ def test_the_header_and_card_carry_the_buffer(buffered):
     header = (lib.source_dir / "ncsgs_ce152.h").read_text()
     assert f"#define NCSGS_CE152_QUEUE {d - 1}" in header
     assert dict(lib.state_fields)["queue"] == d - 1
-    assert lib.design("ndc").traits["buffer"] == d and lib.design("tv").traits["buffer"] == 0
+    assert lib.design("ndc").traits["buffer"] == d and lib.design("tv").traits["buffer"] == d
+    assert lib.design("robust").traits["buffer"] == 0
     assert NodeCard(lib.card).design("ndc").deadline_us == d * 10_000
     shipped = (Library("ce152").source_dir / "ncsgs_ce152.h").read_text()
     assert "QUEUE" not in shipped                         # d = 1: the struct of old
@@ -352,12 +353,13 @@ def test_libfuzzer_under_sanitizers_behind_the_buffer(buffered3, tmp_path, harne
 
 def test_generate_says_what_the_buffer_covers(tmp_path):
     """``ncsgs generate --delay-max 2T`` writes the C (its header: QUEUE 1) and says in one
-    line that tv and robust still take delays up to T."""
+    line what takes delays up to 2T and that robust still takes them up to T only."""
     r = ncsgs("generate", "--delay-max", "2T", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert "NCSGS_CE152_QUEUE 1" in (tmp_path / "ncsgs_ce152.h").read_text()
     note = [line for line in r.stderr.splitlines() if line.startswith("ncsgs: note:")]
-    assert len(note) == 1 and "buffers every command to 2T" in note[0] and "up to T" in note[0]
+    assert len(note) == 1 and "ndc (buffered to 2T) and tv (held to 1T)" in note[0]
+    assert "robust still takes delays up to T" in note[0]
 
 
 @pytest.mark.slow

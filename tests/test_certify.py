@@ -155,7 +155,7 @@ def test_planted_lyapunov_matrices_are_rejected(ce152_model, poles_lib):
     r = certify_alpha(loop, 0.5, (0.45 * T, 0.47 * T), Options(lyapunov="common"))
     assert r.rho_upper < 0.7
     from ncsgs.certify.certificate import _lyapunov, _scale
-    sol, W = next(_lyapunov(cells, _scale(ce152_model, 0.5, loop.controller(0.5, 0.46 * T)[3]),
+    sol, W = next(_lyapunov(cells, _scale(loop, 0.5, 0.46 * T),
                             "common", r.rho_lower))
     good = check.proved(sol.P, verts, E, W)
     planted = [p + 0.5 * np.outer(np.eye(7)[0], np.eye(7)[0]) * np.max(p) for p in sol.P]

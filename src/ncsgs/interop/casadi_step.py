@@ -29,7 +29,7 @@ class _Consts:
         self.sup = supervision(plant)
         self.substeps = shaping.PLAN_SUBSTEPS
         self.snap = shaping.PLAN_SNAP * (self.alpha_max - self.alpha_min)
-        #: the struct's fields: the commands in an NDC buffer of d > 1 samples too
+        #: the struct's fields: with d > 1 the NDC buffer's and the tv hold's too
         self.fields = state_fields(ex.model.spec.buffer - 1)
         self.size = sum(n for _, n, _ in self.fields)
 
@@ -129,8 +129,10 @@ def _init(ex, k: _Consts):
          "plan_u": [m["uss"]], "plan_held": [m["uss"]], "plan_tau": [0.0], "tau_last": [0.0],
          "uncertified": [0.0],
          "plan_rest": [1.0]}
-    for name, n, _ in k.fields[len(s):]:      # the buffer's commands, at rest
-        s[name] = [m["uss"]] * n
+    rest = {"queue": m["uss"], "plan_queue": m["uss"], "ahead": s["dev"][0],
+            "plan_ahead": m["x1ss"]}
+    for name, n, _ in k.fields[len(s):]:      # d > 1: the buffer's or hold's, at rest
+        s[name] = [rest[name]] * n
     ok = ca.logic_and(_finite(ca, y0), _finite(ca, r0))
     nan = ca.SX(math.nan)
     state = ca.if_else(ok, _flat(ca, s, k.fields), ca.repmat(nan, k.size, 1))
@@ -146,22 +148,28 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     tr = design.step_traits(ex.model.spec)
     sup, T = k.sup, k.T
     s = _fields(state, k.fields)
-    nb = tr["buffer"]                # behind an NDC buffer of nb > 1 samples: the queues
-    q = s["queue"] if nb > 1 else []
-    pq = s["plan_queue"] if nb > 1 else []
+    nb = tr["buffer"]                # d > 1: behind the NDC's buffer or the tv's hold
+    held = bool(tr["told_tau"]) and nb > 1
+    queued = nb > 1 and not held
+    q = s["queue"] if queued else []
+    pq = s["plan_queue"] if queued else []
+    ah = list(s["ahead"]) if held else []       # the predictions of x1 and the plan's
+    pa = list(s["plan_ahead"]) if held else []
     measured = no(_bit(ca, flags, Flag.NO_MEASUREMENT))
     shaped = no(_bit(ca, flags, Flag.UNSHAPED))
     told = no(_bit(ca, flags, Flag.NO_ACK))
-    allowed = Flag.NO_MEASUREMENT | Flag.COMMAND_LOST | Flag.UNSHAPED | (
+    allowed = Flag.NO_MEASUREMENT | (0 if held else Flag.COMMAND_LOST) | Flag.UNSHAPED | (
         Flag.NO_ACK if tr["told_prev"] else 0)
     known = sum(ca.if_else(_bit(ca, flags, b), int(b), 0) for b in Flag if b & allowed)
     bad_flags = _any(ca, flags != known, flags < 0, flags >= 16)
     nonfinite = _any(ca, _all(ca, measured, no(_finite(ca, y))), no(_finite(ca, r)),
                      _all(ca, told, no(_finite(ca, tau))))
-    bad_tau = _all(ca, told, _any(ca, tau < 0.0, tau > T))
+    bad_tau = _all(ca, told, _any(ca, tau < 0.0, tau > (nb * T if held else T)))
     lo_c, hi_c = tr["certified"]
     uncertified = (_all(ca, told, _any(ca, tau < lo_c, tau > hi_c))
                    if tr["told_tau"] or tr["told_prev"] else ca.SX(0))
+    if held:               # the split, the gains and the plan follow the delay beyond the hold
+        tau = _clamp(ca, tau - (nb - 1) * T, 0.0, T)
 
     a = _clamp(ca, r, k.alpha_min, k.alpha_max)
     clamped = a != r
@@ -211,6 +219,8 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     z = _select(ca, no(shaped), [m["x1ss"], 0.0], z)
     zu = ca.if_else(no(shaped), m["uss"], zu)
     pq = [ca.if_else(no(shaped), m["uss"], v) for v in pq]
+    ah = [ca.if_else(no(shaped), v + p - m["x1ss"], v) for v, p in zip(ah, pa)]
+    pa = [ca.if_else(no(shaped), m["x1ss"], p) for p in pa]
     w = s["w"][0]
     bump = w + (s["uss"][0] - m["uss"]) * (1.0 + L[2]) + L[0] * (s["x1ss"][0] - m["x1ss"])
     if tr["told_tau"]:
@@ -222,9 +232,9 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     w = ca.if_else(_all(ca, no(shaped), a != s["alpha"][0]), bump, w_new)
 
     # the innovation, the sensor's range and the widening gate
-    yp = ca.if_else(resting, a, a + m["c1"] * (z[0] - m["x1ss"]))
+    yp = ca.if_else(resting, a, a + m["c1"] * ((pa[0] if held else z[0]) - m["x1ss"]))
     rejects, envelope = s["rejects"][0], sup.decay * s["envelope"][0]
-    e_m = y - yp - m["c1"] * dv[0]
+    e_m = y - yp - m["c1"] * (ah[0] if held else dv[0])
     ae = ca.fabs(e_m)
     outside = _any(ca, y < sup.y_min, y > sup.y_max)
     gated = _all(ca, no(outside), ae > sup.gate, ae > sup.widen * envelope, rejects < sup.reacquire)
@@ -235,12 +245,18 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     envelope = ca.if_else(_all(ca, accepted, ae > envelope), ae, envelope)
     measured = accepted
     e = ca.if_else(accepted, e_m, 0.0)
-    if tr["current"]:
+    if held:               # every prediction corrected: Phi^j H e at (k + j) T
+        h0, h1 = H[0], H[1]
+        for j in range(nb - 1):
+            ah[j] = ah[j] + h0 * e
+            h0, h1 = Phi[0] * h0 + Phi[1] * h1, Phi[2] * h0 + Phi[3] * h1
+        dv = [dv[0] + h0 * e, dv[1] + h1 * e, dv[2]]
+    elif tr["current"]:
         dv = [dv[0] + H[0] * e, dv[1] + H[1] * e, dv[2]]
 
     # the plan's command, for the instant it lands
     go = _all(ca, shaped, no(resting))
-    if nb > 1:             # it lands at (k + d) T; the plan's commands switch at the ends
+    if queued:             # it lands at (k + d) T; the plan's commands switch at the ends
         tl = ca.if_else(go, T, 0.0)
         zl = plan.advance(z, zu, T)
         for v in pq:
@@ -254,7 +270,7 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     u_p = ca.if_else(go, ca.if_else(_finite(ca, u_p), _clamp(ca, u_p, k.u_min, k.u_max), m["uss"]),
                      m["uss"])
     s0, s1, sq = dv
-    if nb > 1:             # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
+    if queued:             # the state at (k + d - 1) T: x^(k+1), then on with the buffer's
         s0 = Phi[0] * dv[0] + Phi[1] * dv[1] + Gam[0] * dv[2] + H[0] * e
         s1 = Phi[2] * dv[0] + Phi[3] * dv[1] + Gam[1] * dv[2] + H[1] * e
         for j in range(nb - 2):
@@ -279,29 +295,34 @@ def _step(ex, k: _Consts, design, gains, state, y, r, tau, flags):
     else:
         nxt = [Phi[0] * dv[0] + Phi[1] * dv[1] + D1[0] * dv[2] + D0[0] * (u_cmd - u_p) + H[0] * e,
                Phi[2] * dv[0] + Phi[3] * dv[1] + D1[1] * dv[2] + D0[1] * (u_cmd - u_p) + H[1] * e,
-               u_cmd - u_p + H[2] * e if nb <= 1 else q[0] - pq[0]]
+               u_cmd - u_p + H[2] * e if not queued else q[0] - pq[0]]
     blown = no(_finite(ca, u_cmd + nxt[0] + nxt[1] + nxt[2] + w + z[1] + u_p))
 
     # the plan has arrived within PLAN_SNAP of the equilibrium: it rests
     gg = m["c1"] * Gam[0]
     arrived = _all(ca, ca.fabs(yp - a) <= k.snap, ca.fabs(m["c1"] * T * z[1]) <= k.snap,
                    ca.fabs(gg * (u_p - m["uss"])) <= k.snap, ca.fabs(gg * (zu - m["uss"])) <= k.snap,
-                   *(ca.fabs(gg * (v - m["uss"])) <= k.snap for v in pq))
+                   *(ca.fabs(gg * (v - m["uss"])) <= k.snap for v in pq),
+                   *(ca.fabs(m["c1"] * (v - m["x1ss"])) <= k.snap for v in (pa + z[:1] if held else [])))
     z = _select(ca, arrived, [m["x1ss"], 0.0], z)
     u_p = ca.if_else(arrived, m["uss"], u_p)
     zu = ca.if_else(arrived, u_p, zu)
     pq = [ca.if_else(arrived, u_p, v) for v in pq]
+    pa = [ca.if_else(arrived, m["x1ss"], v) for v in pa]
     new = dict(s)
     planned = [("plan_rest", [ca.if_else(arrived, 1.0, 0.0)]), ("plan", z), ("plan_held", [zu]),
-               ("plan_u", [pq[0] if nb > 1 else u_p]), ("plan_tau", [tl])]
-    if nb > 1:             # the buffer moves on a sample: the oldest is due next
+               ("plan_u", [pq[0] if queued else u_p]), ("plan_tau", [tl])]
+    if queued:             # the buffer moves on a sample: the oldest is due next
         planned.append(("plan_queue", pq[1:] + [u_p]))
         new["queue"] = q[1:] + [u_cmd]
+    if held:               # the predictions one sample on: the newest is dv's (and z's)
+        planned.append(("plan_ahead", pa[1:] + [z[0]]))
+        new["ahead"] = ah[1:] + [dv[0]]
     for name, v in planned:
         new[name] = _select(ca, resting, s[name], v)
     new.update(dev=nxt, w=[w], la=[L[3]], rejects=[rejects], envelope=[envelope], alpha=[a],
                x1ss=[m["x1ss"]], uss=[m["uss"]], g0=list(D0), u_held=[ul],
-               u_last=[q[0] if nb > 1 else u_cmd],
+               u_last=[q[0] if queued else u_cmd],
                uncertified=[s["uncertified"][0] + ca.if_else(uncertified, 1.0, 0.0)])
     if tr["current"] and not tr["told_prev"]:
         new["tau_last"] = [tau]
