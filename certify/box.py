@@ -385,6 +385,9 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     design = registry.get(design)
     opts = opts or Options()
     lo, hi = checked_tau(model, tau_range, design)
+    if design.resolved(model.spec).held:
+        raise CertifyError("a parameter box behind the tv's hold is not modelled yet (its "
+                           "loop's controller split would be the box plant's)")
     if int(splits) < 1:
         raise CertifyError(f"--box-splits must be >= 1, got {splits}")
     points = box_points(box)

@@ -12,6 +12,7 @@ from ncsgs.errors import UsageError
 from ncsgs.interop import casadi_check
 from ncsgs.progress import progress_bar
 from ncsgs.symbolic import designs as registry
+from ncsgs.symbolic.spec import MAX_BUFFER
 
 from .box import box_points, certify_box, parse_box
 from .buffer import largest_buffer
@@ -154,36 +155,45 @@ def _answer(answer, ok, t0, json_path) -> int:
 
 
 def _run_largest_range(args, model):
-    if args.param_box and registry.get(args.controller).actuator.buffer:
+    design = registry.get(args.controller)
+    beyond = model.spec.delay_max is not None and model.spec.delay_max > model.spec.T
+    # the NDC over a box, or a design whose own C takes delays beyond T: the C of each d
+    if (args.param_box and design.actuator.buffer) or (
+            beyond and design.reach(model.spec) > model.spec.T):
         return _run_largest_buffer(args, model)
     for flag in ("drops", "param_box"):
         if getattr(args, flag):
             raise UsageError(f"--largest-range reports the bursts itself; drop --{flag.replace('_', '-')}")
+    if beyond:
+        raise UsageError(f"{design.name}'s C takes delays up to T only: --largest-range answers "
+                         "within [0, T]; what a state feedback of its kind is proved for beyond "
+                         "T: --tau 0:2T")
     tau_min = parse_tau(args.tau, model.spec.T)[0] if args.tau else 0.0
     gap = 20 if args.gap is None else args.gap
     t0 = time.perf_counter()
     opts = Options(cells=args.cells, lyapunov=args.lyapunov, real=args.real)
-    delay_max = model.spec.delay_max
-    if delay_max is not None and delay_max <= model.spec.T:
-        delay_max = None
     bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="certificates")
     lim = largest_range(model, args.controller, args.alpha_grid, tau_min, gap,
                         source_dir=generated_for(model), opts=opts, workers=args.workers,
-                        progress=bar, cache=not args.recompute, delay_max=delay_max)
+                        progress=bar, cache=not args.recompute)
     bar.close()
     return _answer(lim, all(t is not None for t in lim.tau_max), t0, args.json)
 
 
 def _run_largest_buffer(args, model):
-    """``--largest-range --param-box`` for the NDC: the largest buffer d (delays up to d T)
-    whose C is proved over the box, per alpha."""
+    """``--largest-range`` of the NDC over a box, or with ``--delay-max`` of a design whose C
+    takes delays beyond T: the largest d (delays up to d T, at most the spec's when it asks
+    for more than T) whose C is proved, per alpha."""
     if args.drops:
-        raise UsageError("--largest-range with --param-box reports the buffer; drop --drops")
+        raise UsageError("--largest-range of the C of each d reports the delay; drop --drops")
     t0 = time.perf_counter()
-    box = parse_box(args.param_box)
-    bar = progress_bar(None, desc="ncsgs certify --largest-range --param-box", unit="job")
-    lim = largest_buffer(model, box, args.alpha_grid, splits=args.box_splits,
-                         workers=args.workers, progress=bar)
+    box = parse_box(args.param_box) if args.param_box else None
+    top = model.spec.buffer if model.spec.buffer > 1 else MAX_BUFFER
+    opts = None if args.lyapunov == "auto" else Options(lyapunov=args.lyapunov, cells=args.cells,
+                                                       real=args.real)
+    bar = progress_bar(None, desc="ncsgs certify --largest-range", unit="job")
+    lim = largest_buffer(model, args.controller, box, args.alpha_grid, splits=args.box_splits,
+                         top=top, opts=opts, workers=args.workers, progress=bar)
     bar.close()
     return _answer(lim, all(d >= 1 for d in lim.buffer_max), t0, args.json)
 

@@ -24,7 +24,6 @@ from ncsgs.symbolic import designs as registry
 
 from .certificate import GRID_OPTIONS, Options, alpha_points, answers, checked_tau, write_json
 from .drops import gap_needed, largest_burst
-from .long_delay import GAIN_WORDS, Beyond, beyond_T, checked_delay_max
 
 
 @dataclass
@@ -42,14 +41,12 @@ class Limits:
     rho: list                       # the decay proved at tau_max (None where none)
     drops_max: list                 # the longest run of losses proved at tau_max every ``gap`` clean
     commands_max: list              # ... of lost commands only
-    beyond: Beyond | None = None    # beyond T, where the C is certified up to T (delay_max)
 
     def to_dict(self) -> dict:
         return {"controller": self.controller, "synthesis": self.synthesis, "T": self.T,
                 "tau_min": self.tau_min, "gap": self.gap, "resolution": self.resolution,
                 "alpha": self.alpha, "tau_max": self.tau_max, "rho_upper": self.rho,
-                "drops_max": self.drops_max, "commands_max": self.commands_max,
-                **({"beyond_T": self.beyond.to_dict()} if self.beyond else {})}
+                "drops_max": self.drops_max, "commands_max": self.commands_max}
 
     def to_json(self, path):
         write_json(path, self.to_dict())
@@ -72,18 +69,12 @@ class Limits:
         lines.append("the network may delay every command by up to "
                      + (f"{min(known) * 1e3:.3g} ms over the whole range" if len(known) == len(self.tau_max)
                         else "— (not certified at every alpha)"))
-        if self.beyond is not None:
-            lines += ["", f"beyond T, up to {self.beyond.delay_max * 1e3:g} ms, at the alphas "
-                      "where the C is certified up to T, for a state feedback scheduled on "
-                      f"{GAIN_WORDS[self.beyond.gains]} (no C is generated beyond T):"]
-            lines += (self.beyond.rows() if self.beyond.alpha else
-                      ["  none: the C is certified up to T at no alpha"])
         return "\n".join(lines)
 
 
 def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
                   source_dir=None, opts: Options = None, workers=None, progress=None,
-                  cache=True, delay_max=None) -> Limits:
+                  cache=True) -> Limits:
     """The largest certified delay bound and burst of lost commands at each alpha.
 
     Parameters
@@ -104,10 +95,6 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
         losses, then each bound found once more with them).
     progress : callable, optional
         Called with 1 after each certificate solved or read.
-    delay_max : float, optional
-        Beyond T, up to this bound (<= 5T, ``long_delay.MAX_SAMPLES``): at the alphas where the C is certified up to T,
-        the largest bound a state feedback of the design's kind is proved for
-        (``long_delay.beyond_T``, 3 halvings of [T, delay_max]).
 
     Returns
     -------
@@ -115,16 +102,15 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
     """
     design = registry.get(design)
     T = model.spec.T
+    if design.resolved(model.spec).held:
+        raise CertifyError("behind the tv's hold the largest range is that of each d's C "
+                           "(certify.buffer.largest_buffer: --largest-range --delay-max)")
     reach = design.reach(model.spec)                # d T behind an NDC buffer
     lo, _ = checked_tau(model, (tau_min, reach), design)
     for name, v in (("gap", gap), ("steps", steps)):
         if not (isinstance(v, int) and v >= 1):
             raise CertifyError(f"{name} must be a whole number >= 1, got {v!r}")
     opts = replace(opts or Options(), drops=0)
-    if delay_max is not None:
-        delay_max = checked_delay_max(T, delay_max)
-        if delay_max <= reach:          # the C itself takes such delays: nothing beyond it
-            delay_max = None
     alphas = alpha_points(model, alpha_grid)
     span = reach - lo
     best = [None] * len(alphas)          # (fraction, AlphaResult) of the largest certified
@@ -166,13 +152,8 @@ def largest_range(model, design, alpha_grid=21, tau_min=0.0, gap=20, steps=6, *,
             v = None if r is None or r.drops is None else r.drops.kinds[kind]
             out.append(0 if v is None or not np.isfinite(v.gamma) else
                        int(largest_burst(gap, v.gamma, v.rho, v.recovery)))
-    beyond = None
-    if delay_max is not None:           # on from T where the C reaches it
-        whole = [a for a, t in zip(alphas, tau_max) if t is not None and t >= reach]
-        beyond = beyond_T(model, design, whole, lo, delay_max, cells=opts.cells,
-                          workers=workers, progress=progress)
     return Limits(design.name, design.synthesis(model.spec).name, T, lo, gap,
-                  span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"], beyond)
+                  span / 2 ** steps, alphas, tau_max, rho, runs["any"], runs["commands"])
 
 
 @dataclass

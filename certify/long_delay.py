@@ -153,11 +153,12 @@ def checked(model, design, tau_min=0.0, delay_max=None, cells=CELLS):
     delay_max = checked_delay_max(T, 2 * T if delay_max is None else delay_max)
     if not (0.0 <= tau_min <= T):
         raise CertifyError(f"tau_min must be in [0, T] = [0, {T:g}] s, got {tau_min:g}")
-    if design.actuator.buffer:
-        d = max(2, int(np.ceil(delay_max / T * (1 - 1e-12))))
-        raise CertifyError(f"design {design.name} buffers every command to a whole number of "
-                           f"samples: its C for delays up to {d}T is generated with --delay-max "
-                           f"{d}T (certify it with that option)")
+    d = max(2, int(np.ceil(delay_max / T * (1 - 1e-12))))
+    spec = model.spec.replace(delay_max=min(d, MAX_SAMPLES) * T)
+    if design.reach(spec) >= spec.delay_max * (1 - 1e-12):
+        raise CertifyError(f"design {design.name} takes delays beyond T in its own C: its C for "
+                           f"delays up to {d}T is generated with --delay-max {d}T (certify it "
+                           "with that option)")
     if not design.depends_on_tau:
         raise CertifyError(f"design {design.name} does not schedule on the delay (it ignores "
                            "it): nothing of it to certify over delays beyond T")

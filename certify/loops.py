@@ -65,6 +65,9 @@ N_STATE = 7
 #: tv gains) over 2000 random (alpha, tau); the float bounds here are 2.5x those.
 C_ROUNDING = {"double": {"phi": 1e-12, "gamma": 1e-12, "h": 1e-12, "gains": 1e-12},
               "float": {"phi": 1e-6, "gamma": 3e-6, "h": 1e-6, "gains": 6e-6}}
+#: why the loop behind the tv's hold takes no lost commands
+HELD_DROPS = ("behind the tv's hold a lost command is not modelled (its step does not correct "
+              "for it): no --drops")
 #: unit roundoff of the step's own arithmetic, times the longest sum of products (8 terms)
 ARITHMETIC = {"double": 8 * 2.0 ** -53, "float": 8 * 2.0 ** -24}
 #: relative error of the plant's closed forms in float64 (symbolic.verify: < 1e-13)
@@ -445,8 +448,7 @@ class PredictionLoop:
         """
         if self.held:
             if lost:
-                raise CertifyError("behind the tv's hold a lost command is not modelled (its "
-                                   "step does not correct for it): no --drops")
+                raise CertifyError(HELD_DROPS)
             return [self._held_cell(a, lo, hi, sample_lost) for lo, hi in zip(edges[:-1], edges[1:])]
         if self.buffer > 1:
             return [self._buffered_cell(a, lo, hi, lost, sample_lost, next_lost)

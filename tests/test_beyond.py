@@ -135,9 +135,10 @@ def test_tv_feedback_on_two_samples_is_proved_and_decays(ce152_model):
 
 @pytest.mark.slow
 def test_certify_beyond_T_says_the_C_is_not_certified_and_what_the_physics_is(tmp_path):
-    """``ncsgs certify --tau 0:2T`` exits 1 (the generated C refuses delays beyond T) and
-    prints what the state feedback is proved to do there; a bad --delay-max exits 2."""
-    r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
+    """``ncsgs certify --tau 0:1.1T`` for robust exits 1 (its generated C refuses delays beyond
+    T) and prints what the state feedback is proved to do there; a bad --delay-max exits 2.
+    (tv's and the NDC's own C take them: ``generated with --delay-max``.)"""
+    r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "robust",
                         "--tau", "0:1.1T", "--alpha-grid", "1", "--cells", "3",
                         "--json", str(tmp_path / "b.json")],
                        capture_output=True, text=True, timeout=600)
@@ -151,26 +152,9 @@ def test_certify_beyond_T_says_the_C_is_not_certified_and_what_the_physics_is(tm
                         "--largest-range", "--delay-max", "6T"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and "delay_max must be in (0, 0.05]" in r.stderr, r.stderr
-
-
-@pytest.mark.slow
-def test_largest_range_goes_on_beyond_T_where_the_C_reaches_T(ce152_model):
-    """With ``delay_max`` the limit mode adds, at the alphas where the C is certified up to
-    T, the bound the state feedback is proved for beyond T (here the whole [0, 1.1T]), and
-    its JSON says so; a delay_max outside (T, 2T] is refused before any solve."""
-    from ncsgs.certify.certificate import Options
-    from ncsgs.certify.limits import largest_range
-    from ncsgs.codegen.cache import generated_for
-    m = ce152_model
-    lim = largest_range(m, "tv", [0.0], steps=1, opts=Options(cells=3),
-                        source_dir=generated_for(m), delay_max=1.1 * T)
-    assert lim.tau_max == [pytest.approx(T)]
-    assert lim.beyond.tau_max == [pytest.approx(1.1 * T)] and lim.beyond.rho[0] < 1
-    d = lim.to_dict()
-    assert d["beyond_T"]["generated_c"] is False and d["beyond_T"]["alpha"] == [0.0]
-    assert "beyond T, up to 11 ms" in lim.table()
-    with pytest.raises(CertifyError, match="delay_max"):
-        largest_range(m, "tv", [0.0], delay_max=0.5 * T)
+    r = subprocess.run([sys.executable, "-m", "ncsgs.cli", "certify", "--controller", "tv",
+                        "--tau", "0:1.1T"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "generated with --delay-max 2T" in r.stderr, r.stderr
 
 
 @pytest.mark.slow

@@ -58,7 +58,7 @@ def test_the_spec_says_the_buffer_and_refuses_what_it_cannot_buffer():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "delay_max must be in (0, 0.05]" in r.stderr
     from ncsgs.certify.buffer import largest_buffer
     with pytest.raises(CertifyError, match=r"top must be a whole number in \[1, 5\]"):
-        largest_buffer(Model(ce152()), {"m_k": 0.02}, top=6)
+        largest_buffer(Model(ce152()), "ndc", {"m_k": 0.02}, top=6)
     r = ncsgs("generate", "--delay-max", "two", "--out", "/nonexistent")
     assert r.returncode == 2 and "--delay-max must be seconds or a multiple of T" in r.stderr
 
@@ -370,7 +370,7 @@ def test_the_largest_buffer_over_a_box_falls_towards_the_coil(tmp_path):
     import json
     from ncsgs.certify.buffer import largest_buffer
     model = Model(ce152())
-    lim = largest_buffer(model, {"m_k": 0.02, "k_f": 0.02}, [0.0, 1.0], top=3)
+    lim = largest_buffer(model, "ndc", {"m_k": 0.02, "k_f": 0.02}, [0.0, 1.0], top=3)
     assert lim.buffer_max == [3, 2] and lim.tried == 3
     assert lim.rho[0] < 1 and lim.rho[1] < 1 and lim.next_growth[1] > 1.0
     assert "a corner grows" in lim.table()

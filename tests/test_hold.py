@@ -194,6 +194,9 @@ def test_certified_for_every_delay_up_to_d_samples():
     with pytest.raises(CertifyError, match="lost command is not modelled"):
         certify(model, TV, (0.0, d * T), 1, source_dir=lib.source_dir, workers=1,
                 opts=Options(drops=1), cache=False)
+    from ncsgs.certify.box import certify_box
+    with pytest.raises(CertifyError, match="parameter box behind the tv's hold"):
+        certify_box(model, TV, (0.0, d * T), {"m_k": 0.02}, 1, source_dir=lib.source_dir)
 
 
 def test_tracks_the_staircase_with_delays_up_to_d_samples(held):
@@ -299,3 +302,24 @@ def test_casadi_step_is_the_c_behind_the_hold(held):
     assert int(ca.DM(fns["step_tv_ex"](before, 0.3, 0.3, T, int(Flag.COMMAND_LOST))[2])) \
         == Status.E_FLAGS
     assert int(ca.DM(fns["step_tv_ex"](before, 0.3, 0.3, (d + 0.1) * T, 0)[2])) == Status.E_TAU
+
+
+def test_the_limit_mode_answers_with_the_c_of_each_d(tmp_path):
+    """``--largest-range --delay-max`` for the tv proves the C of d = 1, 2, ... on [0, d T]
+    per alpha (here d = 2 at both ends of the range); a design whose C takes delays up to T
+    only is told to ask --tau beyond T instead."""
+    import json
+    from helpers import ncsgs
+    from ncsgs.certify.buffer import largest_buffer
+    lim = largest_buffer(Model(ce152()), "tv", None, [0.0, 1.0], top=2)
+    assert lim.buffer_max == [2, 2] and lim.tried == 2 and all(r < 1 for r in lim.rho)
+    assert "largest d proved for tv on the nominal plant" in lim.table()
+    with pytest.raises(CertifyError, match="takes delays up to T only"):
+        largest_buffer(Model(ce152()), "robust", None, [0.5], top=2)
+    out = tmp_path / "l.json"
+    r = ncsgs("certify", "--controller", "tv", "--largest-range", "--delay-max", "2T",
+              "--alpha-grid", "1", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["delay_max"] == [2 * T]
+    r = ncsgs("certify", "--controller", "robust", "--largest-range", "--delay-max", "2T")
+    assert r.returncode == 2 and "--tau 0:2T" in r.stderr and r.stderr.count("\n") == 1
