@@ -44,7 +44,7 @@ from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plant import alpha
 from ncsgs.symbolic.plant_file import with_parameters
 from ncsgs.symbolic.walk import Target, evaluate
-from ncsgs.synthesis.enclosure import delay_parallelogram
+from ncsgs.synthesis.enclosure import delay_difference, delay_parallelogram
 
 from .certificate import (Options, alpha_points, checked_tau, loop_for, lower_bound,
                           upper_bound)
@@ -280,6 +280,23 @@ class BoxLoop(PredictionLoop):
     def plant_margin(self, a, L, H):
         q = self.q_box(a)
         return self.carried(_interpolation_margin(q, self.T, L), H, max(abs(v) for v in q["c1"]))
+
+    def split_vertices(self, a, lo, hi):
+        """Each corner plant's Gd0 paired with the nominal C's model of the same delay (not
+        the corner's: the C computes its own): the C's split G over its own parallelogram,
+        the plant's G + D with D the difference of the two at one delay over its own
+        (``delay_difference``; small, so that treating the two as independent costs little)."""
+        q = self.q_box(a)
+        nominal = tuple(float(v) for v in self.model.linearisation(a)[:3])
+        Gam_c = self.backend.zoh(a)[1]                # the C's Gamma
+        Gs = delay_parallelogram(*nominal, self.T, lo, hi)
+        out = []
+        ends = (sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))
+        for a1, a2, b2, c1 in itertools.product(*ends):
+            Phi, Gam = self.model.zoh_of(a1, a2, b2)
+            Ds = delay_difference((a1, a2, b2), nominal, self.T, lo, hi)
+            out.append((Phi, Gam, c1, [(G + D, (G, Gam_c - G)) for G in Gs for D in Ds]))
+        return out
 
     def matrix(self, a, tau):
         raise CertifyError("a box has no single loop matrix: its corner plants have")

@@ -427,6 +427,14 @@ class PredictionLoop:
         its vertices enclose the plant exactly)."""
         return 0.0
 
+    def split_vertices(self, a, lo, hi):
+        """[(Phi, Gam, c1, [(G0, (D0, D1))])] for a design told the delay, over delays in
+        [lo, hi]: each plant's vertices ``G0`` paired with the C's split (D0, D1) of the same
+        delay, every such pair in their hull.  Here the plant is the model: the C's split is
+        the plant's own, to rounding."""
+        return [(Phi, Gam, c1, [(G0, (G0, Gam - G0)) for G0 in G0s])
+                for Phi, Gam, c1, G0s in self.plant_vertices(a, lo, hi)]
+
     def carried(self, E, H, c1):
         """``E`` (7, 7), an entrywise bound on the error of the plant's rows (0, 1), with what
         the controller's rows inherit of it: a current estimator's correction H c1 x1+ reads
@@ -475,13 +483,15 @@ class PredictionLoop:
                 out.append(Cell(lo, hi, [], np.full((N_STATE, N_STATE), np.inf)))
                 continue
             verts, E = [], np.zeros((N_STATE, N_STATE))
-            for Phi, Gam, c1, G0s in self.plant_vertices(a, elo, ehi):
+            if self.design.split is Split.SCHEDULED and ack:   # told: the C's split of its delay
+                plants = self.split_vertices(a, elo, ehi)
+            else:
+                plants = [(Phi, Gam, c1, [(G0, (D0c, D1c)) for G0 in G0s])
+                          for Phi, Gam, c1, G0s in self.plant_vertices(a, elo, ehi)]
+            for Phi, Gam, c1, pairs in plants:
                 for Lv in gains:
                     L = L0 if Lv is None else Lv
-                    for G0 in G0s:
-                        # told tau: the C's split is the plant's to rounding (assumed: fixed)
-                        D = (G0, Gam - G0) if self.design.split is Split.SCHEDULED and ack \
-                            else (D0c, D1c)
+                    for G0, D in pairs:
                         verts.append(loop_matrix(Phi, G0, c1, Phi_c, *D, L, H, Gam, current=cur,
                                                  c1c=c1c, **mode))
                         E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c,

@@ -51,13 +51,19 @@ def _remainder(a1, a2, A, B, E, h, order):
     Computed in the scaled norm |(x1, x2 / w)| with w = sqrt(max(|a2|, a1^2, 1)),
     in which |A| is the plant's frequency, then brought back to the 2-norm.
     """
+    bound, w = _scaled_remainder(a1, a2, A, B, E, h, order)
+    return bound * mpmath.sqrt(1 + w * w)        # |x|_2 <= |Si|_F |S x|_2 (Frobenius >= 2-norm)
+
+
+def _scaled_remainder(a1, a2, A, B, E, h, order):
+    """(b, w): ``_remainder``'s bound b in the scaled norm |(x1, x2 / w)|, so that the
+    remainder's components are at most b and w b."""
     w = mpmath.sqrt(max(abs(_mp(a2)), _mp(a1) ** 2, mpmath.mpf(1)))
     S, Si = mpmath.diag([1, 1 / w]), mpmath.diag([1, w])
     nA = mpmath.mnorm(S * A * Si, 'f')
     nB = mpmath.norm(S * B)
     nE = mpmath.mnorm(S * E * Si, 'f')
-    bound = nE * nA ** 2 * nB * h ** order * mpmath.exp(nA * h) / mpmath.factorial(order)
-    return bound * mpmath.mnorm(Si, "f")         # |x|_2 <= |Si|_F |S x|_2 (Frobenius >= 2-norm)
+    return nE * nA ** 2 * nB * h ** order * mpmath.exp(nA * h) / mpmath.factorial(order), w
 
 
 def delay_parallelogram(a1, a2, b2, T, ta, tb):
@@ -78,30 +84,72 @@ def delay_parallelogram(a1, a2, b2, T, ta, tb):
         Float64 vertices; every Gd0(tau) of the interval is a convex combination.
     """
     with mpmath.workdps(DIGITS):
-        T_, ta_, tb_ = _mp(T), _mp(ta), _mp(tb)
-        tc = T_ - (ta_ + tb_) / 2                 # centre of t = T - tau
-        h = (tb_ - ta_) / 2
-        E, g = _block_expm(a1, a2, b2, tc)
-        A = mpmath.matrix([[0, 1], [-_mp(a2), -_mp(a1)]])
-        B = mpmath.matrix([0, _mp(b2)])
-        v1 = E * B                                 # d/dt Gamma at t_c
-        v2 = E * (A * B) / 2
-        r = _remainder(a1, a2, A, B, E, h, order=3)
-        # the curve's frame: along the tangent v1 and across it
-        d = v1 / mpmath.norm(v1)
-        n = mpmath.matrix([-d[1], d[0]])
-        v1d, v2d, v2n = mpmath.norm(v1), (v2.T * d)[0], (v2.T * n)[0]
-        s_vals = [sgn * h * v1d + h * h * v2d for sgn in (-1, 1)]
-        if v2d != 0:                               # the quadratic's vertex, if inside
-            dv = -v1d / (2 * v2d)
-            if abs(dv) <= h:
-                s_vals.append(dv * v1d + dv * dv * v2d)
-        s_lo, s_hi = min(s_vals), max(s_vals)
-        e_lo, e_hi = min(0, h * h * v2n), max(0, h * h * v2n)
-        pad = r + FLOAT_MARGIN * mpmath.norm(g)
-        s_lo, s_hi, e_lo, e_hi = s_lo - pad, s_hi + pad, e_lo - pad, e_hi + pad
-        V = [g + s * d + e * n for s in (s_lo, s_hi) for e in (e_lo, e_hi)]
-        return np.array([[float(v[0]), float(v[1])] for v in V])
+        h, (g, v1, v2, (b, w)) = _taylor(a1, a2, b2, T, ta, tb)
+        pad = b * mpmath.sqrt(1 + w * w) + FLOAT_MARGIN * mpmath.norm(g)
+        return _parallelogram(g, v1, v2, h, pad, pad)
+
+
+def _taylor(a1, a2, b2, T, ta, tb):
+    """(h, (g, v1, v2, (b, w))): Gamma(t_c + s) = g + s v1 + s^2 v2 + R, |s| <= h, with
+    |R_1| <= b and |R_2| <= w b (``_scaled_remainder``), t = T - tau centred on the interval
+    (mpmath, at the caller's precision)."""
+    T_, ta_, tb_ = _mp(T), _mp(ta), _mp(tb)
+    tc = T_ - (ta_ + tb_) / 2                 # centre of t = T - tau
+    h = (tb_ - ta_) / 2
+    E, g = _block_expm(a1, a2, b2, tc)
+    A = mpmath.matrix([[0, 1], [-_mp(a2), -_mp(a1)]])
+    B = mpmath.matrix([0, _mp(b2)])
+    v1 = E * B                                 # d/dt Gamma at t_c
+    v2 = E * (A * B) / 2
+    return h, (g, v1, v2, _scaled_remainder(a1, a2, A, B, E, h, order=3))
+
+
+def _parallelogram(g, v1, v2, h, pad_along, pad_across):
+    """Vertices (4, 2) of a parallelogram containing g + s v1 + s^2 v2 (|s| <= h) widened by
+    ``pad_along`` along the tangent v1 and ``pad_across`` across it."""
+    n1 = mpmath.norm(v1)
+    d = v1 / n1 if n1 > 0 else mpmath.matrix([1, 0])
+    n = mpmath.matrix([-d[1], d[0]])
+    v1d, v2d, v2n = n1, (v2.T * d)[0], (v2.T * n)[0]
+    s_vals = [sgn * h * v1d + h * h * v2d for sgn in (-1, 1)]
+    if v2d != 0:                               # the quadratic's vertex, if inside
+        dv = -v1d / (2 * v2d)
+        if abs(dv) <= h:
+            s_vals.append(dv * v1d + dv * dv * v2d)
+    s_lo, s_hi = min(s_vals), max(s_vals)
+    e_lo, e_hi = min(0, h * h * v2n), max(0, h * h * v2n)
+    s_lo, s_hi = s_lo - pad_along, s_hi + pad_along
+    e_lo, e_hi = e_lo - pad_across, e_hi + pad_across
+    V = [g + s * d + e * n for s in (s_lo, s_hi) for e in (e_lo, e_hi)]
+    return np.array([[float(v[0]), float(v[1])] for v in V])
+
+
+def delay_difference(plant, model, T, ta, tb):
+    """Vertices (4, 2) of a parallelogram containing {Gd0_p(tau) - Gd0_m(tau) : ta <= tau <= tb}:
+    the difference at one delay of a plant's split and a model's (the nominal C's, around a
+    plant of a box: ``certify.box``).  The difference of the two Taylor expansions of
+    ``delay_parallelogram`` (its terms small for a small box), widened by both remainders.
+
+    Parameters
+    ----------
+    plant, model : (a1, a2, b2)
+        The two linearisations.
+    T, ta, tb : float
+        As ``delay_parallelogram``'s.
+    """
+    with mpmath.workdps(DIGITS):
+        h, (gp, v1p, v2p, (bp, wp)) = _taylor(*plant, T, ta, tb)
+        _, (gm, v1m, v2m, (bm, wm)) = _taylor(*model, T, ta, tb)
+        # the two remainders by component (x1 and x2: the x1 one is w times smaller), then
+        # in the parallelogram's frame
+        p1, p2 = bp + bm, bp * wp + bm * wm
+        v1 = v1p - v1m
+        n1 = mpmath.norm(v1)
+        d = v1 / n1 if n1 > 0 else mpmath.matrix([1, 0])
+        fl = FLOAT_MARGIN * (mpmath.norm(gp) + mpmath.norm(gm))
+        along = p1 * abs(d[0]) + p2 * abs(d[1]) + fl
+        across = p1 * abs(d[1]) + p2 * abs(d[0]) + fl
+        return _parallelogram(gp - gm, v1, v2p - v2m, h, along, across)
 
 
 # -- smooth gains: the centred form ------------------------------------------------

@@ -269,6 +269,33 @@ def test_param_box_encloses_the_linearisation_and_refuses_bad_boxes(ce152_model)
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+def test_param_box_pairs_the_plants_split_with_the_nominal_cs(ce152_model):
+    """A corner plant of the box and the nominal C told the same delay: the pair (the plant's
+    Gd0(tau), the C's own Gd0(tau)) lies in the hull of the box loop's vertex pairs at every
+    tau of a cell (the C computes its split from its own model, not the corner's); and the
+    plant's own split paired with itself, which the C never computes, does not."""
+    from scipy.optimize import nnls
+    from ncsgs.certify.box import BoxLoop
+    from ncsgs.synthesis.enclosure import delay_parallelogram
+    loop = BoxLoop(ce152_model, Library("ce152"), TV.resolved(ce152_model.spec),
+                   {"m_k": (0.9, 1.1), "k_f": (0.9, 1.1)})
+    a, lo, hi = 0.5, 0.3 * T, 0.4 * T
+    q = loop.q_box(a)
+    corner = [min(q[k]) for k in ("a1", "a2", "b2")]      # split_vertices' first corner
+    nominal = [float(v) for v in ce152_model.linearisation(a)[:3]]
+    _, _, _, pairs = loop.split_vertices(a, lo, hi)[0]
+    V = np.array([np.r_[G0, D[0]] for G0, D in pairs]).T
+
+    def gd0(lin, tau):                  # the exact point: a parallelogram of no width
+        return delay_parallelogram(*lin, T, tau, tau).mean(axis=0)
+
+    def inside(x):
+        return nnls(np.vstack([V, np.ones(V.shape[1])]), np.r_[x, 1.0])[1] < 1e-9
+    for tau in np.linspace(lo, hi, 7):
+        assert inside(np.r_[gd0(corner, tau), gd0(nominal, tau)]), tau
+    assert not inside(np.r_[gd0(corner, lo), gd0(corner, lo)])
+
+
 @pytest.mark.slow
 def test_param_box_of_two_percent_is_proved_at_alpha_zero(ce152_model):
     """The whole box m_k, k_f within ±2 % around the nominal C at alpha = 0, one Lyapunov
@@ -296,17 +323,15 @@ def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path
 
 
 @pytest.mark.slow
-def test_param_box_of_five_percent_at_the_coil_needs_the_finer_tiling(ce152_model):
-    """docs/rig.md: ±5 % of m_k and k_f at alpha = 1 is open with 2 sub-boxes per parameter
-    (no proof, no growing sequence; the table says what to try) and proved with 3."""
+def test_param_box_at_the_coil_is_two_percent(ce152_model):
+    """docs/rig.md: at alpha = 1 the box m_k, k_f ± 2 % is proved with 2 sub-boxes per
+    parameter, and ±5 % is open (no proof, no growing sequence; the table says what to try)."""
     from ncsgs.certify.box import certify_box
-    box = {"m_k": 0.05, "k_f": 0.05}
-    two = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0], splits=2)
-    assert not two.certified and np.max(two.rho_lower) < 1.0
-    assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in two.table()
-    three = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0], splits=3)
-    assert three.certified and three.rho_upper[0] < 0.96, three.table()
-    assert "open at" not in three.table()
+    two = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [1.0])
+    assert two.certified and two.rho_upper[0] < 0.94, two.table()
+    five = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.05, "k_f": 0.05}, [1.0])
+    assert not five.certified and np.max(five.rho_lower) < 1.0
+    assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in five.table()
 
 
 @pytest.mark.slow
