@@ -1,13 +1,12 @@
 """The NDC behind a buffer of d > 1 samples (``--delay-max``): the C, its twins, the loop the
 certificate proves, the node that buffers, and the nonlinear plant with delays up to d T."""
 
-import functools
 import random
 
 import numpy as np
 import pytest
 
-from helpers import ncsgs
+from helpers import delayed_c, ncsgs
 from ncsgs.certify.certificate import certify, loop_for
 from ncsgs.codes import Status
 from ncsgs.errors import CertifyError, DesignSpecError, NetworkError
@@ -26,23 +25,15 @@ from ncsgs.symbolic.spec import DesignSpec
 T = 0.01
 
 
-@functools.lru_cache(maxsize=None)
-def _buffered(d):
-    """(d, model, the C generated for delay_max = d T) from the content-keyed cache."""
-    from ncsgs.codegen.cache import generated_for
-    model = Model(ce152(), DesignSpec(delay_max=d * T))
-    return d, model, Library("ce152", source_dir=generated_for(model))
-
-
 @pytest.fixture(scope="module", params=[2, 3], ids=lambda d: f"d{d}")
 def buffered(request):
-    return _buffered(request.param)
+    return delayed_c(request.param)
 
 
 @pytest.fixture(scope="module")
 def buffered3():
     """d = 3 alone, for the slow checks (its queue's loops are those of every d > 2)."""
-    return _buffered(3)
+    return delayed_c(3)
 
 
 def test_the_spec_says_the_buffer_and_refuses_what_it_cannot_buffer():
@@ -271,27 +262,16 @@ def test_the_node_applies_an_overtaken_command_in_its_turn(buffered):
 def test_casadi_step_is_the_c_behind_the_buffer(buffered):
     """CasADi's step_ndc of the same spec gives the C's u, state and status to 1e-12."""
     pytest.importorskip("casadi")
-    import casadi as ca
+    from helpers import casadi_step_matches, casadi_twin
     from ncsgs.codes import Flag
     from ncsgs.interop.casadi import functions
     d, model, lib = buffered
     fns = functions("ce152", delay_max=d * T)
-    c = lib.new_state()
-    lib.init(c, 0.2, 0.2)
-    np.testing.assert_allclose(np.asarray(ca.DM(fns["init"](0.2, 0.2)[0]).full()).ravel(),
-                               lib.state_values(c), rtol=1e-15)
-    step = lib.stepper(lib.design("ndc"))
+    c = casadi_twin(lib, fns, 0.2, 0.2)
     run = BufferedPlant(lib, d, np.random.default_rng(d), float(lib.state_view(lib.state_values(c))["uss"]))
     for y, r, measured, lost in run.samples(200):
         flags = (0 if measured else Flag.NO_MEASUREMENT) | (Flag.COMMAND_LOST if lost else 0)
-        before = lib.state_values(c)
-        st, u = step(c, y, r, (), int(flags))
-        uc, sc, stc = fns["step_ndc_ex"](before, y, r, int(flags))
-        assert int(ca.DM(stc)) == st
-        assert float(uc) == pytest.approx(u, rel=1e-12, abs=1e-13)
-        np.testing.assert_allclose(np.asarray(ca.DM(sc).full()).ravel(), lib.state_values(c),
-                                   rtol=1e-12, atol=1e-13)
-        run.apply(u)
+        run.apply(casadi_step_matches(lib, fns, "ndc", c, y, r, (), flags))
 
 
 def test_the_buffered_c_compiles_strictly(buffered, tmp_path):

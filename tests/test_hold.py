@@ -2,16 +2,16 @@
 least, and its C predicts the state d - 1 samples on.  The C, its twin, the loop the
 certificate proves, the node's hold, and the nonlinear plant with delays up to d T."""
 
-import functools
 import random
 
 import numpy as np
 import pytest
 
+from helpers import delayed_c
+
 from ncsgs.certify.certificate import Options, certify, loop_for
 from ncsgs.codes import Status
 from ncsgs.errors import CertifyError, FlagsError, NetworkError, TauRangeError
-from ncsgs.runtime import Library
 from ncsgs.runtime.node import NodeCard
 from ncsgs.runtime.reference import ReferenceLibrary
 from ncsgs.simulation.closed_loop import simulate
@@ -26,17 +26,9 @@ from ncsgs.symbolic.spec import DesignSpec
 T = 0.01
 
 
-@functools.lru_cache(maxsize=None)
-def _held(d):
-    """(d, model, the C generated for delay_max = d T) from the content-keyed cache."""
-    from ncsgs.codegen.cache import generated_for
-    model = Model(ce152(), DesignSpec(delay_max=d * T))
-    return d, model, Library("ce152", source_dir=generated_for(model))
-
-
 @pytest.fixture(scope="module", params=[2, 3], ids=lambda d: f"d{d}")
 def held(request):
-    return _held(request.param)
+    return delayed_c(request.param)
 
 
 def test_the_tv_resolves_a_hold_of_d_minus_one_samples():
@@ -185,7 +177,7 @@ def test_certified_for_every_delay_up_to_d_samples():
     """The C of d = 2 is certified on [0, 2T] at every alpha (0.725 ... 0.918 at the grid, the
     issue's target 0.95), and its counterexample search finds nothing above the frozen
     loop; a range beyond the hold's reach, --drops and a parameter box are refused."""
-    d, model, lib = _held(2)
+    d, model, lib = delayed_c(2)
     cert = certify(model, TV, (0.0, d * T), 3, source_dir=lib.source_dir, workers=1, cache=False)
     assert cert.certified
     assert max(r.rho_upper for r in cert.by_alpha) < 0.93
@@ -274,30 +266,20 @@ def test_the_held_c_compiles_strictly(held, tmp_path):
 
 
 def test_casadi_step_is_the_c_behind_the_hold(held):
-    """CasADi's step_tv of the same spec gives the C's u, state and status to 1e-12."""
+    """CasADi's step_tv of the same spec gives the C's u, state and status to 1e-12, and
+    refuses a lost command and a delay beyond d T as the C does."""
     pytest.importorskip("casadi")
     import casadi as ca
+    from helpers import casadi_step_matches, casadi_twin
     from ncsgs.codes import Flag
     from ncsgs.interop.casadi import functions
     d, model, lib = held
     fns = functions("ce152", delay_max=d * T)
-    c = lib.new_state()
-    lib.init(c, 0.2, 0.2)
-    np.testing.assert_allclose(np.asarray(ca.DM(fns["init"](0.2, 0.2)[0]).full()).ravel(),
-                               lib.state_values(c), rtol=1e-15)
-    step = lib.stepper(lib.design("tv"))
+    c = casadi_twin(lib, fns, 0.2, 0.2)
     run = HeldPlant(lib, d, np.random.default_rng(d), float(lib.state_view(lib.state_values(c))["uss"]))
     for y, r, tau, measured in run.samples(200):
         flags = 0 if measured else Flag.NO_MEASUREMENT
-        before = lib.state_values(c)
-        st, u = step(c, y, r, (tau,), int(flags))
-        uc, sc, stc = fns["step_tv_ex"](before, y, r, tau, int(flags))
-        assert int(ca.DM(stc)) == st
-        assert float(uc) == pytest.approx(u, rel=1e-12, abs=1e-13)
-        np.testing.assert_allclose(np.asarray(ca.DM(sc).full()).ravel(), lib.state_values(c),
-                                   rtol=1e-12, atol=1e-13)
-        run.apply(u, tau)
-    # a lost command and a delay beyond d T: refused as the C refuses them
+        run.apply(casadi_step_matches(lib, fns, "tv", c, y, r, (tau,), flags), tau)
     before = lib.state_values(c)
     assert int(ca.DM(fns["step_tv_ex"](before, 0.3, 0.3, T, int(Flag.COMMAND_LOST))[2])) \
         == Status.E_FLAGS
