@@ -214,7 +214,6 @@ class ReferenceLibrary(Backend):
                    | (Flag.NO_ACK if tr["told_prev"] else 0))
         if flags & ~allowed:
             return Status.E_FLAGS, 0.0
-        s["_held"] = held         # the C's op_design: command_lost asks it
         if not ((np.isfinite(y) or not measured) and np.isfinite(r) and (np.isfinite(tau) or not told)):
             return Status.E_NONFINITE, 0.0
         if told and not 0.0 <= tau <= (d if held else 1) * self.T:
@@ -370,6 +369,7 @@ class ReferenceLibrary(Backend):
             u_next = u
         if held:             # the predictions one sample on: the newest is the corrected dv
             s.update(ahead=np.r_[ah[1:], dv[0]])
+        s["_held"] = held    # the C's op_design, set by a step that succeeded: command_lost
         s.update(dev=dn, w=w, la=La, alpha=a, x1ss=m["x1ss"], uss=m["uss"],
                  g0=np.array(D0, float), u_held=ul, u_last=u_next, rejects=rejects,
                  envelope=envelope, uncertified=s["uncertified"] + float(uncertified),
