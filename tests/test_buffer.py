@@ -1,7 +1,6 @@
 """The NDC behind a buffer of d > 1 samples (``--delay-max``): the C, its twins, the loop the
 certificate proves, the node that buffers, and the nonlinear plant with delays up to d T."""
 
-import random
 
 import numpy as np
 import pytest
@@ -221,7 +220,7 @@ def test_the_node_applies_an_overtaken_command_in_its_turn(buffered):
     """Behind the buffer, a command that arrives after a newer one is still applied in its
     turn (C and twin alike, hostile frames between); a replay of it, or one older than the
     command in force, is STALE."""
-    from test_wire import Driver, both, command_frame, hostile
+    from test_wire import Driver, both, command_frame, hostile_traffic
     d, model, lib = buffered
     card = NodeCard(lib.card)
     P = card.period_us
@@ -239,23 +238,7 @@ def test_the_node_applies_an_overtaken_command_in_its_turn(buffered):
     drv.sample((2 + d) * P + 1, 0.5)
     assert drv.receive(command_frame(card, 0, 0, 0.1), (2 + d) * P + 2) == Status.E_FRAME_STALE
     # random arrivals within d T and hostile frames: C and twin answer alike throughout
-    rng = random.Random(d)
-    good = []
-    events, order = [], 0
-    for i in range(300):
-        t = (3 + d + i) * P
-        for at, _, f in sorted(e for e in events if e[0] < t):
-            drv.command(at) if f is None else drv.receive(f, at)
-        events = [e for e in events if e[0] >= t]
-        drv.sample(t, 0.5)
-        f = command_frame(card, len(drv.samples) - 1, t, rng.uniform(0, 0.5))
-        good.append(f)
-        for at, g in ((t + rng.randrange(0, d * P + 1), f),
-                      (t + rng.randrange(0, P), hostile(rng, card, drv, good[-20:])),
-                      (t + rng.randrange(0, P), None)):
-            order += 1
-            events.append((at, order, g))
-    counts = drv.same(lambda n: n.rejected)
+    counts = hostile_traffic(drv, card, (3 + d) * P, 300, d * P, d)
     assert counts["stale"] > 0 and sum(counts.values()) > 100
 
 

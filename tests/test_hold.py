@@ -2,7 +2,6 @@
 least, and its C predicts the state d - 1 samples on.  The C, its twin, the loop the
 certificate proves, the node's hold, and the nonlinear plant with delays up to d T."""
 
-import random
 
 import numpy as np
 import pytest
@@ -217,7 +216,7 @@ def test_the_node_holds_what_comes_early(held):
     """Behind the hold a command that arrives before t_k + (d - 1) T is applied then, one that
     arrives later on arrival (C and twin alike); with random arrivals and hostile frames the
     two answer alike throughout."""
-    from test_wire import Driver, both, command_frame, hostile
+    from test_wire import Driver, both, command_frame, hostile_traffic
     d, model, lib = held
     card = NodeCard(lib.card)
     P = card.period_us
@@ -237,22 +236,7 @@ def test_the_node_holds_what_comes_early(held):
     assert drv.receive(command_frame(card, 2, 2 * P, 0.30), late) == Status.OK
     (_, u), _, applied, _ = drv.command(late)
     assert (u, applied) == (0.30, (2, (d - 1) * P + 1234))
-    rng = random.Random(d)
-    good, events, order = [], [], 0
-    for i in range(300):
-        t = (d + 3 + i) * P
-        for at, _, f in sorted(e for e in events if e[0] < t):
-            drv.command(at) if f is None else drv.receive(f, at)
-        events = [e for e in events if e[0] >= t]
-        drv.sample(t, 0.5)
-        f = command_frame(card, len(drv.samples) - 1, t, rng.uniform(0, 0.5))
-        good.append(f)
-        for at, g in ((t + rng.randrange(0, d * P + 1), f),
-                      (t + rng.randrange(0, P), hostile(rng, card, drv, good[-20:])),
-                      (t + rng.randrange(0, P), None)):
-            order += 1
-            events.append((at, order, g))
-    counts = drv.same(lambda n: n.rejected)
+    counts = hostile_traffic(drv, card, (d + 3) * P, 300, d * P, d)
     assert sum(counts.values()) > 100
 
 

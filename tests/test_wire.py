@@ -190,6 +190,30 @@ def hostile(rng, card, drv, good):
     return f[:rng.randrange(wire.SIZE)] if choice == 9 else f + bytes(rng.randrange(1, 9))
 
 
+def hostile_traffic(drv, card, start, n, reach_us, seed):
+    """``n`` samples every period from ``start`` [us], each answered by its command arriving
+    within ``reach_us``, a hostile frame and a query of the command in force within a period
+    of it, all in time order, on ``drv`` (C and twin); the refusals by reason, the same in
+    both."""
+    rng = random.Random(seed)
+    P = card.period_us
+    good, events, order = [], [], 0
+    for i in range(n):
+        t = start + i * P
+        for at, _, f in sorted(e for e in events if e[0] < t):
+            drv.command(at) if f is None else drv.receive(f, at)
+        events = [e for e in events if e[0] >= t]
+        drv.sample(t, 0.5)
+        f = command_frame(card, len(drv.samples) - 1, t, rng.uniform(0, 0.5))
+        good.append(f)
+        for at, g in ((t + rng.randrange(0, reach_us + 1), f),
+                      (t + rng.randrange(0, P), hostile(rng, card, drv, good[-20:])),
+                      (t + rng.randrange(0, P), None)):
+            order += 1
+            events.append((at, order, g))
+    return drv.same(lambda node: node.rejected)
+
+
 @pytest.mark.parametrize("design", DESIGNS)
 def test_twin_is_the_generated_node(lib, card, design):
     """3000 samples of commands with delays across and beyond the deadline, losses, jittered
