@@ -99,8 +99,7 @@ def largest_buffer(model, design="ndc", box=None, alpha_grid=5, *, splits=2, top
     design = registry.get(design)
     if not (isinstance(top, (int, np.integer)) and 1 <= top <= MAX_BUFFER):
         raise CertifyError(f"top must be a whole number in [1, {MAX_BUFFER}], got {top!r}")
-    probe = model.spec.replace(delay_max=2 * model.spec.T)
-    if design.reach(probe) < probe.delay_max:
+    if not design.beyond_T(model.spec):
         raise CertifyError(f"design {design.name} takes delays up to T only: its largest range "
                            "is answered without --delay-max (and beyond T by a state feedback "
                            "of its kind)")

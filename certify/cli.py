@@ -159,7 +159,7 @@ def _run_largest_range(args, model):
     beyond = model.spec.delay_max is not None and model.spec.delay_max > model.spec.T
     # the NDC over a box, or a design whose own C takes delays beyond T: the C of each d
     if (args.param_box and design.actuator.buffer) or (
-            beyond and design.reach(model.spec) > model.spec.T):
+            beyond and design.beyond_T(model.spec)):
         return _run_largest_buffer(args, model)
     for flag in ("drops", "param_box"):
         if getattr(args, flag):

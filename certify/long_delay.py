@@ -154,8 +154,7 @@ def checked(model, design, tau_min=0.0, delay_max=None, cells=CELLS):
     if not (0.0 <= tau_min <= T):
         raise CertifyError(f"tau_min must be in [0, T] = [0, {T:g}] s, got {tau_min:g}")
     d = max(2, int(np.ceil(delay_max / T * (1 - 1e-12))))
-    spec = model.spec.replace(delay_max=min(d, MAX_SAMPLES) * T)
-    if design.reach(spec) >= spec.delay_max * (1 - 1e-12):
+    if design.beyond_T(model.spec):
         raise CertifyError(f"design {design.name} takes delays beyond T in its own C: its C for "
                            f"delays up to {d}T is generated with --delay-max {d}T (certify it "
                            "with that option)")

@@ -63,6 +63,11 @@ class NodeCard:
     def design(self, design) -> NodeDesign:
         return by_name(self.designs, design, " (a design with a step function)")
 
+    def reach(self, design) -> int:
+        """The latest delay a command of ``design`` is applied with, in samples (its deadline:
+        1, or d behind a buffer or hold)."""
+        return max(1, round(self.design(design).deadline_us / self.period_us))
+
 
 def _key(key, unauthenticated):
     """The key as bytes, refusing a missing key unless the link is said to be unauthenticated."""

@@ -185,9 +185,8 @@ def simulate(model: Model, design, reference, duration: float, network: Network 
         return _simulate_continuous(model, library, plant, lin, t, r, x, progress, kind)
     card = NodeCard(library.card)
     # the node the library's C was generated for (its buffer or hold), unless told another
-    nd = card.design(design)
-    actuator = node or Actuator(nd.buffer, design.actuator.acknowledges,
-                                max(1, round(nd.deadline_us / card.period_us)))
+    actuator = node or Actuator(card.design(design).buffer, design.actuator.acknowledges,
+                                card.reach(design))
     actual, known = network.delays(n, T, actuator.deadline(T))
     deadline = None
     if faults is not None:

@@ -198,8 +198,7 @@ def controller_node(cfg, sock, relay_addr, stop, out):
     link = lib.link(cfg["key"], unauthenticated=cfg["key"] is None)
     # the newest command applied by t_k: u(k-1), or u(k-d) behind the C's NDC buffer or tv
     # hold for delays up to d T (the tv's step, behind the hold, is not told a lost one)
-    card = NodeCard(lib.card)
-    lag = max(round(card.design(design).deadline_us / card.period_us), 1)
+    lag = NodeCard(lib.card).reach(design)
     tells_lost = not lib.design(design.name).held
     build = wire.build_of(lib.card["source_key"])
     ctrl = lib.controller(design, cfg["y0"], r[0])

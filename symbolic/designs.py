@@ -266,6 +266,12 @@ class Design:
             return Actuator(self.buffer - 1, ack, self.buffer)
         return Actuator(0, ack)
 
+    def beyond_T(self, spec) -> bool:
+        """Its C takes delays beyond T when ``spec`` asks for them (``delay_max`` > T): the
+        NDC's buffer, the tv's hold with its switched synthesis."""
+        probe = spec if spec.buffer > 1 else spec.replace(delay_max=2 * spec.T)
+        return self.reach(probe) > spec.T * (1 + 1e-12)
+
     def reach(self, spec) -> float:
         """The longest delay [s] its C takes as ``spec`` generates it: T, or d T behind the
         NDC's buffer or the tv's hold (``Actuator.deadline``)."""
