@@ -44,7 +44,7 @@ from ncsgs.symbolic.model import Model
 from ncsgs.symbolic.plant import alpha
 from ncsgs.symbolic.plant_file import with_parameters
 from ncsgs.symbolic.walk import Target, evaluate
-from ncsgs.synthesis.enclosure import delay_difference, delay_parallelogram
+from ncsgs.synthesis.enclosure import delay_pair, delay_parallelogram
 
 from .certificate import (Options, alpha_points, checked_tau, loop_for, lower_bound,
                           upper_bound)
@@ -283,19 +283,17 @@ class BoxLoop(PredictionLoop):
 
     def split_vertices(self, a, lo, hi):
         """Each corner plant's Gd0 paired with the nominal C's model of the same delay (not
-        the corner's: the C computes its own): the C's split G over its own parallelogram,
-        the plant's G + D with D the difference of the two at one delay over its own
-        (``delay_difference``; small, so that treating the two as independent costs little)."""
+        the corner's: the C computes its own), the two as one curve in tau
+        (``delay_pair``: 4 vertex pairs and the remainder it leaves out)."""
         q = self.q_box(a)
         nominal = tuple(float(v) for v in self.model.linearisation(a)[:3])
         Gam_c = self.backend.zoh(a)[1]                # the C's Gamma
-        Gs = delay_parallelogram(*nominal, self.T, lo, hi)
         out = []
         ends = (sorted(set(q[k])) for k in ("a1", "a2", "b2", "c1"))
         for a1, a2, b2, c1 in itertools.product(*ends):
             Phi, Gam = self.model.zoh_of(a1, a2, b2)
-            Ds = delay_difference((a1, a2, b2), nominal, self.T, lo, hi)
-            out.append((Phi, Gam, c1, [(G + D, (G, Gam_c - G)) for G in Gs for D in Ds]))
+            V, r = delay_pair((a1, a2, b2), nominal, self.T, lo, hi)
+            out.append((Phi, Gam, c1, [(Gp, (Gm, Gam_c - Gm)) for Gp, Gm in V], r))
         return out
 
     def matrix(self, a, tau):

@@ -428,12 +428,32 @@ class PredictionLoop:
         return 0.0
 
     def split_vertices(self, a, lo, hi):
-        """[(Phi, Gam, c1, [(G0, (D0, D1))])] for a design told the delay, over delays in
+        """[(Phi, Gam, c1, [(G0, (D0, D1))], r)] for a design told the delay, over delays in
         [lo, hi]: each plant's vertices ``G0`` paired with the C's split (D0, D1) of the same
-        delay, every such pair in their hull.  Here the plant is the model: the C's split is
-        the plant's own, to rounding."""
-        return [(Phi, Gam, c1, [(G0, (G0, Gam - G0)) for G0 in G0s])
+        delay, every such pair in their hull to within r (4,), a bound on each component of
+        (G0, D0) that the hull leaves out (None: nothing; ``split_margin`` carries it).  Here
+        the plant is the model: the C's split is the plant's own, to rounding."""
+        return [(Phi, Gam, c1, [(G0, (G0, Gam - G0)) for G0 in G0s], None)
                 for Phi, Gam, c1, G0s in self.plant_vertices(a, lo, hi)]
+
+    def split_margin(self, args, r, mode):
+        """Entrywise bound (7, 7) on what moving (G0, D0) of ``loop_matrix(*args)`` by at most
+        ``r`` (4,) per component moves in it (D1 = Gamma^ - D0 moves with D0).  The loop is
+        affine in G0 and in (D0, D1), so the unit differences are its derivatives; each is
+        widened by a bound on its rounding."""
+        Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c = args
+        kw = dict(current=self.design.current, c1c=c1c, **mode)
+        base = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, **kw)
+        base_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True, **kw)
+        E = np.zeros_like(base)
+        for i, ri in enumerate(r):
+            e = np.eye(2)[i % 2]
+            G0i, D0i, D1i = (G0 + e, D0, D1) if i < 2 else (G0, D0 + e, D1 - e)
+            moved = loop_matrix(Phi, G0i, c1, Phi_c, D0i, D1i, L, H, Gam, **kw)
+            moved_abs = loop_matrix(Phi, G0i, c1, Phi_c, D0i, D1i, L, H, Gam, absolute=True,
+                                    **kw)
+            E += ri * (np.abs(moved - base) + 1e-12 * (moved_abs + base_abs))
+        return E
 
     def carried(self, E, H, c1):
         """``E`` (7, 7), an entrywise bound on the error of the plant's rows (0, 1), with what
@@ -486,9 +506,9 @@ class PredictionLoop:
             if self.design.split is Split.SCHEDULED and ack:   # told: the C's split of its delay
                 plants = self.split_vertices(a, elo, ehi)
             else:
-                plants = [(Phi, Gam, c1, [(G0, (D0c, D1c)) for G0 in G0s])
+                plants = [(Phi, Gam, c1, [(G0, (D0c, D1c)) for G0 in G0s], None)
                           for Phi, Gam, c1, G0s in self.plant_vertices(a, elo, ehi)]
-            for Phi, Gam, c1, pairs in plants:
+            for Phi, Gam, c1, pairs, r in plants:
                 for Lv in gains:
                     L = L0 if Lv is None else Lv
                     for G0, D in pairs:
@@ -496,6 +516,10 @@ class PredictionLoop:
                                                  c1c=c1c, **mode))
                         E = np.maximum(E, self._rounding(Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c,
                                                          mode))
+                    if r is not None:           # the same for every pair: the loop is affine
+                        G0, D = pairs[0]
+                        E = np.maximum(E, self.split_margin(
+                            (Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c), r, mode))
             E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))

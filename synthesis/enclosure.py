@@ -46,7 +46,8 @@ def _block_expm(a1, a2, b2, t):
 
 
 def _remainder(a1, a2, A, B, E, h, order):
-    """Bound on |e^{A t_c} R| with |R| <= |A|^2 |B| h^order e^{|A| h} / order!.
+    """Bound on |e^{A t_c} R| with |R| <= |A|^2 |B| h^order e^{|A| h} / order! (the order-2
+    remainder of e^{A t} B, the order-3 one of Gamma(t)).
 
     Computed in the scaled norm |(x1, x2 / w)| with w = sqrt(max(|a2|, a1^2, 1)),
     in which |A| is the plant's frequency, then brought back to the 2-norm.
@@ -55,15 +56,16 @@ def _remainder(a1, a2, A, B, E, h, order):
     return bound * mpmath.sqrt(1 + w * w)        # |x|_2 <= |Si|_F |S x|_2 (Frobenius >= 2-norm)
 
 
-def _scaled_remainder(a1, a2, A, B, E, h, order):
+def _scaled_remainder(a1, a2, A, B, E, h, order, power=2):
     """(b, w): ``_remainder``'s bound b in the scaled norm |(x1, x2 / w)|, so that the
-    remainder's components are at most b and w b."""
+    remainder's components are at most b and w b; with |A|^power for |A|^2 (Gamma's
+    remainder of order K + 1 has |A|^K)."""
     w = mpmath.sqrt(max(abs(_mp(a2)), _mp(a1) ** 2, mpmath.mpf(1)))
     S, Si = mpmath.diag([1, 1 / w]), mpmath.diag([1, w])
     nA = mpmath.mnorm(S * A * Si, 'f')
     nB = mpmath.norm(S * B)
     nE = mpmath.mnorm(S * E * Si, 'f')
-    return nE * nA ** 2 * nB * h ** order * mpmath.exp(nA * h) / mpmath.factorial(order), w
+    return nE * nA ** power * nB * h ** order * mpmath.exp(nA * h) / mpmath.factorial(order), w
 
 
 def delay_parallelogram(a1, a2, b2, T, ta, tb):
@@ -84,51 +86,75 @@ def delay_parallelogram(a1, a2, b2, T, ta, tb):
         Float64 vertices; every Gd0(tau) of the interval is a convex combination.
     """
     with mpmath.workdps(DIGITS):
-        h, (g, v1, v2, (b, w)) = _taylor(a1, a2, b2, T, ta, tb)
+        h, (g, (v1, v2), (b, w)) = _taylor(a1, a2, b2, T, ta, tb)
         pad = b * mpmath.sqrt(1 + w * w) + FLOAT_MARGIN * mpmath.norm(g)
         return _parallelogram(g, v1, v2, h, pad, pad)
 
 
-def _taylor(a1, a2, b2, T, ta, tb):
-    """(h, (g, v1, v2, (b, w))): Gamma(t_c + s) = g + s v1 + s^2 v2 + R, |s| <= h, with
-    |R_1| <= b and |R_2| <= w b (``_scaled_remainder``), t = T - tau centred on the interval
-    (mpmath, at the caller's precision)."""
+def _taylor(a1, a2, b2, T, ta, tb, terms=2):
+    """(h, (g, (v1 .. vK), (b, w))): Gamma(t_c + s) = g + s v1 + ... + s^K vK + R, |s| <= h,
+    K = ``terms``, with |R_1| <= b and |R_2| <= w b (``_scaled_remainder``), t = T - tau
+    centred on the interval (mpmath, at the caller's precision)."""
     T_, ta_, tb_ = _mp(T), _mp(ta), _mp(tb)
     tc = T_ - (ta_ + tb_) / 2                 # centre of t = T - tau
     h = (tb_ - ta_) / 2
     E, g = _block_expm(a1, a2, b2, tc)
     A = mpmath.matrix([[0, 1], [-_mp(a2), -_mp(a1)]])
     B = mpmath.matrix([0, _mp(b2)])
-    v1 = E * B                                 # d/dt Gamma at t_c
-    v2 = E * (A * B) / 2
-    return h, (g, v1, v2, _scaled_remainder(a1, a2, A, B, E, h, order=3))
+    vs, AkB = [], B                            # v_k = e^{A t_c} A^(k-1) B / k!
+    for k in range(1, terms + 1):
+        vs.append(E * AkB / mpmath.factorial(k))
+        AkB = A * AkB
+    return h, (g, vs, _scaled_remainder(a1, a2, A, B, E, h, order=terms + 1, power=terms))
 
 
-def _parallelogram(g, v1, v2, h, pad_along, pad_across):
-    """Vertices (4, 2) of a parallelogram containing g + s v1 + s^2 v2 (|s| <= h) widened by
-    ``pad_along`` along the tangent v1 and ``pad_across`` across it."""
+def _curve_frame(v1, v2, h, planar=False):
+    """The curve g + s v1 + s^2 v2 (|s| <= h) in the frame (d, n) of its plane: d along the
+    tangent v1, n across it (``planar``: d turned by 90 degrees, in R^2; otherwise v2's part
+    across d, which spans the curve's plane in any dimension).  Returns
+    (d, n, (s_lo, s_hi), (e_lo, e_hi)): the curve lies in g + [s_lo, s_hi] d + [e_lo, e_hi] n."""
     n1 = mpmath.norm(v1)
-    d = v1 / n1 if n1 > 0 else mpmath.matrix([1, 0])
-    n = mpmath.matrix([-d[1], d[0]])
-    v1d, v2d, v2n = n1, (v2.T * d)[0], (v2.T * n)[0]
+    d = v1 / n1 if n1 > 0 else mpmath.matrix([1] + [0] * (len(v1) - 1))
+    v2d = (v2.T * d)[0]
+    if planar:
+        n = mpmath.matrix([-d[1], d[0]])
+    else:
+        across = v2 - v2d * d
+        na = mpmath.norm(across)
+        n = across / na if na > 0 else across
+    v1d, v2n = n1, (v2.T * n)[0]
     s_vals = [sgn * h * v1d + h * h * v2d for sgn in (-1, 1)]
     if v2d != 0:                               # the quadratic's vertex, if inside
         dv = -v1d / (2 * v2d)
         if abs(dv) <= h:
             s_vals.append(dv * v1d + dv * dv * v2d)
-    s_lo, s_hi = min(s_vals), max(s_vals)
-    e_lo, e_hi = min(0, h * h * v2n), max(0, h * h * v2n)
+    return d, n, (min(s_vals), max(s_vals)), (min(0, h * h * v2n), max(0, h * h * v2n))
+
+
+def _parallelogram(g, v1, v2, h, pad_along, pad_across):
+    """Vertices (4, 2) of a parallelogram containing g + s v1 + s^2 v2 (|s| <= h) widened by
+    ``pad_along`` along the tangent v1 and ``pad_across`` across it."""
+    d, n, (s_lo, s_hi), (e_lo, e_hi) = _curve_frame(v1, v2, h, planar=True)
     s_lo, s_hi = s_lo - pad_along, s_hi + pad_along
     e_lo, e_hi = e_lo - pad_across, e_hi + pad_across
     V = [g + s * d + e * n for s in (s_lo, s_hi) for e in (e_lo, e_hi)]
     return np.array([[float(v[0]), float(v[1])] for v in V])
 
 
-def delay_difference(plant, model, T, ta, tb):
-    """Vertices (4, 2) of a parallelogram containing {Gd0_p(tau) - Gd0_m(tau) : ta <= tau <= tb}:
-    the difference at one delay of a plant's split and a model's (the nominal C's, around a
-    plant of a box: ``certify.box``).  The difference of the two Taylor expansions of
-    ``delay_parallelogram`` (its terms small for a small box), widened by both remainders.
+#: Taylor terms of the pair's expansion (``delay_pair``): its remainder's order is one more
+PAIR_TERMS = 4
+
+
+def delay_pair(plant, model, T, ta, tb):
+    """The pair (Gd0_p(tau), Gd0_m(tau)) of a plant's split and a model's at one delay,
+    tau in [ta, tb] (the nominal C's, around a plant of a box: ``certify.box``).
+
+    The pair is one curve in R^4 (so the two stay correlated: 4 vertex pairs, where an
+    enclosure of each would pair 16).  Its Taylor expansion to ``PAIR_TERMS`` terms is
+    enclosed in a rectangle of the plane of its first two (the higher terms' parts in that
+    plane widen the rectangle); what leaves the plane (the higher terms' parts across it,
+    small for a small box, since the plane is nearly {(x, x)}, and the remainder) is
+    returned as a bound per component, for the caller to carry as a margin.
 
     Parameters
     ----------
@@ -136,20 +162,36 @@ def delay_difference(plant, model, T, ta, tb):
         The two linearisations.
     T, ta, tb : float
         As ``delay_parallelogram``'s.
+
+    Returns
+    -------
+    V : ndarray, shape (4, 2, 2)
+        V[i] = (Gd0_p, Gd0_m) at vertex i.
+    r : ndarray, shape (4,)
+        |(Gd0_p, Gd0_m)(tau) - (its point in the rectangle)| <= r, component by component
+        (plant x1, x2, model x1, x2).
     """
     with mpmath.workdps(DIGITS):
-        h, (gp, v1p, v2p, (bp, wp)) = _taylor(*plant, T, ta, tb)
-        _, (gm, v1m, v2m, (bm, wm)) = _taylor(*model, T, ta, tb)
-        # the two remainders by component (x1 and x2: the x1 one is w times smaller), then
-        # in the parallelogram's frame
-        p1, p2 = bp + bm, bp * wp + bm * wm
-        v1 = v1p - v1m
-        n1 = mpmath.norm(v1)
-        d = v1 / n1 if n1 > 0 else mpmath.matrix([1, 0])
-        fl = FLOAT_MARGIN * (mpmath.norm(gp) + mpmath.norm(gm))
-        along = p1 * abs(d[0]) + p2 * abs(d[1]) + fl
-        across = p1 * abs(d[1]) + p2 * abs(d[0]) + fl
-        return _parallelogram(gp - gm, v1, v2p - v2m, h, along, across)
+        h, (gp, vp, (bp, wp)) = _taylor(*plant, T, ta, tb, PAIR_TERMS)
+        _, (gm, vm, (bm, wm)) = _taylor(*model, T, ta, tb, PAIR_TERMS)
+
+        def stack(x, y):
+            return mpmath.matrix([x[0], x[1], y[0], y[1]])
+        g = stack(gp, gm)
+        vs = [stack(x, y) for x, y in zip(vp, vm)]
+        d, n, (s_lo, s_hi), (e_lo, e_hi) = _curve_frame(vs[0], vs[1], h)
+        out = [bp, bp * wp, bm, bm * wm]
+        for k, v in enumerate(vs[2:], start=3):
+            vd, vn = (v.T * d)[0], (v.T * n)[0]
+            hk = h ** k
+            s_lo, s_hi = s_lo - abs(vd) * hk, s_hi + abs(vd) * hk
+            e_lo, e_hi = e_lo - abs(vn) * hk, e_hi + abs(vn) * hk
+            across = v - vd * d - vn * n
+            out = [o + abs(c) * hk for o, c in zip(out, across)]
+        V = [g + s * d + e * n for s in (s_lo, s_hi) for e in (e_lo, e_hi)]
+        fl = FLOAT_MARGIN * mpmath.norm(g)
+        return (np.array([[[float(v[0]), float(v[1])], [float(v[2]), float(v[3])]] for v in V]),
+                np.array([float(o + fl) for o in out]) * (1 + 1e-12))
 
 
 # -- smooth gains: the centred form ------------------------------------------------

@@ -271,9 +271,10 @@ def test_param_box_encloses_the_linearisation_and_refuses_bad_boxes(ce152_model)
 
 def test_param_box_pairs_the_plants_split_with_the_nominal_cs(ce152_model):
     """A corner plant of the box and the nominal C told the same delay: the pair (the plant's
-    Gd0(tau), the C's own Gd0(tau)) lies in the hull of the box loop's vertex pairs at every
-    tau of a cell (the C computes its split from its own model, not the corner's); and the
-    plant's own split paired with itself, which the C never computes, does not."""
+    Gd0(tau), the C's own Gd0(tau)) lies in the hull of the box loop's 4 vertex pairs, to
+    within the margin r they carry, at every tau of a cell (the C computes its split from its
+    own model, not the corner's); and the plant's own split paired with itself, which the C
+    never computes, does not."""
     from scipy.optimize import nnls
     from ncsgs.certify.box import BoxLoop
     from ncsgs.synthesis.enclosure import delay_parallelogram
@@ -283,17 +284,48 @@ def test_param_box_pairs_the_plants_split_with_the_nominal_cs(ce152_model):
     q = loop.q_box(a)
     corner = [min(q[k]) for k in ("a1", "a2", "b2")]      # split_vertices' first corner
     nominal = [float(v) for v in ce152_model.linearisation(a)[:3]]
-    _, _, _, pairs = loop.split_vertices(a, lo, hi)[0]
+    _, _, _, pairs, r = loop.split_vertices(a, lo, hi)[0]
     V = np.array([np.r_[G0, D[0]] for G0, D in pairs]).T
+    assert V.shape == (4, 4) and np.all(r < 1e-4 * np.abs(V).max())
 
     def gd0(lin, tau):                  # the exact point: a parallelogram of no width
         return delay_parallelogram(*lin, T, tau, tau).mean(axis=0)
 
-    def inside(x):
-        return nnls(np.vstack([V, np.ones(V.shape[1])]), np.r_[x, 1.0])[1] < 1e-9
+    def inside(x):                      # in the hull, to within the remainder r it carries
+        w = nnls(np.vstack([V, 1e3 * np.ones(V.shape[1])]), np.r_[x, 1e3])[0]
+        return abs(w.sum() - 1) < 1e-9 and np.all(np.abs(V @ w - x) <= r)
     for tau in np.linspace(lo, hi, 7):
         assert inside(np.r_[gd0(corner, tau), gd0(nominal, tau)]), tau
     assert not inside(np.r_[gd0(corner, lo), gd0(corner, lo)])
+
+
+def test_split_margin_bounds_what_the_pair_leaves_out(ce152_model):
+    """``split_margin``: moving the plant's Gd0 and the C's split (D1 = Gamma^ - D0 with it)
+    by at most r per component moves the loop matrix by at most the margin, entry by entry
+    (the loop is affine in both; random moves, and the corners of r)."""
+    from ncsgs.certify.box import BoxLoop
+    from ncsgs.certify.loops import loop_matrix
+    loop = BoxLoop(ce152_model, Library("ce152"), TV.resolved(ce152_model.spec),
+                   {"m_k": (0.9, 1.1), "k_f": (0.9, 1.1)})
+    a, lo, hi = 0.5, 0.3 * T, 0.4 * T
+    Phi, Gam, c1, pairs, r = loop.split_vertices(a, lo, hi)[0]
+    Phi_c, _, _, L, H = loop.controller(a, 0.5 * (lo + hi))
+    G0, (D0, D1) = pairs[0]
+    c1c = loop.controller_c1(a)
+    mode = dict(lost=False, corrected=True, integrated=True)
+    E = loop.split_margin((Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c), r, mode)
+    base = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, current=True, c1c=c1c, **mode)
+    size = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True, current=True,
+                       c1c=c1c, **mode)
+    assert E.max() > 0
+    rng = np.random.default_rng(3)
+    moves = [rng.uniform(-1, 1, 4) for _ in range(20)] + [np.sign(rng.uniform(-1, 1, 4))]
+    for m in moves:
+        dg, dd = m[:2] * r[:2], m[2:] * r[2:]
+        moved = loop_matrix(Phi, G0 + dg, c1, Phi_c, D0 + dd, D1 - dd, L, H, Gam, current=True,
+                            c1c=c1c, **mode)
+        # the test's own float64 arithmetic rounds too (the proof bounds that apart)
+        assert np.all(np.abs(moved - base) <= E + 1e-14 * size), m
 
 
 @pytest.mark.slow
@@ -323,12 +355,12 @@ def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path
 
 
 @pytest.mark.slow
-def test_param_box_at_the_coil_is_two_percent(ce152_model):
-    """docs/rig.md: at alpha = 1 the box m_k, k_f ± 2 % is proved with 2 sub-boxes per
+def test_param_box_at_the_coil_is_four_percent(ce152_model):
+    """docs/rig.md: at alpha = 1 the box m_k, k_f ± 4 % is proved with 2 sub-boxes per
     parameter, and ±5 % is open (no proof, no growing sequence; the table says what to try)."""
     from ncsgs.certify.box import certify_box
-    two = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.02, "k_f": 0.02}, [1.0])
-    assert two.certified and two.rho_upper[0] < 0.94, two.table()
+    four = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.04, "k_f": 0.04}, [1.0])
+    assert four.certified and four.rho_upper[0] < 0.95, four.table()
     five = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.05, "k_f": 0.05}, [1.0])
     assert not five.certified and np.max(five.rho_lower) < 1.0
     assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in five.table()
