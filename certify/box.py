@@ -421,7 +421,10 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
             if progress:
                 progress(1)
         worst = low.max(axis=0)
-        jobs = [(a, sub, (lo, hi), opts, w) for a, w in zip(alphas, worst) if w < 1.0
+        # the hardest alphas first (closest to instability: the most SDPs), so that the
+        # last jobs are short and no worker waits on the others at the end
+        jobs = [(a, sub, (lo, hi), opts, w)
+                for w, a in sorted(zip(worst, alphas), reverse=True) if w < 1.0
                 for sub in subs]
         proved = {a: [] for a in alphas}
         for a, rho in ex.map(_box_job, jobs):
