@@ -35,7 +35,7 @@ from ncsgs.symbolic.model import Model
 from . import check, drops, lmi, search, store
 from .drops import DropResult, Proof, drop_result
 from .known import KNOWN_FAILURES
-from .loops import HELD_DROPS, PredictionLoop
+from .loops import PredictionLoop
 
 
 def write_json(path, data: dict):
@@ -509,8 +509,6 @@ def certify(model, design, tau_range, alpha_grid=21, *, source_dir=None, opts: O
         raise CertifyError(f"drops must be a whole number >= 0, got {opts.drops!r}")
     if gap is not None and not (isinstance(gap, int) and gap >= 1):
         raise CertifyError(f"gap must be a whole number >= 1, got {gap!r}")
-    if opts.drops and design.resolved(model.spec).held:
-        raise CertifyError(HELD_DROPS)
     alphas = alpha_points(model, alpha_grid)
     mids = [0.5 * (x + y) for x, y in zip(alphas[:-1], alphas[1:])] if dense else []
     jobs = [(a, (lo, hi), opts) for a in alphas + mids]

@@ -1,8 +1,8 @@
 """Lost packets: bursts of them that the certified loop survives, and bursts that break it.
 
-A lost command (the actuator holds, the next step is told: NCSGS_COMMAND_LOST) and a lost
-sample (the step predicts; robust then has no acknowledgement) are more modes of the loop
-(``loops``).  With V = z^T P_c z the switched Lyapunov function that certifies the decay
+A lost command (the actuator holds, the next step is told: NCSGS_COMMAND_LOST; behind the
+tv's hold it is not, and the innovation finds it d - 1 samples later) and a lost sample (the
+step predicts; robust then has no acknowledgement) are more modes of the loop (``loops``).  With V = z^T P_c z the switched Lyapunov function that certifies the decay
 rate rho of the delivered samples (``certificate.upper_bound``), the same a-posteriori
 check (``check.proved``) over the vertices of every lossy transition bounds their growth
 gamma in that norm, towards every successor cell:
@@ -288,7 +288,8 @@ def table(results, dense, burst, gap, certified) -> list:
     (``AlphaResult``), the gap proved / the largest gap found to grow for each kind."""
     where = "at some gap" if gap is None else f"every {gap} clean samples"
     lines = ["", f"runs of up to {burst} consecutive samples with a lost command (the actuator "
-             "holds; the next step is told) or a lost sample (the step predicts), separated by "
+             "holds; the next step is told, but behind the tv's hold its innovation finds it) "
+             "or a lost sample (the step predicts), separated by "
              "clean samples: the gap proved / the largest gap at which a periodic pattern grows",
              f"{'alpha':>7}  {'commands':>14}  {'samples':>14}  {'any mix':>14}  "
              "worst pattern found", "-" * 88]

@@ -65,9 +65,6 @@ N_STATE = 7
 #: tv gains) over 2000 random (alpha, tau); the float bounds here are 2.5x those.
 C_ROUNDING = {"double": {"phi": 1e-12, "gamma": 1e-12, "h": 1e-12, "gains": 1e-12},
               "float": {"phi": 1e-6, "gamma": 3e-6, "h": 1e-6, "gains": 6e-6}}
-#: why the loop behind the tv's hold takes no lost commands
-HELD_DROPS = ("behind the tv's hold a lost command is not modelled (its step does not correct "
-              "for it): no --drops")
 #: unit roundoff of the step's own arithmetic, times the longest sum of products (8 terms)
 ARITHMETIC = {"double": 8 * 2.0 ** -53, "float": 8 * 2.0 ** -24}
 #: relative error of the plant's closed forms in float64 (symbolic.verify: < 1e-13)
@@ -194,7 +191,7 @@ def buffered_loop_matrix(Phi, c1, Phi_c, Gam_c, L, H, Gam, buffer, absolute=Fals
 
 
 def held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, buffer, absolute=False,
-                     c1c=None, corrected=True, integrated=True):
+                     c1c=None, lost=False, corrected=True, integrated=True):
     """The loop matrix of one sample of the tv behind a hold of d - 1 > 0 samples.
 
     The node applies command k at (k + d - 1) T + sigma_k (sigma_k = max(tau_k - (d - 1) T,
@@ -216,9 +213,12 @@ def held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, buffer, absolute=Fa
         u_h+  = u^p+ = u,   x_a+ = x_a + c1^ P~1 + e   (held without a sample)
         x1+   = (x1(k+1) ... x1(k+d-2), X1),   p+ = (p~(k+1) ... p~(k+d-2), P~1)
 
-    With ``absolute=True`` every product and sum is taken of absolute values, the C's
-    completion of P (Phi^ P~ + Gamma^ u^p + Gd0 (u - u^p)) included (a bound on what relative
-    errors of the inputs can move each entry).
+    A lost command (``lost``): it never lands, so the actuator holds u_h over the whole
+    sample (X+ = Phi X + Gamma u_h, u_h+ = u_h); the step is not told (behind the hold there
+    is no such flag), so u^p+ = u, and its innovation finds the difference d - 1 samples
+    later.  With ``absolute=True`` every product and sum is taken of absolute values, the
+    C's completion of P (Phi^ P~ + Gamma^ u^p + Gd0 (u - u^p)) included (a bound on what
+    relative errors of the inputs can move each entry).
 
     Returns
     -------
@@ -245,8 +245,12 @@ def held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, buffer, absolute=Fa
     sign = 1.0 if absolute else -1.0
     k = sign * (f(L[0]) * Pt[0] + f(L[1]) * Pt[1] + f(L[2]) * unit[5] + f(L[3]) * unit[6])
     M = np.zeros((n, n))
-    M[0:2] = f(Phi) @ unit[0:2] + np.outer(f(G0p), k) + np.outer(f(Gam - G0p), unit[2])
-    M[2] = k
+    if lost:
+        M[0:2] = f(Phi) @ unit[0:2] + np.outer(f(Gam), unit[2])
+        M[2] = unit[2]
+    else:
+        M[0:2] = f(Phi) @ unit[0:2] + np.outer(f(G0p), k) + np.outer(f(Gam - G0p), unit[2])
+        M[2] = k
     if absolute:                  # as the C completes it: Gamma^ u^p + Gd0 (u - u^p)
         M[3:5] = (f(Phi_c) @ Pt + np.outer(np.abs(D0) + np.abs(D1), unit[5])
                   + np.outer(np.abs(D0), k + unit[5]))
@@ -396,7 +400,7 @@ class PredictionLoop:
             for t, G0p in zip(taus, G0s):
                 Phi_c, D0, D1, L, H = self.controller(a, self.plant_tau(t))
                 out.append(held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, self.buffer,
-                                            c1c=self.controller_c1(a), **fl))
+                                            c1c=self.controller_c1(a), lost=lost, **fl))
             return out
         return [loop_matrix(Phi, G0p, c1, *self.controller(a, self._told(t, fl["acknowledged"])),
                             Gam, current=self.design.current, c1c=self.controller_c1(a),
@@ -475,9 +479,8 @@ class PredictionLoop:
         told a delay in the cell), of a lost sample k or k+1 (``matrix``).
         """
         if self.held:
-            if lost:
-                raise CertifyError(HELD_DROPS)
-            return [self._held_cell(a, lo, hi, sample_lost) for lo, hi in zip(edges[:-1], edges[1:])]
+            return [self._held_cell(a, lo, hi, lost, sample_lost)
+                    for lo, hi in zip(edges[:-1], edges[1:])]
         if self.buffer > 1:
             return [self._buffered_cell(a, lo, hi, lost, sample_lost, next_lost)
                     for lo, hi in zip(edges[:-1], edges[1:])]
@@ -552,7 +555,7 @@ class PredictionLoop:
         R[:N_STATE, :N_STATE] += margin
         return Cell(lo, hi, verts, R)
 
-    def _held_cell(self, a, lo, hi, sample_lost) -> Cell:
+    def _held_cell(self, a, lo, hi, lost, sample_lost) -> Cell:
         """The loop behind the tv's hold over the delays [lo, hi] (sigma over the cell's
         image, within one cell of the gains' table), with a bound on its rounding: the plant's
         rows as ``_rounding``'s; each controller row a sum of products of at most d + 3
@@ -572,8 +575,8 @@ class PredictionLoop:
             for G0 in G0s:
                 # told tau: the C's split is the plant's to rounding
                 args = (Phi, G0, c1, Phi_c, G0, Gam - G0, L, H, Gam, d)
-                verts.append(held_loop_matrix(*args, c1c=c1c, **fl))
-                M_abs = held_loop_matrix(*args, absolute=True, c1c=c1c, **fl)
+                verts.append(held_loop_matrix(*args, c1c=c1c, lost=lost, **fl))
+                M_abs = held_loop_matrix(*args, absolute=True, c1c=c1c, lost=lost, **fl)
                 Rv = self.arith * (d + 2) * M_abs
                 Rv[0:2] = (self.arith + 3.0 * PLANT_ROUNDING) * M_abs[0:2]
                 Rv[3:] += ((1.0 + eps) ** (d + 3) - 1.0) * M_abs[3:]

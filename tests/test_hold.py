@@ -126,9 +126,9 @@ def test_what_the_hold_refuses(held):
 
 def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
     """The C in the loop of the exact linear plant behind the hold (command k lands at
-    (k + d - 1) T + sigma_k; a quarter of the samples lost): the plant's trajectory is the
-    product of the loop matrices' to 1e-9, and the loop's frozen poles are inside the
-    certificate's."""
+    (k + d - 1) T + sigma_k; a quarter of the samples lost, and four commands, of which the C
+    is not told): the plant's trajectory is the product of the loop matrices' to
+    1e-9."""
     d, model, lib = held
     a = 0.6
     loop = loop_for(model, lib, TV)
@@ -140,6 +140,7 @@ def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
     taus = rng.uniform(0.0, d * T, n)
     missing = rng.random(n) < 0.25
     missing[0] = False
+    dropped = np.isin(np.arange(n), [5, 6, 17, 30])      # a burst of two among them
     ctrl = lib.controller("tv", a, a, shaped=False)
     uss = ctrl.state["uss"]
     x0 = np.array([2e-6, -1e-5])
@@ -152,11 +153,14 @@ def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
         u = ctrl.step(np.nan if missing[k] else a + c1 * x[0], a, float(taus[k]),
                       measured=not missing[k]) - uss
         assert ctrl.status & ~int(Status.PREDICTED) == 0, (k, ctrl.status)
-        sent.append((u, TV.resolved(model.spec).sigma(taus[k], T)))
+        sent.append((None if dropped[k] else u, TV.resolved(model.spec).sigma(taus[k], T)))
         u_new, sig = sent.pop(0)
-        G0 = model.delay_input(a, sig)[0]
-        x = Phi @ x + G0 * u_new + (Gam - G0) * uh
-        uh = u_new
+        if u_new is None:                                  # never lands: the actuator holds
+            x = Phi @ x + Gam * uh
+        else:
+            G0 = model.delay_input(a, sig)[0]
+            x = Phi @ x + G0 * u_new + (Gam - G0) * uh
+            uh = u_new
         xs_c.append(x)
     # the loop's state: the plant at (d - 1) T on and its x1 before; the C's predictions 0
     z = np.zeros(loop.n_state)
@@ -164,7 +168,8 @@ def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
     z[7:7 + d - 1] = [v[0] for v in xs[:-1]]
     xs_m = []
     for k in range(n):
-        z = loop.matrix(a, float(taus[k]), sample_lost=bool(missing[k])) @ z
+        z = loop.matrix(a, float(taus[k]), lost=bool(dropped[k]),
+                        sample_lost=bool(missing[k])) @ z
         xs_m.append(z[7] if d > 1 else z[0])
     # z[7] is x1 at (k + 1) T: the C's run
     x1_c = np.array([v[0] for v in xs_c])
@@ -175,16 +180,20 @@ def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
 def test_certified_for_every_delay_up_to_d_samples():
     """The C of d = 2 is certified on [0, 2T] at every alpha (0.725 ... 0.918 at the grid, the
     issue's target 0.95), and its counterexample search finds nothing above the frozen
-    loop; a range beyond the hold's reach, --drops and a parameter box are refused."""
+    loop; single lost commands (of which the C is not told) are proved every 30 samples at
+    alpha = 0.5, and a pattern every 5 grows; a range beyond the hold's reach and a parameter
+    box are refused."""
     d, model, lib = delayed_c(2)
     cert = certify(model, TV, (0.0, d * T), 3, source_dir=lib.source_dir, workers=1, cache=False)
     assert cert.certified
     assert max(r.rho_upper for r in cert.by_alpha) < 0.93
     with pytest.raises(CertifyError, match=r"MAX <= 2T"):
         certify(model, TV, (0.0, 2.5 * T), 1, source_dir=lib.source_dir, workers=1)
-    with pytest.raises(CertifyError, match="lost command is not modelled"):
-        certify(model, TV, (0.0, d * T), 1, source_dir=lib.source_dir, workers=1,
-                opts=Options(drops=1), cache=False)
+    lossy = certify(model, TV, (0.0, d * T), 1, source_dir=lib.source_dir, workers=1,
+                    opts=Options(drops=1), cache=False)
+    losses = lossy.results[0].drops.kinds
+    assert lossy.drops_certified and losses["commands"].gap <= 30
+    assert losses["commands"].broken_gap >= 5 and losses["commands"].broken_growth > 1.0
     from ncsgs.certify.box import certify_box
     with pytest.raises(CertifyError, match="parameter box behind the tv's hold"):
         certify_box(model, TV, (0.0, d * T), {"m_k": 0.02}, 1, source_dir=lib.source_dir)
