@@ -281,6 +281,16 @@ class BoxLoop(PredictionLoop):
         q = self.q_box(a)
         return self.carried(_interpolation_margin(q, self.T, L), H, max(abs(v) for v in q["c1"]))
 
+    def plant_moves(self, a):
+        """The plant's (Phi, Gd0, Gamma) at most ``_interpolation_bound`` from the multilinear
+        interpolation of the corners' (for a loop whose margin ``plant_margin`` does not
+        spell out: behind the tv's hold)."""
+        rPhi, rGam = _interpolation_bound(self.q_box(a), self.T)
+        e = np.eye(2)
+        return ([(rPhi[i, j], {0: np.outer(e[i], e[j])}) for i in range(2) for j in range(2)]
+                + [(rGam[i], {1: e[i]}) for i in range(2)]         # Gd0
+                + [(rGam[i], {8: e[i]}) for i in range(2)])        # Gamma
+
     def split_vertices(self, a, lo, hi):
         """Each corner plant's Gd0 paired with the nominal C's model of the same delay (not
         the corner's: the C computes its own), the two as one curve in tau
@@ -300,9 +310,10 @@ class BoxLoop(PredictionLoop):
         raise CertifyError("a box has no single loop matrix: its corner plants have")
 
 
-def _interpolation_margin(q, T, L):
-    """Entrywise bound (7, 7) on the loop's distance from the multilinear interpolation of its
-    values at the corners of the (a1, a2) box (see the module docstring)."""
+def _interpolation_bound(q, T):
+    """Entrywise bounds (rPhi (2, 2), rGam (2,)) on the distance of the plant's Phi and of its
+    Gamma(t), t <= T (Gd0 among them), from the multilinear interpolation of their values at
+    the corners of the (a1, a2) box (see the module docstring)."""
     a1m = max(abs(v) for v in q["a1"])
     a2m = max(abs(v) for v in q["a2"])
     b2m = max(abs(v) for v in q["b2"])
@@ -315,7 +326,13 @@ def _interpolation_margin(q, T, L):
     bound = sum(h * h / 8.0 * e * e * growth for h, e in hs.values())
     scale = np.outer(1.0 / s, s)                                  # (s_k / s_j)
     R = bound * scale * (1 + 1e-12)
-    rPhi, rGam = R[:2, :2], R[:2, 2]
+    return R[:2, :2], R[:2, 2]
+
+
+def _interpolation_margin(q, T, L):
+    """Entrywise bound (7, 7) on the loop's distance from the multilinear interpolation of its
+    values at the corners of the (a1, a2) box (see the module docstring)."""
+    rPhi, rGam = _interpolation_bound(q, T)
     k = np.abs(np.r_[0.0, 0.0, 0.0, -L[0], -L[1], -L[2], -L[3]])
     E = np.zeros((N_STATE, N_STATE))
     E[0:2, 0:2] += rPhi
@@ -400,9 +417,6 @@ def certify_box(model, design, tau_range, box: dict, alpha_grid=11, *, splits=2,
     design = registry.get(design)
     opts = opts or Options()
     lo, hi = checked_tau(model, tau_range, design)
-    if design.resolved(model.spec).held:
-        raise CertifyError("a parameter box behind the tv's hold is not modelled yet (its "
-                           "loop's controller split would be the box plant's)")
     if int(splits) < 1:
         raise CertifyError(f"--box-splits must be >= 1, got {splits}")
     points = box_points(box)

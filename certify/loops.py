@@ -48,6 +48,7 @@ of tau_k: without it robust completes with its assumed delay) and integrates sam
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import mpmath
 import numpy as np
@@ -268,6 +269,24 @@ def held_loop_matrix(Phi, G0p, c1, Phi_c, D0, D1, L, H, Gam, buffer, absolute=Fa
     return M
 
 
+def affine_margin(matrix, args, moves):
+    """Entrywise bound on |matrix(*args') - matrix(*args)| over every args' that moves each of
+    ``moves`` = [(b, {argument index: direction})] by at most b times its direction (the
+    moves independent; ``matrix`` affine in them, as the loop matrices are in the plant's
+    Phi, Gamma, Gd0 and in the C's split): the sum of b |the move's unit difference|, each
+    widened by a bound on its rounding (``matrix(..., absolute=True)``, the sums of
+    |terms|)."""
+    base, base_abs = matrix(*args), matrix(*args, absolute=True)
+    E = np.zeros_like(base)
+    for b, delta in moves:
+        moved = list(args)
+        for i, v in delta.items():
+            moved[i] = np.asarray(args[i], float) + v
+        E += b * (np.abs(matrix(*moved) - base)
+                  + 1e-12 * (matrix(*moved, absolute=True) + base_abs))
+    return E
+
+
 @dataclass
 class Cell:
     """One interval of tau with the loop matrices at the vertices of its enclosure."""
@@ -440,24 +459,19 @@ class PredictionLoop:
         return [(Phi, Gam, c1, [(G0, (G0, Gam - G0)) for G0 in G0s], None)
                 for Phi, Gam, c1, G0s in self.plant_vertices(a, lo, hi)]
 
-    def split_margin(self, args, r, mode):
-        """Entrywise bound (7, 7) on what moving (G0, D0) of ``loop_matrix(*args)`` by at most
-        ``r`` (4,) per component moves in it (D1 = Gamma^ - D0 moves with D0).  The loop is
-        affine in G0 and in (D0, D1), so the unit differences are its derivatives; each is
-        widened by a bound on its rounding."""
-        Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c = args
-        kw = dict(current=self.design.current, c1c=c1c, **mode)
-        base = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, **kw)
-        base_abs = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True, **kw)
-        E = np.zeros_like(base)
-        for i, ri in enumerate(r):
-            e = np.eye(2)[i % 2]
-            G0i, D0i, D1i = (G0 + e, D0, D1) if i < 2 else (G0, D0 + e, D1 - e)
-            moved = loop_matrix(Phi, G0i, c1, Phi_c, D0i, D1i, L, H, Gam, **kw)
-            moved_abs = loop_matrix(Phi, G0i, c1, Phi_c, D0i, D1i, L, H, Gam, absolute=True,
-                                    **kw)
-            E += ri * (np.abs(moved - base) + 1e-12 * (moved_abs + base_abs))
-        return E
+    def split_margin(self, matrix, args, r):
+        """Entrywise bound on what moving (G0, D0) of ``matrix(*args)`` (``loop_matrix``'s
+        first nine arguments) by at most ``r`` (4,) per component moves in it (D1 = Gamma^ -
+        D0 moves with D0)."""
+        e = np.eye(2)
+        return affine_margin(matrix, args, [(r[0], {1: e[0]}), (r[1], {1: e[1]}),
+                                            (r[2], {4: e[0], 5: -e[0]}),
+                                            (r[3], {4: e[1], 5: -e[1]})])
+
+    def plant_moves(self, a) -> list:
+        """``affine_margin``'s moves of the plant's (Phi, Gd0, Gamma) that its vertices leave
+        out (none: they enclose the plant exactly; ``certify.box`` interpolates a box)."""
+        return []
 
     def carried(self, E, H, c1):
         """``E`` (7, 7), an entrywise bound on the error of the plant's rows (0, 1), with what
@@ -522,7 +536,8 @@ class PredictionLoop:
                     if r is not None:           # the same for every pair: the loop is affine
                         G0, D = pairs[0]
                         E = np.maximum(E, self.split_margin(
-                            (Phi, G0, c1, Phi_c, *D, L, H, Gam, c1c), r, mode))
+                            partial(loop_matrix, current=cur, c1c=c1c, **mode),
+                            (Phi, G0, c1, Phi_c, *D, L, H, Gam), r))
             E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
@@ -570,20 +585,26 @@ class PredictionLoop:
         n, d = self.n_state, self.buffer
         # the delays the C may give these gains (its cell index rounds across an edge by ulps)
         e_lo, e_hi = max(0.0, s_lo - self.edge_slack), min(self.T, s_hi + self.edge_slack)
-        verts, R = [], np.zeros((n, n))
-        for Phi, Gam, c1, G0s in self.plant_vertices(a, e_lo, e_hi):
-            for G0 in G0s:
-                # told tau: the C's split is the plant's to rounding
-                args = (Phi, G0, c1, Phi_c, G0, Gam - G0, L, H, Gam, d)
-                verts.append(held_loop_matrix(*args, c1c=c1c, lost=lost, **fl))
-                M_abs = held_loop_matrix(*args, absolute=True, c1c=c1c, lost=lost, **fl)
+        def matrix(*args, absolute=False):
+            return held_loop_matrix(*args, d, absolute=absolute, c1c=c1c, lost=lost, **fl)
+        verts, R, margin = [], np.zeros((n, n)), np.zeros((n, n))
+        moves = self.plant_moves(a)
+        # told tau: each plant's Gd0 paired with the C's own split of the same delay
+        for Phi, Gam, c1, pairs, r in self.split_vertices(a, e_lo, e_hi):
+            for G0, (D0, D1) in pairs:
+                args = (Phi, G0, c1, Phi_c, D0, D1, L, H, Gam)
+                verts.append(matrix(*args))
+                M_abs = matrix(*args, absolute=True)
                 Rv = self.arith * (d + 2) * M_abs
                 Rv[0:2] = (self.arith + 3.0 * PLANT_ROUNDING) * M_abs[0:2]
                 Rv[3:] += ((1.0 + eps) ** (d + 3) - 1.0) * M_abs[3:]
                 R = np.maximum(R, Rv)
-        margin = np.broadcast_to(self.plant_margin(a, L, H), (N_STATE, N_STATE))
-        R[:N_STATE, :N_STATE] += margin
-        return Cell(lo, hi, verts, R)
+            # what the vertices leave out, the same for every pair (the loop is affine)
+            extra = affine_margin(matrix, args, moves) if moves else 0.0
+            if r is not None:
+                extra = extra + self.split_margin(matrix, args, r)
+            margin = np.maximum(margin, extra)
+        return Cell(lo, hi, verts, R + margin)
 
     def _rounding(self, Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c=None, mode=None):
         """Entrywise bound on what rounding moves in the loop matrix.

@@ -303,6 +303,7 @@ def test_split_margin_bounds_what_the_pair_leaves_out(ce152_model):
     """``split_margin``: moving the plant's Gd0 and the C's split (D1 = Gamma^ - D0 with it)
     by at most r per component moves the loop matrix by at most the margin, entry by entry
     (the loop is affine in both; random moves, and the corners of r)."""
+    from functools import partial
     from ncsgs.certify.box import BoxLoop
     from ncsgs.certify.loops import loop_matrix
     loop = BoxLoop(ce152_model, Library("ce152"), TV.resolved(ce152_model.spec),
@@ -313,7 +314,8 @@ def test_split_margin_bounds_what_the_pair_leaves_out(ce152_model):
     G0, (D0, D1) = pairs[0]
     c1c = loop.controller_c1(a)
     mode = dict(lost=False, corrected=True, integrated=True)
-    E = loop.split_margin((Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, c1c), r, mode)
+    E = loop.split_margin(partial(loop_matrix, current=True, c1c=c1c, **mode),
+                          (Phi, G0, c1, Phi_c, D0, D1, L, H, Gam), r)
     base = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, current=True, c1c=c1c, **mode)
     size = loop_matrix(Phi, G0, c1, Phi_c, D0, D1, L, H, Gam, absolute=True, current=True,
                        c1c=c1c, **mode)

@@ -181,8 +181,7 @@ def test_certified_for_every_delay_up_to_d_samples():
     """The C of d = 2 is certified on [0, 2T] at every alpha (0.725 ... 0.918 at the grid, the
     issue's target 0.95), and its counterexample search finds nothing above the frozen
     loop; single lost commands (of which the C is not told) are proved every 30 samples at
-    alpha = 0.5, and a pattern every 5 grows; a range beyond the hold's reach and a parameter
-    box are refused."""
+    alpha = 0.5, and a pattern every 5 grows; a range beyond the hold's reach is refused."""
     d, model, lib = delayed_c(2)
     cert = certify(model, TV, (0.0, d * T), 3, source_dir=lib.source_dir, workers=1, cache=False)
     assert cert.certified
@@ -194,9 +193,45 @@ def test_certified_for_every_delay_up_to_d_samples():
     losses = lossy.results[0].drops.kinds
     assert lossy.drops_certified and losses["commands"].gap <= 30
     assert losses["commands"].broken_gap >= 5 and losses["commands"].broken_growth > 1.0
+
+
+@pytest.mark.slow
+def test_a_parameter_box_behind_the_hold_is_proved():
+    """README: the C of d = 2 around every plant of m_k, k_f ± 2 % is certified at alpha = 0.5
+    (0.910; ±5 % is not, and near the coil a corner of it grows)."""
     from ncsgs.certify.box import certify_box
-    with pytest.raises(CertifyError, match="parameter box behind the tv's hold"):
-        certify_box(model, TV, (0.0, d * T), {"m_k": 0.02}, 1, source_dir=lib.source_dir)
+    d, model, lib = delayed_c(2)
+    c = certify_box(model, TV, (0.0, d * T), {"m_k": 0.02, "k_f": 0.02}, [0.5],
+                    source_dir=lib.source_dir)
+    assert c.certified and c.rho_upper[0] < 0.92, c.table()
+
+
+def test_the_box_behind_the_hold_encloses_every_corner_plant(held):
+    """The held loop over a parameter box: at every corner plant and delay of a cell, the
+    loop of the nominal C around that plant (its own split of the delay against the plant's)
+    lies in the hull of the cell's vertices, to within the margin the cell carries."""
+    from scipy.optimize import linprog
+    from ncsgs.certify.box import BoxLoop, box_points, scaled_plant
+    d, model, lib = held
+    box = {"m_k": 0.05, "k_f": 0.05}
+    loop = BoxLoop(model, lib, TV.resolved(model.spec), {n: (0.95, 1.05) for n in box})
+    a = 0.5
+    lo, hi = loop.cell_edges(0.0, d * T, 8)[-4:-2]            # a cell of the gains' table
+    cell = loop.cells(a, [lo, hi])[0]
+    V = np.array([v.ravel() for v in cell.vertices]).T
+    assert len(cell.vertices) >= 16 and cell.rounding.max() > 0
+    unit = 1.0 / np.maximum(np.abs(V).max(axis=1), 1e-300)     # every entry to order 1
+    for _, factors in box_points(box)[1:]:
+        corner = loop_for(Model(scaled_plant(model.plant, factors), model.spec), lib, TV)
+        for tau in np.linspace(lo, hi, 5)[:-1]:         # hi is the next cell's (its gains)
+            M = corner.matrix(a, tau).ravel()
+            # weights w >= 0 summing to 1 with |V w - M| within the margin: an LP
+            slack = unit * (cell.rounding.ravel() + 1e-13)
+            A = unit[:, None] * V
+            lp = linprog(np.zeros(V.shape[1]), A_ub=np.vstack([A, -A]),
+                         b_ub=np.r_[unit * M + slack, -unit * M + slack],
+                         A_eq=np.ones((1, V.shape[1])), b_eq=[1.0], bounds=(0, None))
+            assert lp.status == 0, (factors, tau, lp.message)
 
 
 def test_tracks_the_staircase_with_delays_up_to_d_samples(held):
