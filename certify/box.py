@@ -23,7 +23,10 @@ of the *nominal* generated C closed around *every* plant of a box of parameters
   conservative: ±10 % of m_k and k_f at once is not proved with one, half of it is);
   every function is checked outside the solver as ``certify`` does;
 * the lower bound: periodic delay sequences at each corner plant of the
-  parameter box (a counterexample is a real plant of the box).
+  parameter box (a counterexample is a real plant of the box);
+* a design told the delay computes its split from its own, nominal model: each corner
+  plant's split and the C's are one curve in tau (``enclosure.delay_pair``: 4 vertex pairs
+  and a small margin), behind the tv's hold as well (the held loop of ``loops``).
 """
 
 from __future__ import annotations

@@ -572,10 +572,12 @@ class PredictionLoop:
 
     def _held_cell(self, a, lo, hi, lost, sample_lost) -> Cell:
         """The loop behind the tv's hold over the delays [lo, hi] (sigma over the cell's
-        image, within one cell of the gains' table), with a bound on its rounding: the plant's
-        rows as ``_rounding``'s; each controller row a sum of products of at most d + 3
-        quantities of the C (the gains, H, Phi^ up to d - 1 times, Gd0, c1), each within its
-        relative bound (``C_ROUNDING``), and of the step's arithmetic over the d - 1 stages."""
+        image, within one cell of the gains' table), of a delivered or a ``lost`` command,
+        with a bound on its rounding: the plant's rows as ``_rounding``'s; each controller row
+        a sum of products of at most d + 3 quantities of the C (the gains, H, Phi^ up to d - 1
+        times, Gd0, c1), each within its relative bound (``C_ROUNDING``), and of the step's
+        arithmetic over the d - 1 stages; plus what ``split_vertices`` and ``plant_moves``
+        leave out (a parameter box: ``certify.box``)."""
         fl = self.flags(sample_lost)
         fl.pop("acknowledged")
         s_lo, s_hi = self.plant_tau(lo), self.plant_tau(hi)

@@ -15,6 +15,10 @@ in a scaled norm (x2 divided by sqrt|a2|, so that |A| is the plant's
 frequency, not the metres-to-seconds mix of its entries).  The centre
 quantities are computed in mpmath at 40 digits, the bounds rounded outward.
 
+``delay_pair`` encloses the pair (Gd0 of a plant, Gd0 of a model) at one delay as one
+curve in R^4 (a plant of a parameter box against the nominal C's own split): a rectangle
+in the plane of its first two Taylor terms and a bound on what leaves it.
+
 ``centred`` encloses a smooth gain L(tau) over the interval in the centred
 (mean-value) form L(tau_c) + L'([ta, tb]) [-h, h], with L' from forward-mode
 differentiation in interval arithmetic (``Dual`` over mpmath.iv): the naive
