@@ -81,11 +81,20 @@ def feasible(cells, rho, lyapunov="switched", successors=None):
     return [p(x) for p in P]
 
 
+#: where the rung after the tightest target sits, as a fraction of the way to 1
+RUNG = 0.1
+
+
 def targets(rho_lower, rho_max=0.9995, closest=False):
-    """The rates tried, tightest first: just above the lower bound, halfway to 1, just below 1;
-    ``closest``: first a rate closer still (0.2 % above the bound)."""
+    """The rates tried, tightest first: just above the lower bound, a tenth of the way from
+    there to 1 (``RUNG``), halfway, just below 1; ``closest``: first a rate closer still (0.2 %
+    above the bound).  The rung is for an SDP that fails at the tightest target numerically
+    rather than for want of a point: the tv behind a hold of d = 2 at alpha = 0.5 ends in
+    Clarabel's NumericalError at 0.752 and is feasible at 0.76, where the halfway target
+    proved 0.875."""
     tight = min(rho_lower * 1.01 + 0.003, rho_max)
-    out = {tight, min(0.5 * (tight + 1.0), rho_max), rho_max}
+    out = {tight, min(tight + RUNG * (1.0 - tight), rho_max), min(0.5 * (tight + 1.0), rho_max),
+           rho_max}
     if closest:
         out.add(min(rho_lower * 1.002 + 0.0005, rho_max))
     return sorted(out)

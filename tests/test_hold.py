@@ -178,20 +178,20 @@ def test_the_loop_the_certificate_proves_is_what_the_c_does(held):
 
 
 def test_certified_for_every_delay_up_to_d_samples():
-    """The C of d = 2 is certified on [0, 2T] at every alpha (0.725 ... 0.918 at the grid, the
+    """The C of d = 2 is certified on [0, 2T] at every alpha (0.725 ... 0.854 at the grid, the
     issue's target 0.95), and its counterexample search finds nothing above the frozen
-    loop; single lost commands (of which the C is not told) are proved every 30 samples at
+    loop; single lost commands (of which the C is not told) are proved every 20 samples at
     alpha = 0.5, and a pattern every 5 grows; a range beyond the hold's reach is refused."""
     d, model, lib = delayed_c(2)
     cert = certify(model, TV, (0.0, d * T), 3, source_dir=lib.source_dir, workers=1, cache=False)
     assert cert.certified
-    assert max(r.rho_upper for r in cert.by_alpha) < 0.93
+    assert max(r.rho_upper for r in cert.by_alpha) < 0.87
     with pytest.raises(CertifyError, match=r"MAX <= 2T"):
         certify(model, TV, (0.0, 2.5 * T), 1, source_dir=lib.source_dir, workers=1)
     lossy = certify(model, TV, (0.0, d * T), 1, source_dir=lib.source_dir, workers=1,
                     opts=Options(drops=1), cache=False)
     losses = lossy.results[0].drops.kinds
-    assert lossy.drops_certified and losses["commands"].gap <= 30
+    assert lossy.drops_certified and losses["commands"].gap <= 20
     assert losses["commands"].broken_gap >= 5 and losses["commands"].broken_growth > 1.0
 
 
