@@ -519,7 +519,7 @@ class PredictionLoop:
                     continue
                 out.append(Cell(lo, hi, [], np.full((N_STATE, N_STATE), np.inf)))
                 continue
-            verts, E = [], np.zeros((N_STATE, N_STATE))
+            verts, E, S = [], np.zeros((N_STATE, N_STATE)), np.zeros((N_STATE, N_STATE))
             if self.design.split is Split.SCHEDULED and ack:   # told: the C's split of its delay
                 plants = self.split_vertices(a, elo, ehi)
             else:
@@ -535,10 +535,11 @@ class PredictionLoop:
                                                          mode))
                     if r is not None:           # the same for every pair: the loop is affine
                         G0, D = pairs[0]
-                        E = np.maximum(E, self.split_margin(
+                        S = np.maximum(S, self.split_margin(
                             partial(loop_matrix, current=cur, c1c=c1c, **mode),
                             (Phi, G0, c1, Phi_c, *D, L, H, Gam), r))
-            E = E + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
+            # rounding of the vertices, and on top what they leave out of the loop
+            E = E + S + np.max([np.broadcast_to(self.plant_margin(a, L0 if Lv is None else Lv, H),
                                             E.shape) for Lv in gains], axis=0)
             out.append(Cell(lo, hi, verts, E))
         return out
@@ -602,7 +603,7 @@ class PredictionLoop:
                 Rv[3:] += ((1.0 + eps) ** (d + 3) - 1.0) * M_abs[3:]
                 R = np.maximum(R, Rv)
             # what the vertices leave out, the same for every pair (the loop is affine)
-            extra = affine_margin(matrix, args, moves) if moves else 0.0
+            extra = affine_margin(matrix, args, moves)
             if r is not None:
                 extra = extra + self.split_margin(matrix, args, r)
             margin = np.maximum(margin, extra)
