@@ -333,3 +333,47 @@ def test_the_limit_mode_answers_with_the_c_of_each_d(tmp_path):
     assert json.loads(out.read_text())["delay_max"] == [2 * T]
     r = ncsgs("certify", "--controller", "robust", "--largest-range", "--delay-max", "2T")
     assert r.returncode == 2 and "--tau 0:2T" in r.stderr and r.stderr.count("\n") == 1
+
+
+def _robust_behind_a_hold(lib, a, sigma, acknowledged, n=600):
+    """Growth per sample of the robust C's loop (its gains of d = 1) behind a hold of one
+    sample with every command landing at T + sigma: the prediction of x(k + 1) takes T/4
+    for the command landing in the sample ahead (unknown), and x(k) the acknowledged delay
+    of the one before (``acknowledged``) or T/4 as well.  The exact linear plant, run from
+    a small deviation for n samples."""
+    from ncsgs.symbolic.designs import ROBUST
+    model = Model(ce152())
+    loop = loop_for(model, lib, ROBUST)
+    Phi_c, _, _, L, H = loop.controller(a, 0.0)
+    c1 = float(model.linearisation(a)[3])
+    Phi, Gam = model.zoh(a)
+
+    def G0(s):
+        return model.delay_input(a, s)[0]
+    guess = 0.25 * T
+    x, xh, xa = np.array([1e-4, 0.0]), np.zeros(2), 0.0
+    u = [0.0, 0.0, 0.0]                      # u(k - 3), u(k - 2), u(k - 1)
+    size = []
+    for _ in range(n):
+        known = sigma if acknowledged else guess
+        xm = Phi_c @ xh + Gam * u[0] + G0(known) * (u[1] - u[0])   # x(k) from x(k - 1)
+        e = c1 * x[0] - c1 * xm[0]
+        xh = xm + H[:2] * e
+        p = Phi_c @ xh + Gam * u[1] + G0(guess) * (u[2] - u[1])    # x(k + 1)
+        uk = -L[0] * p[0] - L[1] * p[1] - L[2] * u[2] - L[3] * xa
+        xa += c1 * p[0] + e
+        x = Phi @ x + Gam * u[1] + G0(sigma) * (u[2] - u[1])       # u(k - 1) lands
+        u = [u[1], u[2], uk]
+        size.append(np.linalg.norm(x))
+    return (size[-1] / size[-201]) ** (1 / 200)
+
+
+@pytest.mark.parametrize("acknowledged", [False, True], ids=["guessed", "acknowledged"])
+def test_the_robust_gains_do_not_survive_a_hold(lib, acknowledged):
+    """Why robust's C takes delays up to T only: its gains (one per alpha, every tau_k in
+    [0, T/2] at d = 1) grow behind a hold of one sample where the commands land at T (sigma
+    = 0, the hold's shortest) and the step guesses T/4 beyond it, with or without the
+    acknowledgement (README, "Not done yet"); at sigma = T/4 it is the d = 1 loop."""
+    grows = [_robust_behind_a_hold(lib, a, 0.0, acknowledged) for a in (0.0, 0.5, 1.0)]
+    assert all(g > 1.04 for g in grows) and grows[2] > 1.5, grows
+    assert _robust_behind_a_hold(lib, 0.5, 0.25 * T, acknowledged) < 0.7
