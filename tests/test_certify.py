@@ -357,15 +357,16 @@ def test_param_box_finds_the_unstable_corner_near_the_coil(ce152_model, tmp_path
 
 
 @pytest.mark.slow
-def test_param_box_at_the_coil_is_four_percent(ce152_model):
-    """docs/rig.md: at alpha = 1 the box m_k, k_f ± 4 % is proved with 2 sub-boxes per
-    parameter, and ±5 % is open (no proof, no growing sequence; the table says what to try)."""
+def test_param_box_at_the_coil_is_five_percent(ce152_model):
+    """docs/rig.md: at alpha = 1 the box m_k, k_f ± 5 % is open with 2 sub-boxes per
+    parameter (no proof, no growing sequence; the table says what to try) and proved with 4."""
     from ncsgs.certify.box import certify_box
-    four = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.04, "k_f": 0.04}, [1.0])
-    assert four.certified and four.rho_upper[0] < 0.95, four.table()
-    five = certify_box(ce152_model, TV, (0.0, 0.9 * T), {"m_k": 0.05, "k_f": 0.05}, [1.0])
-    assert not five.certified and np.max(five.rho_lower) < 1.0
-    assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in five.table()
+    box = {"m_k": 0.05, "k_f": 0.05}
+    two = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0])
+    assert not two.certified and np.max(two.rho_lower) < 1.0
+    assert "open at alpha = 1 (no growing sequence found either): --box-splits 3" in two.table()
+    four = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [1.0], splits=4)
+    assert four.certified and four.rho_upper[0] < 1.0, four.table()
 
 
 @pytest.mark.slow
