@@ -80,7 +80,7 @@ def node_bound(args):
             else:
                 b = mid
     if good is not None:
-        g = ld.synthesise(node, T, edges(lo, good, cells), gains, floor)
+        g = ld.synthesise(node, T, edges(lo, good, cells), gains, floor=floor)
         rho = float("inf") if g is None else proved_decay(node, T, g)
         if rho < 1.0:
             return good, float(rho)

@@ -33,6 +33,9 @@ is trusted: ``ncsgs.certify.long_delay`` proves the gains again outside the solv
 observer does not change the answer: a current estimator told the delays (tv told tau_k,
 robust acknowledged tau_{k-1}) predicts with the exact split, so its error
 e+ = (I - H C Phi) e is autonomous and the loop is a cascade of two stable systems.
+
+Behind a node that holds every command ``hold`` samples (``held_modes``) the commands keep
+their order and a sample depends on the one delay beyond the hold: a mode per cell of it.
 """
 
 from __future__ import annotations
@@ -167,6 +170,27 @@ def modes(node, T, edges) -> list:
     return result
 
 
+def held_modes(node, T, hold, edges) -> list:
+    """Every ``Mode`` of the loop behind a hold of ``hold`` >= 1 samples (d = hold + 1): the
+    node applies command j at (j + hold) T + sigma_j, sigma_j in the cells ``edges`` (within
+    [0, T]), so the commands keep their order and sample k sees u(k - d) until sigma_{k-hold},
+    then u(k - hold); u(k) and the younger commands wait.  One mode per cell of that sigma,
+    each with its Lyapunov matrix, any after any.  (The tv's own C behind its hold is
+    ``certify.loops.held_loop_matrix``; this is the state feedback of any design on it.)"""
+    if not (isinstance(hold, int) and 1 <= hold < MAX_SAMPLES):
+        raise NcsgsValueError(f"hold must be a whole number in [1, {MAX_SAMPLES - 1}], got {hold!r}")
+    edges = check_edges(edges, T)
+    if edges[-1] > T * (1 + 1e-12):
+        raise NcsgsValueError(f"the delay beyond the hold lies in [0, T] = [0, {T:g}] s, got "
+                              f"edges up to {edges[-1]:g}")
+    cells = list(zip(edges[:-1], edges[1:]))
+    waiting = [np.zeros(2)] * hold                   # Gd0(T) = 0: not in force yet
+    return [Mode(i, -1, tuple(plant_matrices(node, (*waiting, g))
+                              for g in _gd0_vertices(node, T, lo, hi)),
+                 tuple(range(len(cells))), i)
+            for i, (lo, hi) in enumerate(cells)]
+
+
 def coordinates(node, d=2) -> np.ndarray:
     """W (3 + d, 3 + d): well-conditioned LMI coordinates W xi, ``switched.coordinates`` (from
     the NDC design's loop on [x1, x2, u(k-1), x_a]) with every older command weighted like
@@ -236,7 +260,8 @@ def lmis(scaled, mode_list, rho, groups):
     return sdp, gains
 
 
-def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDelayGains | None:
+def synthesise(node, T, edges, gains="mode", *, floor, margin=0.01,
+               hold=0) -> LongDelayGains | None:
     """The fastest certifiable decay's gains (+ ``margin``) at ``node``, or None.
 
     Parameters
@@ -250,17 +275,24 @@ def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDela
     gains : {'mode', 'previous', 'common'}
         What the gain is scheduled on (``gain_groups``).
     floor : float
-        The fastest decay looked for.
+        The fastest decay looked for, in (0, 1) (the spec's exp(-sigma T)); at 0 the slack
+        G = 0 would meet every LMI.
     margin : float
         The gains are solved this much slower than the fastest decay (their analytic
         centre is then away from the boundary).
+    hold : int
+        0: commands applied on arrival (``modes``); else the node holds every command
+        ``hold`` samples and ``edges`` are the cells of the delay beyond the hold
+        (``held_modes``).
 
     Returns
     -------
     LongDelayGains or None
         None when no decay up to ``switched.RHO_MAX`` is feasible.
     """
-    mode_list = modes(node, T, edges)
+    if not 0.0 < floor < 1.0:
+        raise NcsgsValueError(f"floor must be in (0, 1), got {floor!r}")
+    mode_list = held_modes(node, T, hold, edges) if hold else modes(node, T, edges)
     groups = gain_groups(mode_list, gains)
     vertices = scaled(node, mode_list)
     best = fastest(lambda r: lmis(vertices, mode_list, r, groups)[0].feasible(), floor)
@@ -276,5 +308,5 @@ def synthesise(node, T, edges, gains="mode", floor=0.0, margin=0.01) -> LongDela
     return None
 
 
-__all__ = ["Mode", "LongDelayGains", "modes", "scaled", "synthesise", "gain_groups",
+__all__ = ["Mode", "LongDelayGains", "modes", "held_modes", "scaled", "synthesise", "gain_groups",
            "plant_matrices", "samples", "state_size", "MAX_SAMPLES", "GAINS"]

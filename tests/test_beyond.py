@@ -176,3 +176,40 @@ def test_a_slow_plant_is_proved_three_samples_late():
     for taus in (rng.uniform(0, 3 * T_, 1500), np.tile([3 * T_, 0.0, 1.5 * T_], 500)):
         norms = simulate(m, 0.5, g, taus, [0.05, 0.0, 0.5, -0.5, 0.2, 0.0])
         assert norms[-1] < norms[0] * 1e-2, norms[-1] / norms[0]
+
+
+def test_behind_a_hold_the_robust_kind_is_limited_near_the_coil(ce152_model):
+    """What a robust C beyond T could at best be: the node holds every command one sample
+    (command j lands at (j + 1) T + sigma_j) and one gain acts on x(kT) and both commands in
+    flight.  The held modes' matrices are the plant's (u(k - 1) lands at sigma after u(k - 2)),
+    (in their mode's vertex hull), and the common gain is proved at alpha = 0.5 on sigma in
+    [0, T/2] but at alpha = 1 only on [0, T/4]: on [0, T/2] no gain of its kind exists there
+    (README, "Not done yet")."""
+    m = ce152_model
+    edges = lambda hi: np.linspace(0.0, hi, 5)
+    nd = node(m, 1.0)
+    Phi, Gam = m.zoh(1.0)
+    modes = ld.held_modes(nd, T, 1, edges(T / 2))
+    for s in np.random.default_rng(3).uniform(0, T / 2, 12):
+        G0 = m.delay_input(1.0, s)[0]
+        A, B = ld.plant_matrices(nd, [np.zeros(2), G0])
+        np.testing.assert_allclose(A[:2, :2], Phi, rtol=1e-11)
+        np.testing.assert_allclose(A[:2, 2], G0, rtol=1e-11)             # u(k - 1) from sigma
+        np.testing.assert_allclose(A[:2, 3], Gam - G0, rtol=1e-9, atol=1e-12)  # u(k - 2) before
+        assert B[2] == 1.0 and not np.any(B[:2])
+        V = np.array([np.r_[Av.ravel(), Bv] for Av, Bv in modes[int(s // (T / 8))].vertices])
+        _, res = nnls(np.vstack([V.T, np.ones(len(V))]), np.r_[A.ravel(), B, 1.0])
+        assert res < 1e-9 and all(set(mo.successors) == set(range(4)) for mo in modes)
+    with pytest.raises(NcsgsValueError, match="hold must be"):
+        ld.held_modes(nd, T, 0, edges(T / 2))
+    with pytest.raises(NcsgsValueError, match="beyond the hold lies in"):
+        ld.held_modes(nd, T, 1, edges(1.5 * T))
+    proved, floor = {}, float(np.exp(-m.spec.sigma * T))
+    for a, hi in ((0.5, T / 2), (1.0, T / 4)):
+        g = ld.synthesise(node(m, a), T, edges(hi), "common", floor=floor, hold=1)
+        assert g is not None and g.L.shape == (4, 5) and np.all(g.L == g.L[0])
+        proved[a] = cl.proved_decay(node(m, a), T, g)
+    assert proved[0.5] < 0.95 and proved[1.0] < 1.0, proved
+    assert ld.synthesise(nd, T, edges(T / 2), "common", floor=floor, hold=1) is None
+    with pytest.raises(NcsgsValueError, match="floor must be in"):
+        ld.synthesise(nd, T, edges(T / 4), "common", floor=0.0, hold=1)
