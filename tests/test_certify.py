@@ -498,8 +498,10 @@ def _scan_one_word_at_a_time(mats, taus, depth, tol, max_nodes):
 
 @pytest.mark.parametrize("max_nodes", [7, 100, 200_000])
 def test_branch_and_bound_by_lengths_is_the_scan_word_by_word(max_nodes):
-    """The stacked search finds the same sequence and growth, bit for bit, as the scan, up
-    to where the node budget stops it."""
+    """The stacked search finds the same periodic sequence and growth as the scan, up to
+    where the node budget stops it: the same cycle of delays (where it starts may differ:
+    its rotations have one growth, and a stacked and a single eigenvalue computation break
+    that tie in their last bits differently, by CPU) and the growth to 1e-12."""
     rng = np.random.default_rng(3)
     for _ in range(5):
         mats = [m / max(search.spectral_radius(m), 1e-9) * rng.uniform(0.8, 1.05)
@@ -507,4 +509,5 @@ def test_branch_and_bound_by_lengths_is_the_scan_word_by_word(max_nodes):
         taus = [0.0, 0.001, 0.002, 0.003]
         want = _scan_one_word_at_a_time(mats, taus, 8, 1e-3, max_nodes)
         got = search.branch_and_bound(mats, taus, 8, tol=1e-3, max_nodes=max_nodes)
-        assert (got.taus, got.growth) == (want.taus, want.growth)
+        rotations = {want.taus[i:] + want.taus[:i] for i in range(len(want.taus))}
+        assert got.taus in rotations and abs(got.growth - want.growth) <= 1e-12 * want.growth
