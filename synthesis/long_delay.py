@@ -178,7 +178,8 @@ def held_modes(node, T, hold, edges) -> list:
     each with its Lyapunov matrix, any after any.  (The tv's own C behind its hold is
     ``certify.loops.held_loop_matrix``; this is the state feedback of any design on it.)"""
     if not (isinstance(hold, int) and 1 <= hold < MAX_SAMPLES):
-        raise NcsgsValueError(f"hold must be a whole number in [1, {MAX_SAMPLES - 1}], got {hold!r}")
+        raise NcsgsValueError(f"hold must be a whole number in [1, {MAX_SAMPLES - 1}], "
+                              f"got {hold!r}")
     edges = check_edges(edges, T)
     if edges[-1] > T * (1 + 1e-12):
         raise NcsgsValueError(f"the delay beyond the hold lies in [0, T] = [0, {T:g}] s, got "
@@ -308,5 +309,5 @@ def synthesise(node, T, edges, gains="mode", *, floor, margin=0.01,
     return None
 
 
-__all__ = ["Mode", "LongDelayGains", "modes", "held_modes", "scaled", "synthesise", "gain_groups",
-           "plant_matrices", "samples", "state_size", "MAX_SAMPLES", "GAINS"]
+__all__ = ["Mode", "LongDelayGains", "modes", "held_modes", "scaled", "synthesise",
+           "gain_groups", "plant_matrices", "samples", "state_size", "MAX_SAMPLES", "GAINS"]
