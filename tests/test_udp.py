@@ -148,9 +148,12 @@ def test_ctrl_c_keeps_the_partial_trace(tmp_path):
     import signal
     out = tmp_path / "o"
     ncsgs_bin = os.path.join(os.path.dirname(sys.executable), "ncsgs")
+    # Ctrl-C's default action in the child: a suite started in the background of a
+    # non-interactive shell inherits SIGINT ignored, and Python then keeps it ignored
     proc = subprocess.Popen([ncsgs_bin, "udp-loop", "--controller", "robust", "--network",
                              "random:0:0.004", "--duration", "30", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(6.0)                  # start-up (imports, the C, the processes) and some samples
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
