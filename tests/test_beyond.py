@@ -181,10 +181,10 @@ def test_a_slow_plant_is_proved_three_samples_late():
 def test_behind_a_hold_the_robust_kind_is_limited_near_the_coil(ce152_model):
     """What a robust C beyond T could at best be: the node holds every command one sample
     (command j lands at (j + 1) T + sigma_j) and one gain acts on x(kT) and both commands in
-    flight.  The held modes' matrices are the plant's (u(k - 1) lands at sigma after u(k - 2)),
-    (in their mode's vertex hull), and the common gain is proved at alpha = 0.5 on sigma in
-    [0, T/2] but at alpha = 1 only on [0, T/4]: on [0, T/2] no gain of its kind exists there
-    (README, "Not done yet")."""
+    flight.  The plant's matrices (u(k - 1) lands at sigma after u(k - 2)) lie in their held
+    mode's vertex hull, any mode may follow any, and the common gain is proved at alpha = 0.5
+    on sigma in [0, T/2] but at alpha = 1 only on [0, T/4]: on [0, T/2] no gain of its kind
+    exists there (README, "Not done yet")."""
     m = ce152_model
     edges = lambda hi: np.linspace(0.0, hi, 5)
     nd = node(m, 1.0)
@@ -199,7 +199,8 @@ def test_behind_a_hold_the_robust_kind_is_limited_near_the_coil(ce152_model):
         assert B[2] == 1.0 and not np.any(B[:2])
         V = np.array([np.r_[Av.ravel(), Bv] for Av, Bv in modes[int(s // (T / 8))].vertices])
         _, res = nnls(np.vstack([V.T, np.ones(len(V))]), np.r_[A.ravel(), B, 1.0])
-        assert res < 1e-9 and all(set(mo.successors) == set(range(4)) for mo in modes)
+        assert res < 1e-9
+    assert all(set(mo.successors) == set(range(4)) for mo in modes)
     with pytest.raises(NcsgsValueError, match="hold must be"):
         ld.held_modes(nd, T, 0, edges(T / 2))
     with pytest.raises(NcsgsValueError, match="beyond the hold lies in"):
