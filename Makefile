@@ -82,6 +82,7 @@ demo: demo-deps $(INSTALL)
 	$(BIN)/ncsgs verify --thesis --casadi
 	$(BIN)/ncsgs derive --plant pendulum --out build/derivation
 	$(BIN)/ncsgs verify --plant pendulum
+	$(BIN)/ncsgs verify --plant examples/plants/dc_motor_arm.toml
 	$(BIN)/ncsgs generate --out build/generated
 	diff -r -x __pycache__ generated build/generated && echo "generated/ is up to date"
 	$(BIN)/ncsgs report --out report

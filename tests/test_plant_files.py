@@ -42,6 +42,20 @@ def test_dc_motor_arm_verifies():
     assert len(rows) > 30 and all(r.ok for r in rows), [r.family for r in rows if not r.ok]
 
 
+def test_make_demo_certifies_every_plant_it_ships():
+    """``make demo`` runs ``ncsgs verify`` with its certificates on every built-in plant and
+    every example plant file (the CE152 file is the built-in plant, test above)."""
+    from ncsgs.symbolic.plants import PLANTS as BUILT_IN
+    recipe = (ROOT / "Makefile").read_text().split("\ndemo:")[1].split("\n\n")[0]
+    verifies = [line.split("ncsgs verify", 1)[1] for line in recipe.splitlines()
+                if "ncsgs verify" in line]
+    assert verifies and not any("--no-certify" in v for v in verifies), verifies
+    verified = {v.split("--plant")[1].split()[0] if "--plant" in v else "ce152"
+                for v in verifies}
+    files = {f"examples/plants/{p.name}" for p in PLANTS.glob("*.toml") if p.stem not in BUILT_IN}
+    assert set(BUILT_IN) | files <= verified, verified
+
+
 @pytest.mark.slow
 def test_dc_motor_arm_generates_compiles_and_simulates(tmp_path):
     """generate (with its syntheses), compile strictly in double and float, the C equal to the
