@@ -31,6 +31,7 @@ from ncsgs.runtime import Library
 from ncsgs.runtime.capi import generated_dir
 from ncsgs.symbolic import designs as registry
 from ncsgs.symbolic.model import Model
+from ncsgs.synthesis.store import widest_run
 
 from . import check, drops, lmi, search, store
 from .drops import DropResult, Proof, drop_result
@@ -110,15 +111,7 @@ class Certificate:
         """(lo, hi): the widest run of neighbouring alphas (grid and midpoints) all certified,
         the operating range to narrow a plant's design range to; None if no alpha is."""
         rows = self.by_alpha
-        best, start = None, None
-        for i, r in enumerate(rows):
-            if not r.certified:
-                start = None
-                continue
-            start = i if start is None else start
-            if best is None or rows[i].alpha - rows[start].alpha > best[1] - best[0]:
-                best = (rows[start].alpha, rows[i].alpha)
-        return best
+        return widest_run([r.alpha for r in rows], [r.certified for r in rows])
 
     @property
     def drops_certified(self) -> bool:

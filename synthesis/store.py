@@ -75,14 +75,31 @@ def _say(said):
         warnings.warn(message, category, stacklevel=2)
 
 
+def widest_run(alphas, ok) -> tuple | None:
+    """(lo, hi): the alphas at the ends of the longest run of neighbours whose ``ok`` holds
+    (the widest in alpha), or None if none does."""
+    best, start = None, None
+    for i, good in enumerate(ok):
+        if not good:
+            start = None
+            continue
+        start = i if start is None else start
+        if best is None or alphas[i] - alphas[start] > best[1] - best[0]:
+            best = (alphas[start], alphas[i])
+    return best
+
+
 def _assembled(prob: Problem, rows: list) -> dict:
     """The table of ``prob`` from its nodes' answers (``CertifyError`` if one has none)."""
     bad = [n.alpha for n, r in zip(prob.nodes, rows) if r is None]
     if bad:
         lo, hi = prob.edges[0] / prob.T, prob.edges[-1] / prob.T
+        span = widest_run([n.alpha for n in prob.nodes], [r is not None for r in rows])
+        keep = ("at no alpha" if span is None else
+                f"on alpha in [{span[0]:g}, {span[1]:g}] (narrow the plant's alpha_range to it)")
         raise CertifyError(f"no gains of the switched synthesis are certified at alpha = "
                            f"{', '.join(f'{a:g}' for a in bad)} for delays in "
-                           f"[{lo:g} T, {hi:g} T]")
+                           f"[{lo:g} T, {hi:g} T]; they are {keep}")
     return {"key": prob.key, "alpha": [n.alpha for n in prob.nodes], "edges": list(prob.edges),
             "L": [r["L"] for r in rows], "rho": [r["rho"] for r in rows],
             "rho_best": [r["rho_best"] for r in rows]}

@@ -73,3 +73,22 @@ def test_the_slack_matrices_add_nothing_at_the_tables_fastest_decay(ce152_model,
         plain = switched._lmis(cells, rho, False, prob.lyapunov_cells)[0].feasible()
         slack = _with_slack(cells, rho, prob.lyapunov_cells).solve() is not None
         assert plain == slack == expected, (rho, plain, slack)
+
+
+def test_a_range_without_gains_names_the_widest_run_that_has_them(ce152_model, monkeypatch):
+    """generate's syntheses fail with the alphas that have no gains and the widest run of
+    neighbouring nodes that do (the range to narrow the plant's alpha_range to)."""
+    prob = problem(ce152_model, designs.COMMON)
+    alphas = [n.alpha for n in prob.nodes]
+    missing = {0, 7, 19, 20}                       # node 0, one inside, the top two
+    monkeypatch.setattr(store, "solve_run", lambda job: [
+        None if alphas.index(n.alpha) in missing else {"L": [[0.0] * 4], "rho": 0.9,
+                                                       "rho_best": 0.89} for n in job[1]])
+    with pytest.raises(store.CertifyError) as info:
+        store.solve(prob, workers=1)
+    said = str(info.value)
+    assert f"certified at alpha = {alphas[0]:g}, {alphas[7]:g}, {alphas[19]:g}, {alphas[20]:g} " \
+           "for delays in [0 T, 0.5 T]" in said, said
+    assert said.endswith(f"on alpha in [{alphas[8]:g}, {alphas[18]:g}] (narrow the plant's "
+                         "alpha_range to it)"), said
+    assert store.widest_run(alphas[:3], [False] * 3) is None
