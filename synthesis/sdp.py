@@ -146,9 +146,13 @@ class SDP:
         self.c = c
 
     # -- solving ---------------------------------------------------------------
+    def _matrix(self):
+        """A of the constraints A x + s = b (sparse)."""
+        return sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
+                               np.concatenate(self._cols))), shape=(self._m, self.n))
+
     def _solver(self, tol, refine):
-        A = sps.csc_matrix((np.concatenate(self._vals), (np.concatenate(self._rows),
-                            np.concatenate(self._cols))), shape=(self._m, self.n))
+        A = self._matrix()
         q = np.zeros(self.n)
         if self.c:
             for v, coef in self.c.items():
@@ -208,5 +212,9 @@ class SDP:
 
     def feasible(self, tol=1e-9) -> bool:
         """Whether the LMIs have a strictly feasible point (of the objective nothing is asked):
-        ``point`` is not None."""
-        return self.point(tol) is not None
+        ``point``'s, where every LMI holds strictly.  A solve to the end may return a solution
+        on the boundary (some LMI singular: with G = 0 the slack LMIs at a zero rate are all
+        met that way), which is not one."""
+        x = self.point(tol)
+        return x is not None and (self.status == "Feasible" or
+                                  self._holds_strictly(self._matrix(), x))

@@ -31,6 +31,10 @@ def test_feasible_stops_at_a_strictly_feasible_point_and_agrees_with_solve():
     bad = _box(6.0, 5.0)
     assert not bad.feasible() and bad.status != "Feasible"
     assert _box(6.0, 5.0).solve() is None
+    # P = I is the only point: Clarabel solves it to the end, on the boundary, not strictly
+    flat = _box(1.0, 1.0)
+    assert flat.point() is not None and flat.status == "Solved"
+    assert not _box(1.0, 1.0).feasible()
 
 
 def _with_slack(cells, rho, groups):
