@@ -36,6 +36,8 @@ e+ = (I - H C Phi) e is autonomous and the loop is a cascade of two stable syste
 
 Behind a node that holds every command ``hold`` samples (``held_modes``) the commands keep
 their order and a sample depends on the one delay beyond the hold: a mode per cell of it.
+A gain of these modes is a step of the tv's held kind that assumes the delay of the command
+landing in the sample ahead (``guess_form``).
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
+import scipy.linalg as sl
+from scipy.optimize import brentq
 
 from ncsgs.errors import NcsgsValueError
 
@@ -192,6 +196,58 @@ def held_modes(node, T, hold, edges) -> list:
             for i, (lo, hi) in enumerate(cells)]
 
 
+def _gd0(node, T, sigma):
+    """Gd0(sigma) = Gamma(T - sigma) at ``node`` (the part of a sample after sigma)."""
+    M = np.zeros((3, 3))
+    M[:2, :2] = [[0.0, 1.0], [-node.a2, -node.a1]]
+    M[1, 2] = node.b2
+    return sl.expm(M * (T - sigma))[:2, 2]
+
+
+def guess_form(node, T, L) -> tuple:
+    """A gain of the held modes (hold = 1) as the step of the tv behind its hold computes
+    one: (guess, K).
+
+    L = [Lx1, Lx2, L1, L2, La] acts on x(kT), u(k-1), u(k-2) and x_a (``held_modes``).  The
+    tv's held step (``certify.loops.held_loop_matrix``) predicts X = x((k+1)T) = Phi x
+    + Gd0(sigma_{k-1}) u(k-1) + (Gamma - Gd0(sigma_{k-1})) u(k-2), integrates x_a on to
+    (k+1)T and sends u(k) = -Kx X - Kd u(k-1) - Ka (x_a + c1 x1).  A step that is not told
+    sigma_{k-1} (robust: its acknowledgement comes a sample later) assumes ``guess``; the
+    gain L is that law exactly when Ka = La, Kx = (Lx - Ka c1 e1) Phi^-1,
+    Kx (Gamma - Gd0(guess)) = L2 and Kd = L1 - Kx Gd0(guess).
+
+    Returns
+    -------
+    guess : float
+        The assumed delay beyond the hold, in [0, T] [s].
+    K : ndarray, shape (4,)
+        [Kx1, Kx2, Kd, Ka].
+
+    Raises
+    ------
+    NcsgsValueError
+        If ``L`` has not 5 entries, or no guess in [0, T] gives it.
+    """
+    L = np.asarray(L, float)
+    if L.shape != (5,):
+        raise NcsgsValueError(f"L must be a gain on x(kT), u(k-1), u(k-2), x_a (5 entries), "
+                              f"got shape {L.shape}")
+    Ka = L[4]
+    Kx = np.linalg.solve(np.asarray(node.Phi, float).T, L[:2] - Ka * node.c1 * np.r_[1.0, 0.0])
+    gam = np.asarray(node.Gam, float)
+
+    def miss(s):
+        return float(Kx @ (gam - _gd0(node, T, s))) - L[3]
+    grid = np.linspace(0.0, T, 65)
+    miss_grid = [miss(s) for s in grid]
+    for a, b, fa, fb in zip(grid, grid[1:], miss_grid, miss_grid[1:]):
+        if fa == 0.0 or fa * fb < 0.0:
+            g = a if fa == 0.0 else brentq(miss, a, b, xtol=1e-15 * T, rtol=1e-15)
+            return g, np.r_[Kx, L[2] - Kx @ _gd0(node, T, g), Ka]
+    raise NcsgsValueError("no delay beyond the hold in [0, T] puts this gain in the held "
+                          "step's form (its u(k-2) entry is out of reach)")
+
+
 def coordinates(node, d=2) -> np.ndarray:
     """W (3 + d, 3 + d): well-conditioned LMI coordinates W xi, ``switched.coordinates`` (from
     the NDC design's loop on [x1, x2, u(k-1), x_a]) with every older command weighted like
@@ -309,5 +365,6 @@ def synthesise(node, T, edges, gains="mode", *, floor, margin=0.01,
     return None
 
 
-__all__ = ["Mode", "LongDelayGains", "modes", "held_modes", "scaled", "synthesise",
-           "gain_groups", "plant_matrices", "samples", "state_size", "MAX_SAMPLES", "GAINS"]
+__all__ = ["Mode", "LongDelayGains", "modes", "held_modes", "guess_form", "scaled",
+           "synthesise", "gain_groups", "plant_matrices", "samples", "state_size",
+           "MAX_SAMPLES", "GAINS"]

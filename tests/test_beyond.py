@@ -214,3 +214,34 @@ def test_behind_a_hold_the_robust_kind_is_limited_near_the_coil(ce152_model):
     assert ld.synthesise(nd, T, edges(T / 2), "common", floor=floor, hold=1) is None
     with pytest.raises(NcsgsValueError, match="floor must be in"):
         ld.synthesise(nd, T, edges(T / 4), "common", floor=0.0, hold=1)
+
+
+def test_behind_a_hold_the_robust_gain_is_a_held_step_with_a_guess(ce152_model):
+    """The common gain of the held modes (on x(kT), u(k-1), u(k-2), x_a) is exactly the tv's
+    held step (predict x((k+1)T), a gain of d = 1 on it) with the command of the sample ahead
+    assumed to land at a guess near the middle of its cells (0.117 T ... 0.121 T over the
+    range).  One guess T/8 for every alpha: still proved at alpha = 0.5, not near the coil.
+    So a robust C beyond T needs the guess in its gain table, not a new law."""
+    import dataclasses
+    m = ce152_model
+    floor = float(np.exp(-m.spec.sigma * T))
+    proved = {}
+    for a in (0.5, 1.0):
+        nd = node(m, a)
+        g = ld.synthesise(nd, T, np.linspace(0.0, T / 4, 5), "common", floor=floor, hold=1)
+        guess, K = ld.guess_form(nd, T, g.L[0])
+        assert 0.115 * T < guess < 0.122 * T, guess / T
+        Phi, Gam = m.zoh(a)
+        G0 = m.delay_input(a, guess)[0]
+        Kx, Kd, Ka = K[:2], K[2], K[3]
+        rebuilt = np.r_[Kx @ Phi + Ka * nd.c1 * np.r_[1.0, 0.0], Kx @ G0 + Kd, Kx @ (Gam - G0), Ka]
+        np.testing.assert_allclose(rebuilt, g.L[0], rtol=1e-9)
+        # one guess T/8 with the same Kx and Ka (Kd refitted to keep u(k-1)'s entry): only
+        # the entry of u(k-2) moves
+        fixed = np.r_[g.L[0][:3], Kx @ (Gam - m.delay_input(a, T / 8)[0]), Ka]
+        proved[a] = cl.proved_decay(nd, T, dataclasses.replace(g, L=np.tile(fixed, (4, 1))))
+    assert proved[0.5] < 0.85 and proved[1.0] == np.inf, proved
+    with pytest.raises(NcsgsValueError, match="5 entries"):
+        ld.guess_form(node(m, 0.5), T, np.ones(4))
+    with pytest.raises(NcsgsValueError, match="out of reach"):
+        ld.guess_form(node(m, 0.5), T, np.r_[g.L[0][:3], 50.0, g.L[0][4]])
