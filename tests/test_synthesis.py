@@ -96,3 +96,32 @@ def test_a_range_without_gains_names_the_widest_run_that_has_them(ce152_model, m
     assert said.endswith(f"on alpha in [{alphas[8]:g}, {alphas[18]:g}] (narrow the plant's "
                          "alpha_range to it)"), said
     assert store.widest_run(alphas[:3], [False] * 3) is None
+
+
+def test_loop_gains_stabilise_a_switched_loop_through_the_states_they_read():
+    """synthesis.loop_gains: an unstable state x (x+ = 1.2 x + 0.1 e + b u) driven by an
+    estimator error e (e+ = 0.5 e) that the gain does not read; two cells of b.  The gains
+    read x only, every cell's loop decays at the rate searched for, and the LMIs say no
+    below the error's own 0.5."""
+    from ncsgs.errors import NcsgsValueError
+    from ncsgs.synthesis import loop_gains
+
+    def A():
+        return np.array([[0.5, 0.0], [0.1, 1.2]])
+    cells = [[(A(), np.array([0.0, 1.0]))], [(A(), np.array([0.0, 0.8])),
+                                             (A(), np.array([0.0, 0.9]))]]
+    g = loop_gains.synthesise(cells, [1], floor=0.3)
+    assert g is not None and g.L.shape == (2, 1) and 0.5 <= g.rho_best < 0.55, g
+    for cell, Li in zip(cells, g.L):
+        for Av, b in cell:
+            M = Av - np.outer(b, [0.0, Li[0]])
+            assert np.max(np.abs(np.linalg.eigvals(M))) <= g.rho + 1e-9
+    assert not loop_gains.lmis(cells, [1], 0.45)[0].feasible()
+    with pytest.raises(NcsgsValueError, match="reads must be"):
+        loop_gains.lmis(cells, [2], 0.9)
+    with pytest.raises(NcsgsValueError, match="groups must divide"):
+        loop_gains.lmis(cells, [1], 0.9, groups=3)
+    with pytest.raises(NcsgsValueError, match="scale must be"):
+        loop_gains.lmis(cells, [1], 0.9, scale=[1.0, -1.0])
+    with pytest.raises(NcsgsValueError, match="floor must be"):
+        loop_gains.synthesise(cells, [1], floor=1.0)
