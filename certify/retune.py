@@ -5,14 +5,16 @@ The shipped tv's gains come from the state feedback's LMIs on the nominal plant
 proved afterwards.  Near the coil a rig's error then breaks it (docs/rig.md).  Here the
 gains of one alpha are synthesised on the loop as the C runs it (``loops.loop_matrix``:
 the C's estimator gain H, its model's split of each delay) around the corner plants of a
-parameter box and the nominal one (``synthesis.loop_gains``), in coordinates where the
+parameter box and the nominal one (``synthesis.loop_gains``; a Lyapunov function per plant,
+the nominal one optionally held to its own decay), in coordinates where the
 plant's states are the estimator's errors (e = x - x^, u_h - u^p), so that the LMIs'
 structured slack costs little.  The vertices are each corner plant's split paired with the
 C's (``enclosure.delay_pair``) at the cells of the gain table.  The synthesis samples the box
 at its corners; ``certify_box`` of a C with these gains proves what they do for every plant
 of the box (``retuned_tables`` makes the tables to generate it).
 
-Measured (docs/rig.md): it buys the box near the coil and costs nominal decay.
+Measured (docs/rig.md): it buys the box near the coil; with the nominal plant held to about
+the shipped decay it still proves ±10 % at alpha = 0.75, while at alpha = 1 it costs speed.
 """
 
 from __future__ import annotations
@@ -41,9 +43,9 @@ def error_coordinates() -> np.ndarray:
 
 
 def box_cells(loop, a, box: dict, edges, tau_max):
-    """[[(A, b)] per cell]: the loop z+ = (A - b L S) z of each vertex of each cell of
-    ``edges`` (within [0, tau_max]) at the nominal plant and every corner of ``box``, in
-    ``error_coordinates``."""
+    """[[(A, b, plant)] per cell]: the loop z+ = (A - b L S) z of each vertex of each cell of
+    ``edges`` (within [0, tau_max]) at the nominal plant (plant 0) and every corner of ``box``
+    (``box_points``' order), in ``error_coordinates``."""
     model, T = loop.model, loop.T
     nominal = tuple(float(v) for v in model.linearisation(a)[:3])
     c1c = float(model.linearisation(a)[3])
@@ -60,7 +62,7 @@ def box_cells(loop, a, box: dict, edges, tau_max):
         lo, hi = min(lo, tau_max), min(hi, tau_max)
         Phi_c, _, _, _, H = loop.controller(a, 0.5 * (lo + hi))
         cell = []
-        for q, c1, Phi, Gam in plants:
+        for p, (q, c1, Phi, Gam) in enumerate(plants):
             V, _ = delay_pair(q, nominal, T, lo, hi)
             for Gp, Gm in V:
                 args = (Phi, Gp, c1, Phi_c, Gm, Gam_c - Gm)
@@ -68,7 +70,7 @@ def box_cells(loop, a, box: dict, edges, tau_max):
                 # u = -L S z enters as the column b: L = e_0 moves exactly -b on x^1's column
                 b = A[:, READS[0]] - loop_matrix(*args, np.eye(4)[0], H, Gam, current=True,
                                                  c1c=c1c)[:, READS[0]]
-                cell.append((E @ A @ Ei, E @ b))
+                cell.append((E @ A @ Ei, E @ b, p))
         cells.append(cell)
     return cells
 
@@ -84,9 +86,12 @@ def scale(loop, a, tau) -> np.ndarray:
     return np.sqrt(d / np.max(d))
 
 
-def box_gains(loop, a, box: dict, tau_max, groups=1):
+def box_gains(loop, a, box: dict, tau_max, groups=1, nominal_rate=None):
     """The tv's gains at ``a`` for every cell of its table, synthesised over ``box``'s corner
     plants with the C's estimator in the loop (``synthesis.loop_gains.LoopGains``), or None.
+    Each plant has Lyapunov matrices of its own (a plant of the box does not switch to
+    another); ``nominal_rate`` holds the nominal plant to that decay while the corners'
+    is searched.
 
     Parameters
     ----------
@@ -98,7 +103,9 @@ def box_gains(loop, a, box: dict, tau_max, groups=1):
     tau_max : float
         The delays [0, tau_max] the gains are for [s].
     groups : int
-        Lyapunov matrices over the cells.
+        Lyapunov matrices of a plant over the cells.
+    nominal_rate : float, optional
+        The decay the nominal plant's loop must keep, in (0, 1).
     """
     # a gain per cell of tau, a current estimator, the loop of one sample (no hold)
     if not (loop.per_cell and loop.reads_next_sample and loop.n_state == N_STATE):
@@ -109,7 +116,8 @@ def box_gains(loop, a, box: dict, tau_max, groups=1):
     cells = box_cells(loop, a, box, edges, tau_max)
     floor = float(np.exp(-loop.model.spec.sigma * loop.T))
     return loop_gains.synthesise(cells, READS, floor=floor, scale=scale(loop, a, 0.5 * tau_max),
-                                 groups=groups)
+                                 groups=groups,
+                                 rates=None if nominal_rate is None else {0: nominal_rate})
 
 
 def retuned_tables(tables: dict, gains: dict) -> dict:

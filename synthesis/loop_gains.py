@@ -15,7 +15,10 @@ linear once G_i has no entry in the rows S and the other states' columns: then
 S G_i = G_i[S, S] S and L_i = Y_i G_i[S, S]^-1.  That structure is a restriction; in
 coordinates where the states outside S are errors (estimate minus plant: ``certify.retune``)
 it costs little, since there the nominal loop is block-triangular.  The Lyapunov matrices
-Q are shared by ``groups`` runs of neighbouring cells (one: a common function).
+Q are shared by ``groups`` runs of neighbouring cells (one: a common function), and a
+vertex may belong to a *family* (a plant of a box: it does not switch to another) with
+Lyapunov matrices of its own and, if asked, a rate of its own (the nominal plant held to
+its speed while the others are searched).
 
 Nothing here is trusted: the caller's certificate proves the gains again outside the solver.
 """
@@ -41,6 +44,11 @@ class LoopGains:
     rho_best: float        # the fastest feasible rate found
 
 
+def _vertex(v):
+    """(A, b, family) of a vertex given as (A, b) (family 0) or (A, b, family)."""
+    return (v[0], v[1], 0) if len(v) == 2 else (v[0], v[1], int(v[2]))
+
+
 def _checked(cells, reads, scale):
     if not cells or any(not c for c in cells):
         raise NcsgsValueError("cells must each have at least one vertex (A, b)")
@@ -54,32 +62,40 @@ def _checked(cells, reads, scale):
     return n, reads, w
 
 
-def lmis(cells, reads, rho, scale=None, groups=1):
+def lmis(cells, reads, rho, scale=None, groups=1, rates=None):
     """The SDP of the LMIs (module docstring) at ``rho`` and a function of its solution giving
     every cell's gain (acting on the plain states ``reads``).
 
     Parameters
     ----------
-    cells : list of list of (A (n, n), b (n,))
-        Each cell's vertices.
+    cells : list of list of (A (n, n), b (n,)[, family])
+        Each cell's vertices; a family (int, default 0) has Lyapunov matrices of its own.
     reads : sequence of int
         S: the states the gain reads.
     rho : float
     scale : (n,) array, optional
         Positive weights w: the LMIs are posed in the coordinates diag(w) z.
     groups : int
-        Lyapunov matrices over the cells (a divisor of their number).
+        Lyapunov matrices of a family over the cells (a divisor of their number).
+    rates : dict, optional
+        {family: rate}: families held to a rate of their own instead of ``rho``.
     """
     n, reads, w = _checked(cells, reads, scale)
     N = len(cells)
     if groups < 1 or N % groups:
         raise NcsgsValueError(f"groups must divide the {N} cells, got {groups}")
+    rates = dict(rates or {})
+    families = sorted({_vertex(v)[2] for c in cells for v in c})
+    bad = {f: r for f, r in rates.items() if f not in families or not 0.0 < r < 1.0}
+    if bad:
+        raise NcsgsValueError(f"rates must give families of the vertices rates in (0, 1), "
+                              f"got {bad}")
     others = [i for i in range(n) if i not in reads]
     free = np.ones((n, n), bool)
     free[np.ix_(reads, others)] = False
     free = np.flatnonzero(free.ravel())
     sdp = SDP()
-    Q = [sdp.symmetric(n) for _ in range(groups)]
+    Q = {f: [sdp.symmetric(n) for _ in range(groups)] for f in families}
     G, Y = [], []
     for _ in range(N):
         g = sdp.matrix(1, len(free))
@@ -93,16 +109,18 @@ def lmis(cells, reads, rho, scale=None, groups=1):
         Y.append(sdp.matrix(1, len(reads)))
     S = np.eye(n)[reads]
     W, Wi = np.diag(w), np.diag(1.0 / w)
-    eye, r2 = np.eye(n), rho * rho
-    for q in Q:
+    eye = np.eye(n)
+    for q in (q for f in families for q in Q[f]):
         sdp.lmi(lambda x, q=q: q(x) - eye, [q])
         sdp.lmi(lambda x, q=q: KAPPA * eye - q(x), [q])
     for i, cell in enumerate(cells):
-        (Gi, gi), Yi, Qi = G[i], Y[i], Q[i * groups // N]
-        for A, b in cell:
+        (Gi, gi), Yi = G[i], Y[i]
+        for v in cell:
+            A, b, f = _vertex(v)
+            Qi, r2 = Q[f][i * groups // N], rates.get(f, rho) ** 2
             As, bs = W @ np.asarray(A, float) @ Wi, W @ np.asarray(b, float)
-            for Qj in Q:
-                def F(x, As=As, bs=bs, Gi=Gi, Yi=Yi, Qi=Qi, Qj=Qj):
+            for Qj in Q[f]:
+                def F(x, As=As, bs=bs, Gi=Gi, Yi=Yi, Qi=Qi, Qj=Qj, r2=r2):
                     Gx = Gi(x)
                     AG = As @ Gx - bs[:, None] * (Yi(x) @ S)
                     return bmat([[r2 * (Gx + transpose(Gx) - Qi(x)), transpose(AG)],
@@ -118,14 +136,15 @@ def lmis(cells, reads, rho, scale=None, groups=1):
     return sdp, gains
 
 
-def synthesise(cells, reads, *, floor, scale=None, groups=1, margin=0.01) -> LoopGains | None:
+def synthesise(cells, reads, *, floor, scale=None, groups=1, rates=None,
+               margin=0.01) -> LoopGains | None:
     """The fastest certifiable decay's gains (+ ``margin``), or None (none up to
     ``switched.RHO_MAX``).
 
     Parameters
     ----------
-    cells, reads, scale, groups
-        As ``lmis``'.
+    cells, reads, scale, groups, rates
+        As ``lmis``' (the families of ``rates`` keep their rates; the others' is searched).
     floor : float
         The fastest decay looked for, in (0, 1).
     margin : float
@@ -138,11 +157,11 @@ def synthesise(cells, reads, *, floor, scale=None, groups=1, margin=0.01) -> Loo
     """
     if not 0.0 < floor < 1.0:
         raise NcsgsValueError(f"floor must be in (0, 1), got {floor!r}")
-    best = fastest(lambda r: lmis(cells, reads, r, scale, groups)[0].feasible(), floor)
+    best = fastest(lambda r: lmis(cells, reads, r, scale, groups, rates)[0].feasible(), floor)
     if best is None:
         return None
     for rho in (min(best + margin, RHO_MAX), best):
-        sdp, gains = lmis(cells, reads, rho, scale, groups)
+        sdp, gains = lmis(cells, reads, rho, scale, groups, rates)
         x = sdp.solve()
         if x is not None:
             return LoopGains(gains(x), rho, best)

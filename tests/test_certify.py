@@ -373,7 +373,8 @@ def test_param_box_at_the_coil_is_five_percent(ce152_model):
 def test_gains_retuned_over_the_box_prove_it_where_the_shipped_do_not(ce152_model, tmp_path):
     """docs/rig.md: at alpha = 0.75 the shipped C's ±10 % box is open (2 ... 5 sub-boxes);
     the tv's gains synthesised again there with its estimator in the loop over the box's
-    corner plants prove it with 2, at a slower nominal decay (0.886 against 0.782)."""
+    corner plants, the nominal plant held to a decay of 0.8, prove it with 2 and keep the
+    nominal decay near the shipped C's (0.793 against 0.782)."""
     from ncsgs.certify import retune
     from ncsgs.certify.box import certify_box
     from ncsgs.codegen.generate import generate, write
@@ -381,16 +382,16 @@ def test_gains_retuned_over_the_box_prove_it_where_the_shipped_do_not(ce152_mode
     from ncsgs.synthesis import store
     box = {"m_k": 0.1, "k_f": 0.1}
     loop = loop_for(ce152_model, Library("ce152"), TV)
-    g = retune.box_gains(loop, 0.75, box, 0.9 * T)
-    assert g is not None and g.L.shape == (8, 4) and g.rho < 0.95, g
+    g = retune.box_gains(loop, 0.75, box, 0.9 * T, nominal_rate=0.8)
+    assert g is not None and g.L.shape == (8, 4) and g.rho < 1.0, g
     tables = store.tables(ce152_model, SWITCHED)
     tabs = retune.retuned_tables(tables, {0.75: g.L})
     assert tabs["L"][15] == g.L.tolist() and tabs["L"][14] == tables["L"][14]
     write(generate(ce152_model, tables={"switched": tabs}), tmp_path)
     c = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [0.75], source_dir=tmp_path)
-    assert c.certified and c.rho_upper[0] < 0.94, c.table()
+    assert c.certified and c.rho_upper[0] < 0.97, c.table()
     nominal = certify(ce152_model, TV, (0.0, 0.9 * T), [0.75], source_dir=tmp_path)
-    assert 0.85 < nominal.results[0].rho_upper < 0.9
+    assert nominal.results[0].rho_upper < 0.8
     with pytest.raises(CertifyError, match="no node"):
         retune.retuned_tables(tables, {0.76: g.L})
     with pytest.raises(CertifyError, match="must have shape"):

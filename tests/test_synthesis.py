@@ -117,6 +117,19 @@ def test_loop_gains_stabilise_a_switched_loop_through_the_states_they_read():
             M = Av - np.outer(b, [0.0, Li[0]])
             assert np.max(np.abs(np.linalg.eigvals(M))) <= g.rho + 1e-9
     assert not loop_gains.lmis(cells, [1], 0.45)[0].feasible()
+    # a second plant (family 1: it never switches to the first) whose input is half as
+    # strong: with a Lyapunov function of its own, the first plant held to 0.6 while the
+    # second's rate is searched
+    both = [c + [(A(), b * 0.5, 1) for _, b in c] for c in cells]
+    h = loop_gains.synthesise(both, [1], floor=0.3, rates={0: 0.6})
+    assert h is not None and h.rho_best >= 0.5, h
+    for cell, Li in zip(both, h.L):
+        for v in cell:
+            r = 0.6 if len(v) == 2 else h.rho
+            M = v[0] - np.outer(v[1], [0.0, Li[0]])
+            assert np.max(np.abs(np.linalg.eigvals(M))) <= r + 1e-9
+    with pytest.raises(NcsgsValueError, match="rates must give"):
+        loop_gains.lmis(both, [1], 0.9, rates={2: 0.5})
     with pytest.raises(NcsgsValueError, match="reads must be"):
         loop_gains.lmis(cells, [2], 0.9)
     with pytest.raises(NcsgsValueError, match="groups must divide"):
