@@ -371,31 +371,53 @@ def test_param_box_at_the_coil_is_five_percent(ce152_model):
 
 @pytest.mark.slow
 def test_gains_retuned_over_the_box_prove_it_where_the_shipped_do_not(ce152_model, tmp_path):
-    """docs/rig.md: at alpha = 0.75 the shipped C's ±10 % box is open (2 ... 5 sub-boxes);
-    the tv's gains synthesised again there with its estimator in the loop over the box's
-    corner plants, the nominal plant held to a decay of 0.8, prove it with 2 and keep the
-    nominal decay near the shipped C's (0.793 against 0.782)."""
+    """docs/rig.md: the shipped C's ±10 % box is open at alpha = 0.75 (2 ... 5 sub-boxes) and
+    its worst corner misses level 0.8 of the staircase on the nonlinear plant (0.0108 MU).
+    The tv's gains synthesised again at the nodes 0.65 ... 0.8 with the estimator in the
+    loop over the box's corner plants, the nominal plant held to 0.82: the nominal loop is
+    still proved on the whole range, ±10 % is proved at 0.75 with 2 sub-boxes, and every
+    corner tracks every level."""
     from ncsgs.certify import retune
-    from ncsgs.certify.box import certify_box
+    from ncsgs.certify.box import box_points, certify_box
     from ncsgs.codegen.generate import generate, write
+    from ncsgs.simulation.closed_loop import simulate
+    from ncsgs.simulation.network import RandomDelay
+    from ncsgs.simulation.plant import NonlinearPlant
+    from ncsgs.simulation.robustness import _staircase, tolerated
     from ncsgs.symbolic.designs import SWITCHED
     from ncsgs.synthesis import store
     box = {"m_k": 0.1, "k_f": 0.1}
     loop = loop_for(ce152_model, Library("ce152"), TV)
-    g = retune.box_gains(loop, 0.75, box, 0.9 * T, nominal_rate=0.8)
-    assert g is not None and g.L.shape == (8, 4) and g.rho < 1.0, g
+    gains = {}
+    for a in (0.65, 0.7, 0.75, 0.8):
+        g = retune.box_gains(loop, a, box, 0.9 * T, nominal_rate=0.82)
+        assert g is not None and g.L.shape == (8, 4) and g.rho < 1.0, (a, g)
+        gains[a] = g.L
     tables = store.tables(ce152_model, SWITCHED)
-    tabs = retune.retuned_tables(tables, {0.75: g.L})
-    assert tabs["L"][15] == g.L.tolist() and tabs["L"][14] == tables["L"][14]
+    tabs = retune.retuned_tables(tables, gains)
+    assert tabs["L"][15] == gains[0.75].tolist() and tabs["L"][12] == tables["L"][12]
     write(generate(ce152_model, tables={"switched": tabs}), tmp_path)
     c = certify_box(ce152_model, TV, (0.0, 0.9 * T), box, [0.75], source_dir=tmp_path)
     assert c.certified and c.rho_upper[0] < 0.97, c.table()
-    nominal = certify(ce152_model, TV, (0.0, 0.9 * T), [0.75], source_dir=tmp_path)
-    assert nominal.results[0].rho_upper < 0.8
+    nominal = certify(ce152_model, TV, (0.0, 0.9 * T), 21, source_dir=tmp_path)
+    assert nominal.certified and max(r.rho_upper for r in nominal.results if
+                                     0.6 < r.alpha < 0.85) < 0.82, nominal.table()
+    ref, span = _staircase(ce152_model)
+
+    def tracks(lib, factors):
+        return all(tolerated(simulate(ce152_model, TV, ref, ref.duration,
+                                      RandomDelay(0.0, 0.9 * T, seed), library=lib,
+                                      plant=NonlinearPlant(ce152_model.plant, T,
+                                                           param_scale=factors)), span)
+                   for seed in (1, 2, 3))
+    assert not tracks(Library("ce152"), {"m_k": 1.1, "k_f": 0.9})     # the shipped C
+    lib = Library("ce152", source_dir=tmp_path)
+    for _, factors in box_points(box)[1:]:
+        assert tracks(lib, factors), factors
     with pytest.raises(CertifyError, match="no node"):
-        retune.retuned_tables(tables, {0.76: g.L})
+        retune.retuned_tables(tables, {0.76: gains[0.75]})
     with pytest.raises(CertifyError, match="must have shape"):
-        retune.retuned_tables(tables, {0.75: g.L[:4]})
+        retune.retuned_tables(tables, {0.75: gains[0.75][:4]})
     with pytest.raises(CertifyError, match="current estimator"):
         retune.box_gains(loop_for(ce152_model, Library("ce152"), ROBUST), 0.75, box, 0.5 * T)
 
